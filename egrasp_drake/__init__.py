@@ -1,0 +1,1 @@
+"""egrasp_drake: training-free ellipsoid grasp estimation with a Drake stack."""

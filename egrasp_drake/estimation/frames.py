@@ -1,0 +1,70 @@
+"""Rigid transforms as plain 4x4 numpy arrays (no pydrake in layer 1).
+
+Layer 1 computes with homogeneous matrices; conversion to pydrake's
+``RigidTransform`` happens only in :func:`to_rigid_transform`, which imports
+pydrake lazily so that the estimation layer stays importable and fast without
+it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def make_transform(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """4x4 homogeneous transform from a rotation matrix and a translation."""
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    return T
+
+
+def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Apply the 4x4 transform ``T`` (X_AB) to (N, 3) points in B; returns points in A."""
+    T = np.asarray(T, dtype=float)
+    return points @ T[:3, :3].T + T[:3, 3]
+
+
+def invert_transform(T: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid 4x4 transform."""
+    R = T[:3, :3]
+    p = T[:3, 3]
+    return make_transform(R.T, -R.T @ p)
+
+
+def rotation_about_axis(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues rotation matrix for ``angle`` radians about the unit ``axis``."""
+    k = np.asarray(axis, dtype=float)
+    k = k / np.linalg.norm(k)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+
+
+def rot_x(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_z(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def as_transform(X) -> np.ndarray:
+    """Accept a 4x4 array, a pydrake RigidTransform (anything with ``GetAsMatrix4``) or None (identity)."""
+    if X is None:
+        return np.eye(4)
+    if hasattr(X, "GetAsMatrix4"):
+        return np.asarray(X.GetAsMatrix4(), dtype=float)
+    T = np.asarray(X, dtype=float)
+    if T.shape != (4, 4):
+        raise ValueError(f"expected a 4x4 transform or RigidTransform, got shape {T.shape}")
+    return T
+
+
+def to_rigid_transform(T: np.ndarray):
+    """pydrake ``RigidTransform`` of a 4x4 array (imports pydrake on first use)."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    R = RotationMatrix.ProjectToRotationMatrix(np.asarray(T[:3, :3], dtype=float))
+    return RigidTransform(R, np.asarray(T[:3, 3], dtype=float))
