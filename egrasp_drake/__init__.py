@@ -1,1 +1,18 @@
-"""egrasp_drake: training-free ellipsoid grasp estimation with a Drake stack."""
+"""egrasp_drake: training-free ellipsoid grasp estimation with a Drake stack.
+
+The top level exposes layer 1 (pure numpy/scipy/open3d; pydrake is imported
+only when a ``RigidTransform`` is asked for).  The Drake systems live in
+``egrasp_drake.systems`` and the applications in ``egrasp_drake.apps``.
+"""
+
+from .estimation.ellipsoid import Ellipsoid, fit_ellipsoid
+from .estimation.errors import EgraspError, GraspEstimationError, PointCloudError
+from .estimation.grasp import ApproachCone, Grasp, GraspEstimator, GraspEstimatorParams
+from .estimation.gripper import AG95, GRIPPERS, ROBOTIQ_2F85, GripperSpec, gripper_by_name
+
+__all__ = [
+    "AG95", "ApproachCone", "EgraspError", "Ellipsoid", "GRIPPERS", "Grasp", "GraspEstimationError",
+    "GraspEstimator", "GraspEstimatorParams", "GripperSpec", "PointCloudError", "ROBOTIQ_2F85",
+    "fit_ellipsoid", "gripper_by_name",
+]
+__version__ = "0.1.0"

@@ -35,6 +35,8 @@ def as_points(
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise error(f"{name} has shape {arr.shape}; expected (N, 3)")
     arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if arr.shape[0] >= min_points and np.isfinite(arr.sum()):
+        return arr  # NaN and inf propagate through the sum: one cheap pass for clean clouds
     finite = np.isfinite(arr).all(axis=1)
     n_finite = int(finite.sum())
     if n_finite < arr.shape[0]:
