@@ -1,0 +1,469 @@
+"""The project's Drake models: the ``egrasp_models`` package in ``models/``.
+
+Every SDF and mesh the stack loads lives in the repository's ``models/``
+folder (beside ``egrasp_drake/``), declared as the Drake package
+``egrasp_models`` by ``models/package.xml``.  Nothing refers to Drake's remote
+``drake_models`` package, so everything loads offline.
+
+Use::
+
+    parser = Parser(plant)
+    add_egrasp_models_package(parser)
+    (arm,) = parser.AddModelsFromUrl(model_url("elfin5"))
+    (hand,) = parser.AddModelsFromUrl(model_url("ag95"))
+    plant.WeldFrames(plant.GetFrameByName("base", arm), ...)
+    plant.WeldFrames(plant.GetFrameByName("flange", arm),
+                     plant.GetFrameByName("mount", hand))
+
+The dimensions below are the single source of truth for the generated SDFs
+(``models/generate_sdf.py`` builds them from these tables), so code that needs
+a size can read it here instead of parsing a model.  Frames and their poses
+are listed in ``models/README.md``.
+
+This module imports pydrake lazily (only inside the functions that need it),
+so reading the tables is cheap.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+PACKAGE_NAME = "egrasp_models"
+
+
+def _find_models_dir() -> Path:
+    env = os.environ.get("EGRASP_MODELS_DIR")
+    if env:
+        return Path(env).resolve()
+    return Path(__file__).resolve().parents[2] / "models"
+
+
+#: The folder holding ``package.xml`` of ``egrasp_models`` (override with the
+#: environment variable ``EGRASP_MODELS_DIR``).
+MODELS_DIR: Path = _find_models_dir()
+
+
+# ---------------------------------------------------------------------------
+# Arms
+
+
+@dataclass(frozen=True)
+class ArmModel:
+    """A 6-DoF arm.  Frames: ``base`` (the base link's frame, z up, on the
+    mounting surface) and ``flange`` (tool flange face, z out of the flange);
+    joints ``joint1`` ... ``joint6``, all revolute about their z axes."""
+
+    name: str
+    path: str
+    joint_lower: tuple[float, ...]
+    joint_upper: tuple[float, ...]
+    velocity_limit: tuple[float, ...]
+    effort_limit: tuple[float, ...]
+    link_masses: tuple[float, ...]
+    reach: float               # base origin to flange, fully stretched (m)
+    home: tuple[float, ...]    # a collision-free, elbow-up home pose (rad)
+    base_frame: str = "base"
+    flange_frame: str = "flange"
+
+    @property
+    def url(self) -> str:
+        return f"package://{PACKAGE_NAME}/{self.path}"
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(f"joint{i}" for i in range(1, 7))
+
+
+ELFIN5 = ArmModel(
+    name="elfin5",
+    path="arms/elfin5.sdf",
+    joint_lower=(-3.14, -2.35, -2.61, -3.14, -2.56, -3.14),
+    joint_upper=(3.14, 2.35, 2.61, 3.14, 2.56, 3.14),
+    velocity_limit=(1.57,) * 6,
+    effort_limit=(100.0, 100.0, 60.0, 30.0, 30.0, 30.0),
+    link_masses=(3.25, 2.6, 1.5, 1.1, 0.6, 0.28),
+    reach=0.22 + 0.38 + 0.42 + 0.1565,
+    home=(0.0, 0.3, 1.8, 0.0, 1.6416, 0.0),
+)
+
+#: A long-reach (about 1.3 m) 6-DoF arm with the public Denavit-Hartenberg
+#: kinematics of the UR10 (d1 0.1273, a2 -0.612, a3 -0.5723, d4 0.163941,
+#: d5 0.1157, d6 0.0922) and primitive links; for the paper's simulated
+#: distance grid (targets 0.6-1.2 m from the base).
+UR10_CLASS = ArmModel(
+    name="ur10_class",
+    path="arms/ur10_class.sdf",
+    joint_lower=(-2 * math.pi,) * 6,
+    joint_upper=(2 * math.pi,) * 6,
+    velocity_limit=(2.09, 2.09, 3.14, 3.14, 3.14, 3.14),
+    effort_limit=(330.0, 330.0, 150.0, 56.0, 56.0, 56.0),
+    link_masses=(7.778, 12.93, 3.87, 1.96, 1.96, 0.202),
+    reach=0.612 + 0.5723 + 0.1157,   # shoulder to flange in the stretched pose (see README)
+    home=(0.0, -1.2, 1.6, -1.97, -1.5708, 0.0),
+)
+
+UR10_DH = dict(d1=0.1273, a2=-0.612, a3=-0.5723, d4=0.163941, d5=0.1157, d6=0.0922)
+
+ARMS: dict[str, ArmModel] = {a.name: a for a in (ELFIN5, UR10_CLASS)}
+
+
+# ---------------------------------------------------------------------------
+# Grippers
+
+
+@dataclass(frozen=True)
+class GripperModel:
+    """A two-finger parallel gripper.
+
+    Frames: ``mount`` (back face of the housing; weld it to an arm's
+    ``flange``; z out of the gripper, x the closing axis) and ``grasp_frame``
+    (the grasp frame G of DESIGN.md: midway between the pad centres, z along
+    the approach out of the gripper, x along the closing axis), offset
+    ``grasp_depth`` along z from ``mount`` with no rotation.
+
+    Bodies ``base`` (housing), ``left_finger`` (on -x) and ``right_finger``
+    (on +x); prismatic joints ``left_finger_joint`` / ``right_finger_joint``,
+    each 0 (closed, pads touching) to ``max_opening / 2`` (open), positive
+    outwards, so the opening is the sum of the two joint positions.  Both are
+    actuated with PD gains (``kp``, ``kd``) in the model and an effort limit
+    equal to ``default_force``: closing on an object squeezes it with that
+    force.  Change it within ``force_range`` with
+    ``plant.get_joint_actuator(...).set_effort_limit(f)`` before Finalize or
+    on a plant copy.
+    """
+
+    name: str
+    path: str
+    max_opening: float
+    pad_length: float          # along z_G
+    pad_width: float           # along y_G
+    pad_thickness: float       # along x_G (pads = the finger tips)
+    finger_length: float       # from the housing face to the tip, along z
+    housing: tuple[float, float, float]
+    mass: float
+    finger_mass: float
+    force_range: tuple[float, float]
+    default_force: float
+    kp: float = 4000.0
+    kd: float = 200.0
+    finger_speed: float = 0.15   # joint velocity limit, m/s per finger
+    pad_modulus: float = 1.0e6
+    mount_frame: str = "mount"
+    grasp_frame: str = "grasp_frame"
+    finger_joints: tuple[str, str] = ("left_finger_joint", "right_finger_joint")
+
+    @property
+    def url(self) -> str:
+        return f"package://{PACKAGE_NAME}/{self.path}"
+
+    @property
+    def grasp_depth(self) -> float:
+        """z of the grasp frame in the mount frame."""
+        return self.housing[2] + self.finger_length - 0.5 * self.pad_length
+
+    @property
+    def tip_depth(self) -> float:
+        """z of the fingertips in the mount frame."""
+        return self.housing[2] + self.finger_length
+
+
+# DH-Robotics AG-95: stroke 0-95 mm, pads 29 mm wide, housing 93 x 67 x 135 mm,
+# grip force 45-160 N, about 1 kg.  Same numbers as the estimator's GripperSpec AG95.
+AG95 = GripperModel(
+    name="ag95",
+    path="grippers/ag95.sdf",
+    max_opening=0.095,
+    pad_length=0.040,
+    pad_width=0.029,
+    pad_thickness=0.010,
+    finger_length=0.060,
+    housing=(0.093, 0.067, 0.135),
+    mass=1.0,
+    finger_mass=0.05,
+    force_range=(45.0, 160.0),
+    default_force=60.0,
+)
+
+# Robotiq 2F-85: stroke 0-85 mm, pads 22 x 6.35 x 37.5 mm (width x thickness x
+# length), grip force 20-235 N, 0.925 kg; the housing box approximates the body.
+ROBOTIQ_2F85 = GripperModel(
+    name="robotiq_2f85",
+    path="grippers/robotiq_2f85.sdf",
+    max_opening=0.085,
+    pad_length=0.0375,
+    pad_width=0.022,
+    pad_thickness=0.00635,
+    finger_length=0.060,
+    housing=(0.085, 0.075, 0.100),
+    mass=0.925,
+    finger_mass=0.04,
+    force_range=(20.0, 235.0),
+    default_force=60.0,
+)
+
+GRIPPERS: dict[str, GripperModel] = {g.name: g for g in (AG95, ROBOTIQ_2F85)}
+
+
+# ---------------------------------------------------------------------------
+# Camera
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """An RGB-D camera body.  Frames: the body frame ``d455`` at the centre of
+    the box (x along the 124 mm length, to the right seen from behind; y down;
+    z forward out of the lenses), ``mount`` at the centre of the back face
+    (same axes), and ``depth_optical`` (Drake's camera convention: +z forward,
+    +x right, +y down) at ``X_BodyDepth``: the left imager, ``-baseline/2``
+    along x, just behind the front glass.  Intrinsics are given to Drake's
+    CameraConfig (``width``, ``height``, ``fov_x``/``fov_y`` in degrees)."""
+
+    name: str
+    path: str
+    size: tuple[float, float, float]
+    mass: float
+    depth_origin: tuple[float, float, float]
+    width: int
+    height: int
+    fov_x_deg: float
+    fov_y_deg: float
+    depth_range: tuple[float, float]
+    body_frame: str = "d455"
+    mount_frame: str = "mount"
+    depth_frame: str = "depth_optical"
+
+    @property
+    def url(self) -> str:
+        return f"package://{PACKAGE_NAME}/{self.path}"
+
+    @property
+    def focal_lengths(self) -> tuple[float, float]:
+        fx = 0.5 * self.width / math.tan(math.radians(0.5 * self.fov_x_deg))
+        fy = 0.5 * self.height / math.tan(math.radians(0.5 * self.fov_y_deg))
+        return fx, fy
+
+
+D455 = CameraModel(
+    name="d455",
+    path="sensors/d455.sdf",
+    size=(0.124, 0.026, 0.029),
+    mass=0.39,
+    depth_origin=(-0.0475, 0.0, 0.0145 - 0.0046),
+    width=848,
+    height=480,
+    fov_x_deg=87.0,
+    fov_y_deg=58.0,
+    depth_range=(0.4, 6.0),
+)
+
+CAMERAS: dict[str, CameraModel] = {D455.name: D455}
+
+
+# ---------------------------------------------------------------------------
+# Environment
+
+
+@dataclass(frozen=True)
+class EnvironmentModel:
+    """A static support.  Its model frame is on the floor/support it stands
+    on; ``surface_frame`` is on the top surface where objects rest (z = the
+    surface normal)."""
+
+    name: str
+    path: str
+    size: tuple[float, float, float]
+    surface_frame: str
+    description: str
+
+    @property
+    def url(self) -> str:
+        return f"package://{PACKAGE_NAME}/{self.path}"
+
+
+TABLE = EnvironmentModel(
+    "table", "env/table.sdf", (1.6, 1.2, 0.75), "table_top",
+    "1.6 x 1.2 m table, top surface at z = 0 of its model frame (legs below, 0.75 m high); "
+    "rigid hydroelastic top.")
+INCLINED_BOARD = EnvironmentModel(
+    "inclined_board", "env/inclined_board.sdf", (0.4, 0.4, 0.2), "surface",
+    "0.4 x 0.4 m board inclined 30 degrees (rising along +x) with a 2 cm lip at its lower edge, "
+    "standing on z = 0; frame 'surface' on the inclined top face, z its normal, x uphill.")
+BIN = EnvironmentModel(
+    "bin", "env/bin.sdf", (0.40, 0.30, 0.12), "floor",
+    "open bin 0.40 x 0.30 x 0.12 m, 1 cm walls, standing on z = 0; frame 'floor' on the inner "
+    "floor centre.")
+
+ENVIRONMENT: dict[str, EnvironmentModel] = {e.name: e for e in (TABLE, INCLINED_BOARD, BIN)}
+
+#: Incline of the inclined board, radians.
+INCLINE_ANGLE = math.radians(30.0)
+
+
+# ---------------------------------------------------------------------------
+# Objects
+
+
+@dataclass(frozen=True)
+class ObjectModel:
+    """A graspable object.  The model and its single body are both called
+    ``name``; the body frame is at the centre of the axis-aligned bounding
+    box, and the identity orientation is the natural resting pose (largest
+    face down), so on a support the body's pose is ``z = size[2] / 2``.
+
+    ``size``: bounding-box dimensions (x, y, z) in metres; ``mass`` in kg;
+    ``shape``: how it is modelled."""
+
+    name: str
+    size: tuple[float, float, float]
+    mass: float
+    shape: str
+    mu: float = 0.8
+    modulus: float = 1.0e7
+    resolution_hint: float = 0.01
+    real_test_only: bool = False
+
+    @property
+    def path(self) -> str:
+        return f"objects/{self.name}.sdf"
+
+    @property
+    def url(self) -> str:
+        return f"package://{PACKAGE_NAME}/{self.path}"
+
+    @property
+    def rest_height(self) -> float:
+        """Height of the body origin above a flat support at rest."""
+        return 0.5 * self.size[2]
+
+
+_OBJECT_LIST = (
+    # the paper's simulated objects
+    ObjectModel("pen", (0.145, 0.011, 0.011), 0.020, "cylinder d 11 mm, lying along x", resolution_hint=0.005),
+    ObjectModel("banana", (0.193688, 0.056754, 0.036), 0.120,
+                "mesh (swept capsule) visual; chain of 6 capsules collision"),
+    ObjectModel("apple", (0.075, 0.075, 0.069), 0.180, "ellipsoid 75 x 75 x 69 mm"),
+    ObjectModel("bottle", (0.065, 0.065, 0.215), 0.500, "500 ml bottle: body cylinder + neck cylinder, standing"),
+    ObjectModel("can", (0.066, 0.066, 0.122), 0.350, "330 ml can: cylinder, standing"),
+    ObjectModel("gamepad", (0.156734, 0.095716, 0.03831), 0.250, "mesh; convex-hull collision"),
+    ObjectModel("scissors", (0.195, 0.08, 0.008), 0.060,
+                "mesh visual; boxes (blades, arms) + cylinders (rings) collision", resolution_hint=0.005),
+    ObjectModel("glasses_case", (0.158, 0.062, 0.038), 0.090, "box"),
+    ObjectModel("mobile_phone", (0.147, 0.0715, 0.0078), 0.170, "box", mu=0.6),
+    # the real tests' extra objects
+    ObjectModel("box", (0.120, 0.080, 0.050), 0.150, "box", real_test_only=True),
+    ObjectModel("tape", (0.100, 0.100, 0.025), 0.100, "roll: ring of 16 boxes, outer d 100, inner d 76 mm",
+                real_test_only=True, resolution_hint=0.005),
+    ObjectModel("glue", (0.028, 0.028, 0.110), 0.045, "glue stick: cylinder, standing", real_test_only=True),
+    ObjectModel("cup", (0.108, 0.082, 0.095), 0.300,
+                "mug: floor cylinder, ring of 16 wall boxes, 3-box handle on +x", real_test_only=True),
+    ObjectModel("mouse", (0.115, 0.062, 0.038), 0.090, "ellipsoid 115 x 62 x 38 mm", real_test_only=True),
+)
+
+#: name -> ObjectModel (url, size, mass, ...).
+OBJECTS: dict[str, ObjectModel] = {o.name: o for o in _OBJECT_LIST}
+
+#: The objects of the paper's simulation (Table 1 and the text).
+PAPER_SIM_OBJECTS = tuple(o.name for o in _OBJECT_LIST if not o.real_test_only)
+
+
+# ---------------------------------------------------------------------------
+# Contact settings
+
+#: Contact parameters used by every model (see models/README.md).
+CONTACT = dict(
+    object_modulus=1.0e7,          # Pa, compliant hydroelastic objects
+    pad_modulus=1.0e6,             # Pa, compliant hydroelastic finger pads
+    hunt_crossley_dissipation=5.0,  # s/m
+    pad_mu=1.0,
+    table_mu=0.6,
+    time_step=0.005,
+    discrete_contact_approximation="sap",
+    contact_model="hydroelastic_with_fallback",
+)
+
+
+def plant_config(time_step: float = CONTACT["time_step"], **overrides):
+    """The MultibodyPlantConfig the models were checked with: discrete SAP,
+    hydroelastic contact with point-contact fallback (for the arm links,
+    which carry no hydroelastic properties).  Set explicitly because Drake
+    1.51 defaults to the lagged approximation."""
+    from pydrake.multibody.plant import MultibodyPlantConfig
+
+    cfg = MultibodyPlantConfig(
+        time_step=time_step,
+        discrete_contact_approximation=CONTACT["discrete_contact_approximation"],
+        contact_model=CONTACT["contact_model"],
+    )
+    for key, value in overrides.items():
+        setattr(cfg, key, value)
+    return cfg
+
+
+# ---------------------------------------------------------------------------
+# Package helpers
+
+#: Every model: name -> path inside the package.
+MODEL_PATHS: dict[str, str] = {
+    **{a.name: a.path for a in ARMS.values()},
+    **{g.name: g.path for g in GRIPPERS.values()},
+    **{c.name: c.path for c in CAMERAS.values()},
+    **{e.name: e.path for e in ENVIRONMENT.values()},
+    **{o.name: o.path for o in OBJECTS.values()},
+}
+
+
+def model_url(name: str) -> str:
+    """``package://egrasp_models/...`` URL of the model called ``name``
+    (e.g. ``"can"`` -> ``package://egrasp_models/objects/can.sdf``), or of a
+    path inside the package (``"objects/can.sdf"``)."""
+    if name in MODEL_PATHS:
+        return f"package://{PACKAGE_NAME}/{MODEL_PATHS[name]}"
+    if "/" in name and (MODELS_DIR / name).is_file():
+        return f"package://{PACKAGE_NAME}/{name}"
+    raise KeyError(f"unknown model {name!r}; known models: {sorted(MODEL_PATHS)}")
+
+
+def model_path(name: str) -> Path:
+    """Filesystem path of the model called ``name``."""
+    return MODELS_DIR / model_url(name).split("/", 3)[3]
+
+
+def add_egrasp_models_package(package_map_or_parser):
+    """Adds ``egrasp_models`` (from ``MODELS_DIR/package.xml``) to a Drake
+    ``PackageMap`` or to a ``Parser``'s package map; returns the PackageMap.
+    Adding it twice is harmless."""
+    package_map = package_map_or_parser
+    if hasattr(package_map_or_parser, "package_map"):
+        package_map = package_map_or_parser.package_map()
+    xml = MODELS_DIR / "package.xml"
+    if not xml.is_file():
+        raise FileNotFoundError(
+            f"{xml} not found: MODELS_DIR must be the repository's models/ folder "
+            f"(set EGRASP_MODELS_DIR to override)")
+    if package_map.Contains(PACKAGE_NAME):
+        if Path(package_map.GetPath(PACKAGE_NAME)).resolve() != MODELS_DIR.resolve():
+            raise ValueError(
+                f"package {PACKAGE_NAME!r} already maps to {package_map.GetPath(PACKAGE_NAME)}, not {MODELS_DIR}")
+        return package_map
+    package_map.AddPackageXml(str(xml))
+    return package_map
+
+
+def add_model(parser, name: str, model_name: str | None = None):
+    """Parses the model called ``name`` into ``parser``'s plant (adding the
+    package if needed) and returns its ModelInstanceIndex.  ``model_name``
+    renames the instance (e.g. two cans: ``"can_1"``, ``"can_2"``)."""
+    add_egrasp_models_package(parser)
+    url = model_url(name)
+    if model_name is None:
+        (instance,) = parser.AddModelsFromUrl(url)
+        return instance
+    text = model_path(name).read_text()
+    kind = "urdf" if url.endswith(".urdf") else "sdf"
+    original = name if name in MODEL_PATHS else Path(name).stem
+    text = text.replace(f'<model name="{original}">', f'<model name="{model_name}">', 1)
+    (instance,) = parser.AddModelsFromString(text, kind)
+    return instance

@@ -1,0 +1,104 @@
+"""Arm kinematics: reach, limits, frames, no self-collision at rest poses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.framework import DiagramBuilder
+
+from drake_model_helpers import fresh_parser
+from egrasp_drake.systems import models as M
+
+
+def _arm(arm):
+    builder = DiagramBuilder()
+    plant, sg = AddMultibodyPlantSceneGraph(builder, 0.0)
+    (inst,) = fresh_parser(plant).AddModelsFromUrl(arm.url)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(arm.base_frame, inst))
+    plant.Finalize()
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    return plant, sg, inst, ctx, plant.GetMyContextFromRoot(ctx)
+
+
+def _flange(plant, inst, pc, q):
+    plant.SetPositions(pc, inst, q)
+    return plant.GetFrameByName("flange", inst).CalcPoseInWorld(pc)
+
+
+def test_elfin5_stretched_reach_is_straight_up():
+    plant, _, inst, _, pc = _arm(M.ELFIN5)
+    X = _flange(plant, inst, pc, np.zeros(6))
+    assert np.allclose(X.translation(), [0, 0, 0.22 + 0.38 + 0.42 + 0.1565], atol=1e-6)
+    assert np.allclose(X.rotation().col(2), [0, 0, 1], atol=1e-6)
+    assert M.ELFIN5.reach == pytest.approx(1.1765)
+
+
+def test_elfin5_joint_origins_match_vendor_kinematics():
+    plant, _, inst, _, pc = _arm(M.ELFIN5)
+    expected = {  # joint i's frame in link i-1's frame
+        "joint1": ([0, 0, 0.22], [0, 0, 0]), "joint2": ([0, 0, 0], [np.pi / 2, 0, 0]),
+        "joint3": ([0, 0.38, 0], [np.pi, 0, np.pi / 2]), "joint4": ([0, 0, 0], [np.pi / 2, 0, np.pi / 2]),
+        "joint5": ([0, 0, 0.42], [-np.pi / 2, 0, 0]), "joint6": ([0, 0, 0], [np.pi / 2, 0, 0]),
+    }
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    for name, (xyz, rpy) in expected.items():
+        joint = plant.GetJointByName(name, inst)
+        X = joint.frame_on_parent().GetFixedPoseInBodyFrame()
+        assert np.allclose(X.GetAsMatrix4(), RigidTransform(RollPitchYaw(rpy), xyz).GetAsMatrix4(), atol=1e-8), name
+        assert np.allclose(joint.revolute_axis(), [0, 0, 1])
+    assert np.allclose(plant.GetFrameByName("flange", inst).GetFixedPoseInBodyFrame().translation(), [0, 0, 0.1565])
+
+
+@pytest.mark.parametrize("arm", list(M.ARMS.values()), ids=list(M.ARMS))
+def test_limits_and_masses(arm):
+    plant, _, inst, _, pc = _arm(arm)
+    assert plant.num_positions(inst) == 6 and plant.num_actuators(inst) == 6
+    assert np.allclose(plant.GetPositionLowerLimits(), arm.joint_lower)
+    assert np.allclose(plant.GetPositionUpperLimits(), arm.joint_upper)
+    assert np.allclose(plant.GetVelocityUpperLimits(), arm.velocity_limit)
+    masses = [plant.GetBodyByName(f"link{i}", inst).default_mass() for i in range(1, 7)]
+    assert np.allclose(masses, arm.link_masses)
+    if arm is M.ELFIN5:
+        assert max(masses) == 3.25 and min(masses) == 0.28
+
+
+def test_long_reach_arm_reaches_about_1_3_m():
+    arm = M.UR10_CLASS
+    plant, _, inst, _, pc = _arm(arm)
+    # Zero pose: stretched along +x of base (DH: a2 + a3 forward, d4 + d6 sideways, d1 - d5 up).
+    X = _flange(plant, inst, pc, np.zeros(6))
+    dh = M.UR10_DH
+    assert np.allclose(X.translation(), [-(dh["a2"] + dh["a3"]), dh["d4"] + dh["d6"], dh["d1"] - dh["d5"]],
+                       atol=1e-6)
+    # Wrist folded in line with the arm: shoulder-to-wrist-3 distance is the UR10's 1.3 m reach.
+    shoulder = plant.GetJointByName("joint2", inst).frame_on_parent()
+    wrist3 = plant.GetJointByName("joint6", inst).frame_on_parent()
+    plant.SetPositions(pc, inst, [0, 0, 0, -np.pi / 2, 0, 0])
+    d = np.linalg.norm(wrist3.CalcPoseInWorld(pc).translation() - shoulder.CalcPoseInWorld(pc).translation())
+    lateral = dh["d4"]
+    assert np.sqrt(d**2 - lateral**2) == pytest.approx(arm.reach, abs=0.005)
+    assert 1.25 < arm.reach < 1.35
+    # Targets of the paper's distance grid (up to 1.2 m horizontally, on a table) are reachable.
+    flange_max = 0.0
+    rng = np.random.default_rng(0)
+    for q in rng.uniform(-np.pi, np.pi, (400, 6)):
+        flange_max = max(flange_max, np.linalg.norm(_flange(plant, inst, pc, q).translation()
+                                                    - shoulder.CalcPoseInWorld(pc).translation()))
+    assert 1.2 < flange_max < 1.36
+
+
+@pytest.mark.parametrize("arm", list(M.ARMS.values()), ids=list(M.ARMS))
+def test_no_self_collision_at_zero_and_home(arm):
+    plant, sg, inst, ctx, pc = _arm(arm)
+    for q in (np.zeros(6), np.array(arm.home)):
+        plant.SetPositions(pc, inst, q)
+        query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(ctx))
+        hits = query.ComputePointPairPenetration()
+        names = [(query.inspector().GetName(h.id_A), query.inspector().GetName(h.id_B)) for h in hits]
+        assert not names, f"{arm.name} at {q}: {names}"
+    # home is in front of the base, flange pointing down
+    X = _flange(plant, inst, pc, np.array(arm.home))
+    assert X.translation()[0] > 0.25 and X.rotation().col(2)[2] < -0.99
