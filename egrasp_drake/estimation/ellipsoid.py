@@ -315,7 +315,7 @@ def fit_ellipsoid(
     nm = _normalise(pts)
     prior_c, prior_r, prior_axes = _moment_prior(nm)
     second = prior_r[1] * nm.scale
-    if second < 1e-6:
+    if prior_r[1] < 1e-4 * prior_r[2]:
         raise GraspEstimationError(
             f"points are collinear: their second principal extent is {second:.3g} m"
         )
