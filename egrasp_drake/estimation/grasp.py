@@ -104,10 +104,10 @@ class GraspEstimatorParams:
     closing_step: float = np.radians(22.5)
     approach_cone: ApproachCone | None = None
     num_candidates: int = 5
-    # adaptive cost weights: J (0-1 after normalising), pitch error in units
-    # of pitch_tolerance, approach towards the base, width / opening.
+    # adaptive cost weights: J in units of neighbourhood_radius^2, pitch error
+    # in units of pitch_tolerance, approach towards the base (0-1), width / opening.
     weight_variance: float = 1.0
-    weight_pitch: float = 0.2
+    weight_pitch: float = 0.1
     pitch_tolerance: float = np.radians(45.0)
     weight_base: float = 0.5
     weight_width: float = 0.3
@@ -371,8 +371,8 @@ class GraspEstimator:
         widths = self._axis_widths(tgt, ell)
         if widths[2] + g.width_margin > g.max_opening:
             raise GraspEstimationError(
-                f"object too wide for the gripper: short-axis width {widths[2]:.3f} m "
-                f"(+ margin {g.width_margin:.3f} m) > opening {g.max_opening:.3f} m of {g.name} "
+                f"object too wide for the gripper: short-axis width {widths[2]:.3g} m "
+                f"+ margin {g.width_margin:.3g} m > opening {g.max_opening:.3g} m of {g.name} "
                 "(paper mode closes across the short axis only)"
             )
         # initial pose: G = C_t turned a quarter about its x axis.
@@ -433,16 +433,23 @@ class GraspEstimator:
         fits = widths + g.width_margin <= g.max_opening
         if not fits.any():
             raise GraspEstimationError(
-                f"object too wide for the gripper: smallest width {widths.min():.3f} m "
-                f"(+ margin {g.width_margin:.3f} m) > opening {g.max_opening:.3f} m of {g.name}"
+                f"object too wide for the gripper: smallest width {widths.min():.3g} m "
+                f"+ margin {g.width_margin:.3g} m > opening {g.max_opening:.3g} m of {g.name}"
             )
+        dl = dl[fits]
         # nearest ellipsoid axis, to report which axis the fingers close across
-        nearest = np.argmax(np.abs(dl[fits]), axis=1)
-        return dl[fits] @ ell.R.T, widths[fits], nearest
+        nearest = np.argmax(np.abs(dl), axis=1)
+        # the approach basis u starts from the ellipsoid axis most nearly normal
+        # to the closing direction, so that the sampled approaches turn with the
+        # cloud (a world-fixed helper axis would break rotation equivariance)
+        k = np.argmin(np.abs(dl) + 1e-9 * np.arange(3), axis=1)
+        u = np.eye(3)[k]
+        u = _unit(u - np.sum(u * dl, axis=1, keepdims=True) * dl)
+        return dl @ ell.R.T, widths[fits], nearest, u @ ell.R.T
 
     def _adaptive(self, tgt, near, d2, ell: Ellipsoid, nbr: np.ndarray, T_WB) -> Grasp:
         p, g = self.params, self.params.gripper
-        closings, widths, nearest_axis = self._closing_directions(tgt, ell)
+        closings, widths, nearest_axis, u = self._closing_directions(tgt, ell)
         d, h, up_W, out_W = self._base_geometry(ell, T_WB)
         theta = p.pitch_angle(d, h)
         K = int(p.yaw_samples)
@@ -450,8 +457,6 @@ class GraspEstimator:
         ca, sa = np.cos(alpha), np.sin(alpha)
 
         # an orthonormal (u, v) about each closing direction; approach(alpha) = cos u + sin v
-        helper = np.where(np.abs(closings[:, 2:3]) < 0.9, np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]))
-        u = _unit(_cross_rows(helper, closings))
         v = _cross_rows(closings, u)
         C = closings.shape[0]
         A = (ca[None, :, None] * u[:, None, :] + sa[None, :, None] * v[:, None, :]).reshape(C * K, 3)
@@ -460,12 +465,14 @@ class GraspEstimator:
         axis_idx = np.repeat(nearest_axis, K)
         yaw = np.tile(alpha, C)
 
-        # J(alpha): variance of P_r along each approach, normalised by the largest
+        # J(alpha): variance of P_r along each approach
         if nbr.shape[0] >= 3:
             mean = np.ones(nbr.shape[0]) @ nbr / nbr.shape[0]
             nbr_c = nbr - mean
             cov = nbr_c.T @ nbr_c / nbr_c.shape[0]
-            J = np.einsum("ij,jk,ik->i", A, cov, A) / max(np.linalg.eigvalsh(cov)[-1], 1e-12)
+            # in units of r^2, so that J keeps its physical meaning (how deep the
+            # surroundings reach along the approach) whatever their shape
+            J = np.einsum("ij,jk,ik->i", A, cov, A) / max(p.neighbourhood_radius, 1e-3) ** 2
             # the gripper should come from the empty side: P_r's centroid beyond the object
             J = J + ((A @ (mean - ell.center)) < 0)
         else:

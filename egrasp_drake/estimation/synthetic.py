@@ -112,6 +112,24 @@ def cylinder_surface(radius: float, length: float, n: int, seed=None, caps: bool
     return SurfaceSample(pts, normals)
 
 
+def curved_tube_surface(radius: float, arc_radius: float, arc_angle: float, n: int, seed=None) -> SurfaceSample:
+    """``n`` points on a tube of ``radius`` bent along a circular arc (a banana):
+    the arc of radius ``arc_radius`` spans ``arc_angle`` radians in the xy plane,
+    centred on the +x axis, with hemispherical ends left open."""
+    rng = _rng(seed)
+    # the outer side of the bend has more area: sample by the area element
+    t = (rng.random(4 * n) - 0.5) * arc_angle
+    phi = rng.random(4 * n) * 2 * np.pi
+    weight = (arc_radius + radius * np.cos(phi)) / (arc_radius + radius)
+    keep = rng.random(4 * n) < weight
+    t, phi = t[keep][:n], phi[keep][:n]
+    centre = np.column_stack((arc_radius * np.cos(t), arc_radius * np.sin(t), np.zeros_like(t)))
+    radial = np.column_stack((np.cos(t), np.sin(t), np.zeros_like(t)))
+    normal = np.cos(phi)[:, None] * radial + np.sin(phi)[:, None] * np.array([0.0, 0.0, 1.0])
+    pts = centre + radius * normal - np.array([arc_radius, 0.0, 0.0])
+    return SurfaceSample(pts, normal)
+
+
 def plane_patch(center, normal, size: float, n: int, seed=None) -> np.ndarray:
     """``n`` points uniformly on a square patch ``size`` wide about ``center``."""
     rng = _rng(seed)
