@@ -9,9 +9,14 @@ identity, +z up):
 * ``banana.obj``  a curved swept capsule: a circle of radius ``BANANA_RADIUS``
   swept along a circular arc in the xy plane, closed by hemispheres.
 * ``gamepad.obj`` a rounded slab whose outline is the union of a body ellipse
-  and two grip ellipses, thicker at the grips (one closed, star-shaped shell).
-* ``scissors.obj`` flat scissors: two blades in two thin layers, two handle
-  rings (annuli) and the arms joining them (separate closed shells that touch).
+  and two grip ellipses, flat underneath and thicker (upwards) at the grips
+  (one closed, star-shaped shell); ``gamepad_collision.obj`` is the same shape
+  sampled coarsely, whose convex hull is the collision geometry (a cheap
+  compliant hydroelastic mesh).
+* ``scissors.obj`` flat scissors: two blades in two thin layers (the lower
+  one level with the bottom of the rings, so it lies flat), two handle rings
+  (annuli) and the arms joining them (separate closed shells that touch).
+
 
 Only numpy and the standard library; the output is byte-for-byte reproducible
 (fixed sampling, fixed ``%.6f`` formatting), and a test checks that running
@@ -211,12 +216,11 @@ def _gamepad_thickness(x, y):
     return GAMEPAD_THICKNESS + GAMEPAD_GRIP_EXTRA * g
 
 
-def make_gamepad():
-    n_theta, n_s = 120, 14
+def make_gamepad(n_theta=120, n_s=14):
     rad = _gamepad_outline(n_theta)
     # rings s in (0, 1), denser towards the rim; rim (s = 1) is shared.
     s_vals = [math.sin(0.5 * math.pi * k / n_s) for k in range(1, n_s)]
-    verts = [(0.0, 0.0, 0.5 * _gamepad_thickness(0.0, 0.0)), (0.0, 0.0, -0.5 * _gamepad_thickness(0.0, 0.0))]
+    verts = [(0.0, 0.0, _gamepad_thickness(0.0, 0.0) - 0.5 * GAMEPAD_THICKNESS), (0.0, 0.0, -0.5 * GAMEPAD_THICKNESS)]
     top_rings, bot_rings = [], []
     for s in s_vals:
         prof = (1.0 - s**4) ** 0.25
@@ -224,12 +228,12 @@ def make_gamepad():
         for i in range(n_theta):
             th = 2.0 * math.pi * i / n_theta
             x, y = s * rad[i] * math.cos(th), s * rad[i] * math.sin(th)
-            verts.append((x, y, 0.5 * _gamepad_thickness(x, y) * prof))
+            verts.append((x, y, (_gamepad_thickness(x, y) - 0.5 * GAMEPAD_THICKNESS) * prof))
         bot = len(verts)
         for i in range(n_theta):
             th = 2.0 * math.pi * i / n_theta
             x, y = s * rad[i] * math.cos(th), s * rad[i] * math.sin(th)
-            verts.append((x, y, -0.5 * _gamepad_thickness(x, y) * prof))
+            verts.append((x, y, -0.5 * GAMEPAD_THICKNESS * prof))
         top_rings.append(top)
         bot_rings.append(bot)
     rim = len(verts)
@@ -301,10 +305,10 @@ def scissors_parts():
     arm_up = [(-0.012, 0.006), (rx + 0.55 * ro, ry1 + 0.75 * ro), (rx + 0.9 * ro, ry1 + 0.1 * ro), (-0.012, -0.006)]
     arm_lo = [(x, -y) for x, y in reversed(arm_up)]
     return [
-        ("blade_a", blade_up, 0.0, tb),
-        ("blade_b", blade_lo, -tb, 0.0),
-        ("arm_a", _ccw(arm_up), 0.0, tb),
-        ("arm_b", _ccw(arm_lo), -tb, 0.0),
+        ("blade_a", blade_up, -0.5 * tr + tb, -0.5 * tr + 2 * tb),
+        ("blade_b", blade_lo, -0.5 * tr, -0.5 * tr + tb),
+        ("arm_a", _ccw(arm_up), -0.5 * tr + tb, -0.5 * tr + 2 * tb),
+        ("arm_b", _ccw(arm_lo), -0.5 * tr, -0.5 * tr + tb),
         ("ring_a", (rx, ry1), -0.5 * tr, 0.5 * tr),
         ("ring_b", (rx, ry0), -0.5 * tr, 0.5 * tr),
     ]
@@ -347,6 +351,8 @@ def _centre(verts: np.ndarray) -> np.ndarray:
 MESHES = {
     "banana": (make_banana, "Banana: swept capsule, radius 18 mm, along a 0.16 m-radius arc in the xy plane."),
     "gamepad": (make_gamepad, "Gamepad: rounded slab, body ellipse plus two grips, 30-40 mm thick."),
+    "gamepad_collision": (lambda: make_gamepad(40, 5),
+                          "Gamepad, coarse (40 x 5 samples): its convex hull is the collision geometry."),
     "scissors": (make_scissors, "Scissors: two 2.5 mm blades in two layers, arms, two 8 mm handle rings."),
 }
 

@@ -42,9 +42,10 @@ def rpy_matrix(r, p, y):
 
 
 def f(v: float) -> str:
-    r = round(float(v), 9) + 0.0
-    s = f"{r:.9g}"
-    return "0" if s in ("0", "-0") else s
+    v = float(v)
+    if abs(v) < 1e-12:
+        return "0"
+    return f"{v:.9g}"
 
 
 def pose(xyz=(0, 0, 0), rpy=(0, 0, 0), relative_to=None) -> str:
@@ -146,6 +147,15 @@ def compliant(modulus, hint, mu, dissipation=M.CONTACT["hunt_crossley_dissipatio
         f"<drake:mu_dynamic>{f(mu)}</drake:mu_dynamic><drake:mu_static>{f(mu)}</drake:mu_static>"
         "</drake:proximity_properties>"
     )
+
+
+def support_props(mu) -> str:
+    """Static supports: compliant hydroelastic, 10 x stiffer than the objects
+    (1e8 Pa on a 4 cm slab: sub-micrometre sinkage).  Rigid-hydroelastic
+    supports made thin flat objects (phone, scissors, tape) jump or go NaN at
+    5 ms with SAP, and so did a 1e9 Pa support with flat-faced light objects;
+    see models/README.md."""
+    return compliant(M.CONTACT["support_modulus"], 0.1, mu)
 
 
 def rigid(mu) -> str:
@@ -415,10 +425,10 @@ def table_sdf():
         shapes.append(Shape("box", (0.05, 0.05, h - top_t),
                             (sx * (lx / 2 - 0.05), sy * (ly / 2 - 0.05), -top_t - (h - top_t) / 2), name=f"leg{i}"))
     tmu = M.CONTACT["table_mu"]
-    body = static_link("table", shapes, lambda s: rigid(tmu) if s.name == "top" else point_props(tmu), WOOD, 30.0)
+    body = static_link("table", shapes, lambda s: support_props(tmu) if s.name == "top" else point_props(tmu), WOOD, 30.0)
     body = body.replace("</link>", f'</link><frame name="table_top" attached_to="table">{pose()}</frame>')
     return sdf_document("table", body,
-                        "Table 1.6 x 1.2 m, top surface at z = 0 of the model frame, 0.75 m high; rigid hydroelastic top.\n"
+                        "Table 1.6 x 1.2 m, top surface at z = 0 of the model frame, 0.75 m high; stiff compliant-hydroelastic top (E 1e8 Pa).\n"
                         "     Weld its 'table' body (or frame 'table_top') to the world.")
 
 
@@ -442,7 +452,7 @@ def inclined_board_sdf():
         # lip at the lower edge, standing on the board
         Shape("box", (0.01, W, 0.02), tuple(edge + 0.005 * up + (T + 0.01) * nrm), rpy, name="lip"),
     ]
-    body = static_link("inclined_board", shapes, lambda s: rigid(0.8), WHITE, 3.0)
+    body = static_link("inclined_board", shapes, lambda s: support_props(0.8), WHITE, 3.0)
     body = body.replace(
         "</link>", f'</link><frame name="surface" attached_to="inclined_board">{pose(top_centre, rpy)}</frame>')
     return sdf_document("inclined_board", body,
@@ -460,11 +470,11 @@ def bin_sdf():
         Shape("box", (lx - 2 * t, t, h), (0, ly / 2 - t / 2, h / 2), name="wall_py"),
         Shape("box", (lx - 2 * t, t, h), (0, -ly / 2 + t / 2, h / 2), name="wall_ny"),
     ]
-    body = static_link("bin", shapes, lambda s: rigid(0.6), (0.3, 0.45, 0.7, 1.0), 2.0)
+    body = static_link("bin", shapes, lambda s: support_props(0.6), (0.3, 0.45, 0.7, 1.0), 2.0)
     body = body.replace("</link>", f'</link><frame name="floor" attached_to="bin">{pose((0, 0, t))}</frame>')
     return sdf_document("bin", body,
                         "Open bin 0.40 x 0.30 x 0.12 m with 1 cm walls, standing on z = 0 of its model frame;\n"
-                        "     frame 'floor' on the inner floor centre. Rigid hydroelastic.")
+                        "     frame 'floor' on the inner floor centre. Stiff compliant hydroelastic (E 1e8 Pa).")
 
 
 # ---------------------------------------------------------------------------
@@ -588,8 +598,9 @@ def object_sdf(o: M.ObjectModel):
         mshape = Shape("box", (1, 1, 1), name="mesh")
         parts.append(visual("visual", mshape, color, f"<mesh><uri>{uri}</uri></mesh>"))
         if not coll:
+            curi = f"{PKG}/meshes/{mesh}_collision.obj"
             parts.append(collision("collision", mshape, props,
-                                   f"<mesh><uri>{uri}</uri><drake:declare_convex/></mesh>"))
+                                   f"<mesh><uri>{curi}</uri><drake:declare_convex/></mesh>"))
     for i, s in enumerate(coll):
         if mesh is None:
             parts.append(visual(f"{s.name}_visual", s, color))

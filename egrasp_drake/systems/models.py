@@ -286,7 +286,7 @@ class EnvironmentModel:
 TABLE = EnvironmentModel(
     "table", "env/table.sdf", (1.6, 1.2, 0.75), "table_top",
     "1.6 x 1.2 m table, top surface at z = 0 of its model frame (legs below, 0.75 m high); "
-    "rigid hydroelastic top.")
+    "stiff compliant-hydroelastic top (E = 1e8 Pa).")
 INCLINED_BOARD = EnvironmentModel(
     "inclined_board", "env/inclined_board.sdf", (0.4, 0.4, 0.2), "surface",
     "0.4 x 0.4 m board inclined 30 degrees (rising along +x) with a 2 cm lip at its lower edge, "
@@ -341,13 +341,14 @@ class ObjectModel:
 
 _OBJECT_LIST = (
     # the paper's simulated objects
-    ObjectModel("pen", (0.145, 0.011, 0.011), 0.020, "cylinder d 11 mm, lying along x", resolution_hint=0.005),
+    ObjectModel("pen", (0.145, 0.011, 0.011), 0.020, "cylinder d 11 mm, lying along x (fine hint: rolls < 1 mm)",
+                resolution_hint=0.002),
     ObjectModel("banana", (0.193688, 0.056754, 0.036), 0.120,
                 "mesh (swept capsule) visual; chain of 6 capsules collision"),
     ObjectModel("apple", (0.075, 0.075, 0.069), 0.180, "ellipsoid 75 x 75 x 69 mm"),
     ObjectModel("bottle", (0.065, 0.065, 0.215), 0.500, "500 ml bottle: body cylinder + neck cylinder, standing"),
     ObjectModel("can", (0.066, 0.066, 0.122), 0.350, "330 ml can: cylinder, standing"),
-    ObjectModel("gamepad", (0.156734, 0.095716, 0.03831), 0.250, "mesh; convex-hull collision"),
+    ObjectModel("gamepad", (0.156734, 0.095716, 0.038912), 0.250, "mesh; convex-hull collision"),
     ObjectModel("scissors", (0.195, 0.08, 0.008), 0.060,
                 "mesh visual; boxes (blades, arms) + cylinders (rings) collision", resolution_hint=0.005),
     ObjectModel("glasses_case", (0.158, 0.062, 0.038), 0.090, "box"),
@@ -377,6 +378,7 @@ CONTACT = dict(
     object_modulus=1.0e7,          # Pa, compliant hydroelastic objects
     pad_modulus=1.0e6,             # Pa, compliant hydroelastic finger pads
     hunt_crossley_dissipation=5.0,  # s/m
+    support_modulus=1.0e8,         # Pa, table / board / bin tops (effectively rigid, see README)
     pad_mu=1.0,
     table_mu=0.6,
     time_step=0.005,
