@@ -1,0 +1,345 @@
+"""The ``egrasp`` command line.
+
+Usage::
+
+    egrasp estimate --target T.{npy,ply,pcd,xyz,pts,csv,txt} [--environment E]
+                    [--gripper ag95|robotiq_2f85] [--mode adaptive|paper]
+                    [--from-above DEG] [--base-pose X,Y,Z[,YAW_DEG]]
+                    [--fit-method auto|algebraic|constrained|pca]
+                    [--num-candidates N] [--json]
+    egrasp estimate --example can --environment-example
+
+Clouds are (N, 3) points in the world frame W, metres.  Every problem with
+the input (a missing or unreadable file, a cloud of the wrong shape, an empty
+or all-NaN cloud, an unknown gripper) and every
+:class:`~egrasp_drake.GraspEstimationError` ("no feasible grasp", with the
+reason) prints ``error: <message>`` on stderr and exits with status 2.
+
+Layout: :func:`build_parser` makes the top-level parser with one subparser
+per command; each command is a ``cmd_<name>(args) -> int`` function set as
+the subparser's ``func``.  Commands import what they need when they run, so
+``egrasp estimate`` loads layer 1 only (numpy/scipy; open3d only for .ply and
+.pcd files; never pydrake).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..estimation.errors import EgraspError, PointCloudError
+from ..estimation.validation import as_points
+
+__all__ = ["build_parser", "main", "load_cloud", "cmd_estimate", "parse_base_pose"]
+
+NUMPY_SUFFIXES = (".npy",)
+OPEN3D_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
+TEXT_SUFFIXES = (".csv", ".txt")
+CLOUD_SUFFIXES = NUMPY_SUFFIXES + OPEN3D_SUFFIXES + TEXT_SUFFIXES
+
+GRASPNET_COLUMNS = ["score", "width", "height", "depth"] + [f"R{i}{j}" for i in range(3) for j in range(3)] \
+    + ["tx", "ty", "tz", "object_id"]
+AXIS_NAMES = ("long", "middle", "short")
+
+
+class UsageError(Exception):
+    """A command-line usage problem (argparse's ``error``), reported by :func:`main`."""
+
+    def __init__(self, parser: argparse.ArgumentParser, message: str):
+        super().__init__(message)
+        self.parser = parser
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser that raises instead of exiting, so ``main`` returns its status."""
+
+    def error(self, message):  # noqa: D401 (argparse API)
+        raise UsageError(self, message)
+
+
+# -- input -----------------------------------------------------------------------------
+def load_cloud(path, name: str = "cloud", min_points: int = 1) -> np.ndarray:
+    """Read an (N, 3) cloud from ``path`` (.npy; .ply/.pcd/.xyz/.pts through open3d;
+    .csv/.txt through ``numpy.loadtxt``) as float64, rows with NaN/inf dropped.
+
+    Raises :class:`PointCloudError` (a ``ValueError``) naming the file and the
+    problem: missing, unreadable, unsupported suffix, wrong shape, empty, all NaN.
+    """
+    p = Path(path)
+    label = f"{name} {str(p)!r}"
+    if not p.exists():
+        raise PointCloudError(f"{label}: file not found")
+    if p.is_dir():
+        raise PointCloudError(f"{label} is a directory; expected a point-cloud file")
+    suffix = p.suffix.lower()
+    if suffix not in CLOUD_SUFFIXES:
+        raise PointCloudError(
+            f"{label}: unsupported file type {p.suffix or '(none)'!r}; use one of {', '.join(CLOUD_SUFFIXES)}"
+        )
+    try:
+        if suffix in NUMPY_SUFFIXES:
+            arr = np.load(p, allow_pickle=False)
+        elif suffix in TEXT_SUFFIXES:
+            arr = np.loadtxt(p, delimiter="," if suffix == ".csv" else None, ndmin=2)
+        else:
+            arr = _read_open3d(p, label)
+    except PointCloudError:
+        raise
+    except (OSError, ValueError, EOFError) as exc:
+        raise PointCloudError(f"{label} cannot be read: {exc}") from None
+    if not isinstance(arr, np.ndarray):
+        raise PointCloudError(f"{label} holds a {type(arr).__name__}, not a single (N, 3) array")
+    if arr.ndim == 2 and arr.shape[1] == 3 and arr.shape[0] == 0:
+        raise PointCloudError(f"{label} is empty (shape {arr.shape}); expected (N, 3) points")
+    return as_points(arr, label, min_points=min_points, error=PointCloudError)
+
+
+def _read_open3d(p: Path, label: str) -> np.ndarray:
+    import open3d as o3d  # only when a .ply/.pcd is read: it costs ~0.5 s to import
+
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        pcd = o3d.io.read_point_cloud(str(p))
+    pts = np.asarray(pcd.points, dtype=np.float64)
+    if pts.shape[0] == 0:
+        size = p.stat().st_size
+        raise PointCloudError(
+            f"{label} cannot be read as a point cloud: open3d found no points "
+            f"({size} bytes; unreadable, corrupt or empty file)"
+        )
+    return pts
+
+
+def parse_base_pose(text: str) -> np.ndarray:
+    """``"X,Y,Z"`` or ``"X,Y,Z,YAW"`` (metres, YAW in degrees about z) -> X_WB (4x4)."""
+    parts = [s.strip() for s in text.split(",")]
+    try:
+        values = [float(s) for s in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"base pose {text!r} is not X,Y,Z or X,Y,Z,YAW (numbers; metres and degrees)"
+        ) from None
+    if len(values) not in (3, 4) or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(
+            f"base pose {text!r} must be 3 or 4 finite numbers X,Y,Z[,YAW] (metres, degrees)"
+        )
+    yaw = math.radians(values[3]) if len(values) == 4 else 0.0
+    c, s = math.cos(yaw), math.sin(yaw)
+    T = np.eye(4)
+    T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    T[:3, 3] = values[:3]
+    return T
+
+
+def _gripper_arg(text: str):
+    from ..estimation.gripper import gripper_by_name
+
+    try:
+        return gripper_by_name(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _cone_angle(text: str) -> float:
+    try:
+        deg = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"from-above angle {text!r} is not a number of degrees") from None
+    if not 0.0 < deg <= 180.0:
+        raise argparse.ArgumentTypeError(f"from-above angle {text!r} must be in (0, 180] degrees")
+    return deg
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
+    return n
+
+
+# -- estimate ----------------------------------------------------------------------------
+def _inputs(args):
+    """(target, target label, environment or None, environment label)."""
+    from .. import data
+
+    if args.example is not None:
+        try:
+            path = data.example_path(args.example)
+        except ValueError as exc:
+            raise PointCloudError(str(exc)) from None
+        target = load_cloud(path, f"example {args.example!r} target cloud")
+        target_label = f"example {args.example!r} ({path.name})"
+    else:
+        target = load_cloud(args.target, "target cloud")
+        target_label = str(args.target)
+    if args.environment_example:
+        path = data.environment_path()
+        env = load_cloud(path, "bundled environment cloud", min_points=0)
+        env_label = f"bundled table environment ({path.name})"
+    elif args.environment is not None:
+        env = load_cloud(args.environment, "environment cloud", min_points=0)
+        env_label = str(args.environment)
+    else:
+        env, env_label = None, "none"
+    return target, target_label, env, env_label
+
+
+def cmd_estimate(args) -> int:
+    from ..estimation.grasp import ApproachCone, GraspEstimator, GraspEstimatorParams
+
+    target, target_label, env, env_label = _inputs(args)
+    params = GraspEstimatorParams(
+        gripper=args.gripper,
+        mode=args.mode,
+        fit_method=args.fit_method,
+        num_candidates=args.num_candidates,
+        approach_cone=ApproachCone.from_above(args.from_above) if args.from_above is not None else None,
+    )
+    if args.from_above is not None and args.mode == "paper":
+        print("warning: --from-above is a constraint of the adaptive mode; paper mode ignores it",
+              file=sys.stderr)
+    grasp = GraspEstimator(params).estimate(target, env, X_WB=args.base_pose)
+    if args.json:
+        out = grasp.to_dict()
+        out["gripper"] = params.gripper.name
+        out["graspnet"] = grasp.to_graspnet_array().tolist()
+        out["graspnet_columns"] = GRASPNET_COLUMNS
+        out["graspnet_candidates"] = [c.to_graspnet_array().tolist() for c in grasp.candidates]
+        out["inputs"] = {
+            "target": target_label, "target_points": int(target.shape[0]),
+            "environment": env_label, "environment_points": 0 if env is None else int(env.shape[0]),
+            "X_WB": np.asarray(args.base_pose).tolist(),
+            "from_above_deg": args.from_above,
+        }
+        print(json.dumps(out, indent=2))
+    else:
+        print(_summary(grasp, params, target, target_label, env, env_label, args))
+    return 0
+
+
+def _vec(v, fmt="{:+.3f}") -> str:
+    return "(" + ", ".join(fmt.format(float(x)) for x in v) + ")"
+
+
+def _summary(grasp, params, target, target_label, env, env_label, args) -> str:
+    g, ell = params.gripper, grasp.ellipsoid
+    n_env = 0 if env is None else env.shape[0]
+    rows = [
+        ("target", f"{target_label}, {target.shape[0]} points"),
+        ("environment", f"{env_label}, {n_env} points" if env is not None else "none"),
+        ("gripper", f"{g.name} (opening up to {1e3 * g.max_opening:.0f} mm)"),
+        ("mode", params.mode + (f", approach within {args.from_above:g} deg of -z"
+                                if args.from_above is not None and params.mode == "adaptive" else "")),
+        ("ellipsoid", f"{ell.method} fit, centre {_vec(ell.center)} m, radii {_vec(1e3 * ell.radii, '{:.1f}')} mm"),
+        ("position", f"{_vec(grasp.position)} m (G origin, backed off {1e3 * grasp.depth_shift + 0.0:.1f} mm "
+                     "from the ellipsoid centre)"),
+        ("approach", f"{_vec(grasp.approach)} (+z_G in W)"),
+        ("closing", f"{_vec(grasp.closing)} (+x_G in W, across the {AXIS_NAMES[grasp.closing_axis]} axis)"),
+        ("width", f"{1e3 * grasp.width:.1f} mm"),
+        ("pitch, yaw", f"{math.degrees(grasp.pitch):.1f} deg, {math.degrees(grasp.yaw):.1f} deg"),
+        ("score", f"{grasp.score:.3f} (cost {grasp.cost:.3f})"),
+        ("candidates", str(len(grasp.candidates))),
+        ("timings", ", ".join(f"{k} {1e3 * v:.2f} ms" for k, v in grasp.timings.items())),
+    ]
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+# -- parser and entry point -------------------------------------------------------------------
+def _example_names() -> str:
+    from .. import data
+
+    try:
+        return ", ".join(data.example_names())
+    except (OSError, ValueError):  # a broken data directory must not break --help
+        return "see egrasp_drake/data/examples.json"
+
+
+def _add_estimate(sub) -> None:
+    from ..estimation.grasp import MODES
+    from ..estimation.ellipsoid import FIT_METHODS
+    from ..estimation.gripper import AG95, GRIPPERS
+
+    p = sub.add_parser(
+        "estimate",
+        help="estimate a grasp for a target cloud",
+        description="Estimate a parallel-jaw grasp for a target cloud (N x 3 points in W, metres),\n"
+                    "optionally among environment points (the scene without the target).",
+        epilog="examples:\n"
+               "  egrasp estimate --example can --environment-example\n"
+               "  egrasp estimate --target mug.ply --environment scene.pcd --gripper robotiq_2f85 --json\n"
+               "  egrasp estimate --target t.npy --from-above 30 --base-pose=-0.1,0,0,90\n"
+               "(start a negative --base-pose with '=' so it is not read as an option)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--target", type=Path, metavar="FILE",
+                     help=f"target cloud file ({', '.join(CLOUD_SUFFIXES)})")
+    src.add_argument("--example", metavar="NAME",
+                     help=f"a bundled example's target cloud ({_example_names()})")
+    env = p.add_mutually_exclusive_group()
+    env.add_argument("--environment", type=Path, metavar="FILE",
+                     help="environment cloud file (the scene without the target)")
+    env.add_argument("--environment-example", action="store_true",
+                     help="the bundled table environment of the examples")
+    p.add_argument("--gripper", type=_gripper_arg, default=AG95, metavar="NAME",
+                   help=f"gripper preset: {' | '.join(sorted(GRIPPERS))} (default {AG95.name})")
+    p.add_argument("--mode", choices=MODES, default="adaptive",
+                   help="adaptive (default) or paper (the paper's method as printed)")
+    p.add_argument("--fit-method", choices=FIT_METHODS, default="auto",
+                   help="ellipsoid fit (default auto)")
+    p.add_argument("--from-above", type=_cone_angle, metavar="DEG",
+                   help="only approaches within DEG degrees of straight down (-z of W)")
+    p.add_argument("--base-pose", type=parse_base_pose, default=np.eye(4), metavar="X,Y,Z[,YAW]",
+                   help="arm base position in W (m) and yaw about z (deg); default the origin")
+    p.add_argument("--num-candidates", type=_positive_int, default=5, metavar="N",
+                   help="ranked alternatives to keep (default 5)")
+    p.add_argument("--json", action="store_true",
+                   help="print the grasp as JSON (Grasp.to_dict() plus the 17-column graspnet row)")
+    p.set_defaults(func=cmd_estimate)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``egrasp`` parser: one subparser per command, each with ``func`` set."""
+    from .. import __version__
+
+    parser = _Parser(
+        prog="egrasp",
+        description="Training-free ellipsoid grasp estimation for parallel grippers.",
+    )
+    parser.add_argument("--version", action="version", version=f"egrasp_drake {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=_Parser)
+    _add_estimate(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run ``egrasp`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except UsageError as exc:
+        exc.parser.print_usage(sys.stderr)
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help, --version
+        return exc.code if isinstance(exc.code, int) else 0
+    try:
+        return int(args.func(args))
+    except (EgraspError, ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
