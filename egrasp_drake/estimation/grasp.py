@@ -104,13 +104,19 @@ class GraspEstimatorParams:
     closing_step: float = np.radians(22.5)
     approach_cone: ApproachCone | None = None
     num_candidates: int = 5
-    # adaptive cost weights: J in units of neighbourhood_radius^2, pitch error
+    # single views: extrude the target down to a support plane it rests on
+    complete_to_support: bool = True
+    support_gap: float = 0.012
+    max_support_gap: float = 0.30
+    # a support plane noisier than this is not trusted
+    max_support_noise: float = 0.012
+    # adaptive cost weights: J in units of neighbourhood_radius^2, |pitch error|
     # in units of pitch_tolerance, approach towards the base (0-1), width / opening.
     weight_variance: float = 1.0
     weight_pitch: float = 0.1
     pitch_tolerance: float = np.radians(45.0)
     weight_base: float = 0.5
-    weight_width: float = 0.3
+    weight_width: float = 0.1
     # collision test
     collision_clearance: float = 0.003
     collision_outliers: int = 2
@@ -321,13 +327,77 @@ class GraspEstimator:
         if p.mode == "paper":
             grasp = self._paper(tgt, ell, nbr, T_WB)
         else:
-            grasp = self._adaptive(tgt, near, d2, ell, nbr, T_WB)
+            # the support may lie further than r below a target seen from above: look in the hand's reach
+            plane = self._support_plane(near + ell.center)
+            completed = self._complete_to_support(tgt, plane) if p.complete_to_support else None
+            if completed is not None:
+                tgt = completed
+                ell = fit_ellipsoid(tgt, p.fit_method)
+                near, d2, _ = self._near_target(env, ell)
+                nbr = self._neighbourhood(near, d2, ell) + ell.center
+            env_noise = plane[2] if plane is not None else 0.0
+            grasp = self._adaptive(tgt, near, d2, ell, nbr, T_WB, env_noise)
         t4 = time.perf_counter()
         grasp.timings = {
             "input": t1 - t0, "fit": t2 - t1, "neighbourhood": t3 - t2,
             "pose": t4 - t3, "total": t4 - t0,
         }
         return grasp
+
+    def _support_plane(self, nbr: np.ndarray):
+        """The plane the neighbourhood mostly lies on: (unit normal, offset, noise sigma),
+        or None when P_r is not mostly planar (clutter, a bin, too few points).
+
+        PCA, then a refit on the points within 3 sigma (robust, MAD) of the
+        first plane, so that a wall or a neighbour beside the target does not
+        tilt it; planar when at least 80 % of the points are inliers and sigma
+        is at most ``max_support_noise``.
+        """
+        p = self.params
+        if nbr.shape[0] < 30:
+            return None
+        pts = nbr
+        for _ in range(2):
+            mean = np.ones(pts.shape[0]) @ pts / pts.shape[0]
+            c = pts - mean
+            _, vecs = np.linalg.eigh(c.T @ c / pts.shape[0])
+            n = vecs[:, 0]
+            dist = (nbr - mean) @ n
+            sigma = 1.4826 * _median(np.abs(dist - _median(dist)))
+            inlier = np.abs(dist) <= 3.0 * sigma + 1e-4
+            if inlier.sum() < 30:
+                return None
+            pts = nbr[inlier]
+        if inlier.mean() < 0.8 or sigma > p.max_support_noise:
+            return None
+        return n, float(mean @ n), float(sigma)
+
+    def _complete_to_support(self, tgt: np.ndarray, plane) -> np.ndarray | None:
+        """Add the visible points' shadows on the support plane under the target.
+
+        One camera sees an object's top and front, never how far it reaches
+        down: a box seen from above is a flat square to the estimator, which
+        would then close across its (zero) height.  Objects rest on something;
+        when the neighbourhood is a plane below the target whose lowest
+        visible point is ``support_gap`` to ``max_support_gap`` above it, the
+        target is extruded to that plane by adding the orthogonal projections
+        of (a sample of) its points.  Returns None when no such support exists.
+        """
+        p = self.params
+        if plane is None:
+            return None
+        n, offset, _ = plane
+        t_mean = np.ones(tgt.shape[0]) @ tgt / tgt.shape[0]
+        if t_mean @ n - offset < 0:
+            n, offset = -n, -offset
+        stride = max(1, tgt.shape[0] // 600)
+        sample = tgt[::stride]
+        h = sample @ n - offset
+        k = max(int(0.02 * (h.size - 1)), 0)
+        h_low = float(np.partition(h, k)[k])
+        if not (p.support_gap <= h_low <= p.max_support_gap):
+            return None
+        return np.concatenate((tgt, sample - np.outer(h, n)))
 
     # -- shared pieces ----------------------------------------------------------
     def _base_geometry(self, ell: Ellipsoid, T_WB: np.ndarray):
@@ -341,34 +411,43 @@ class GraspEstimator:
         out_W = R_WB @ (out_B / d) if d > 1e-9 else np.zeros(3)
         return d, h, up_W, out_W
 
-    def _axis_widths(self, tgt: np.ndarray, ell: Ellipsoid) -> np.ndarray:
-        """Width of the object along the ellipsoid's long, middle and short axes.
+    def _widths_along(self, tgt: np.ndarray, ell: Ellipsoid, dirs: np.ndarray):
+        """Widths of the object along unit directions (rows of ``dirs``, W).
 
-        Two estimates, both corrected for sensor noise: the ellipsoid's width
-        (a least-squares quadric grows by about sigma^2 / r under noise) and
-        the cloud's own 1st-99th percentile extent (which grows by about
-        4.7 sigma); the smaller wins, since the algebraic ellipsoid of a box or
-        a cylinder overshoots its faces.  sigma is the robust spread of the
-        points' radial distances from the fitted surface.
+        Returns ``(width, extent)``.  ``extent`` is the cloud's raw 1st-99th
+        percentile extent, which sensor noise only makes larger: the opening
+        is chosen from it, so the fingers clear the object on the way in.
+        ``width`` is the best estimate of the true width, used to decide
+        whether the gripper can span the object: the smaller of the
+        ellipsoid's width, shrunk for the ``sigma^2 / r`` growth of a
+        least-squares fit under noise, and the extent less ``2 sigma``
+        (the algebraic ellipsoid of a box or a cylinder overshoots its faces).
+        sigma is the robust spread of the points about the fitted surface.
         """
         # order statistics of ~2k points are as good as of all of them, and much cheaper
         stride = max(1, tgt.shape[0] // _ROBUST_SAMPLE)
         local = _local_coordinates(tgt[::stride], ell)
         sigma = _surface_noise(local, ell)
-        half = ell.radii
+        proj = (dirs @ ell.R) @ local  # (K, m)
+        m = proj.shape[1]
+        k = max(int(0.01 * (m - 1)), 0)
+        part = np.partition(proj, (k, m - 1 - k), axis=1)
+        extent = part[:, m - 1 - k] - part[:, k]
+        half = ell.half_extent_along(dirs)
         w_ell = 2.0 * np.sqrt(np.maximum(half**2 - sigma**2, (0.5 * half) ** 2))
-        n = local.shape[1]
-        k = max(int(0.01 * (n - 1)), 0)
-        part = np.partition(local, (k, n - 1 - k), axis=1)
-        w_pts = part[:, n - 1 - k] - part[:, k] - 2.0 * sigma
-        return np.minimum(w_ell, np.maximum(w_pts, 0.5 * w_ell))
+        width = np.minimum(w_ell, np.maximum(extent - 2.0 * sigma, 0.5 * w_ell))
+        return width, np.maximum(extent, width)
+
+    def _opening(self, width, extent):
+        g = self.params.gripper
+        return np.minimum(g.max_opening, np.maximum(width, extent) + g.width_margin)
 
     # -- paper mode -------------------------------------------------------------
     def _paper(self, tgt, ell: Ellipsoid, nbr: np.ndarray, T_WB) -> Grasp:
         p, g = self.params, self.params.gripper
         Rt = ell.R
         x_t, y_t, z_t = Rt[:, 0], Rt[:, 1], Rt[:, 2]
-        widths = self._axis_widths(tgt, ell)
+        widths, _ = self._widths_along(tgt, ell, Rt.T)
         if widths[2] + g.width_margin > g.max_opening:
             raise GraspEstimationError(
                 f"object too wide for the gripper: short-axis width {widths[2]:.3g} m "
@@ -404,7 +483,15 @@ class GraspEstimator:
         R = np.column_stack((closing, np.cross(approach, closing), approach))
         elevation = float(np.arcsin(np.clip(-approach @ up_W, -1, 1)))
         yaw = float((yaw + np.pi) % (2 * np.pi) - np.pi)
-        grasp = Grasp(make_transform(R, ell.center), float(min(g.max_opening, widths[2] + g.width_margin)),
+        # the pitch turned the closing axis away from the short axis: measure again
+        width, extent = self._widths_along(tgt, ell, closing[None])
+        if width[0] + g.width_margin > g.max_opening:
+            raise GraspEstimationError(
+                f"object too wide for the gripper: width {width[0]:.3g} m along the pitched closing axis "
+                f"+ margin {g.width_margin:.3g} m > opening {g.max_opening:.3g} m of {g.name} "
+                f"(paper mode: short axis {widths[2]:.3g} m, pitch {np.degrees(theta):.1f} deg)"
+            )
+        grasp = Grasp(make_transform(R, ell.center), float(self._opening(width, extent)[0]),
                       ell, elevation, yaw, J, closing_axis=2, mode="paper", gripper=g)
         grasp.candidates = [replace(grasp)]
         return grasp
@@ -416,11 +503,11 @@ class GraspEstimator:
         The ellipsoid's axes, plus directions every ``closing_step`` in each
         plane of two axes: for a can or an apple two semi-axes are nearly equal,
         their eigenvectors are arbitrary, and the useful closing direction
-        (horizontal, say) lies between them.  Widths are the support function
-        of the ellipsoid whose semi-axes are the cloud-corrected axis widths.
+        (horizontal, say) lies between them.  Returns the directions (W), the
+        width and the pre-grasp opening along each (see :meth:`_widths_along`),
+        the nearest ellipsoid axis and an approach basis vector u for each.
         """
         g = self.params.gripper
-        axis_widths = self._axis_widths(tgt, ell)
         steps = max(int(round(np.pi / self.params.closing_step)), 1)
         phi = np.arange(1, steps) * (np.pi / steps)
         dirs_local = [np.eye(3)]
@@ -429,14 +516,14 @@ class GraspEstimator:
             d[:, i], d[:, j] = np.cos(phi), np.sin(phi)
             dirs_local.append(d)
         dl = np.concatenate(dirs_local)
-        widths = 2.0 * np.sqrt(np.sum((dl * (0.5 * axis_widths)) ** 2, axis=1))
+        widths, extents = self._widths_along(tgt, ell, dl @ ell.R.T)
         fits = widths + g.width_margin <= g.max_opening
         if not fits.any():
             raise GraspEstimationError(
                 f"object too wide for the gripper: smallest width {widths.min():.3g} m "
                 f"+ margin {g.width_margin:.3g} m > opening {g.max_opening:.3g} m of {g.name}"
             )
-        dl = dl[fits]
+        dl, widths, extents = dl[fits], widths[fits], extents[fits]
         # nearest ellipsoid axis, to report which axis the fingers close across
         nearest = np.argmax(np.abs(dl), axis=1)
         # the approach basis u starts from the ellipsoid axis most nearly normal
@@ -445,11 +532,11 @@ class GraspEstimator:
         k = np.argmin(np.abs(dl) + 1e-9 * np.arange(3), axis=1)
         u = np.eye(3)[k]
         u = _unit(u - np.sum(u * dl, axis=1, keepdims=True) * dl)
-        return dl @ ell.R.T, widths[fits], nearest, u @ ell.R.T
+        return dl @ ell.R.T, widths, self._opening(widths, extents), nearest, u @ ell.R.T
 
-    def _adaptive(self, tgt, near, d2, ell: Ellipsoid, nbr: np.ndarray, T_WB) -> Grasp:
+    def _adaptive(self, tgt, near, d2, ell: Ellipsoid, nbr: np.ndarray, T_WB, env_noise: float = 0.0) -> Grasp:
         p, g = self.params, self.params.gripper
-        closings, widths, nearest_axis, u = self._closing_directions(tgt, ell)
+        closings, widths, openings_c, nearest_axis, u = self._closing_directions(tgt, ell)
         d, h, up_W, out_W = self._base_geometry(ell, T_WB)
         theta = p.pitch_angle(d, h)
         K = int(p.yaw_samples)
@@ -462,6 +549,7 @@ class GraspEstimator:
         A = (ca[None, :, None] * u[:, None, :] + sa[None, :, None] * v[:, None, :]).reshape(C * K, 3)
         X = np.repeat(closings, K, axis=0)
         W = np.repeat(widths, K)
+        O = np.repeat(openings_c, K)
         axis_idx = np.repeat(nearest_axis, K)
         yaw = np.tile(alpha, C)
 
@@ -478,7 +566,9 @@ class GraspEstimator:
         else:
             J = np.zeros(len(A))
         elevation = np.arcsin(np.clip(-(A @ up_W), -1.0, 1.0))
-        pitch_cost = ((elevation - theta) / p.pitch_tolerance) ** 2
+        # linear, not quadratic: a steady pull towards the preferred elevation that
+        # J (a table's normal, clutter) can override, and small width differences cannot
+        pitch_cost = np.abs(elevation - theta) / p.pitch_tolerance
         # approaching towards the base puts the wrist beyond the object
         base_cost = np.maximum(0.0, -(A @ out_W))
         cost = (p.weight_variance * J + p.weight_pitch * pitch_cost
@@ -496,7 +586,7 @@ class GraspEstimator:
                 )
         order = np.flatnonzero(admissible)[np.argsort(cost[admissible], kind="stable")]
 
-        checker = _HandCollisionChecker(near, d2, ell, g, p, opening=float(min(g.max_opening, W.max() + g.width_margin)))
+        checker = _HandCollisionChecker(near, d2, tgt, ell, g, p, opening=float(O.max()), env_noise=env_noise)
         found: list[Grasp] = []
         reasons: dict[str, int] = {}
         bounds = [0, p.num_candidates + _FIRST_CHUNK_EXTRA]
@@ -506,7 +596,7 @@ class GraspEstimator:
             idx = order[start:stop]
             Ai, Xi = A[idx], X[idx]
             R = np.stack((Xi, _cross_rows(Ai, Xi), Ai), axis=2)  # (n, 3, 3), columns x, y, z
-            openings = np.minimum(g.max_opening, W[idx] + g.width_margin)
+            openings = O[idx]
             ok, shifts, why = checker.test(R, openings)
             for k, j in enumerate(idx):
                 if not ok[k]:
@@ -536,28 +626,43 @@ _CHUNK = 32
 
 
 class _HandCollisionChecker:
-    """Vectorised test of the open hand against environment points, for a batch
-    of grasp orientations about the ellipsoid centre.
+    """Vectorised test of the open hand for a batch of grasp orientations about
+    the ellipsoid centre.
 
     The hand is the union of two boxes in G: the finger column (both fingers
     and the space between them, ``opening/2 + finger_thickness`` either side
     of the closing centre, ``pad_width`` wide, ``finger_length`` deep, ending
     at the fingertips) and the housing behind it.  Counting the space between
-    the fingers behind the pads is conservative.  The column is tested against
-    at most ``max_fine_points`` environment points near the object and the
-    housing against at most ``max_housing_points`` in its reach (even strides
-    through them), which keeps the cost flat in the cloud size; the Drake
-    validator repeats the test on the full cloud.
+    the fingers behind the pads is conservative.
+
+    Depth: the hand starts with G at the ellipsoid centre and backs off along
+    -z_G until (a) the fingertips stop ``collision_clearance`` short of the
+    environment ahead of them (ignoring the nearest 2 % or
+    ``collision_outliers`` points, whichever is more, as sensor noise) and
+    (b) the housing stops short of the target itself.  It is then rejected if
+    environment points remain in the fingers or the housing, if the target
+    reaches into a finger (the opening is too narrow), or if less than
+    ``min_pad_overlap`` of the target points in the closing column lie between
+    the pads (the fingers would close on air).
+
+    The environment is tested on at most ``max_fine_points`` points near the
+    object (fingers) and ``max_housing_points`` in the hand's reach (housing),
+    the target on ``max_target_points``; even strides keep the cost flat in
+    the cloud size.  The Drake validator repeats the test on the full cloud.
     """
 
     max_fine_points = 1200
     max_housing_points = 800
+    max_target_points = 600
 
-    def __init__(self, near: np.ndarray, d2: np.ndarray, ell: Ellipsoid, g: GripperSpec,
-                 p: GraspEstimatorParams, opening: float):
+    def __init__(self, near: np.ndarray, d2: np.ndarray, target: np.ndarray, ell: Ellipsoid,
+                 g: GripperSpec, p: GraspEstimatorParams, opening: float, env_noise: float = 0.0):
         """``near``: environment points relative to the ellipsoid centre within the
-        hand's reach, ``d2`` their squared distances."""
+        hand's reach, ``d2`` their squared distances; ``target`` in W; ``env_noise``
+        the depth noise sigma of the environment (from its support plane)."""
         self.g, self.p, self.ell = g, p, ell
+        # noisy surfaces stick out towards the hand by ~2 sigma: the hand may go that far into them
+        self.allowance = 2.0 * min(env_noise, p.max_support_noise)
         e_max = float(ell.radii[0])
         r_fine = np.hypot(0.5 * opening + g.finger_thickness, 0.5 * g.pad_width) + g.finger_length + e_max
         r_all = g.bounding_radius + e_max + g.tip_offset
@@ -571,6 +676,7 @@ class _HandCollisionChecker:
         else:
             self.fine = self.coarse = np.zeros((0, 3))
             self.n_near = 0
+        self.target = target[:: max(1, -(-target.shape[0] // self.max_target_points))] - ell.center
 
     @staticmethod
     def _in_frames(points: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -582,39 +688,67 @@ class _HandCollisionChecker:
 
     def test(self, R: np.ndarray, openings: np.ndarray):
         """For rotations R (n, 3, 3) and pad openings (n,): (ok (n,), shift (n,), reasons (n,))."""
-        g, p, ell = self.g, self.p, self.ell
+        g, p = self.g, self.p
         n = R.shape[0]
+        rows = np.arange(n)
         tip, clear, k_out = g.tip_offset, p.collision_clearance, p.collision_outliers
+        hx, hy, hz = g.housing
+        half_x = (0.5 * openings + g.finger_thickness)[:, None]
+        half_y = 0.5 * g.pad_width
         shifts = np.zeros(n)
-        hit_column = np.zeros(n, dtype=bool)
-        hit_housing = np.zeros(n, dtype=bool)
-        half_x = 0.5 * openings + g.finger_thickness + clear
+
+        # (b) the housing must stay behind the target
+        T = self._in_frames(self.target, R)
+        under_housing = (np.abs(T[:, 0]) <= 0.5 * hx) & (np.abs(T[:, 1]) <= 0.5 * hy)
+        z_front = np.where(under_housing, T[:, 2], np.inf).min(axis=1)
+        shifts = np.minimum(shifts, np.where(np.isfinite(z_front), z_front - clear - tip + g.finger_length, 0.0))
+
+        # (a) the fingertips stop short of the environment ahead of them
         if self.fine.shape[0]:
             F = self._in_frames(self.fine, R)
-            column = (np.abs(F[:, 0]) <= half_x[:, None]) & (np.abs(F[:, 1]) <= 0.5 * g.pad_width + clear)
-            z = F[:, 2]
-            # what lies ahead of the pads' back edge can be cleared by backing off
-            z_ahead = np.where(column & (z > -tip), z, np.inf)
-            if z_ahead.shape[1] > k_out:
-                z_block = np.partition(z_ahead, k_out, axis=1)[:, k_out]
-                shifts = np.minimum(0.0, np.where(np.isfinite(z_block), z_block - clear - tip, 0.0))
+            column = (np.abs(F[:, 0]) <= half_x + clear) & (np.abs(F[:, 1]) <= half_y + clear)
+            z = F[:, 2] + self.allowance
+            z_ahead = np.sort(np.where(column & (z > -tip), z, np.inf), axis=1)
+            count = np.isfinite(z_ahead).sum(axis=1)
+            k = np.maximum(k_out, (0.02 * count).astype(int))
+            z_block = z_ahead[rows, np.minimum(k, z_ahead.shape[1] - 1)]
+            shifts = np.minimum(shifts, np.where(np.isfinite(z_block), z_block - clear - tip, 0.0))
             tip_s = (shifts + tip)[:, None]
-            in_col = column & (z <= tip_s + clear) & (z >= tip_s - g.finger_length - clear)
-            hit_column = in_col.sum(axis=1) > k_out
+            # half the clearance: the blocking point itself sits a full clearance ahead
+            in_col = column & (z <= tip_s + 0.5 * clear) & (z >= tip_s - g.finger_length - clear)
+            hit_column = in_col.sum(axis=1) > np.maximum(k_out, k)
+        else:
+            hit_column = np.zeros(n, dtype=bool)
         if self.coarse.shape[0]:
             H = self._in_frames(self.coarse, R)
-            hx, hy, hz = g.housing
             back = (shifts + tip - g.finger_length)[:, None]
             in_h = ((np.abs(H[:, 0]) <= 0.5 * hx + clear) & (np.abs(H[:, 1]) <= 0.5 * hy + clear)
-                    & (H[:, 2] <= back + clear) & (H[:, 2] >= back - hz - clear))
+                    & (H[:, 2] + self.allowance <= back + 0.5 * clear) & (H[:, 2] >= back - hz - clear))
             hit_housing = in_h.sum(axis=1) > k_out
-        # the pads must still hold the object after backing off
-        e_z = ell.half_extent_along(R[:, :, 2])
-        overlap = np.minimum(shifts + tip, e_z) - np.maximum(shifts - tip, -e_z)
-        reach_ok = overlap >= p.min_pad_overlap * np.minimum(g.pad_length, 2 * e_z)
-        ok = reach_ok & ~hit_column & ~hit_housing
+        else:
+            hit_housing = np.zeros(n, dtype=bool)
+
+        # the target against the fingers, and the pads against the target
+        tz = T[:, 2]
+        lo, hi = (shifts - tip)[:, None], (shifts + tip)[:, None]
+        in_pad_band = (np.abs(T[:, 1]) <= half_y) & (tz >= lo) & (tz <= hi)
+        ax = np.abs(T[:, 0])
+        in_finger = in_pad_band & (ax >= 0.5 * openings[:, None]) & (ax <= half_x)
+        too_narrow = in_finger.sum(axis=1) > 0.03 * T.shape[2] + k_out
+        # the target's robust (2nd-98th percentile) depth range in the closing column
+        column_t = (np.abs(T[:, 1]) <= half_y) & (ax < 0.5 * openings[:, None])
+        zc = np.sort(np.where(column_t, tz, np.inf), axis=1)
+        cnt = column_t.sum(axis=1)
+        i_lo = (0.02 * np.maximum(cnt - 1, 0)).astype(int)
+        i_hi = np.maximum(cnt - 1 - i_lo, 0)
+        z_min, z_max = zc[rows, i_lo], zc[rows, np.minimum(i_hi, zc.shape[1] - 1)]
+        overlap = np.minimum(hi[:, 0], z_max) - np.maximum(lo[:, 0], z_min)
+        reach_ok = (cnt >= 5) & (overlap >= p.min_pad_overlap * np.minimum(g.pad_length, z_max - z_min))
+
+        ok = reach_ok & ~hit_column & ~hit_housing & ~too_narrow
         reasons = np.full(n, "", dtype=object)
+        reasons[too_narrow] = "object reaches into the fingers"
         reasons[hit_housing] = "environment in the housing"
         reasons[hit_column] = "environment in the fingers"
-        reasons[~reach_ok] = "support too close for the pads to reach the object"
+        reasons[~reach_ok] = "pads would miss the object (support or housing too close)"
         return ok, shifts, reasons

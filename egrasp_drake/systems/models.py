@@ -31,6 +31,10 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..estimation.gripper import AG95 as AG95_SPEC
+from ..estimation.gripper import ROBOTIQ_2F85 as ROBOTIQ_2F85_SPEC
+from ..estimation.gripper import GripperSpec
+
 PACKAGE_NAME = "egrasp_models"
 
 
@@ -116,7 +120,9 @@ ARMS: dict[str, ArmModel] = {a.name: a for a in (ELFIN5, UR10_CLASS)}
 
 @dataclass(frozen=True)
 class GripperModel:
-    """A two-finger parallel gripper.
+    """A two-finger parallel gripper: the estimator's :class:`GripperSpec`
+    (the geometry, one source of truth for both layers) plus what simulation
+    needs (masses, force range, gains).
 
     Frames: ``mount`` (back face of the housing; weld it to an arm's
     ``flange``; z out of the gripper, x the closing axis) and ``grasp_frame``
@@ -135,14 +141,8 @@ class GripperModel:
     on a plant copy.
     """
 
-    name: str
+    spec: GripperSpec
     path: str
-    max_opening: float
-    pad_length: float          # along z_G
-    pad_width: float           # along y_G
-    pad_thickness: float       # along x_G (pads = the finger tips)
-    finger_length: float       # from the housing face to the tip, along z
-    housing: tuple[float, float, float]
     mass: float
     finger_mass: float
     force_range: tuple[float, float]
@@ -154,6 +154,14 @@ class GripperModel:
     mount_frame: str = "mount"
     grasp_frame: str = "grasp_frame"
     finger_joints: tuple[str, str] = ("left_finger_joint", "right_finger_joint")
+
+    name = property(lambda self: self.spec.name)
+    max_opening = property(lambda self: self.spec.max_opening)
+    pad_length = property(lambda self: self.spec.pad_length, doc="along z_G")
+    pad_width = property(lambda self: self.spec.pad_width, doc="along y_G")
+    pad_thickness = property(lambda self: self.spec.finger_thickness, doc="along x_G (pads = the finger tips)")
+    finger_length = property(lambda self: self.spec.finger_length, doc="housing face to tip, along z")
+    housing = property(lambda self: self.spec.housing)
 
     @property
     def url(self) -> str:
@@ -170,34 +178,20 @@ class GripperModel:
         return self.housing[2] + self.finger_length
 
 
-# DH-Robotics AG-95: stroke 0-95 mm, pads 29 mm wide, housing 93 x 67 x 135 mm,
-# grip force 45-160 N, about 1 kg.  Same numbers as the estimator's GripperSpec AG95.
+# DH-Robotics AG-95: grip force 45-160 N, about 1 kg (geometry in GripperSpec AG95).
 AG95 = GripperModel(
-    name="ag95",
+    spec=AG95_SPEC,
     path="grippers/ag95.sdf",
-    max_opening=0.095,
-    pad_length=0.040,
-    pad_width=0.029,
-    pad_thickness=0.010,
-    finger_length=0.060,
-    housing=(0.093, 0.067, 0.135),
     mass=1.0,
     finger_mass=0.05,
     force_range=(45.0, 160.0),
     default_force=60.0,
 )
 
-# Robotiq 2F-85: stroke 0-85 mm, pads 22 x 6.35 x 37.5 mm (width x thickness x
-# length), grip force 20-235 N, 0.925 kg; the housing box approximates the body.
+# Robotiq 2F-85: grip force 20-235 N, 0.925 kg (geometry in GripperSpec ROBOTIQ_2F85).
 ROBOTIQ_2F85 = GripperModel(
-    name="robotiq_2f85",
+    spec=ROBOTIQ_2F85_SPEC,
     path="grippers/robotiq_2f85.sdf",
-    max_opening=0.085,
-    pad_length=0.0375,
-    pad_width=0.022,
-    pad_thickness=0.00635,
-    finger_length=0.060,
-    housing=(0.085, 0.075, 0.100),
     mass=0.925,
     finger_mass=0.04,
     force_range=(20.0, 235.0),

@@ -331,7 +331,12 @@ def test_console_script(tmp_path):
     assert ok.returncode == 0, ok.stderr
     d = json.loads(ok.stdout)
     assert len(d["graspnet"]) == 17
-    assert np.linalg.norm(np.asarray(d["T_WG"])[:3, 3] - example_info("can")["center"]) < 0.02
+    # on the can's axis, and within its height (the AG-95's fingers are shorter than the can
+    # is tall, so the hand stops with its housing above the rim rather than at the centre)
+    p_WG = np.asarray(d["T_WG"])[:3, 3]
+    centre = np.asarray(example_info("can")["center"])
+    assert np.linalg.norm(p_WG[:2] - centre[:2]) < 0.02
+    assert 0.0 < p_WG[2] < 2 * centre[2]
     bad = subprocess.run([str(exe), "estimate", "--target", "missing.ply"],
                          capture_output=True, text=True, cwd=tmp_path, env=_env(), timeout=60)
     assert bad.returncode == 2

@@ -60,16 +60,13 @@ def test_model_matches_table(g):
 
 
 @pytest.mark.parametrize("g", GRIPPERS, ids=IDS)
-def test_consistent_with_estimator_gripper_spec(g):
-    gripper = pytest.importorskip("egrasp_drake.estimation.gripper")
-    spec = gripper.gripper_by_name(g.name)
-    assert spec.max_opening == pytest.approx(g.max_opening)
-    assert spec.pad_length == pytest.approx(g.pad_length)
-    assert spec.pad_width == pytest.approx(g.pad_width)
-    assert spec.finger_thickness == pytest.approx(g.pad_thickness)
-    assert spec.finger_length == pytest.approx(g.finger_length)
-    assert np.allclose(spec.housing, g.housing)
-    assert spec.max_force == pytest.approx(g.force_range[1])
+def test_geometry_is_the_estimators_gripper_spec(g):
+    # one source of truth: the model wraps the estimator's preset, and the
+    # force limit of the spec is the top of the model's force range
+    from egrasp_drake.estimation.gripper import gripper_by_name
+
+    assert g.spec is gripper_by_name(g.name)
+    assert g.spec.max_force == pytest.approx(g.force_range[1])
 
 
 @pytest.mark.parametrize("g", GRIPPERS, ids=IDS)

@@ -1,0 +1,76 @@
+"""LeafSystems around the layer-1 grasp estimator."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.perception import PointCloud
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from ..estimation.errors import GraspEstimationError
+from ..estimation.grasp import Grasp, GraspEstimator, GraspEstimatorParams
+from .drake_values import from_point_cloud, to_matrix
+
+
+class GraspOutcome:
+    """The value on ``EllipsoidGraspSystem``'s ``grasp`` port: a :class:`Grasp`
+    or ``None``, and the reason when there is none."""
+
+    __slots__ = ("grasp", "error")
+
+    def __init__(self, grasp: Grasp | None = None, error: str = ""):
+        self.grasp = grasp
+        self.error = error
+
+    def __bool__(self) -> bool:
+        return self.grasp is not None
+
+    def __repr__(self) -> str:
+        return f"GraspOutcome(grasp={'<Grasp>' if self.grasp else None}, error={self.error!r})"
+
+
+class EllipsoidGraspSystem(LeafSystem):
+    """Wraps :class:`GraspEstimator`.
+
+    Input ports:
+        target_cloud (PointCloud, W), environment_cloud (PointCloud, W; optional),
+        X_WB (RigidTransform of the arm base; optional, identity when unconnected).
+    Output ports:
+        grasp (:class:`GraspOutcome`: the Grasp, or None and why), X_WG
+        (RigidTransform; the identity when there is no grasp -- check ``grasp``).
+    The estimate is computed once per input change (a cache entry).
+    """
+
+    def __init__(self, params: GraspEstimatorParams | None = None):
+        super().__init__()
+        self.estimator = GraspEstimator(params)
+        self._target = self.DeclareAbstractInputPort("target_cloud", AbstractValue.Make(PointCloud(0)))
+        self._env = self.DeclareAbstractInputPort("environment_cloud", AbstractValue.Make(PointCloud(0)))
+        self._X_WB = self.DeclareAbstractInputPort("X_WB", AbstractValue.Make(RigidTransform()))
+        self._cache = self.DeclareCacheEntry(
+            "grasp_outcome",
+            ValueProducer(allocate=AbstractValue.Make(GraspOutcome()).Clone, calc=self._estimate),
+            {self.all_input_ports_ticket()},
+        )
+        self.DeclareAbstractOutputPort("grasp", lambda: AbstractValue.Make(GraspOutcome()),
+                                       self._calc_grasp, {self._cache.ticket()})
+        self.DeclareAbstractOutputPort("X_WG", lambda: AbstractValue.Make(RigidTransform()),
+                                       self._calc_X_WG, {self._cache.ticket()})
+
+    def _estimate(self, context, value):
+        target = from_point_cloud(self._target.Eval(context))
+        env = from_point_cloud(self._env.Eval(context)) if self._env.HasValue(context) else None
+        X_WB = to_matrix(self._X_WB.Eval(context)) if self._X_WB.HasValue(context) else np.eye(4)
+        try:
+            outcome = GraspOutcome(self.estimator.estimate(target, env, X_WB=X_WB))
+        except GraspEstimationError as exc:
+            outcome = GraspOutcome(None, str(exc))
+        value.set_value(outcome)
+
+    def _calc_grasp(self, context, output):
+        output.set_value(self._cache.Eval(context))
+
+    def _calc_X_WG(self, context, output):
+        outcome = self._cache.Eval(context)
+        output.set_value(outcome.grasp.X_WG if outcome.grasp is not None else RigidTransform())
