@@ -182,13 +182,15 @@ def add_station_models(scenario: Scenario, plant: MultibodyPlant, *, objects: bo
     arm = M.add_model(parser, a.model, model_name=a.name)
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(a.spec.base_frame, arm), _X(a.base_pose))
     kp, kd = a.gains()
-    for k, i in enumerate(plant.GetJointActuatorIndices(arm)):
-        plant.get_joint_actuator(i).set_controller_gains(PdControllerGains(p=float(kp[k]), d=float(kd[k])))
+    for k, joint in enumerate(a.spec.joint_names):   # (actuator indices are not listed before Finalize)
+        index = plant.GetJointActuatorByName(joint, arm).index()
+        plant.get_mutable_joint_actuator(index).set_controller_gains(PdControllerGains(p=float(kp[k]), d=float(kd[k])))
     flange = plant.GetFrameByName(a.spec.flange_frame, arm)
     gripper = M.add_model(parser, g.model, model_name=g.name)
     plant.WeldFrames(flange, plant.GetFrameByName(g.spec.mount_frame, gripper))
     for joint in g.spec.finger_joints:
-        plant.GetJointActuatorByName(joint, gripper).set_effort_limit(g.force())
+        index = plant.GetJointActuatorByName(joint, gripper).index()
+        plant.get_mutable_joint_actuator(index).set_effort_limit(g.force())
     cams = {}
     for cam in scenario.cameras if cameras else ():
         inst = M.add_model(parser, cam.model, model_name=cam.name)
