@@ -215,7 +215,7 @@ def _pca_prior(nm: _Normalised, quantile: float = 0.02):
     proj = vecs.T @ nm.qt
     lo_k = int(quantile * (n - 1))
     hi_k = n - 1 - lo_k
-    part = np.partition(proj, (lo_k, hi_k), axis=1)
+    part = np.sort(proj, axis=1)  # a two-kth np.partition is several times slower
     lo, hi = part[:, lo_k], part[:, hi_k]
     centre_local = 0.5 * (lo + hi)
     radii = np.maximum(0.5 * (hi - lo), 1e-6)

@@ -50,6 +50,10 @@ from .frames import as_transform, make_transform, to_rigid_transform
 from .gripper import AG95, GripperSpec
 from .validation import as_points
 
+_ROBUST_SAMPLE = 2048
+#: environment points kept within the hand's reach (an even stride beyond this)
+_MAX_NEAR_POINTS = 6000
+
 MODES = ("adaptive", "paper")
 
 
@@ -228,7 +232,6 @@ class Grasp:
         }
 
 
-_ROBUST_SAMPLE = 2048
 
 
 def _local_coordinates(points: np.ndarray, ell: Ellipsoid) -> np.ndarray:
@@ -280,7 +283,7 @@ class GraspEstimator:
         self.params = params
 
     # -- inputs ---------------------------------------------------------------
-    def _near_target(self, env: np.ndarray, ell: Ellipsoid):
+    def _near_target(self, env: np.ndarray, ell: Ellipsoid, max_points: int | None = _MAX_NEAR_POINTS):
         """Environment points, relative to the ellipsoid centre, within the hand's
         reach of the target, and their squared distances.  One pass over the
         environment serves the neighbourhood and the collision test."""
@@ -291,8 +294,11 @@ class GraspEstimator:
         c = ell.center
         # |p - c|^2 = |p|^2 - 2 p.c + |c|^2 through BLAS: no (N, 3) temporaries
         d2 = np.square(env) @ np.ones(3) - 2.0 * (env @ c) + c @ c
-        keep = d2 <= reach * reach
-        return np.compress(keep, env, axis=0) - c, np.compress(keep, d2), reach
+        idx = np.flatnonzero(d2 <= reach * reach)
+        # everything downstream works on strided samples; bound the work here once
+        if max_points:
+            idx = idx[:: max(1, -(-idx.size // max_points))]
+        return env[idx] - c, d2[idx], reach
 
     def _neighbourhood(self, near: np.ndarray, d2: np.ndarray, ell: Ellipsoid) -> np.ndarray:
         """P_r relative to the ellipsoid centre: the points inside the ellipsoid grown by r."""
@@ -321,14 +327,17 @@ class GraspEstimator:
         t1 = time.perf_counter()
         ell = fit_ellipsoid(tgt, p.fit_method if p.mode == "adaptive" else "auto")
         t2 = time.perf_counter()
-        near, d2, _ = self._near_target(env, ell)
+        # paper mode: the exact P_r of the paper; adaptive: a bounded stride sample
+        near, d2, _ = self._near_target(env, ell, None if p.mode == "paper" else _MAX_NEAR_POINTS)
         nbr = self._neighbourhood(near, d2, ell) + ell.center
         t3 = time.perf_counter()
         if p.mode == "paper":
             grasp = self._paper(tgt, ell, nbr, T_WB)
         else:
             # the support may lie further than r below a target seen from above: look in the hand's reach
-            plane = self._support_plane(near + ell.center)
+            plane = self._support_plane(near)
+            if plane is not None:  # back from centre-relative to W
+                plane = (plane[0], plane[1] + float(plane[0] @ ell.center), plane[2])
             completed = self._complete_to_support(tgt, plane) if p.complete_to_support else None
             if completed is not None:
                 tgt = completed
@@ -345,8 +354,9 @@ class GraspEstimator:
         return grasp
 
     def _support_plane(self, nbr: np.ndarray):
-        """The plane the neighbourhood mostly lies on: (unit normal, offset, noise sigma),
-        or None when P_r is not mostly planar (clutter, a bin, too few points).
+        """The plane the points ``nbr`` mostly lie on: (unit normal n, offset d with
+        n.x = d, noise sigma) in the points' own coordinates, or None when they are
+        not mostly planar (clutter, a bin, too few points).
 
         PCA, then a refit on the points within 3 sigma (robust, MAD) of the
         first plane, so that a wall or a neighbour beside the target does not
@@ -354,6 +364,7 @@ class GraspEstimator:
         is at most ``max_support_noise``.
         """
         p = self.params
+        nbr = nbr[:: max(1, nbr.shape[0] // 1500)]
         if nbr.shape[0] < 30:
             return None
         pts = nbr
@@ -428,10 +439,11 @@ class GraspEstimator:
         stride = max(1, tgt.shape[0] // _ROBUST_SAMPLE)
         local = _local_coordinates(tgt[::stride], ell)
         sigma = _surface_noise(local, ell)
-        proj = (dirs @ ell.R) @ local  # (K, m)
+        # extents along many directions: a 512-point stride is plenty for a 1 % quantile
+        proj = (dirs @ ell.R) @ local[:, :: max(1, local.shape[1] // 512)]  # (K, m)
         m = proj.shape[1]
         k = max(int(0.01 * (m - 1)), 0)
-        part = np.partition(proj, (k, m - 1 - k), axis=1)
+        part = np.sort(proj, axis=1)  # a two-kth np.partition is several times slower here
         extent = part[:, m - 1 - k] - part[:, k]
         half = ell.half_extent_along(dirs)
         w_ell = 2.0 * np.sqrt(np.maximum(half**2 - sigma**2, (0.5 * half) ** 2))
