@@ -628,26 +628,8 @@ def _overlap(a: np.ndarray, b: np.ndarray, gap: float) -> bool:
     return True
 
 
-def sample_placements(scenario: Scenario, seed: int | None = None,
-                      max_tries: int = 2000) -> dict[str, RigidTransform]:
-    """Poses X_WO of every object: fixed ones as given, random ones drawn
-    (seeded; ``seed`` defaults to ``scenario.random_seed``) resting on their
-    support with the body origin ``rest_height`` (from models.py) above the
-    surface.  Raises :class:`ScenarioError` if a placement cannot be found."""
-    rng = np.random.default_rng(scenario.random_seed if seed is None else seed)
-    X_WB = _X(scenario.arm.base_pose)
-    p_WB = X_WB.translation()
-    base_yaw = math.atan2(X_WB.rotation().matrix()[1, 0], X_WB.rotation().matrix()[0, 0])
-    poses: dict[str, RigidTransform] = {}
-    placed: list[np.ndarray] = []   # footprints (4, 2) in world xy
-    for o in scenario.objects:
-        if o.pose is not None:
-            X = _X(o.pose)
-            if o.pose.base_frame:
-                X = support_surface_pose(scenario, o.pose.base_frame) @ X
-            poses[o.name] = X
-            R = X.rotation().matrix()
-            placed.append(_footprint(o.spec, X.translation()[:2], math.atan2(R[1, 0], R[0, 0])))
+def _place_random(scenario, rng, p_WB, base_yaw, poses, placed, max_tries):
+    """Draws the random placements into ``poses``; returns None, or why it failed."""
     for i, o in enumerate(scenario.objects):
         p = o.placement
         if p is None:
@@ -683,8 +665,42 @@ def sample_placements(scenario: Scenario, seed: int | None = None,
             placed.append(foot)
             break
         else:
-            raise ScenarioError(
+            return (
                 f"{scenario.source}: key 'objects[{i}].placement': no place found for {o.name!r} "
                 f"on {sup.name!r} at {p.min_distance}-{p.max_distance} m, bearing {p.bearing_deg} deg "
                 f"after {max_tries} tries (support too small or too crowded)")
+    return None
+
+
+def sample_placements(scenario: Scenario, seed: int | None = None,
+                      max_tries: int = 300, rounds: int = 30) -> dict[str, RigidTransform]:
+    """Poses X_WO of every object: fixed ones as given, random ones drawn
+    (seeded; ``seed`` defaults to ``scenario.random_seed``) resting on their
+    support with the body origin ``rest_height`` (from models.py) above the
+    surface.  Objects are placed in order, each redrawn up to ``max_tries``
+    times, the whole set up to ``rounds`` times.  Raises
+    :class:`ScenarioError` if no placement is found."""
+    rng = np.random.default_rng(scenario.random_seed if seed is None else seed)
+    X_WB = _X(scenario.arm.base_pose)
+    p_WB = X_WB.translation()
+    base_yaw = math.atan2(X_WB.rotation().matrix()[1, 0], X_WB.rotation().matrix()[0, 0])
+    poses: dict[str, RigidTransform] = {}
+    placed: list[np.ndarray] = []   # footprints (4, 2) in world xy
+    for o in scenario.objects:
+        if o.pose is not None:
+            X = _X(o.pose)
+            if o.pose.base_frame:
+                X = support_surface_pose(scenario, o.pose.base_frame) @ X
+            poses[o.name] = X
+            R = X.rotation().matrix()
+            placed.append(_footprint(o.spec, X.translation()[:2], math.atan2(R[1, 0], R[0, 0])))
+    fixed_poses, fixed_feet = dict(poses), list(placed)
+    failure = None
+    for _ in range(rounds):   # a crowded scene may need a fresh start
+        poses, placed = dict(fixed_poses), list(fixed_feet)
+        failure = _place_random(scenario, rng, p_WB, base_yaw, poses, placed, max_tries)
+        if failure is None:
+            break
+    else:
+        raise ScenarioError(failure)
     return {o.name: poses[o.name] for o in scenario.objects}
