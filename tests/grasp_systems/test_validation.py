@@ -1,0 +1,88 @@
+"""GraspValidator: IK and collision checks of grasp candidates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+
+from egrasp_drake import ROBOTIQ_2F85, GraspEstimator, GraspEstimatorParams
+from egrasp_drake.estimation.synthetic import plane_patch
+from egrasp_drake.systems.validation import GraspValidator
+
+from ..estimation.scenes import tabletop
+
+
+@pytest.fixture(scope="module")
+def validator():
+    return GraspValidator("ur10_class", "robotiq_2f85")
+
+
+def estimate(scene):
+    return GraspEstimator(GraspEstimatorParams(gripper=ROBOTIQ_2F85)).estimate(scene.target, scene.environment)
+
+
+def grasp_frame_pose(v: GraspValidator, q_arm) -> RigidTransform:
+    ctx = v.plant.CreateDefaultContext()
+    q = v.plant.GetPositions(ctx)
+    q[v.arm_q_index] = q_arm
+    v.plant.SetPositions(ctx, q)
+    return v.G.CalcPoseInWorld(ctx)
+
+
+def angle(Ra, Rb) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(Ra.T @ Rb) - 1) / 2, -1, 1))))
+
+
+@pytest.mark.parametrize("name", ["can", "box", "pen"])
+def test_reachable_grasp_passes_and_the_joint_solutions_realise_it(validator, name):
+    scene = tabletop(name, seed=1, xy=(0.85, 0.1))
+    result = validator.validate(estimate(scene), scene.environment)
+    assert result.ok, result.summary()
+    X = result.grasp.X_WG
+    p = validator.params
+    # forward kinematics of the three solutions: grasp, 10 cm back along the approach, 20 cm up
+    Xg = grasp_frame_pose(validator, result.q_grasp)
+    assert np.linalg.norm(Xg.translation() - X.translation()) <= p.position_tolerance * np.sqrt(3) + 1e-6
+    assert angle(Xg.rotation().matrix(), X.rotation().matrix()) <= np.degrees(p.orientation_tolerance) + 1e-3
+    Xp = grasp_frame_pose(validator, result.q_pregrasp)
+    expect_pre = X.translation() - p.pregrasp_distance * X.rotation().matrix()[:, 2]
+    # pregrasp and lift are held to 5x the grasp's position tolerance, per axis
+    assert np.all(np.abs(Xp.translation() - expect_pre) <= 5 * p.position_tolerance + 1e-6)
+    Xl = grasp_frame_pose(validator, result.q_lift)
+    assert np.all(np.abs(Xl.translation() - (X.translation() + [0, 0, p.lift_height])) <= 5 * p.position_tolerance + 1e-6)
+    # the chosen pose is the candidate's, or the candidate turned half a turn about its approach
+    cand = result.grasp
+    np.testing.assert_allclose(cand.approach, estimate(scene).candidates[result.index].approach, atol=1e-9)
+    lo = validator.plant.GetPositionLowerLimits()[validator.arm_q_index]
+    hi = validator.plant.GetPositionUpperLimits()[validator.arm_q_index]
+    for q in (result.q_pregrasp, result.q_grasp, result.q_lift):
+        assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
+
+
+def test_unreachable_target_is_rejected_with_a_reason(validator):
+    scene = tabletop("can", seed=0, xy=(2.0, 0.0))
+    result = validator.validate(estimate(scene), scene.environment)
+    assert not result.ok and result.grasp is None
+    assert result.reports and all("out of reach" in r.reason for r in result.reports), result.summary()
+
+
+def test_a_low_ceiling_over_the_target_blocks_the_lift(validator):
+    scene = tabletop("can", seed=0, xy=(0.85, 0.1))
+    ceiling = plane_patch((0.85, 0.1, 0.24), (0, 0, 1), 0.5, 4000, np.random.default_rng(0))
+    env = np.concatenate((scene.environment, ceiling))
+    grasp = estimate(scene)
+    free = validator.validate(grasp, scene.environment)
+    blocked = validator.validate(grasp, env)
+    assert free.ok
+    assert not blocked.ok, blocked.summary()
+    assert all("only in collision" in r.reason or "from the environment" in r.reason for r in blocked.reports), blocked.summary()
+
+
+def test_the_table_becomes_one_box_with_its_top_on_the_plane(validator):
+    scene = tabletop("box", seed=0)
+    boxes = validator._environment_boxes(scene.environment, [scene.X_WO[:3, 3]])
+    X, size = boxes[0]
+    top = X.translation() + X.rotation().matrix()[:, 2] * size[2] / 2
+    assert abs(top[2]) < 2e-3 and abs(X.rotation().matrix()[2, 2]) > 0.999
+    assert len(boxes) == 1  # a bare table: nothing off the plane
