@@ -32,16 +32,6 @@ def expected_ports(s, sim=True):
     return ports
 
 
-def build(s):
-    """make_station, turning the models' known rendering gap into an xfail."""
-    try:
-        return make_station(s)
-    except RuntimeError as e:
-        if "has no normals" in str(e):
-            pytest.xfail(f"models: {e} (RenderEngineVtk needs vertex normals in OBJ visuals)")
-        raise
-
-
 @pytest.fixture(scope="module")
 def tabletop():
     s = load_scenario(SIM / "tabletop.yaml")
@@ -54,7 +44,7 @@ def tabletop():
 @pytest.mark.parametrize("name", ["tabletop", "elfin5_tabletop", "incline", "clutter"])
 def test_station_exports_exactly_the_design_ports(name, tabletop):
     s = load_scenario(SIM / f"{name}.yaml")
-    station = tabletop[1] if name == "tabletop" else build(s)
+    station = tabletop[1] if name == "tabletop" else make_station(s)
     assert station_port_sizes(station) == expected_ports(s)
     plant = station.GetSubsystemByName("plant")
     cfg = s.plant_config
