@@ -110,7 +110,8 @@ class GraspEstimatorParams:
     num_candidates: int = 5
     # single views: extrude the target down to a support plane it rests on
     complete_to_support: bool = True
-    support_gap: float = 0.012
+    # the target's lowest visible point may lie this far below the plane (noise)
+    support_gap: float = -0.02
     max_support_gap: float = 0.30
     # a support plane noisier than this is not trusted
     max_support_noise: float = 0.012
@@ -388,11 +389,14 @@ class GraspEstimator:
 
         One camera sees an object's top and front, never how far it reaches
         down: a box seen from above is a flat square to the estimator, which
-        would then close across its (zero) height.  Objects rest on something;
-        when the neighbourhood is a plane below the target whose lowest
-        visible point is ``support_gap`` to ``max_support_gap`` above it, the
-        target is extruded to that plane by adding the orthogonal projections
-        of (a sample of) its points.  Returns None when no such support exists.
+        would then close across its (zero) height, and a box seen from one
+        side hides the bottom edge of its far face, which decides how wide it
+        is across a tilted closing direction.  Objects rest on something: when
+        the neighbourhood is a plane below the target whose lowest visible
+        point is ``support_gap`` (slightly below, for noise) to
+        ``max_support_gap`` above it, the target is extruded to that plane by
+        adding the orthogonal projections of (a sample of) its points.
+        Returns None when no such support exists.
         """
         p = self.params
         if plane is None:

@@ -317,7 +317,7 @@ class GraspValidator:
                 q = {}
                 for name, X, seed, tol in (("grasp", X_WG, q_seed, p.position_tolerance),
                                            ("pregrasp", X_pre, None, 5 * p.position_tolerance),
-                                           ("lift", X_lift, None, 5 * p.position_tolerance)):
+                                           ("lift", X_lift, None, p.position_tolerance)):
                     seed = q.get("grasp", q_seed) if seed is None else seed
                     q[name] = self._solve_ik(context, X, seed, finger_q, tol, True)
                     if q[name] is None:

@@ -1,0 +1,153 @@
+"""One simulated pick trial, judged against the simulated object: the main job
+(``egrasp demo``) and the unit of the benchmark harness.
+
+Success (the paper's criterion): after the lift and the 1 s hold, the target
+is at least ``success_height`` (0.18 m) above where it started and still
+between the fingers.  Otherwise the outcome is the stage that failed:
+``perception``, ``estimation``, ``no_valid_candidate``, ``execution`` (the
+hand closed on nothing, or the object did not come up), or ``slip`` (it came
+up with the hand but was lost during the hold).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+
+from ..systems import models as M
+from ..systems.pick import PickDiagram, PickParams, PickStatus, make_pick_diagram
+from ..systems.scenario import ObjectConfig, Scenario, load_scenario, sample_placements
+from ..systems.station import set_object_poses
+
+SUCCESS_HEIGHT = 0.18
+
+
+@dataclass
+class TrialResult:
+    """What one pick did (JSON-friendly via :meth:`to_dict`)."""
+
+    outcome: str                     # "success" or the failed stage
+    reason: str
+    object: str
+    method: str
+    noise: float
+    seed: int
+    lifted_height: float             # object z at the end minus at the start (m)
+    distance: float                  # horizontal distance of the object from the arm base (m)
+    X_WO_start: np.ndarray
+    X_WG: np.ndarray | None
+    width: float | None
+    ellipsoid: dict | None
+    timings: dict = field(default_factory=dict)
+    stage_times: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.outcome == "success"
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        for k in ("X_WO_start", "X_WG"):
+            d[k] = None if d[k] is None else np.asarray(d[k]).tolist()
+        d["success"] = self.success
+        return d
+
+
+def scenario_with_object(scenario: Scenario | str, obj: str | None) -> Scenario:
+    """The scenario with its first object's model replaced by ``obj`` (a key of
+    ``models.OBJECTS``), or unchanged for None."""
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    if obj is None:
+        return scenario
+    if obj not in M.OBJECTS:
+        raise ValueError(f"unknown object {obj!r}; known: {sorted(M.OBJECTS)}")
+    if not scenario.objects:
+        raise ValueError(f"{scenario.source}: has no object to replace with {obj!r}")
+    first = dataclasses.replace(scenario.objects[0], model=obj)
+    return dataclasses.replace(scenario, objects=[first] + list(scenario.objects[1:]))
+
+
+def _object_pose(pick: PickDiagram, context) -> RigidTransform:
+    plant = pick.plant
+    pc = plant.GetMyContextFromRoot(context)
+    (b,) = plant.GetBodyIndices(plant.GetModelInstanceByName(pick.target))
+    return plant.get_body(b).EvalPoseInWorld(pc)
+
+
+def _between_fingers(pick: PickDiagram, context, X_WO: RigidTransform) -> bool:
+    plant = pick.plant
+    pc = plant.GetMyContextFromRoot(context)
+    g = pick.scenario.gripper
+    G = plant.GetFrameByName(g.spec.grasp_frame, plant.GetModelInstanceByName(g.name))
+    p_GO = G.CalcPoseInWorld(pc).inverse() @ X_WO.translation()
+    size = np.array(M.OBJECTS[pick.scenario.objects[0].model].size)
+    half = 0.5 * size.max()
+    spec = g.spec.spec
+    return bool(abs(p_GO[0]) <= 0.5 * spec.max_opening and abs(p_GO[1]) <= half + 0.5 * spec.pad_width
+                and abs(p_GO[2]) <= half + spec.pad_length)
+
+
+def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, noise: float = 0.005,
+             seed: int = 0, method: str = "adaptive", meshcat=None, pick_params: PickParams | None = None,
+             placement_seed: int | None = None, keep=None) -> TrialResult:
+    """Build the scene, place the object (seeded), run the pick, judge it.
+
+    ``seed`` seeds both the placement and the noise draw unless
+    ``placement_seed`` is given.  ``keep`` (a dict) receives the diagram,
+    simulator and context for callers that want images or a recording.
+    """
+    t0 = time.perf_counter()
+    scenario = scenario_with_object(scenario, obj)
+    pick = make_pick_diagram(scenario, method=method, noise=noise, seed=seed, meshcat=meshcat,
+                             pick_params=pick_params)
+    simulator = Simulator(pick.diagram)
+    context = simulator.get_mutable_context()
+    poses = sample_placements(scenario, seed if placement_seed is None else placement_seed)
+    set_object_poses(pick.station, context, poses)  # (any root context holding the station)
+    X_WO0 = _object_pose(pick, context)
+    t_build = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    simulator.Initialize()
+    status_port = pick.diagram.GetOutputPort("status")
+    p = pick_params or PickParams()
+    # step to the observation, then to the planned end (checking for failure on the way)
+    simulator.AdvanceTo(p.settle_time + 2 * p.period)
+    status: PickStatus = status_port.Eval(context)
+    lifted_at_top = None
+    if not status.finished:
+        t_top = status.times.get("hold", np.inf)
+        if np.isfinite(t_top):
+            simulator.AdvanceTo(t_top)
+            lifted_at_top = _object_pose(pick, context).translation()[2] - X_WO0.translation()[2]
+            status = status_port.Eval(context)
+        if not status.finished:
+            simulator.AdvanceTo(status.end_time() + 2 * p.period)
+            status = status_port.Eval(context)
+    t_sim = time.perf_counter() - t1
+    X_WO = _object_pose(pick, context)
+    lifted = float(X_WO.translation()[2] - X_WO0.translation()[2])
+    base = scenario.arm.base_pose.GetDeterministicValue().translation()
+    distance = float(np.hypot(*(X_WO0.translation()[:2] - base[:2])))
+    if status.stage == "failed":
+        outcome, reason = status.failed_stage, status.reason
+    elif lifted >= SUCCESS_HEIGHT and _between_fingers(pick, context, X_WO):
+        outcome, reason = "success", ""
+    elif lifted_at_top is not None and lifted_at_top >= SUCCESS_HEIGHT:
+        outcome, reason = "slip", f"lifted {lifted_at_top:.3f} m, then lost during the hold (now {lifted:.3f} m)"
+    else:
+        outcome, reason = "execution", f"the object came up {lifted:.3f} m (needs {SUCCESS_HEIGHT} m)"
+    g = status.grasp
+    timings = {**status.timings, "build": t_build, "simulation": t_sim - sum(status.timings.values()),
+               "total": time.perf_counter() - t0}
+    if keep is not None:
+        keep.update(pick=pick, simulator=simulator, context=context, status=status, poses=poses)
+    return TrialResult(outcome, reason, scenario.objects[0].model, method, float(noise), int(seed), lifted,
+                       distance, X_WO0.GetAsMatrix4(), None if g is None else g.T_WG,
+                       None if g is None else float(g.width), None if g is None else g.ellipsoid.to_dict(),
+                       timings, dict(status.times))

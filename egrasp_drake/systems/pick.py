@@ -1,0 +1,317 @@
+"""The pick: a controller state machine and the diagram that wires it to a
+station, perception and the grasp estimator.
+
+Stages (``PickStatus.stage``): ``wait`` -> ``observe`` (perceive, estimate,
+validate, plan) -> ``approach`` (to the pregrasp) -> ``descend`` (to the
+grasp) -> ``close`` (force-limited fingers) -> ``lift`` (0.20 m with a peak
+acceleration of 4 m/s^2) -> ``hold`` (1 s) -> ``done``; or ``failed`` with
+``failed_stage`` one of ``perception``, ``estimation``, ``no_valid_candidate``,
+``execution``.  Whether the object came up with the hand is not the
+controller's to know (it sees no ground truth): the trial runner decides
+success or ``slip`` from the simulated object (:mod:`egrasp_drake.apps.pick`).
+
+The controller only reads ports, so the same diagram runs on the simulated
+station or on the hardware station.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.perception import PointCloud
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantValueSource
+from pydrake.trajectories import PiecewisePolynomial
+
+from ..estimation.grasp import Grasp, GraspEstimatorParams
+from .drake_values import from_point_cloud
+from .grasp_systems import EllipsoidGraspSystem, GraspOutcome
+from .perception import TargetExtractionParams, TargetExtractionSystem
+from .scenario import Scenario, load_scenario
+from .station import camera_intrinsics, make_station
+from .validation import GraspValidator, GraspValidatorParams, ValidationResult
+
+FAILURE_STAGES = ("perception", "estimation", "no_valid_candidate", "execution", "slip")
+
+
+@dataclass
+class PickParams:
+    """Timing and thresholds of :class:`PickController` (SI units).
+
+    Attributes:
+        settle_time: the controller observes at this time (the scene settles first).
+        period: state-machine update period.
+        max_joint_speed: joint speed of the free approach (rad/s).
+        min_approach_time: shortest approach.
+        descend_time: pregrasp -> grasp.
+        close_time: fingers closing.
+        lift_height: how far the grasp is lifted.
+        lift_peak_acceleration: peak acceleration of the lift; its duration
+            follows (a cubic with zero end speeds peaks at 6 L / T^2).
+        hold_time: held at the top before the outcome is judged.
+        missed_opening: an opening below this after closing means the fingers met nothing.
+    """
+
+    settle_time: float = 0.05
+    period: float = 0.01
+    max_joint_speed: float = 1.5
+    min_approach_time: float = 0.6
+    descend_time: float = 0.6
+    close_time: float = 0.4
+    lift_height: float = 0.20
+    lift_peak_acceleration: float = 4.0
+    hold_time: float = 1.0
+    missed_opening: float = 0.002
+
+    @property
+    def lift_time(self) -> float:
+        return float(np.sqrt(6.0 * self.lift_height / self.lift_peak_acceleration))
+
+
+@dataclass
+class PickStatus:
+    """The controller's state, also its ``status`` output."""
+
+    stage: str = "wait"
+    failed_stage: str = ""
+    reason: str = ""
+    q_hold: np.ndarray | None = None
+    arm_trajectory: PiecewisePolynomial | None = None
+    opening_open: float = 0.0
+    times: dict = field(default_factory=dict)      # stage -> simulated start time
+    timings: dict = field(default_factory=dict)    # wall-clock seconds per computation
+    grasp: Grasp | None = None
+    validation: ValidationResult | None = None
+    target_points: int = 0
+
+    @property
+    def finished(self) -> bool:
+        return self.stage in ("done", "failed")
+
+    def end_time(self) -> float:
+        """Simulated time at which the pick ends (inf before it is planned)."""
+        return self.times.get("end", np.inf)
+
+
+def _segment(t0: float, t1: float, q0: np.ndarray, q1: np.ndarray) -> PiecewisePolynomial:
+    """A cubic from q0 to q1 with zero speed at both ends."""
+    return PiecewisePolynomial.CubicHermite([t0, t1], np.column_stack((q0, q1)), np.zeros((len(q0), 2)))
+
+
+class PickController(LeafSystem):
+    """Observe, estimate, validate, approach, close, lift, hold.
+
+    Input ports:
+        arm.position_measured (n), gripper.state_measured (2: opening, rate),
+        grasp (:class:`GraspOutcome`), environment_cloud (PointCloud, W),
+        perception_status (str: "" or why perception failed).
+    Output ports:
+        arm.position (n), gripper.position (1: opening, m), status (:class:`PickStatus`).
+    """
+
+    def __init__(self, validator: GraspValidator, params: PickParams | None = None, max_opening: float = 0.085):
+        super().__init__()
+        self.validator = validator
+        self.params = params or PickParams()
+        self.max_opening = float(max_opening)
+        n = len(validator.arm_q_index)
+        self._q = self.DeclareVectorInputPort("arm.position_measured", n)
+        self._gripper = self.DeclareVectorInputPort("gripper.state_measured", 2)
+        self._grasp = self.DeclareAbstractInputPort("grasp", AbstractValue.Make(GraspOutcome()))
+        self._env = self.DeclareAbstractInputPort("environment_cloud", AbstractValue.Make(PointCloud(0)))
+        self._perception = self.DeclareAbstractInputPort("perception_status", AbstractValue.Make(""))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(PickStatus()))
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._initialise)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self.params.period, 0.0, self._update)
+        deps = {self.abstract_state_ticket(self._state), self.time_ticket()}
+        self.DeclareVectorOutputPort("arm.position", n, self._calc_arm, deps)
+        self.DeclareVectorOutputPort("gripper.position", 1, self._calc_gripper, deps)
+        self.DeclareAbstractOutputPort("status", lambda: AbstractValue.Make(PickStatus()),
+                                       self._calc_status, {self.abstract_state_ticket(self._state)})
+
+    # -- events ----------------------------------------------------------------------
+    def _initialise(self, context, state):
+        status = PickStatus(q_hold=np.array(self._q.Eval(context)), opening_open=self.max_opening,
+                            times={"wait": context.get_time()})
+        state.get_mutable_abstract_state(self._state).set_value(status)
+
+    def _update(self, context, state):
+        s: PickStatus = context.get_abstract_state(self._state).get_value()
+        t = context.get_time()
+        p = self.params
+        new = None
+        if s.stage == "wait" and t >= p.settle_time - 1e-9:
+            new = self._observe(context, s, t)
+        elif s.stage not in ("wait", "observe", "done", "failed"):
+            new = self._advance(context, s, t)
+        if new is not None:
+            state.get_mutable_abstract_state(self._state).set_value(new)
+
+    def _fail(self, s: PickStatus, t: float, stage: str, reason: str, **kw) -> PickStatus:
+        return replace(s, stage="failed", failed_stage=stage, reason=reason,
+                       times={**s.times, "failed": t, "end": t}, **kw)
+
+    def _observe(self, context, s: PickStatus, t: float) -> PickStatus:
+        p = self.params
+        q_now = np.array(self._q.Eval(context))
+        timings = dict(s.timings)
+        t0 = time.perf_counter()
+        problem = self._perception.Eval(context)           # renders, extracts the target
+        env = from_point_cloud(self._env.Eval(context))
+        timings["perception"] = time.perf_counter() - t0
+        s = replace(s, stage="observe", times={**s.times, "observe": t}, timings=timings, q_hold=q_now)
+        if problem:
+            return self._fail(s, t, "perception", problem)
+        t1 = time.perf_counter()
+        outcome: GraspOutcome = self._grasp.Eval(context)
+        timings["estimation"] = time.perf_counter() - t1
+        if outcome.grasp is None:
+            return self._fail(s, t, "estimation", outcome.error)
+        grasp = outcome.grasp
+        t2 = time.perf_counter()
+        result = self.validator.validate(grasp, env, q_seed=q_now)
+        timings["validation"] = time.perf_counter() - t2
+        s = replace(s, grasp=grasp, validation=result, timings=timings)
+        if not result.ok:
+            return self._fail(s, t, "no_valid_candidate", result.summary())
+        # plan: approach, descend, (close), lift, hold
+        t_a = t + max(p.min_approach_time, np.max(np.abs(result.q_pregrasp - q_now)) / p.max_joint_speed)
+        t_d = t_a + p.descend_time
+        t_c = t_d + p.close_time
+        t_l = t_c + p.lift_time
+        t_h = t_l + p.hold_time
+        traj = _segment(t, t_a, q_now, result.q_pregrasp)
+        traj.ConcatenateInTime(_segment(t_a, t_d, result.q_pregrasp, result.q_grasp))
+        traj.ConcatenateInTime(_segment(t_d, t_c, result.q_grasp, result.q_grasp))
+        traj.ConcatenateInTime(_segment(t_c, t_l, result.q_grasp, result.q_lift))
+        traj.ConcatenateInTime(_segment(t_l, t_h, result.q_lift, result.q_lift))
+        times = {**s.times, "approach": t, "descend": t_a, "close": t_d, "lift": t_c, "hold": t_l,
+                 "done": t_h, "end": t_h}
+        opening = float(min(self.max_opening, result.grasp.width))
+        return replace(s, stage="approach", arm_trajectory=traj, opening_open=opening, times=times,
+                       grasp=result.grasp)
+
+    def _advance(self, context, s: PickStatus, t: float) -> PickStatus | None:
+        order = ("approach", "descend", "close", "lift", "hold", "done")
+        stage = s.stage
+        for name in order:
+            if t >= s.times[name] - 1e-9:
+                stage = name
+        if stage == s.stage:
+            return None
+        if s.stage == "close" and stage != "close":
+            opening = float(self._gripper.Eval(context)[0])
+            if opening < self.params.missed_opening:
+                return self._fail(s, t, "execution", f"the fingers closed on nothing (opening {1e3 * opening:.1f} mm)")
+        return replace(s, stage=stage)
+
+    # -- outputs ------------------------------------------------------------------------
+    def _calc_arm(self, context, output):
+        s: PickStatus = context.get_abstract_state(self._state).get_value()
+        if s.arm_trajectory is None:
+            q = s.q_hold if s.q_hold is not None else np.zeros(output.size())
+        else:
+            traj = s.arm_trajectory
+            t = min(max(context.get_time(), traj.start_time()), traj.end_time())
+            q = traj.value(t)[:, 0]
+            if s.stage == "failed" and s.times.get("failed", np.inf) < traj.end_time():
+                q = traj.value(min(t, s.times["failed"]))[:, 0]
+        output.SetFromVector(q)
+
+    def _calc_gripper(self, context, output):
+        s: PickStatus = context.get_abstract_state(self._state).get_value()
+        closing = "close" in s.times and context.get_time() >= s.times["close"] and s.stage != "failed"
+        output.SetFromVector([0.0 if closing else s.opening_open])
+
+    def _calc_status(self, context, output):
+        output.set_value(context.get_abstract_state(self._state).get_value())
+
+
+@dataclass
+class PickDiagram:
+    """Handles on a pick diagram's parts."""
+
+    diagram: object
+    station: object
+    plant: object
+    controller: PickController
+    extraction: TargetExtractionSystem
+    estimator: EllipsoidGraspSystem
+    scenario: Scenario
+    target: str
+
+
+def robot_labels(plant, scenario: Scenario) -> tuple[int, ...]:
+    """Render labels (body indices) of the arm, gripper and camera bodies."""
+    names = [scenario.arm.name, scenario.gripper.name] + [c.name for c in scenario.cameras]
+    labels = []
+    for n in names:
+        inst = plant.GetModelInstanceByName(n)
+        labels += [int(b) for b in plant.GetBodyIndices(inst)]
+    return tuple(labels)
+
+
+def make_pick_diagram(scenario: Scenario | str, *, target: str | None = None, method: str = "adaptive",
+                      noise: float = 0.0, seed: int = 0, camera: str | None = None, meshcat=None,
+                      estimator_params: GraspEstimatorParams | None = None,
+                      validator_params: GraspValidatorParams | None = None,
+                      pick_params: PickParams | None = None) -> PickDiagram:
+    """Station + target extraction + ellipsoid grasp estimation + validator + controller.
+
+    ``target`` names the object to pick (default the scenario's first);
+    ``method`` the estimator mode; ``noise`` the paper's Gaussian sigma on the
+    target points (m); ``seed`` the seed of that noise.
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    if not scenario.cameras:
+        raise ValueError(f"{scenario.source}: a pick needs a camera")
+    cam = scenario.camera(camera) if camera else scenario.cameras[0]
+    target = target or (scenario.objects[0].name if scenario.objects else None)
+    if target is None:
+        raise ValueError(f"{scenario.source}: no objects to pick")
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", make_station(scenario, meshcat=meshcat))
+    plant = station.GetSubsystemByName("plant")
+    target_instance = plant.GetModelInstanceByName(target)
+    (target_body,) = plant.GetBodyIndices(target_instance)
+    K = camera_intrinsics(scenario, cam.name)
+    extraction = builder.AddNamedSystem("target_extraction", TargetExtractionSystem(TargetExtractionParams(
+        K, target_label=int(target_body), ignore_labels=robot_labels(plant, scenario),
+        gaussian_sigma=noise, seed=seed)))
+    gripper_spec = scenario.gripper.spec.spec
+    est_params = estimator_params or GraspEstimatorParams(gripper=gripper_spec, mode=method)
+    estimator = builder.AddNamedSystem("grasp_estimator", EllipsoidGraspSystem(est_params))
+    a = scenario.arm
+    X_WB = a.base_pose.GetDeterministicValue()
+    wrist = cam.pose.GetDeterministicValue() if cam.mode == "wrist" else None
+    validator = GraspValidator(a.model, scenario.gripper.model, X_WB=X_WB, wrist_camera=wrist,
+                               params=validator_params)
+    controller = builder.AddNamedSystem("pick_controller", PickController(
+        validator, pick_params, max_opening=gripper_spec.max_opening))
+    base = builder.AddNamedSystem("arm_base_pose", ConstantValueSource(AbstractValue.Make(X_WB)))
+
+    c, g = cam.name, scenario.gripper.name
+    builder.Connect(station.GetOutputPort(f"{c}.depth_image"), extraction.GetInputPort("depth_image"))
+    builder.Connect(station.GetOutputPort(f"{c}.label_image"), extraction.GetInputPort("label_image"))
+    builder.Connect(station.GetOutputPort(f"{c}.X_WC"), extraction.GetInputPort("X_WC"))
+    builder.Connect(extraction.GetOutputPort("target_cloud"), estimator.GetInputPort("target_cloud"))
+    builder.Connect(extraction.GetOutputPort("environment_cloud"), estimator.GetInputPort("environment_cloud"))
+    builder.Connect(base.get_output_port(), estimator.GetInputPort("X_WB"))
+    builder.Connect(estimator.GetOutputPort("grasp"), controller.GetInputPort("grasp"))
+    builder.Connect(extraction.GetOutputPort("environment_cloud"), controller.GetInputPort("environment_cloud"))
+    builder.Connect(extraction.GetOutputPort("status"), controller.GetInputPort("perception_status"))
+    builder.Connect(station.GetOutputPort(f"{a.name}.position_measured"), controller.GetInputPort("arm.position_measured"))
+    builder.Connect(station.GetOutputPort(f"{g}.state_measured"), controller.GetInputPort("gripper.state_measured"))
+    builder.Connect(controller.GetOutputPort("arm.position"), station.GetInputPort(f"{a.name}.position"))
+    builder.Connect(controller.GetOutputPort("gripper.position"), station.GetInputPort(f"{g}.position"))
+    builder.ExportOutput(controller.GetOutputPort("status"), "status")
+    builder.ExportOutput(station.GetOutputPort("body_poses"), "body_poses")
+    builder.ExportOutput(station.GetOutputPort(f"{c}.rgb_image"), "rgb_image")
+    diagram = builder.Build()
+    diagram.set_name("pick")
+    return PickDiagram(diagram, station, plant, controller, extraction, estimator, scenario, target)
