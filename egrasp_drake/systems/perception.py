@@ -35,6 +35,8 @@ class TargetExtractionParams:
         depth_range: valid depths (m).
         gaussian_sigma: the paper's zero-mean Gaussian on target points (m; 0: off).
         stereo_noise: optional stereo depth model applied to the whole image first.
+        environment_stride: keep every n-th pixel, each way, of the environment
+            (a 848x480 view is 400k points; every 3rd is 45k, ~4 mm apart at 0.6 m).
         environment_voxel: voxel size for down-sampling the environment cloud (m; 0: off).
         seed: seed of the noise draws (the same inputs give the same clouds).
     """
@@ -48,7 +50,8 @@ class TargetExtractionParams:
     depth_range: tuple[float, float] = (0.1, 3.0)
     gaussian_sigma: float = 0.0
     stereo_noise: StereoDepthNoise | None = None
-    environment_voxel: float = 0.004
+    environment_stride: int = 3
+    environment_voxel: float = 0.0
     seed: int = 0
 
 
@@ -117,8 +120,9 @@ class TargetExtractionSystem(LeafSystem):
             in_mask = valid & (labels == p.target_label)
             target_C = backproject_depth(depth, p.intrinsics, mask=in_mask, depth_range=p.depth_range) \
                 if in_mask.any() else np.zeros((0, 3))
-            env_C = backproject_depth(depth, p.intrinsics, mask=valid & ~in_mask, depth_range=p.depth_range) \
-                if (valid & ~in_mask).any() else np.zeros((0, 3))
+            env_mask = valid & ~in_mask & self._stride_mask(depth.shape)
+            env_C = backproject_depth(depth, p.intrinsics, mask=env_mask, depth_range=p.depth_range) \
+                if env_mask.any() else np.zeros((0, 3))
             target_W = transform_points(T_WC, target_C)
             env_W = transform_points(T_WC, env_C)
             if target_W.shape[0] < p.min_cluster_points:
@@ -158,6 +162,12 @@ class TargetExtractionSystem(LeafSystem):
         if p.environment_voxel > 0 and env_W.shape[0]:
             env_W = voxel_downsample(env_W, p.environment_voxel)
         return ExtractedClouds(target_W, env_W)
+
+    def _stride_mask(self, shape) -> np.ndarray:
+        k = max(1, int(self.params.environment_stride))
+        mask = np.zeros(shape, dtype=bool)
+        mask[::k, ::k] = True
+        return mask
 
     def _extract(self, context, value):
         depth = depth_array(self._depth.Eval(context))

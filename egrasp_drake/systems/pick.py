@@ -16,6 +16,7 @@ station or on the hardware station.
 
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass, field, replace
 
@@ -57,7 +58,7 @@ class PickParams:
     """
 
     settle_time: float = 0.05
-    period: float = 0.01
+    period: float = 0.02
     max_joint_speed: float = 1.5
     min_approach_time: float = 0.6
     descend_time: float = 0.6
@@ -87,6 +88,12 @@ class PickStatus:
     grasp: Grasp | None = None
     validation: ValidationResult | None = None
     target_points: int = 0
+
+    def __deepcopy__(self, memo):
+        # Drake copies abstract state on every update; a PickStatus is never
+        # mutated in place (updates make a new one with dataclasses.replace),
+        # so sharing its members is safe and saves a deep copy of the plan.
+        return copy.copy(self)
 
     @property
     def finished(self) -> bool:

@@ -52,7 +52,7 @@ def extraction_context(system, depth, labels=None):
 
 def test_label_extraction_matches_layer_one_and_geometry():
     depth, labels, top = box_on_table_images()
-    system = TargetExtractionSystem(TargetExtractionParams(K, target_label=BOX_LABEL, environment_voxel=0.0))
+    system = TargetExtractionSystem(TargetExtractionParams(K, target_label=BOX_LABEL, environment_voxel=0.0, environment_stride=1))
     ctx = extraction_context(system, depth, labels)
     target = from_point_cloud(system.GetOutputPort("target_cloud").Eval(ctx))
     env = from_point_cloud(system.GetOutputPort("environment_cloud").Eval(ctx))
@@ -71,7 +71,7 @@ def test_label_extraction_matches_layer_one_and_geometry():
 def test_prompt_pixel_extraction_and_its_errors():
     depth, _, top = box_on_table_images()
     v, u = np.argwhere(top)[len(np.argwhere(top)) // 2]
-    system = TargetExtractionSystem(TargetExtractionParams(K, prompt_pixel=(int(u), int(v)), environment_voxel=0.0))
+    system = TargetExtractionSystem(TargetExtractionParams(K, prompt_pixel=(int(u), int(v)), environment_voxel=0.0, environment_stride=1))
     ctx = extraction_context(system, depth)
     target = from_point_cloud(system.GetOutputPort("target_cloud").Eval(ctx))
     assert target.shape[0] == top.sum()
