@@ -17,7 +17,7 @@ venv: $(STAMP)
 
 ## The main job.
 demo: $(STAMP)
-	$(VENV)/bin/egrasp estimate --example can --environment-example
+	$(VENV)/bin/egrasp demo --object can --out demo_out
 
 ## The default test run (what CI runs); slow simulation tests excluded.
 test: $(STAMP)

@@ -306,6 +306,47 @@ def _add_estimate(sub) -> None:
     p.set_defaults(func=cmd_estimate)
 
 
+def cmd_demo(args) -> int:
+    """One full simulated pick (imports pydrake)."""
+    from .demo import run_demo
+
+    result = run_demo(args.scenario, args.object, noise=args.noise, seed=args.seed, method=args.method,
+                      out=args.out, serve_meshcat=args.meshcat)
+    return 0 if result.success else 1
+
+
+def _nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (np.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
+
+
+def _add_demo(sub) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="run one full simulated pick and write pictures of it",
+        description="Run one full simulated pick headless (observe, estimate, validate, approach, close, "
+                    "lift 0.20 m at 4 m/s^2, hold 1 s) and write summary.json, recording.html, camera.png "
+                    "and grasp.png.  Exit status 0 on success, 1 when the pick failed, 2 on bad input.",
+    )
+    p.add_argument("--scenario", default="tabletop", metavar="FILE",
+                   help="scenario YAML, or the name of one in sim/ (default tabletop)")
+    p.add_argument("--object", default=None, metavar="NAME",
+                   help="object to pick in place of the scenario's first (e.g. can, box, apple, pen)")
+    p.add_argument("--noise", type=_nonnegative_float, default=0.005, metavar="SIGMA",
+                   help="the paper's Gaussian noise on each target point, metres (default 0.005)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the placement and the noise (default 0)")
+    p.add_argument("--method", choices=("adaptive", "paper"), default="adaptive",
+                   help="estimator mode (default adaptive)")
+    p.add_argument("--out", default="demo_out", metavar="DIR", help="output folder (default demo_out)")
+    p.add_argument("--meshcat", action="store_true", help="serve the live Meshcat view on localhost and print its URL")
+    p.set_defaults(func=cmd_demo)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``egrasp`` parser: one subparser per command, each with ``func`` set."""
     from .. import __version__
@@ -317,6 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"egrasp_drake {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=_Parser)
     _add_estimate(sub)
+    _add_demo(sub)
     return parser
 
 

@@ -93,19 +93,41 @@ def _between_fingers(pick: PickDiagram, context, X_WO: RigidTransform) -> bool:
                 and abs(p_GO[2]) <= half + spec.pad_length)
 
 
+def _observed(pick: PickDiagram, context, status: PickStatus, keep: dict, meshcat) -> None:
+    """What the robot saw and planned, for pictures (costs a second render)."""
+    from ..systems.drake_values import from_point_cloud, rgb_array
+
+    cam = pick.camera
+    keep["camera_rgb"] = rgb_array(pick.diagram.GetOutputPort("rgb_image").Eval(context))
+    station_ctx = pick.station.GetMyContextFromRoot(context)
+    keep["X_WC"] = pick.station.GetOutputPort(f"{cam}.X_WC").Eval(station_ctx)
+    ext_ctx = pick.extraction.GetMyContextFromRoot(context)
+    keep["target_cloud"] = from_point_cloud(pick.extraction.GetOutputPort("target_cloud").Eval(ext_ctx))
+    keep["environment_cloud"] = from_point_cloud(pick.extraction.GetOutputPort("environment_cloud").Eval(ext_ctx))
+    keep["intrinsics"] = pick.extraction.params.intrinsics
+    if meshcat is not None:
+        from .visualize import draw_perception
+
+        draw_perception(meshcat, keep["target_cloud"], keep["environment_cloud"], status.grasp)
+
+
 def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, noise: float = 0.005,
              seed: int = 0, method: str = "adaptive", meshcat=None, pick_params: PickParams | None = None,
-             placement_seed: int | None = None, keep=None) -> TrialResult:
+             placement_seed: int | None = None, keep=None, record: bool = False,
+             camera: str | None = None) -> TrialResult:
     """Build the scene, place the object (seeded), run the pick, judge it.
 
     ``seed`` seeds both the placement and the noise draw unless
     ``placement_seed`` is given.  ``keep`` (a dict) receives the diagram,
-    simulator and context for callers that want images or a recording.
+    simulator, context, the wrist camera's RGB image at the observation
+    (``camera_rgb``, with ``X_WC`` and the clouds) for callers that want
+    images.  With ``meshcat`` and ``record``, the run is recorded in it and
+    the perceived cloud, ellipsoid and grasp frame are drawn.
     """
     t0 = time.perf_counter()
     scenario = scenario_with_object(scenario, obj)
     pick = make_pick_diagram(scenario, method=method, noise=noise, seed=seed, meshcat=meshcat,
-                             pick_params=pick_params)
+                             pick_params=pick_params, camera=camera)
     simulator = Simulator(pick.diagram)
     context = simulator.get_mutable_context()
     poses = sample_placements(scenario, seed if placement_seed is None else placement_seed)
@@ -117,8 +139,12 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
     status_port = pick.diagram.GetOutputPort("status")
     p = pick_params or PickParams()
     # step to the observation, then to the planned end (checking for failure on the way)
+    if meshcat is not None and record:
+        meshcat.StartRecording(set_visualizations_while_recording=False)
     simulator.AdvanceTo(p.settle_time + 2 * p.period)
     status: PickStatus = status_port.Eval(context)
+    if keep is not None or (meshcat is not None and record):
+        _observed(pick, context, status, keep if keep is not None else {}, meshcat)
     lifted_at_top = None
     if not status.finished:
         t_top = status.times.get("hold", np.inf)
@@ -130,6 +156,9 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
             simulator.AdvanceTo(status.end_time() + 2 * p.period)
             status = status_port.Eval(context)
     t_sim = time.perf_counter() - t1
+    if meshcat is not None and record:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
     X_WO = _object_pose(pick, context)
     lifted = float(X_WO.translation()[2] - X_WO0.translation()[2])
     base = scenario.arm.base_pose.GetDeterministicValue().translation()

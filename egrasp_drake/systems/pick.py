@@ -250,6 +250,7 @@ class PickDiagram:
     estimator: EllipsoidGraspSystem
     scenario: Scenario
     target: str
+    camera: str
 
 
 def robot_labels(plant, scenario: Scenario) -> tuple[int, ...]:
@@ -321,4 +322,4 @@ def make_pick_diagram(scenario: Scenario | str, *, target: str | None = None, me
     builder.ExportOutput(station.GetOutputPort(f"{c}.rgb_image"), "rgb_image")
     diagram = builder.Build()
     diagram.set_name("pick")
-    return PickDiagram(diagram, station, plant, controller, extraction, estimator, scenario, target)
+    return PickDiagram(diagram, station, plant, controller, extraction, estimator, scenario, target, cam.name)
