@@ -1,0 +1,78 @@
+"""Writes notebooks/quickstart.ipynb (run: python scripts/make_quickstart_notebook.py).
+
+The notebook is kept as a generated file so that its cells stay reviewable as
+code here; tests/test_notebooks.py executes it."""
+
+from pathlib import Path
+
+import nbformat
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+cells = [
+    new_markdown_cell("""# egrasp-drake quickstart
+
+Build the simulated station, look through the wrist camera, fit the ellipsoid,
+estimate and validate a grasp, then run the whole pick in Drake.
+Frames and units: see `docs/algorithm.md` (W world, z up; G the grasp frame, +z_G the approach, +x_G the closing axis)."""),
+    new_code_cell("""import numpy as np
+import matplotlib.pyplot as plt
+
+from egrasp_drake import GraspEstimator, GraspEstimatorParams, fit_ellipsoid
+from egrasp_drake.systems.pick import make_pick_diagram
+from egrasp_drake.systems.scenario import load_scenario, sample_placements
+from egrasp_drake.systems.station import set_object_poses
+from egrasp_drake.systems.drake_values import rgb_array, depth_array, label_array
+
+scenario = load_scenario("tabletop")          # sim/tabletop.yaml: UR10-class arm, Robotiq 2F-85, wrist D455, a can
+pick = make_pick_diagram(scenario, noise=0.005, seed=0)
+context = pick.diagram.CreateDefaultContext()
+set_object_poses(pick.station, context, sample_placements(scenario, seed=0))
+print([pick.station.get_output_port(i).get_name() for i in range(pick.station.num_output_ports())])"""),
+    new_markdown_cell("## What the wrist camera sees"),
+    new_code_cell("""station_context = pick.station.GetMyContextFromRoot(context)
+cam = pick.camera
+rgb = rgb_array(pick.station.GetOutputPort(f"{cam}.rgb_image").Eval(station_context))
+depth = depth_array(pick.station.GetOutputPort(f"{cam}.depth_image").Eval(station_context))
+fig, ax = plt.subplots(1, 2, figsize=(12, 3.5))
+ax[0].imshow(rgb); ax[0].set_title("rgb"); ax[0].axis("off")
+im = ax[1].imshow(np.where(np.isfinite(depth), depth, np.nan)); ax[1].set_title("depth (m)"); ax[1].axis("off")
+plt.colorbar(im, ax=ax[1]);"""),
+    new_markdown_cell("## The target cloud and its ellipsoid"),
+    new_code_cell("""extraction_context = pick.extraction.GetMyContextFromRoot(context)
+from egrasp_drake.systems.drake_values import from_point_cloud
+target = from_point_cloud(pick.extraction.GetOutputPort("target_cloud").Eval(extraction_context))
+environment = from_point_cloud(pick.extraction.GetOutputPort("environment_cloud").Eval(extraction_context))
+ellipsoid = fit_ellipsoid(target)
+print(f"{len(target)} target points, {len(environment)} environment points")
+print("ellipsoid:", ellipsoid.method, "centre", np.round(ellipsoid.center, 3), "radii (mm)", np.round(1e3 * ellipsoid.radii, 1))
+
+fig = plt.figure(figsize=(6, 5))
+ax = fig.add_subplot(projection="3d")
+ax.scatter(*target[::3].T, s=1, c="red", label="target")
+surf = ellipsoid.surface_points(800)
+ax.scatter(*surf.T, s=1, c="steelblue", alpha=0.3, label="fitted ellipsoid")
+ax.set_box_aspect(np.ptp(surf, axis=0)); ax.legend();"""),
+    new_markdown_cell("## Estimate and validate the grasp"),
+    new_code_cell("""params = GraspEstimatorParams(gripper=scenario.gripper.spec.spec)
+grasp = GraspEstimator(params).estimate(target, environment, X_WB=np.eye(4))
+print("grasp position", np.round(grasp.position, 3), "approach", np.round(grasp.approach, 2),
+      "closing", np.round(grasp.closing, 2), f"width {1e3 * grasp.width:.0f} mm", f"in {1e3 * grasp.timings['total']:.1f} ms")
+result = pick.controller.validator.validate(grasp, environment)
+print(result.summary())
+print("joint targets (rad): pregrasp", np.round(result.q_pregrasp, 2), "grasp", np.round(result.q_grasp, 2))"""),
+    new_markdown_cell("## Run the whole pick\n`run_pick` builds its own diagram, simulates observe -> approach -> close -> lift 0.20 m -> hold 1 s, and judges the outcome on the simulated object."),
+    new_code_cell("""from egrasp_drake.apps.pick import run_pick
+from egrasp_drake.apps.visualize import grasp_overlay
+
+keep = {}
+trial = run_pick("tabletop", "can", noise=0.005, seed=0, keep=keep)
+print(trial.outcome, f"lifted {trial.lifted_height:.3f} m", {k: round(v, 3) for k, v in trial.timings.items()})
+fig, ax = plt.subplots(figsize=(10, 6))
+grasp_overlay(ax, keep["camera_rgb"], keep["intrinsics"], keep["X_WC"].GetAsMatrix4(), keep["status"].grasp,
+              keep["target_cloud"], title=f"{trial.object}: {trial.outcome}")"""),
+]
+nb = new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"}})
+out = Path(__file__).resolve().parents[1] / "notebooks" / "quickstart.ipynb"
+out.parent.mkdir(exist_ok=True)
+nbformat.write(nb, out)
+print(f"wrote {out}")
