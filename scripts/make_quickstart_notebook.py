@@ -57,7 +57,7 @@ ax.set_box_aspect(np.ptp(surf, axis=0)); ax.legend();"""),
 grasp = GraspEstimator(params).estimate(target, environment, X_WB=np.eye(4))
 print("grasp position", np.round(grasp.position, 3), "approach", np.round(grasp.approach, 2),
       "closing", np.round(grasp.closing, 2), f"width {1e3 * grasp.width:.0f} mm", f"in {1e3 * grasp.timings['total']:.1f} ms")
-result = pick.controller.validator.validate(grasp, environment)
+result = pick.validator.validator.validate(grasp, environment)   # the GraspValidatorSystem's validator
 print(result.summary())
 print("joint targets (rad): pregrasp", np.round(result.q_pregrasp, 2), "grasp", np.round(result.q_grasp, 2))"""),
     new_markdown_cell("## Run the whole pick\n`run_pick` builds its own diagram, simulates observe -> approach -> close -> lift 0.20 m -> hold 1 s, and judges the outcome on the simulated object."),

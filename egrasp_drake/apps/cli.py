@@ -205,7 +205,14 @@ def cmd_estimate(args) -> int:
     if args.from_above is not None and args.mode == "paper":
         print("warning: --from-above is a constraint of the adaptive mode; paper mode ignores it",
               file=sys.stderr)
-    grasp = GraspEstimator(params).estimate(target, env, X_WB=args.base_pose)
+    if args.method in (None, "adaptive", "paper"):
+        if args.method is not None:
+            params.mode = args.mode = args.method
+        grasp = GraspEstimator(params).estimate(target, env, X_WB=args.base_pose)
+    else:
+        from ..estimation.methods import make_method
+
+        grasp = make_method(args.method, args.gripper).estimate(target, env, X_WB=args.base_pose)
     if args.json:
         out = grasp.to_dict()
         out["gripper"] = params.gripper.name
@@ -264,6 +271,7 @@ def _example_names() -> str:
 
 def _add_estimate(sub) -> None:
     from ..estimation.grasp import MODES
+    from ..estimation.methods import method_names
     from ..estimation.ellipsoid import FIT_METHODS
     from ..estimation.gripper import AG95, GRIPPERS
 
@@ -293,6 +301,9 @@ def _add_estimate(sub) -> None:
                    help=f"gripper preset: {' | '.join(sorted(GRIPPERS))} (default {AG95.name})")
     p.add_argument("--mode", choices=MODES, default="adaptive",
                    help="adaptive (default) or paper (the paper's method as printed)")
+    p.add_argument("--method", choices=method_names(), default=None,
+                   help="grasp method by name (adaptive and paper are the ellipsoid estimator's modes; "
+                        "the others are baselines); overrides --mode")
     p.add_argument("--fit-method", choices=FIT_METHODS, default="auto",
                    help="ellipsoid fit (default auto)")
     p.add_argument("--from-above", type=_cone_angle, metavar="DEG",
@@ -326,6 +337,8 @@ def _nonnegative_float(text: str) -> float:
 
 
 def _add_demo(sub) -> None:
+    from ..estimation.methods import method_names
+
     p = sub.add_parser(
         "demo",
         help="run one full simulated pick and write pictures of it",
@@ -340,11 +353,15 @@ def _add_demo(sub) -> None:
     p.add_argument("--noise", type=_nonnegative_float, default=0.005, metavar="SIGMA",
                    help="the paper's Gaussian noise on each target point, metres (default 0.005)")
     p.add_argument("--seed", type=int, default=0, help="seed of the placement and the noise (default 0)")
-    p.add_argument("--method", choices=("adaptive", "paper"), default="adaptive",
-                   help="estimator mode (default adaptive)")
+    p.add_argument("--method", choices=method_names(), default="adaptive",
+                   help="grasp method (default adaptive)")
     p.add_argument("--out", default="demo_out", metavar="DIR", help="output folder (default demo_out)")
     p.add_argument("--meshcat", action="store_true", help="serve the live Meshcat view on localhost and print its URL")
     p.set_defaults(func=cmd_demo)
+
+
+#: subcommands defined in egrasp_drake.apps.cmd_<name> (absent modules are skipped)
+COMMAND_MODULES = ("bench", "report", "train_pointnet")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -359,6 +376,18 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=_Parser)
     _add_estimate(sub)
     _add_demo(sub)
+    # further commands live in their own modules egrasp_drake.apps.cmd_<name>,
+    # each with add_parser(subparsers) that sets ``func``
+    import importlib
+
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(f"{__package__}.cmd_{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__package__}.cmd_{name}":
+                raise
+            continue
+        module.add_parser(sub)
     return parser
 
 

@@ -30,8 +30,9 @@ class GraspOutcome:
         return f"GraspOutcome(grasp={'<Grasp>' if self.grasp else None}, error={self.error!r})"
 
 
-class EllipsoidGraspSystem(LeafSystem):
-    """Wraps :class:`GraspEstimator`.
+class GraspEstimationSystem(LeafSystem):
+    """Wraps a grasp method (see ``estimation.methods``: ``estimate(target,
+    environment, X_WB) -> Grasp``).
 
     Input ports:
         target_cloud (PointCloud, W), environment_cloud (PointCloud, W; optional),
@@ -42,9 +43,9 @@ class EllipsoidGraspSystem(LeafSystem):
     The estimate is computed once per input change (a cache entry).
     """
 
-    def __init__(self, params: GraspEstimatorParams | None = None):
+    def __init__(self, method):
         super().__init__()
-        self.estimator = GraspEstimator(params)
+        self.estimator = method
         self._target = self.DeclareAbstractInputPort("target_cloud", AbstractValue.Make(PointCloud(0)))
         self._env = self.DeclareAbstractInputPort("environment_cloud", AbstractValue.Make(PointCloud(0)))
         self._X_WB = self.DeclareAbstractInputPort("X_WB", AbstractValue.Make(RigidTransform()))
@@ -74,3 +75,49 @@ class EllipsoidGraspSystem(LeafSystem):
     def _calc_X_WG(self, context, output):
         outcome = self._cache.Eval(context)
         output.set_value(outcome.grasp.X_WG if outcome.grasp is not None else RigidTransform())
+
+
+class EllipsoidGraspSystem(GraspEstimationSystem):
+    """:class:`GraspEstimationSystem` around the ellipsoid :class:`GraspEstimator`
+    (``params.mode``: "adaptive" or "paper"); same ports."""
+
+    def __init__(self, params: GraspEstimatorParams | None = None):
+        super().__init__(GraspEstimator(params))
+
+
+class GraspValidatorSystem(LeafSystem):
+    """Wraps :class:`~egrasp_drake.systems.validation.GraspValidator`.
+
+    Input ports:
+        grasp (:class:`GraspOutcome`), environment_cloud (PointCloud, W),
+        arm.position_measured (n: the IK seed).
+    Output ports:
+        validation (:class:`ValidationResult`, or None when there is no grasp to
+        validate), computed once per input change.
+    """
+
+    def __init__(self, validator):
+        super().__init__()
+        self.validator = validator
+        n = len(validator.arm_q_index)
+        self._grasp = self.DeclareAbstractInputPort("grasp", AbstractValue.Make(GraspOutcome()))
+        self._env = self.DeclareAbstractInputPort("environment_cloud", AbstractValue.Make(PointCloud(0)))
+        self._q = self.DeclareVectorInputPort("arm.position_measured", n)
+        self._cache = self.DeclareCacheEntry(
+            "validation",
+            ValueProducer(allocate=AbstractValue.Make(object()).Clone, calc=self._validate),
+            {self.all_input_ports_ticket()},
+        )
+        self.DeclareAbstractOutputPort("validation", lambda: AbstractValue.Make(object()),
+                                       self._calc, {self._cache.ticket()})
+
+    def _validate(self, context, value):
+        outcome = self._grasp.Eval(context)
+        if outcome.grasp is None:
+            value.set_value(None)
+            return
+        env = from_point_cloud(self._env.Eval(context))
+        value.set_value(self.validator.validate(outcome.grasp, env, q_seed=np.array(self._q.Eval(context))))
+
+    def _calc(self, context, output):
+        output.set_value(self._cache.Eval(context))

@@ -30,7 +30,8 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from ..estimation.grasp import Grasp, GraspEstimatorParams
 from .drake_values import from_point_cloud
-from .grasp_systems import EllipsoidGraspSystem, GraspOutcome
+from ..estimation.methods import make_method
+from .grasp_systems import EllipsoidGraspSystem, GraspEstimationSystem, GraspOutcome, GraspValidatorSystem
 from .perception import TargetExtractionParams, TargetExtractionSystem
 from .scenario import Scenario, load_scenario
 from .station import camera_intrinsics, make_station
@@ -114,23 +115,24 @@ class PickController(LeafSystem):
 
     Input ports:
         arm.position_measured (n), gripper.state_measured (2: opening, rate),
-        grasp (:class:`GraspOutcome`), environment_cloud (PointCloud, W),
-        perception_status (str: "" or why perception failed).
+        perception_status (str: "" or why perception failed),
+        grasp (:class:`GraspOutcome`), validation (:class:`ValidationResult` or None).
     Output ports:
         arm.position (n), gripper.position (1: opening, m), status (:class:`PickStatus`).
+    The three perception-side inputs are evaluated once, at the observation,
+    in that order (so each stage's wall time is measured on its own).
     """
 
-    def __init__(self, validator: GraspValidator, params: PickParams | None = None, max_opening: float = 0.085):
+    def __init__(self, num_joints: int = 6, params: PickParams | None = None, max_opening: float = 0.085):
         super().__init__()
-        self.validator = validator
         self.params = params or PickParams()
         self.max_opening = float(max_opening)
-        n = len(validator.arm_q_index)
+        n = int(num_joints)
         self._q = self.DeclareVectorInputPort("arm.position_measured", n)
         self._gripper = self.DeclareVectorInputPort("gripper.state_measured", 2)
-        self._grasp = self.DeclareAbstractInputPort("grasp", AbstractValue.Make(GraspOutcome()))
-        self._env = self.DeclareAbstractInputPort("environment_cloud", AbstractValue.Make(PointCloud(0)))
         self._perception = self.DeclareAbstractInputPort("perception_status", AbstractValue.Make(""))
+        self._grasp = self.DeclareAbstractInputPort("grasp", AbstractValue.Make(GraspOutcome()))
+        self._validation = self.DeclareAbstractInputPort("validation", AbstractValue.Make(object()))
         self._state = self.DeclareAbstractState(AbstractValue.Make(PickStatus()))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialise)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.params.period, 0.0, self._update)
@@ -168,7 +170,6 @@ class PickController(LeafSystem):
         timings = dict(s.timings)
         t0 = time.perf_counter()
         problem = self._perception.Eval(context)           # renders, extracts the target
-        env = from_point_cloud(self._env.Eval(context))
         timings["perception"] = time.perf_counter() - t0
         s = replace(s, stage="observe", times={**s.times, "observe": t}, timings=timings, q_hold=q_now)
         if problem:
@@ -180,7 +181,7 @@ class PickController(LeafSystem):
             return self._fail(s, t, "estimation", outcome.error)
         grasp = outcome.grasp
         t2 = time.perf_counter()
-        result = self.validator.validate(grasp, env, q_seed=q_now)
+        result: ValidationResult = self._validation.Eval(context)
         timings["validation"] = time.perf_counter() - t2
         s = replace(s, grasp=grasp, validation=result, timings=timings)
         if not result.ok:
@@ -247,7 +248,8 @@ class PickDiagram:
     plant: object
     controller: PickController
     extraction: TargetExtractionSystem
-    estimator: EllipsoidGraspSystem
+    estimator: GraspEstimationSystem
+    validator: GraspValidatorSystem
     scenario: Scenario
     target: str
     camera: str
@@ -292,15 +294,18 @@ def make_pick_diagram(scenario: Scenario | str, *, target: str | None = None, me
         K, target_label=int(target_body), ignore_labels=robot_labels(plant, scenario),
         gaussian_sigma=noise, seed=seed)))
     gripper_spec = scenario.gripper.spec.spec
-    est_params = estimator_params or GraspEstimatorParams(gripper=gripper_spec, mode=method)
-    estimator = builder.AddNamedSystem("grasp_estimator", EllipsoidGraspSystem(est_params))
+    if estimator_params is not None:
+        estimator = EllipsoidGraspSystem(estimator_params)
+    else:
+        estimator = GraspEstimationSystem(make_method(method, gripper_spec))
+    estimator = builder.AddNamedSystem("grasp_estimator", estimator)
     a = scenario.arm
     X_WB = a.base_pose.GetDeterministicValue()
     wrist = cam.pose.GetDeterministicValue() if cam.mode == "wrist" else None
-    validator = GraspValidator(a.model, scenario.gripper.model, X_WB=X_WB, wrist_camera=wrist,
-                               params=validator_params)
+    validator = builder.AddNamedSystem("grasp_validator", GraspValidatorSystem(GraspValidator(
+        a.model, scenario.gripper.model, X_WB=X_WB, wrist_camera=wrist, params=validator_params)))
     controller = builder.AddNamedSystem("pick_controller", PickController(
-        validator, pick_params, max_opening=gripper_spec.max_opening))
+        len(a.spec.joint_names), pick_params, max_opening=gripper_spec.max_opening))
     base = builder.AddNamedSystem("arm_base_pose", ConstantValueSource(AbstractValue.Make(X_WB)))
 
     c, g = cam.name, scenario.gripper.name
@@ -310,8 +315,11 @@ def make_pick_diagram(scenario: Scenario | str, *, target: str | None = None, me
     builder.Connect(extraction.GetOutputPort("target_cloud"), estimator.GetInputPort("target_cloud"))
     builder.Connect(extraction.GetOutputPort("environment_cloud"), estimator.GetInputPort("environment_cloud"))
     builder.Connect(base.get_output_port(), estimator.GetInputPort("X_WB"))
+    builder.Connect(estimator.GetOutputPort("grasp"), validator.GetInputPort("grasp"))
+    builder.Connect(extraction.GetOutputPort("environment_cloud"), validator.GetInputPort("environment_cloud"))
+    builder.Connect(station.GetOutputPort(f"{a.name}.position_measured"), validator.GetInputPort("arm.position_measured"))
     builder.Connect(estimator.GetOutputPort("grasp"), controller.GetInputPort("grasp"))
-    builder.Connect(extraction.GetOutputPort("environment_cloud"), controller.GetInputPort("environment_cloud"))
+    builder.Connect(validator.GetOutputPort("validation"), controller.GetInputPort("validation"))
     builder.Connect(extraction.GetOutputPort("status"), controller.GetInputPort("perception_status"))
     builder.Connect(station.GetOutputPort(f"{a.name}.position_measured"), controller.GetInputPort("arm.position_measured"))
     builder.Connect(station.GetOutputPort(f"{g}.state_measured"), controller.GetInputPort("gripper.state_measured"))
@@ -322,4 +330,5 @@ def make_pick_diagram(scenario: Scenario | str, *, target: str | None = None, me
     builder.ExportOutput(station.GetOutputPort(f"{c}.rgb_image"), "rgb_image")
     diagram = builder.Build()
     diagram.set_name("pick")
-    return PickDiagram(diagram, station, plant, controller, extraction, estimator, scenario, target, cam.name)
+    return PickDiagram(diagram, station, plant, controller, extraction, estimator, validator, scenario, target,
+                       cam.name)

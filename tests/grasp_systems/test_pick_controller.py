@@ -7,7 +7,6 @@ import pytest
 from pydrake.systems.framework import Context
 
 from egrasp_drake import ROBOTIQ_2F85, GraspEstimator, GraspEstimatorParams
-from egrasp_drake.systems.drake_values import to_point_cloud
 from egrasp_drake.systems.grasp_systems import GraspOutcome
 from egrasp_drake.systems.pick import PickController, PickParams
 from egrasp_drake.systems.validation import GraspValidator
@@ -23,19 +22,19 @@ def validator():
 
 
 @pytest.fixture(scope="module")
-def scene_and_grasp():
+def scene_and_grasp(validator):
     scene = tabletop("box", seed=3, xy=(0.85, 0.05))
     grasp = GraspEstimator(GraspEstimatorParams(gripper=ROBOTIQ_2F85)).estimate(scene.target, scene.environment)
-    return scene, grasp
+    return scene, grasp, validator.validate(grasp, scene.environment, q_seed=HOME)
 
 
-def make(controller: PickController, outcome: GraspOutcome, env: np.ndarray, perception: str = "",
+def make(controller: PickController, outcome: GraspOutcome, validation, perception: str = "",
          opening: float = 0.085):
     ctx = controller.CreateDefaultContext()
     controller.GetInputPort("arm.position_measured").FixValue(ctx, HOME)
     controller.GetInputPort("gripper.state_measured").FixValue(ctx, [opening, 0.0])
     controller.GetInputPort("grasp").FixValue(ctx, outcome)
-    controller.GetInputPort("environment_cloud").FixValue(ctx, to_point_cloud(env))
+    controller.GetInputPort("validation").FixValue(ctx, validation)
     controller.GetInputPort("perception_status").FixValue(ctx, perception)
     return ctx
 
@@ -56,11 +55,11 @@ class Runner:
 
 
 def test_failures_before_motion_are_reported_and_the_arm_holds(validator, scene_and_grasp):
-    scene, grasp = scene_and_grasp
-    c = PickController(validator)
+    scene, grasp, validation = scene_and_grasp
+    c = PickController(6)
     for outcome, perception, stage in ((GraspOutcome(None, "object too wide"), "", "estimation"),
                                        (GraspOutcome(grasp), "empty view: no valid depth pixels", "perception")):
-        ctx = make(c, outcome, scene.environment, perception)
+        ctx = make(c, outcome, validation, perception)
         status = Runner(c, ctx).to(0.2)
         assert status.stage == "failed" and status.failed_stage == stage
         assert status.reason in ("object too wide", "empty view: no valid depth pixels")
@@ -68,10 +67,10 @@ def test_failures_before_motion_are_reported_and_the_arm_holds(validator, scene_
 
 
 def test_plan_realises_the_validated_joint_targets_and_the_lift_profile(validator, scene_and_grasp):
-    scene, grasp = scene_and_grasp
+    scene, grasp, validation = scene_and_grasp
     p = PickParams()
-    c = PickController(validator, p, max_opening=0.085)
-    ctx = make(c, GraspOutcome(grasp), scene.environment)
+    c = PickController(6, p, max_opening=0.085)
+    ctx = make(c, GraspOutcome(grasp), validation)
     run = Runner(c, ctx)
     status = run.to(p.settle_time + p.period)
     assert status.stage == "approach", status.reason
@@ -107,9 +106,9 @@ def test_plan_realises_the_validated_joint_targets_and_the_lift_profile(validato
 
 
 def test_fingers_closing_on_nothing_is_an_execution_failure(validator, scene_and_grasp):
-    scene, grasp = scene_and_grasp
-    c = PickController(validator)
-    ctx = make(c, GraspOutcome(grasp), scene.environment, opening=0.0005)
+    scene, grasp, validation = scene_and_grasp
+    c = PickController(6)
+    ctx = make(c, GraspOutcome(grasp), validation, opening=0.0005)
     run = Runner(c, ctx)
     status = run.to(0.1)
     status = run.to(status.times["lift"] + 0.05)

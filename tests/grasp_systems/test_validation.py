@@ -86,3 +86,24 @@ def test_the_table_becomes_one_box_with_its_top_on_the_plane(validator):
     top = X.translation() + X.rotation().matrix()[:, 2] * size[2] / 2
     assert abs(top[2]) < 2e-3 and abs(X.rotation().matrix()[2, 2]) > 0.999
     assert len(boxes) == 1  # a bare table: nothing off the plane
+
+
+def test_validator_system_matches_the_validator(validator):
+    from egrasp_drake.systems.drake_values import from_point_cloud, to_point_cloud
+    from egrasp_drake.systems.grasp_systems import GraspOutcome, GraspValidatorSystem
+
+    scene = tabletop("box", seed=2, xy=(0.85, 0.0))
+    grasp = estimate(scene)
+    system = GraspValidatorSystem(validator)
+    ctx = system.CreateDefaultContext()
+    system.GetInputPort("grasp").FixValue(ctx, GraspOutcome(grasp))
+    system.GetInputPort("environment_cloud").FixValue(ctx, to_point_cloud(scene.environment))
+    system.GetInputPort("arm.position_measured").FixValue(ctx, validator.home)
+    out = system.GetOutputPort("validation").Eval(ctx)
+    env32 = from_point_cloud(to_point_cloud(scene.environment))
+    expect = validator.validate(grasp, env32, q_seed=validator.home)
+    assert out.ok and expect.ok and out.index == expect.index
+    for a, b in ((out.q_pregrasp, expect.q_pregrasp), (out.q_grasp, expect.q_grasp), (out.q_lift, expect.q_lift)):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+    system.GetInputPort("grasp").FixValue(ctx, GraspOutcome(None, "nothing"))
+    assert system.GetOutputPort("validation").Eval(ctx) is None
