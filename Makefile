@@ -10,7 +10,7 @@ $(STAMP): pyproject.toml scripts/check_system_deps.sh
 	bash scripts/check_system_deps.sh
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[dev]"
+	$(PY) -m pip install -q -e ".[dev,learning]"
 	touch $(STAMP)
 
 venv: $(STAMP)
