@@ -114,7 +114,8 @@ def _observed(pick: PickDiagram, context, status: PickStatus, keep: dict, meshca
 def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, noise: float = 0.005,
              seed: int = 0, method: str = "adaptive", meshcat=None, pick_params: PickParams | None = None,
              placement_seed: int | None = None, keep=None, record: bool = False,
-             camera: str | None = None) -> TrialResult:
+             camera: str | None = None, validator_params=None, success_height: float = SUCCESS_HEIGHT,
+             cache: dict | None = None) -> TrialResult:
     """Build the scene, place the object (seeded), run the pick, judge it.
 
     ``seed`` seeds both the placement and the noise draw unless
@@ -123,11 +124,29 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
     (``camera_rgb``, with ``X_WC`` and the clouds) for callers that want
     images.  With ``meshcat`` and ``record``, the run is recorded in it and
     the perceived cloud, ellipsoid and grasp frame are drawn.
+
+    ``validator_params`` (``GraspValidatorParams``; its ``lift_height`` is
+    the lift the arm is planned to) and ``success_height`` (how far up the
+    object must end) are for the benchmark harness.  ``cache`` (a dict the
+    caller keeps across trials, without meshcat): the pick diagram for the
+    same scenario source, objects, method, camera and parameters is built
+    once and reused; each trial runs from a fresh default context with its
+    own noise draw, so its outcome is the same as with a new diagram.
     """
     t0 = time.perf_counter()
     scenario = scenario_with_object(scenario, obj)
-    pick = make_pick_diagram(scenario, method=method, noise=noise, seed=seed, meshcat=meshcat,
-                             pick_params=pick_params, camera=camera)
+    key = None
+    if cache is not None and meshcat is None:
+        key = (scenario.source, tuple((o.name, o.model) for o in scenario.objects), method, camera,
+               repr(pick_params), repr(validator_params))
+    pick = cache.get(key) if key is not None else None
+    if pick is None:
+        pick = make_pick_diagram(scenario, method=method, noise=noise, seed=seed, meshcat=meshcat,
+                                 pick_params=pick_params, camera=camera, validator_params=validator_params)
+        if key is not None:
+            cache[key] = pick
+    else:  # the extraction reads its noise and seed when it runs
+        pick.extraction.params = dataclasses.replace(pick.extraction.params, gaussian_sigma=noise, seed=seed)
     simulator = Simulator(pick.diagram)
     context = simulator.get_mutable_context()
     poses = sample_placements(scenario, seed if placement_seed is None else placement_seed)
@@ -165,12 +184,12 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
     distance = float(np.hypot(*(X_WO0.translation()[:2] - base[:2])))
     if status.stage == "failed":
         outcome, reason = status.failed_stage, status.reason
-    elif lifted >= SUCCESS_HEIGHT and _between_fingers(pick, context, X_WO):
+    elif lifted >= success_height and _between_fingers(pick, context, X_WO):
         outcome, reason = "success", ""
-    elif lifted_at_top is not None and lifted_at_top >= SUCCESS_HEIGHT:
+    elif lifted_at_top is not None and lifted_at_top >= success_height:
         outcome, reason = "slip", f"lifted {lifted_at_top:.3f} m, then lost during the hold (now {lifted:.3f} m)"
     else:
-        outcome, reason = "execution", f"the object came up {lifted:.3f} m (needs {SUCCESS_HEIGHT} m)"
+        outcome, reason = "execution", f"the object came up {lifted:.3f} m (needs {success_height} m)"
     g = status.grasp
     timings = {**status.timings, "build": t_build, "simulation": t_sim - sum(status.timings.values()),
                "total": time.perf_counter() - t0}

@@ -1,0 +1,333 @@
+"""Benchmark grids: YAML files (``sim/benchmarks/*.yaml``) loaded into typed
+dataclasses, and the trials they define.
+
+A grid names a scenario, the objects, the distance bins, the noise levels,
+the number of trials per cell and the pick's success criterion::
+
+    name: paper_table1
+    scenario: ../tabletop.yaml        # relative to this file, or a name in sim/
+    trials: 1000                      # per cell (object x distance x noise)
+    methods: [adaptive, paper]        # default for --methods
+    objects: [pen, banana, apple, bottle, can, gamepad, scissors, glasses_case]
+    distances:                        # horizontal distance from the arm base (m)
+      - {name: d1, min: 0.6, max: 0.8}
+      - {name: d2, min: 0.8, max: 1.0}
+      - {name: d3, min: 1.0, max: 1.2}
+    noise_mm: [5, 10, 15]             # Gaussian sigma on each target point
+    success_height: 0.20              # the object must end this far up (m)
+    lift_height: 0.22                 # how far the grasp is lifted (m)
+    lift_peak_acceleration: 4.0       # m/s^2
+    hold_time: 1.0                    # s
+    seed: 0                           # the grid's base seed
+    distractors_follow_bin: true      # other randomly placed objects use the bin too
+
+A *cell* is one (object, distance bin, noise level), named
+``"<object>/<bin>/<noise mm>mm"`` (``can/d2/10mm``).  Trial ``index`` of a cell
+has seeds derived from the grid seed, the cell and the index only -- never
+from the method -- so every method sees the same placements and noise draws:
+the placement seed from (seed, object, bin, index), so the noise levels of
+one object and bin also share placements; the noise seed from (seed, cell,
+index).
+
+Errors are :class:`GridError` naming the file and the key (``distances[1].max``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from ...estimation.errors import EgraspError
+
+__all__ = ["DistanceBin", "Grid", "GridError", "Trial", "load_grid", "derive_seed", "GRID_DIR"]
+
+#: The repository's ``sim/benchmarks/`` folder of grids.
+GRID_DIR = Path(__file__).resolve().parents[3] / "sim" / "benchmarks"
+
+
+class GridError(EgraspError):
+    """A grid file or value is wrong; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class DistanceBin:
+    """A distance annulus around the arm base: ``min`` <= d <= ``max`` (m)."""
+
+    name: str
+    min: float
+    max: float
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One trial of a grid: what :func:`~egrasp_drake.apps.bench.runner.run_trial` needs."""
+
+    grid: str
+    method: str
+    object: str
+    bin: DistanceBin
+    noise: float          # sigma, m
+    index: int
+    placement_seed: int
+    noise_seed: int
+
+    @property
+    def cell(self) -> str:
+        return cell_name(self.object, self.bin.name, self.noise)
+
+    @property
+    def key(self) -> tuple[str, str, str, int]:
+        return (self.grid, self.method, self.cell, self.index)
+
+    @property
+    def trial_id(self) -> str:
+        """``method/object/bin/noise/index`` (also accepted by ``egrasp demo --replay``)."""
+        return f"{self.method}/{self.cell}/{self.index}"
+
+
+def cell_name(obj: str, bin_name: str, noise: float) -> str:
+    return f"{obj}/{bin_name}/{_mm(noise)}mm"
+
+
+def _mm(noise: float) -> str:
+    return f"{1e3 * noise:g}"
+
+
+def derive_seed(*parts) -> int:
+    """A seed in [0, 2**31) from ``parts`` (stable across runs, machines and Python versions)."""
+    h = hashlib.sha256("\x1f".join(str(p) for p in parts).encode()).digest()
+    return int.from_bytes(h[:8], "little") % (2 ** 31)
+
+
+@dataclass
+class Grid:
+    """A benchmark grid (see the module docstring)."""
+
+    name: str
+    scenario: str                      # resolved: a file path, or a name in sim/
+    trials: int
+    objects: list[str]
+    distances: list[DistanceBin]
+    noise: list[float]                 # sigmas, m
+    methods: list[str] = field(default_factory=lambda: ["adaptive"])
+    success_height: float = 0.20
+    lift_height: float = 0.22
+    lift_peak_acceleration: float = 4.0
+    hold_time: float = 1.0
+    seed: int = 0
+    distractors_follow_bin: bool = True
+    source: str = "<grid>"
+
+    # -- cells and trials -------------------------------------------------------
+    def cells(self) -> list[tuple[str, DistanceBin, float]]:
+        return [(o, b, n) for o in self.objects for b in self.distances for n in self.noise]
+
+    def trial(self, method: str, obj: str, bin: DistanceBin, noise: float, index: int) -> Trial:
+        return Trial(self.name, method, obj, bin, noise, index,
+                     placement_seed=derive_seed(self.seed, "placement", obj, bin.name, index),
+                     noise_seed=derive_seed(self.seed, "noise", cell_name(obj, bin.name, noise), index))
+
+    def all_trials(self, methods: list[str], trials: int | None = None) -> list[Trial]:
+        """Every trial, ordered so that a partial run is balanced: index-major
+        in blocks (every cell gets its first trials before any gets more), and
+        inside a block grouped by (object, method) so a worker reuses its diagram."""
+        n = self.trials if trials is None else trials
+        block = 8
+        out = []
+        for start in range(0, n, block):
+            for obj in self.objects:
+                for m in methods:
+                    for b in self.distances:
+                        for s in self.noise:
+                            for i in range(start, min(n, start + block)):
+                                out.append(self.trial(m, obj, b, s, i))
+        return out
+
+    def trial_from_id(self, method: str, cell: str, index: int) -> Trial:
+        for o, b, n in self.cells():
+            if cell_name(o, b.name, n) == cell:
+                return self.trial(method, o, b, n, index)
+        raise GridError(f"{self.source}: no cell {cell!r}")
+
+    # -- identity -----------------------------------------------------------------
+    def spec(self) -> dict:
+        """What the trials' outcomes depend on (not the trial count nor the methods)."""
+        d = dataclasses.asdict(self)
+        for k in ("trials", "methods", "source"):
+            d.pop(k)
+        d["scenario_text"] = _scenario_text(self.scenario)
+        return d
+
+    def fingerprint(self) -> str:
+        return hashlib.sha256(json.dumps(self.spec(), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _scenario_text(scenario: str) -> str:
+    p = Path(scenario)
+    if not p.exists():
+        from ...systems.scenario import SIM_DIR
+
+        p = SIM_DIR / (scenario if scenario.endswith(".yaml") else scenario + ".yaml")
+    try:
+        return p.read_text()
+    except OSError:
+        return scenario
+
+
+# ---------------------------------------------------------------------------
+# loading
+
+_KEYS = {
+    "name": str, "scenario": str, "trials": int, "methods": list, "objects": list, "distances": list,
+    "noise_mm": list, "success_height": float, "lift_height": float, "lift_peak_acceleration": float,
+    "hold_time": float, "seed": int, "distractors_follow_bin": bool,
+}
+_REQUIRED = ("name", "scenario", "trials", "objects", "distances", "noise_mm")
+
+
+def resolve_grid_path(path_or_name: str | Path) -> Path:
+    """A grid file, or the name of one in ``sim/benchmarks/`` (``quick``)."""
+    p = Path(path_or_name)
+    if p.exists():
+        return p
+    named = GRID_DIR / (p.name if p.suffix == ".yaml" else p.name + ".yaml")
+    if p.parent == Path(".") and named.exists():
+        return named
+    known = sorted(q.stem for q in GRID_DIR.glob("*.yaml"))
+    raise GridError(f"grid {str(path_or_name)!r}: file not found (grids in {GRID_DIR}: {', '.join(known)})")
+
+
+def load_grid(path_or_name: str | Path, *, check_names: bool = True) -> Grid:
+    """Load and check a grid file (see the module docstring); raises
+    :class:`GridError` naming the file and the key for every problem."""
+    path = resolve_grid_path(path_or_name)
+    src = str(path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise GridError(f"{src}: not valid YAML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GridError(f"{src}: cannot be read: {exc}") from None
+    return grid_from_dict(raw, src, base_dir=path.parent, check_names=check_names)
+
+
+def grid_from_dict(raw, src: str = "<grid>", base_dir: Path | None = None, check_names: bool = True) -> Grid:
+    def fail(key, msg):
+        raise GridError(f"{src}: key '{key}': {msg}")
+
+    if not isinstance(raw, dict):
+        raise GridError(f"{src}: expected a mapping of grid keys ({', '.join(_KEYS)}), got {type(raw).__name__}")
+    for k in raw:
+        if k not in _KEYS:
+            fail(k, f"unknown key; known keys: {', '.join(_KEYS)}")
+    for k in _REQUIRED:
+        if k not in raw:
+            fail(k, "missing (required)")
+
+    def typed(key, value, t):
+        if t is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if t is int and isinstance(value, bool) or not isinstance(value, t):
+            fail(key, f"expected {t.__name__}, got {type(value).__name__} {value!r}")
+        return value
+
+    vals = {k: typed(k, v, _KEYS[k]) for k, v in raw.items()}
+    name = vals["name"].strip()
+    if not name or "/" in name:
+        fail("name", f"must be a non-empty name without '/', got {vals['name']!r}")
+    if vals["trials"] < 1:
+        fail("trials", f"must be >= 1, got {vals['trials']}")
+
+    def str_list(key):
+        items = vals[key]
+        if not items:
+            fail(key, "must not be empty")
+        for i, x in enumerate(items):
+            if not isinstance(x, str) or not x:
+                fail(f"{key}[{i}]", f"expected a name, got {x!r}")
+        if len(set(items)) != len(items):
+            fail(key, f"has duplicates: {items}")
+        return list(items)
+
+    objects = str_list("objects")
+    methods = str_list("methods") if "methods" in vals else ["adaptive"]
+    if check_names:
+        from ...systems import models as M
+
+        for i, o in enumerate(objects):
+            if o not in M.OBJECTS:
+                fail(f"objects[{i}]", f"unknown object {o!r}; known: {', '.join(sorted(M.OBJECTS))}")
+        check_methods(methods, f"{src}: key 'methods'")
+
+    bins = []
+    for i, b in enumerate(vals["distances"]):
+        k = f"distances[{i}]"
+        if not isinstance(b, dict):
+            fail(k, f"expected a mapping {{name, min, max}}, got {b!r}")
+        for kk in b:
+            if kk not in ("name", "min", "max"):
+                fail(f"{k}.{kk}", "unknown key; known keys: name, min, max")
+        for kk in ("name", "min", "max"):
+            if kk not in b:
+                fail(f"{k}.{kk}", "missing (required)")
+        bname = typed(f"{k}.name", b["name"], str)
+        lo, hi = typed(f"{k}.min", b["min"], float), typed(f"{k}.max", b["max"], float)
+        if not 0 < lo < hi:
+            fail(k, f"needs 0 < min < max (m), got min {lo}, max {hi}")
+        if not bname or "/" in bname:
+            fail(f"{k}.name", f"must be a non-empty name without '/', got {bname!r}")
+        bins.append(DistanceBin(bname, lo, hi))
+    if not bins:
+        fail("distances", "must not be empty")
+    if len({b.name for b in bins}) != len(bins):
+        fail("distances", "bin names must be unique")
+
+    noise = []
+    for i, n in enumerate(vals["noise_mm"]):
+        n = typed(f"noise_mm[{i}]", n, float)
+        if not 0 <= n < 1000:
+            fail(f"noise_mm[{i}]", f"must be a sigma in mm, 0 <= sigma < 1000, got {n}")
+        noise.append(n / 1e3)
+    if not noise:
+        fail("noise_mm", "must not be empty")
+    if len({_mm(n) for n in noise}) != len(noise):
+        fail("noise_mm", "has duplicates")
+
+    for k in ("success_height", "lift_height", "lift_peak_acceleration", "hold_time"):
+        if k in vals and not vals[k] > 0:
+            fail(k, f"must be > 0, got {vals[k]}")
+    grid = Grid(name=name, scenario=_resolve_scenario(vals["scenario"], base_dir, src), trials=vals["trials"],
+                objects=objects, distances=bins, noise=noise, methods=methods, source=src,
+                **{k: vals[k] for k in ("success_height", "lift_height", "lift_peak_acceleration", "hold_time",
+                                        "seed", "distractors_follow_bin") if k in vals})
+    if grid.success_height > grid.lift_height:
+        fail("success_height", f"{grid.success_height} m can never be reached with lift_height {grid.lift_height} m")
+    return grid
+
+
+def _resolve_scenario(text: str, base_dir: Path | None, src: str) -> str:
+    from ...systems.scenario import SIM_DIR
+
+    p = Path(text)
+    if base_dir is not None and not p.is_absolute() and (base_dir / p).exists():
+        return str((base_dir / p).resolve())
+    if p.is_absolute() and p.exists():
+        return str(p)
+    if (SIM_DIR / (text if text.endswith(".yaml") else text + ".yaml")).exists():
+        return text
+    raise GridError(f"{src}: key 'scenario': no scenario {text!r} (relative to {base_dir}, or a name in {SIM_DIR})")
+
+
+def check_methods(methods: list[str], where: str = "--methods") -> None:
+    """Raise :class:`GridError` for a method that is not registered."""
+    from ...estimation.methods import method_names
+
+    known = method_names()
+    for m in methods:
+        if m not in known:
+            raise GridError(f"{where}: unknown grasp method {m!r}; known: {', '.join(known)}")

@@ -1,0 +1,389 @@
+"""Running a grid's trials: one trial (:func:`run_trial`, the unit that a
+worker runs), a local process pool (the default) and Ray, all driven by
+:func:`run_grid`, which commits each finished trial to the database in the
+driver process.
+
+Workers limit BLAS/OpenMP to one thread each and keep the pick diagrams they
+build (one per scenario, object and method), reusing them across trials
+with a fresh context per trial (the outcome is the same as with a new
+diagram; it saves the ~0.15 s build).
+
+A pool worker that dies (killed, or a crash in native code) breaks the pool:
+the driver starts a new one and re-runs the trials that were in flight (up
+to three times, then the trial is stored with outcome ``error``).  Ray
+retries such tasks itself.  Pool workers exit when the driver dies.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import json
+import os
+import socket
+import sys
+import threading
+import time
+import traceback
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from typing import Callable
+
+from .grid import Grid, GridError, Trial
+from .progress import Progress
+from .store import DatabaseError, ResultStore, code_version
+
+__all__ = ["TrialSettings", "run_trial", "run_grid", "RunSummary", "THREAD_VARS"]
+
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
+               "VECLIB_MAXIMUM_THREADS", "BLIS_NUM_THREADS")
+MAX_ATTEMPTS = 3
+
+
+@dataclass(frozen=True)
+class TrialSettings:
+    """What every trial of a grid shares (picklable, small)."""
+
+    scenario: str
+    success_height: float
+    lift_height: float
+    lift_peak_acceleration: float
+    hold_time: float
+    distractors_follow_bin: bool
+    code_version: str
+
+    @classmethod
+    def from_grid(cls, grid: Grid, version: str | None = None) -> "TrialSettings":
+        return cls(grid.scenario, grid.success_height, grid.lift_height, grid.lift_peak_acceleration,
+                   grid.hold_time, grid.distractors_follow_bin, version or code_version())
+
+
+# ---------------------------------------------------------------------------
+# one trial (runs in a worker)
+
+_SCENARIOS: dict = {}
+_PICK_CACHE: collections.OrderedDict = collections.OrderedDict()
+_PICK_CACHE_SIZE = 4
+
+
+class _BoundedCache(dict):
+    """run_pick's diagram cache, keeping the most recently added few."""
+
+    def __setitem__(self, key, value):
+        super().__setitem__(key, value)
+        while len(self) > _PICK_CACHE_SIZE:
+            del self[next(iter(self))]
+
+
+_DIAGRAMS = _BoundedCache()
+
+
+def trial_scenario(settings: TrialSettings, trial: Trial):
+    """The scenario of a trial: the grid's, with the target model replaced by
+    the trial's object and its random placement restricted to the distance bin
+    (and the other randomly placed objects' too, with ``distractors_follow_bin``)."""
+    from ..pick import scenario_with_object
+    from ...systems.scenario import load_scenario
+
+    base = _SCENARIOS.get(settings.scenario)
+    if base is None:
+        base = _SCENARIOS[settings.scenario] = load_scenario(settings.scenario)
+    sc = scenario_with_object(base, trial.object)
+    objs = []
+    for i, o in enumerate(sc.objects):
+        if o.placement is not None and (i == 0 or settings.distractors_follow_bin):
+            o = dataclasses.replace(o, placement=dataclasses.replace(
+                o.placement, min_distance=trial.bin.min, max_distance=trial.bin.max))
+        elif i == 0:
+            raise GridError(f"{sc.source}: the first object (the target) needs a random 'placement' "
+                            "for a benchmark grid")
+        objs.append(o)
+    return dataclasses.replace(sc, objects=objs)
+
+
+def pick_params(settings: TrialSettings):
+    from ...systems.pick import PickParams
+    from ...systems.validation import GraspValidatorParams
+
+    return (PickParams(lift_height=settings.lift_height, lift_peak_acceleration=settings.lift_peak_acceleration,
+                       hold_time=settings.hold_time),
+            GraspValidatorParams(lift_height=settings.lift_height))
+
+
+def trial_json(trial: Trial, settings: TrialSettings) -> str:
+    """Everything needed to re-run the trial (``egrasp demo --replay``)."""
+    return json.dumps({"trial": dataclasses.asdict(trial), "settings": dataclasses.asdict(settings)})
+
+
+def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict:
+    """Run one trial; returns its database row (never raises for a failed pick;
+    an unexpected exception becomes outcome ``error`` with the traceback)."""
+    from ..pick import run_pick
+
+    t0 = time.perf_counter()
+    row = {"grid": trial.grid, "method": trial.method, "cell": trial.cell, "idx": trial.index,
+           "object": trial.object, "bin": trial.bin.name, "bin_min": trial.bin.min, "bin_max": trial.bin.max,
+           "noise": trial.noise, "placement_seed": trial.placement_seed, "noise_seed": trial.noise_seed,
+           "code_version": settings.code_version, "worker": f"{socket.gethostname()}:{os.getpid()}",
+           "trial_json": trial_json(trial, settings)}
+    try:
+        scenario = trial_scenario(settings, trial)
+        pp, vp = pick_params(settings)
+        r = run_pick(scenario, None, noise=trial.noise, seed=trial.noise_seed, method=trial.method,
+                     placement_seed=trial.placement_seed, pick_params=pp, validator_params=vp,
+                     success_height=settings.success_height, cache=_DIAGRAMS if reuse else None)
+    except Exception as exc:  # a bug or a broken scene: stored, counted as a failure, shown in the report
+        tb = traceback.format_exc(limit=6)
+        row.update(outcome="error", success=0, failure_stage="error", reason=f"{type(exc).__name__}: {exc}",
+                   t_total=time.perf_counter() - t0, finished_at=time.time(),
+                   result_json=json.dumps({"traceback": tb}))
+        return row
+    t = r.timings
+    row.update(outcome=r.outcome, success=int(r.success), failure_stage="" if r.success else r.outcome,
+               reason=r.reason, lifted_height=r.lifted_height, distance=r.distance, width=r.width,
+               t_perception=t.get("perception"), t_estimation=t.get("estimation"),
+               t_validation=t.get("validation"), t_simulation=t.get("simulation"), t_build=t.get("build"),
+               t_total=t.get("total"), finished_at=time.time(), result_json=json.dumps(r.to_dict()))
+    return row
+
+
+def error_row(trial: Trial, settings: TrialSettings, reason: str) -> dict:
+    return {"grid": trial.grid, "method": trial.method, "cell": trial.cell, "idx": trial.index,
+            "object": trial.object, "bin": trial.bin.name, "bin_min": trial.bin.min, "bin_max": trial.bin.max,
+            "noise": trial.noise, "placement_seed": trial.placement_seed, "noise_seed": trial.noise_seed,
+            "outcome": "error", "success": 0, "failure_stage": "error", "reason": reason,
+            "code_version": settings.code_version, "finished_at": time.time(),
+            "trial_json": trial_json(trial, settings)}
+
+
+def limit_threads() -> None:
+    """One BLAS/OpenMP thread in this process (call before numpy/torch load their pools)."""
+    for v in THREAD_VARS:
+        os.environ[v] = "1"
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+
+
+def _init_pool_worker(parent_pid: int) -> None:
+    limit_threads()
+
+    def watch():  # exit when the driver is gone (kill -9 leaves no one to tell us)
+        while True:
+            if os.getppid() != parent_pid:
+                os._exit(1)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, daemon=True, name="parent-watch").start()
+
+
+# ---------------------------------------------------------------------------
+# the driver
+
+
+@dataclass
+class RunSummary:
+    total: int            # trials in the grid for these methods
+    already: int          # stored before this run
+    ran: int              # stored by this run
+    duplicates: int       # results of trials stored twice (ignored)
+    successes: int        # among those run now
+    wall: float
+    workers: int
+    backend: str
+
+    @property
+    def rate_per_min(self) -> float:
+        return 60.0 * self.ran / self.wall if self.wall > 0 else 0.0
+
+
+def preflight(grid: Grid, methods: list[str]) -> None:
+    """Unknown or unloadable methods, a broken scenario, a target without a
+    random placement: found here, before any trial runs."""
+    from ...estimation.methods import make_method
+    from ...systems.scenario import load_scenario
+
+    from .grid import check_methods
+
+    check_methods(methods)
+    sc = load_scenario(grid.scenario)
+    gripper = sc.gripper.spec.spec
+    for m in methods:
+        make_method(m, gripper)
+    if not sc.objects or sc.objects[0].placement is None:
+        raise GridError(f"{grid.source}: key 'scenario': {sc.source}: the first object (the target) needs a "
+                        "random 'placement'")
+
+
+def run_grid(grid: Grid, store: ResultStore, *, methods: list[str] | None = None, trials: int | None = None,
+             workers: int | None = None, ray: str | None = None, progress: Progress | None = None,
+             reuse: bool = True, max_trials: int | None = None,
+             log: Callable[[str], None] | None = None) -> RunSummary:
+    """Run every trial of ``grid`` for ``methods`` not yet in ``store``.
+
+    ``workers`` defaults to ``os.cpu_count()``; ``ray`` is None (a local
+    process pool), ``"auto"`` (start a local Ray on 127.0.0.1 with
+    ``workers`` CPUs) or the address of an existing cluster.
+    ``max_trials`` stops after that many new trials (for measurements).
+    """
+    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
+    methods = list(methods or grid.methods)
+    preflight(grid, methods)
+    store.register_grid(grid.name, grid.fingerprint(), grid.spec())
+    settings = TrialSettings.from_grid(grid)
+    everything = grid.all_trials(methods, trials)
+    done = store.done_keys(grid.name)
+    todo = [t for t in everything if (t.method, t.cell, t.index) not in done]
+    already = len(everything) - len(todo)
+    if max_trials is not None:
+        todo = todo[:max_trials]
+    workers = int(workers or os.cpu_count() or 1)
+    backend = "pool" if ray is None else f"ray {ray}"
+
+    counts = {"ran": 0, "dup": 0, "ok": 0, "db_failed": False}
+
+    def on_result(row: dict) -> None:
+        if counts["db_failed"]:   # the database failed earlier: finished rows go to the pending file
+            store.save_pending([row])
+            return
+        try:
+            new = store.add(row)
+        except DatabaseError:     # (store.add saved this row to the pending file)
+            counts["db_failed"] = True
+            raise
+        if new:
+            counts["ran"] += 1
+            counts["ok"] += int(row["success"])
+        else:
+            counts["dup"] += 1
+        if progress is not None:
+            progress.update(bool(row["success"]) if new else None)
+
+    t0 = time.perf_counter()
+    if todo:
+        log(f"{len(todo)} trials to run ({already} of {len(everything)} already stored) with "
+            f"{workers} {'Ray CPUs' if ray else 'worker processes'}")
+        runner = _run_ray if ray is not None else _run_pool
+        if progress is not None:
+            progress.start(total=len(everything), done=already, successes=store.successes(grid.name, methods))
+        try:
+            runner(todo, settings, workers, on_result, reuse, ray, log)
+        finally:
+            if progress is not None:
+                progress.finish()
+    else:
+        log(f"nothing to run: all {len(everything)} trials are stored in {store.path}")
+    return RunSummary(len(everything), already, counts["ran"], counts["dup"], counts["ok"],
+                      time.perf_counter() - t0, workers, backend)
+
+
+def _run_inline(todo, settings, on_result, reuse):
+    limit_threads()
+    for t in todo:
+        on_result(run_trial(t, settings, reuse))
+
+
+def _run_pool(todo, settings, workers, on_result, reuse, _ray, log):
+    import multiprocessing as mp
+
+    if workers == 1 and os.environ.get("EGRASP_BENCH_INLINE") == "1":
+        return _run_inline(todo, settings, on_result, reuse)
+    ctx = mp.get_context("spawn")   # no fork of a process holding VTK/Drake/threads
+    pending = collections.deque(todo)
+    attempts: collections.Counter = collections.Counter()
+    saved_env = {v: os.environ.get(v) for v in THREAD_VARS}
+    for v in THREAD_VARS:   # inherited by the spawned workers before numpy loads
+        os.environ[v] = "1"
+    try:
+        while pending:
+            inflight: dict = {}
+            broken = False
+            with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_pool_worker,
+                                     initargs=(os.getpid(),)) as ex:
+                try:
+                    while pending or inflight:
+                        while pending and len(inflight) < 2 * workers:
+                            t = pending.popleft()
+                            inflight[ex.submit(run_trial, t, settings, reuse)] = t
+                        finished, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                        for f in finished:
+                            if f.exception() is not None:
+                                if isinstance(f.exception(), BrokenProcessPool):
+                                    broken = True
+                                    continue
+                                raise f.exception()
+                            t = inflight.pop(f)
+                            on_result(f.result())
+                        if broken:
+                            break
+                except BaseException:
+                    for f in inflight:
+                        f.cancel()
+                    # finished results still in hand are stored before leaving
+                    for f, t in list(inflight.items()):
+                        if f.done() and not f.cancelled() and f.exception() is None:
+                            try:
+                                on_result(f.result())
+                            except DatabaseError:
+                                pass
+                    raise
+                if broken:
+                    for f, t in inflight.items():
+                        if f.done() and not f.cancelled() and f.exception() is None:
+                            on_result(f.result())
+                            continue
+                        attempts[t.key] += 1
+                        if attempts[t.key] >= MAX_ATTEMPTS:
+                            on_result(error_row(t, settings, f"a worker process died {MAX_ATTEMPTS} times while "
+                                                             "running this trial (killed, or crashed in native code)"))
+                        else:
+                            pending.appendleft(t)
+                    log(f"a worker process died; restarting the pool and re-running {len(inflight)} "
+                        "unfinished trial(s)")
+    finally:
+        for v, val in saved_env.items():
+            if val is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = val
+
+
+def ray_init(address: str, workers: int, log):
+    """Connect to Ray: ``auto`` starts a local instance bound to 127.0.0.1 (no
+    dashboard), anything else is the address of an existing cluster."""
+    try:
+        import ray
+    except ImportError:
+        raise GridError("--ray needs Ray: pip install -e '.[distributed]'") from None
+    env = {"env_vars": {v: "1" for v in THREAD_VARS}}
+    if address == "auto":
+        ray.init(address="local", num_cpus=workers, include_dashboard=False, _node_ip_address="127.0.0.1",
+                 runtime_env=env, log_to_driver=False, configure_logging=False)
+        log(f"started a local Ray on 127.0.0.1 with {workers} CPUs")
+    else:
+        ray.init(address=address, runtime_env=env, log_to_driver=False)
+        log(f"connected to the Ray cluster at {address}: {ray.cluster_resources().get('CPU', 0):g} CPUs")
+    return ray
+
+
+def _run_ray(todo, settings, workers, on_result, reuse, address, log):
+    ray = ray_init(address, workers, log)
+    try:
+        cpus = int(ray.cluster_resources().get("CPU", workers)) or workers
+        remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1)(run_trial)
+        pending = collections.deque(todo)
+        inflight: dict = {}
+        while pending or inflight:
+            while pending and len(inflight) < 2 * cpus:
+                t = pending.popleft()
+                inflight[remote.remote(t, settings, reuse)] = t
+            ready, _ = ray.wait(list(inflight), num_returns=1)
+            for ref in ready:
+                t = inflight.pop(ref)
+                try:
+                    row = ray.get(ref)
+                except Exception as exc:   # the task's worker died MAX_ATTEMPTS times
+                    row = error_row(t, settings, f"Ray task failed: {type(exc).__name__}: {exc}")
+                on_result(row)
+    finally:
+        ray.shutdown()
