@@ -166,9 +166,17 @@ def _positive_int(text: str) -> int:
 
 # -- estimate ----------------------------------------------------------------------------
 def _inputs(args):
-    """(target, target label, environment or None, environment label)."""
+    """(target, target label, environment or None, environment label); with
+    ``--rgbd`` the clouds come from the frame pipeline (``args.frame_grasp``
+    is set by :func:`cmd_estimate` before)."""
     from .. import data
 
+    if getattr(args, "rgbd", None) is not None:
+        fg = args.frame_grasp
+        prompt = args.prompt or args.box
+        how = f"prompt {_pixels(prompt)}" if prompt else f"mask {args.mask}"
+        return (fg.target, f"{args.rgbd} ({fg.segmentation.backend} segmenter, {how})", fg.environment,
+                "the rest of the frame (strided valid pixels)")
     if args.example is not None:
         try:
             path = data.example_path(args.example)
@@ -191,10 +199,64 @@ def _inputs(args):
     return target, target_label, env, env_label
 
 
+def _pixels(values) -> str:
+    return "(" + ", ".join(str(int(v)) for v in values) + ")"
+
+
+def _pixel_list(n: int, what: str):
+    def parse(text: str):
+        try:
+            vals = [int(round(float(x))) for x in text.split(",")]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what} {text!r} is not {n} comma-separated pixel numbers") from None
+        if len(vals) != n:
+            raise argparse.ArgumentTypeError(f"{what} {text!r} must be {n} comma-separated pixel numbers")
+        return tuple(vals)
+    return parse
+
+
+def _transform_file(text: str) -> np.ndarray:
+    """A 4x4 transform from a .npy file or 16 comma-separated numbers (row-major)."""
+    p = Path(text)
+    try:
+        T = np.load(p, allow_pickle=False) if p.suffix == ".npy" else np.array([float(x) for x in text.split(",")])
+    except (OSError, ValueError) as exc:
+        raise argparse.ArgumentTypeError(f"transform {text!r}: {exc} (expected a .npy 4x4 or 16 numbers)") from None
+    T = np.asarray(T, dtype=float).reshape(-1)
+    if T.size != 16:
+        raise argparse.ArgumentTypeError(f"transform {text!r} has {T.size} numbers; expected 16 (a 4x4)")
+    return T.reshape(4, 4)
+
+
+def _frame_grasp(args, method):
+    """Run the RGB-D pipeline of ``--rgbd`` (frame -> mask -> clouds -> grasp)."""
+    from ..estimation.rgbd import estimate_from_frame, load_rgbd
+    from ..estimation.segmentation import MaskSegmenter, make_segmenter
+
+    frame = load_rgbd(args.rgbd)
+    prompt = args.prompt or args.box
+    if args.mask is not None:
+        segmenter = MaskSegmenter(args.mask)
+    elif args.segmenter == "mobilesam":
+        segmenter = make_segmenter("mobilesam", checkpoint=args.checkpoint)
+    else:
+        segmenter = make_segmenter("plane")
+    fg = estimate_from_frame(frame, prompt, segmenter=segmenter, method=method, T_WC=args.camera_pose,
+                             T_BF=args.flange_pose, T_FC=args.hand_eye, X_WB=args.base_pose)
+    return frame, fg
+
+
 def cmd_estimate(args) -> int:
     from ..estimation.grasp import ApproachCone, GraspEstimator, GraspEstimatorParams
 
-    target, target_label, env, env_label = _inputs(args)
+    rgbd = getattr(args, "rgbd", None)
+    if rgbd is None and (args.prompt or args.box or args.mask or args.overlay):
+        raise PointCloudError("--prompt, --box, --mask and --overlay need an RGB-D frame (--rgbd FRAME.npz)")
+    if rgbd is not None and not (args.prompt or args.box or args.mask):
+        raise PointCloudError(f"--rgbd {rgbd}: say where the target is with --prompt U,V, --box U0,V0,U1,V1 "
+                              f"or --mask M.png")
+    if args.segmenter == "mobilesam" and not args.checkpoint:
+        raise PointCloudError("--segmenter mobilesam needs --checkpoint PATH/mobile_sam.pt (see docs/real_frames.md)")
     params = GraspEstimatorParams(
         gripper=args.gripper,
         mode=args.mode,
@@ -208,11 +270,22 @@ def cmd_estimate(args) -> int:
     if args.method in (None, "adaptive", "paper"):
         if args.method is not None:
             params.mode = args.mode = args.method
-        grasp = GraspEstimator(params).estimate(target, env, X_WB=args.base_pose)
+        method = GraspEstimator(params)
     else:
         from ..estimation.methods import make_method
 
-        grasp = make_method(args.method, args.gripper).estimate(target, env, X_WB=args.base_pose)
+        method = make_method(args.method, args.gripper)
+    if rgbd is not None:
+        frame, args.frame_grasp = _frame_grasp(args, method)
+        grasp = args.frame_grasp.grasp
+        target, target_label, env, env_label = _inputs(args)
+        if args.overlay is not None:
+            from .visualize import save_frame_overlay
+
+            save_frame_overlay(args.overlay, args.frame_grasp, frame)
+    else:
+        target, target_label, env, env_label = _inputs(args)
+        grasp = method.estimate(target, env, X_WB=args.base_pose)
     if args.json:
         out = grasp.to_dict()
         out["gripper"] = params.gripper.name
@@ -225,6 +298,15 @@ def cmd_estimate(args) -> int:
             "X_WB": np.asarray(args.base_pose).tolist(),
             "from_above_deg": args.from_above,
         }
+        if rgbd is not None:
+            fg = args.frame_grasp
+            out["inputs"].update({"rgbd": str(rgbd), "prompt": list(args.prompt or args.box or []) or None,
+                                  "mask": None if args.mask is None else str(args.mask),
+                                  "segmenter": fg.segmentation.backend, "camera_pose": fg.pose_source,
+                                  "overlay": None if args.overlay is None else str(args.overlay)})
+            out["T_WC"] = fg.T_WC.tolist()
+            out["extraction"] = dict(fg.clouds.stats)
+            out["frame_timings"] = {k: float(v) for k, v in fg.timings.items()}
         print(json.dumps(out, indent=2))
     else:
         print(_summary(grasp, params, target, target_label, env, env_label, args))
@@ -255,6 +337,13 @@ def _summary(grasp, params, target, target_label, env, env_label, args) -> str:
         ("candidates", str(len(grasp.candidates))),
         ("timings", ", ".join(f"{k} {1e3 * v:.2f} ms" for k, v in grasp.timings.items())),
     ]
+    fg = getattr(args, "frame_grasp", None)
+    if fg is not None:
+        cam = fg.T_WC[:3, 3]
+        rows[1:1] = [("camera pose", f"{fg.pose_source}, camera at {_vec(cam)} m in W")]
+        rows.append(("frame", ", ".join(f"{k} {1e3 * v:.1f} ms" for k, v in fg.timings.items())))
+        if args.overlay is not None:
+            rows.append(("overlay", str(args.overlay)))
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
@@ -284,6 +373,7 @@ def _add_estimate(sub) -> None:
                "  egrasp estimate --example can --environment-example\n"
                "  egrasp estimate --target mug.ply --environment scene.pcd --gripper robotiq_2f85 --json\n"
                "  egrasp estimate --target t.npy --from-above 30 --base-pose=-0.1,0,0,90\n"
+               "  egrasp estimate --rgbd frame.npz --prompt 540,360 --overlay grasp.png\n"
                "(start a negative --base-pose with '=' so it is not read as an option)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -292,6 +382,31 @@ def _add_estimate(sub) -> None:
                      help=f"target cloud file ({', '.join(CLOUD_SUFFIXES)})")
     src.add_argument("--example", metavar="NAME",
                      help=f"a bundled example's target cloud ({_example_names()})")
+    src.add_argument("--rgbd", type=Path, metavar="FRAME.npz",
+                     help="an RGB-D frame (.npz: depth float32 metres, rgb uint8, K 3x3); the target is "
+                          "found with --prompt, --box or --mask and the environment is the rest of the frame")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--prompt", type=_pixel_list(2, "prompt"), metavar="U,V",
+                       help="a pixel on the target (column, row) in the frame's colour image")
+    where.add_argument("--box", type=_pixel_list(4, "box"), metavar="U0,V0,U1,V1",
+                       help="a box around the target (pixels, inclusive corners)")
+    where.add_argument("--mask", type=Path, metavar="M.png",
+                       help="the target mask (PNG of the frame's size, nonzero = target) from your own segmenter")
+    p.add_argument("--segmenter", choices=("plane", "mobilesam"), default="plane",
+                   help="how --prompt/--box become a mask: plane (support-plane removal + Euclidean "
+                        "clustering, default) or mobilesam (needs torch and --checkpoint)")
+    p.add_argument("--checkpoint", type=Path, metavar="mobile_sam.pt",
+                   help="local MobileSAM checkpoint for --segmenter mobilesam (docs/real_frames.md)")
+    p.add_argument("--overlay", type=Path, metavar="OUT.png",
+                   help="with --rgbd: write the colour image with the mask, ellipsoid, fingertips, "
+                        "closing line and approach drawn on it")
+    pose = p.add_argument_group("camera pose (with --rgbd; default: the table frame of the support plane)")
+    pose.add_argument("--camera-pose", type=_transform_file, metavar="T_WC", default=None,
+                      help="the camera's pose in W: a .npy 4x4 or 16 numbers row-major")
+    pose.add_argument("--flange-pose", type=_transform_file, metavar="T_BF", default=None,
+                      help="eye-in-hand: the flange pose in the arm base (W = B); needs --hand-eye")
+    pose.add_argument("--hand-eye", type=_transform_file, metavar="T_FC", default=None,
+                      help="eye-in-hand: the camera in the flange frame (hand-eye calibration)")
     env = p.add_mutually_exclusive_group()
     env.add_argument("--environment", type=Path, metavar="FILE",
                      help="environment cloud file (the scene without the target)")
