@@ -436,6 +436,18 @@ def cmd_demo(args) -> int:
     """One full simulated pick (imports pydrake)."""
     from .demo import run_demo
 
+    if args.replay is not None:  # one stored benchmark trial, exactly as it ran
+        from .bench.replay import replay_arguments
+
+        db, trial_id = args.replay
+        kwargs, row = replay_arguments(db, trial_id)
+        result = run_demo(out=args.out, serve_meshcat=args.meshcat, **kwargs)
+        stored_lift = row["lifted_height"] if row["lifted_height"] is not None else float("nan")
+        same = result.outcome == row["outcome"] and abs(result.lifted_height - stored_lift) < 1e-6
+        print(f"stored trial {row['id']} ({row['method']}/{row['cell']}/{row['idx']}, code {row['code_version']}): "
+              f"{row['outcome']}, lifted {stored_lift:.4f} m; the replay "
+              + ("reproduced it" if same else f"differs: {result.outcome}, lifted {result.lifted_height:.4f} m"))
+        return 0 if result.success else 1
     result = run_demo(args.scenario, args.object, noise=args.noise, seed=args.seed, method=args.method,
                       out=args.out, serve_meshcat=args.meshcat)
     return 0 if result.success else 1
@@ -472,6 +484,9 @@ def _add_demo(sub) -> None:
                    help="grasp method (default adaptive)")
     p.add_argument("--out", default="demo_out", metavar="DIR", help="output folder (default demo_out)")
     p.add_argument("--meshcat", action="store_true", help="serve the live Meshcat view on localhost and print its URL")
+    p.add_argument("--replay", nargs=2, metavar=("DB", "TRIAL_ID"),
+                   help="re-run one trial of an egrasp bench database (its row id, or METHOD/OBJECT/BIN/NOISE/INDEX "
+                        "such as adaptive/can/d2/10mm/3) with its scene, seeds and method; the other options are ignored")
     p.set_defaults(func=cmd_demo)
 
 

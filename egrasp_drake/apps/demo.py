@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .pick import TrialResult, run_pick
+from .pick import SUCCESS_HEIGHT, TrialResult, run_pick
 
 
 def write_images(out: Path, keep: dict, result: TrialResult) -> None:
@@ -44,8 +44,13 @@ def write_images(out: Path, keep: dict, result: TrialResult) -> None:
 
 
 def run_demo(scenario="tabletop", obj=None, noise=0.005, seed=0, method="adaptive", out="demo_out",
-             serve_meshcat=False, stream=sys.stdout) -> TrialResult:
-    """Run one pick and write the files above; returns the trial result."""
+             serve_meshcat=False, stream=sys.stdout, placement_seed=None, pick_params=None,
+             validator_params=None, success_height=SUCCESS_HEIGHT, extra: dict | None = None) -> TrialResult:
+    """Run one pick and write the files above; returns the trial result.
+
+    ``placement_seed``, ``pick_params``, ``validator_params`` and
+    ``success_height`` go to :func:`run_pick` (a benchmark trial's replay
+    sets them); ``extra`` is added to summary.json."""
     from pydrake.geometry import Meshcat, MeshcatParams
 
     out = Path(out)
@@ -57,16 +62,19 @@ def run_demo(scenario="tabletop", obj=None, noise=0.005, seed=0, method="adaptiv
     keep: dict = {}
     t0 = time.perf_counter()
     result = run_pick(scenario, obj, noise=noise, seed=seed, method=method, meshcat=meshcat, keep=keep,
-                      record=True)
+                      record=True, placement_seed=placement_seed, pick_params=pick_params,
+                      validator_params=validator_params, success_height=success_height)
     wall = time.perf_counter() - t0
     (out / "recording.html").write_text(meshcat.StaticHtml())
     write_images(out, keep, result)
-    summary = {**result.to_dict(), "scenario": str(scenario), "seeds": {"placement": seed, "noise": seed},
+    summary = {**result.to_dict(), "scenario": str(getattr(scenario, "source", scenario)),
+               "seeds": {"placement": seed if placement_seed is None else placement_seed, "noise": seed},
+               **(extra or {}),
                "wall_time": wall, "files": ["summary.json", "recording.html", "camera.png", "grasp.png"]}
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     t = result.timings
-    print(f"object {result.object} at {result.distance:.2f} m, method {method}, noise {1e3 * noise:.1f} mm, seed {seed}",
-          file=stream)
+    print(f"object {result.object} at {result.distance:.2f} m, method {method}, noise {1e3 * noise:.1f} mm, seed {seed}"
+          + (f", placement seed {placement_seed}" if placement_seed is not None else ""), file=stream)
     print(f"outcome: {result.outcome}" + (f" ({result.reason})" if result.reason else "")
           + f", lifted {result.lifted_height:.3f} m", file=stream)
     print("timings: " + ", ".join(f"{k} {1e3 * t[k]:.0f} ms" for k in

@@ -1,0 +1,36 @@
+"""Re-running one stored benchmark trial (``egrasp demo --replay DB TRIAL_ID``)."""
+
+from __future__ import annotations
+
+import json
+
+from .grid import DistanceBin, Trial
+from .runner import TrialSettings, pick_params, trial_scenario
+from .store import DatabaseError, ResultStore
+
+
+def replay_arguments(db, trial_id: str) -> tuple[dict, dict]:
+    """(keyword arguments of :func:`~egrasp_drake.apps.demo.run_demo` that re-run the
+    trial exactly, its stored row)."""
+    store = ResultStore(db, readonly=True)
+    try:
+        row = store.row(trial_id)
+    finally:
+        store.close()
+    try:
+        spec = json.loads(row["trial_json"])
+        t = dict(spec["trial"])
+        t["bin"] = DistanceBin(**t["bin"])
+        trial = Trial(**t)
+        settings = TrialSettings(**spec["settings"])
+    except (TypeError, KeyError, ValueError) as exc:
+        raise DatabaseError(f"trial {trial_id!r} in {db}: its stored description cannot be read ({exc})") from None
+    pp, vp = pick_params(settings)
+    kwargs = dict(scenario=trial_scenario(settings, trial), obj=None, noise=trial.noise, seed=trial.noise_seed,
+                  method=trial.method, placement_seed=trial.placement_seed, pick_params=pp, validator_params=vp,
+                  success_height=settings.success_height,
+                  extra={"replay": {"db": str(db), "trial_id": str(trial_id), "row_id": row["id"],
+                                    "grid": row["grid"], "cell": row["cell"], "index": row["idx"],
+                                    "stored_outcome": row["outcome"], "stored_lifted_height": row["lifted_height"],
+                                    "stored_code_version": row["code_version"]}})
+    return kwargs, row
