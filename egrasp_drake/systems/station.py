@@ -303,9 +303,10 @@ def make_sim_station(scenario: Scenario | str, meshcat=None) -> Diagram:
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     if meshcat is not None:
-        from pydrake.visualization import AddDefaultVisualization
+        from pydrake.visualization import ApplyVisualizationConfig, VisualizationConfig
 
-        AddDefaultVisualization(builder=builder, meshcat=meshcat)
+        # contact forces are drawn at 10 N per metre: a 60 N grip would cross the room
+        ApplyVisualizationConfig(VisualizationConfig(publish_contacts=False), builder=builder, meshcat=meshcat)
     diagram = builder.Build()
     diagram.set_name("station")
     return diagram
