@@ -174,7 +174,7 @@ class RGBDFrame:
         return pts
 
     def support_plane(self, threshold: float = 0.01, depth_range=(0.1, 2.0), stride: int = 4,
-                      max_points: int = 3000, iterations: int = 100, seed: int = 0,
+                      max_points: int = 2000, iterations: int = 100, seed: int = 0,
                       min_inlier_fraction: float = 0.15) -> SupportPlane | None:
         """The dominant plane (the table) in C by RANSAC, or None when there is none.
 

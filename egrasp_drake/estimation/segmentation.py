@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cloud import SupportPlane, euclidean_clusters
+from .cloud import SupportPlane
 from .errors import PointCloudError
 from .rgbd import ExtractionParams, RGBDFrame, _as_mask, _block_upsample
 
@@ -212,7 +212,7 @@ class PlaneClusterSegmenter(Segmenter):
                                             f"not on an object; put the prompt on the object")
             plane = self._local_plane(g, plane, q)
             pts, rows_sel = self._candidates(g, plane, center=q)
-            labels = euclidean_clusters(pts, self.cluster_eps, min_points=1)
+            labels = grid_clusters(g, rows_sel, self.cluster_eps)
             mine = labels == labels[np.flatnonzero(rows_sel == seed_row)[0]]
             what = f"prompt pixel ({u}, {v})"
         else:
@@ -229,8 +229,8 @@ class PlaneClusterSegmenter(Segmenter):
                                         f"the support plane (on a {s}-pixel grid); it is on the table, on holes or "
                                         f"on empty space")
             pts, rows_sel = g.points[rows_in], rows_in
-            labels = euclidean_clusters(pts, self.cluster_eps, min_points=1)
-            mine = labels == 0  # the largest cluster inside the box
+            labels = grid_clusters(g, rows_sel, self.cluster_eps)
+            mine = labels == np.argmax(np.bincount(labels))  # the largest cluster inside the box
             q = None
             what = f"prompt box {prompt.box}"
         count = int(np.count_nonzero(mine))
@@ -267,7 +267,7 @@ class PlaneClusterSegmenter(Segmenter):
         on = np.abs(pts @ plane.normal + plane.offset) <= 2.0 * self.plane_threshold
         if np.count_nonzero(on) < 50:
             return plane
-        sel = pts[on]
+        sel = pts[on][:: max(1, int(np.count_nonzero(on)) // 3000)]
         c = sel.mean(axis=0)
         _, sv, vt = np.linalg.svd(sel - c, full_matrices=False)
         if sv[1] < 1e-6:
@@ -283,6 +283,58 @@ class PlaneClusterSegmenter(Segmenter):
             near &= g.points @ plane.normal + plane.offset > self.plane_threshold
         rows = np.flatnonzero(near)
         return g.points[rows], rows
+
+
+def grid_clusters(grid, rows: np.ndarray, eps: float, reach: int = 2) -> np.ndarray:
+    """Euclidean clustering of the organised points ``grid.points[rows]``.
+
+    Two points are joined when their pixels are within ``reach`` grid steps of
+    each other (so holes up to ``reach - 1`` grid pixels wide do not split an
+    object) and they are closer than ``eps`` metres; the clusters are the
+    connected components.  On a depth image this equals
+    :func:`~egrasp_drake.estimation.cloud.euclidean_clusters` except for
+    surfaces that come within ``eps`` of each other without being neighbours
+    in the image, and it is linear in the number of pixels (vectorised over
+    ``(2 reach + 1) reach + reach`` pixel offsets), which is what keeps a
+    640x480 frame within a few milliseconds.  Returns (len(rows),) int64
+    labels, 0 .. n-1, in no particular order.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    rows = np.asarray(rows, dtype=np.int64)
+    n = rows.size
+    if n == 0:
+        return np.zeros(0, np.int64)
+    s = grid.stride
+    gv, gu = grid.uv[rows, 1] // s, grid.uv[rows, 0] // s
+    v0, u0 = gv.min(), gu.min()
+    node = np.full((gv.max() - v0 + 1, gu.max() - u0 + 1), -1, dtype=np.int64)
+    node[gv - v0, gu - u0] = np.arange(n)
+    pts = grid.points[rows]
+    h, w = node.shape
+    src, dst = [], []
+    eps2 = float(eps) ** 2
+    for dy in range(reach + 1):
+        for dx in range(-reach, reach + 1):
+            if (dy == 0 and dx <= 0) or dy >= h:
+                continue
+            x0, x1 = max(0, -dx), w - max(0, dx)
+            if x1 <= x0:
+                continue
+            a = node[: h - dy, x0:x1]
+            b = node[dy:, x0 + dx: x1 + dx]
+            both = (a >= 0) & (b >= 0)
+            ia, ib = a[both], b[both]
+            diff = pts[ia] - pts[ib]
+            close = np.einsum("ij,ij->i", diff, diff) <= eps2
+            src.append(ia[close])
+            dst.append(ib[close])
+    src = np.concatenate(src) if src else np.zeros(0, np.int64)
+    dst = np.concatenate(dst) if dst else np.zeros(0, np.int64)
+    graph = coo_matrix((np.ones(src.size, np.int8), (src, dst)), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    return labels.astype(np.int64)
 
 
 def load_mask_png(path) -> np.ndarray:

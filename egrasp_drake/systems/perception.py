@@ -10,14 +10,16 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import LeafSystem, ValueProducer
-from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I
+from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
 
 from ..estimation.camera import CameraIntrinsics, backproject_depth
-from ..estimation.cloud import euclidean_clusters, fit_support_plane, select_target_cluster, voxel_downsample
+from ..estimation.cloud import euclidean_clusters, select_target_cluster, voxel_downsample
 from ..estimation.errors import PointCloudError
 from ..estimation.frames import transform_points
 from ..estimation.noise import StereoDepthNoise, add_gaussian_noise
-from .drake_values import depth_array, label_array, to_matrix, to_point_cloud
+from ..estimation.rgbd import ExtractionParams, RGBDFrame, extract_clouds
+from ..estimation.segmentation import PlaneClusterSegmenter, Prompt, Segmenter
+from .drake_values import depth_array, label_array, rgb_array, to_matrix, to_point_cloud
 
 
 @dataclass
@@ -27,8 +29,14 @@ class TargetExtractionParams:
     Attributes:
         intrinsics: the depth camera's pinhole model.
         target_label: render label of the target (simulation, with a label image).
-        prompt_pixel: (u, v) on the target (real frames): the support plane is
-            removed (RANSAC) and the Euclidean cluster under the pixel is the target.
+        prompt_pixel: (u, v) on the target (real frames): ``segmenter`` (default
+            :class:`PlaneClusterSegmenter`: the support plane removed by RANSAC,
+            the Euclidean cluster under the pixel) gives the mask, and
+            :func:`~egrasp_drake.estimation.rgbd.extract_clouds` the clouds --
+            the same code as ``egrasp estimate --rgbd``.
+        prompt_box: (u0, v0, u1, v1) around the target, instead of prompt_pixel.
+        segmenter: a :class:`Segmenter` for the prompt modes (a MobileSAM one
+            reads the ``rgb_image`` input port).
         ignore_labels: labels dropped from both clouds (e.g. the robot's own bodies).
         cluster_eps: Euclidean clustering distance threshold epsilon (m).
         min_cluster_points: clusters smaller than this are noise.
@@ -44,6 +52,8 @@ class TargetExtractionParams:
     intrinsics: CameraIntrinsics
     target_label: int | None = None
     prompt_pixel: tuple[int, int] | None = None
+    prompt_box: tuple[int, int, int, int] | None = None
+    segmenter: Segmenter | None = None
     ignore_labels: tuple[int, ...] = ()
     cluster_eps: float = 0.01
     min_cluster_points: int = 20
@@ -53,6 +63,19 @@ class TargetExtractionParams:
     environment_stride: int = 3
     environment_voxel: float = 0.0
     seed: int = 0
+
+    def extraction_params(self) -> ExtractionParams:
+        """The layer-1 mask-to-clouds parameters of the prompt modes."""
+        return ExtractionParams(depth_range=tuple(self.depth_range), cluster_eps=self.cluster_eps,
+                                min_cluster_points=self.min_cluster_points,
+                                min_target_points=min(30, self.min_cluster_points),
+                                plane_threshold=max(0.004, 0.5 * self.cluster_eps),
+                                environment_stride=max(1, int(self.environment_stride)))
+
+    def make_segmenter(self) -> Segmenter:
+        if self.segmenter is not None:
+            return self.segmenter
+        return PlaneClusterSegmenter.from_params(self.extraction_params(), seed=self.seed)
 
 
 @dataclass
@@ -69,7 +92,8 @@ class TargetExtractionSystem(LeafSystem):
 
     Input ports:
         depth_image (ImageDepth32F, metres), label_image (ImageLabel16I, optional;
-        required when ``target_label`` is set), X_WC (RigidTransform).
+        required when ``target_label`` is set), X_WC (RigidTransform), rgb_image
+        (ImageRgba8U, optional; for segmenters that look at colour).
     Output ports:
         target_cloud (PointCloud), environment_cloud (PointCloud), status (str:
         "" or why the target could not be extracted; the clouds are then empty).
@@ -77,13 +101,16 @@ class TargetExtractionSystem(LeafSystem):
 
     def __init__(self, params: TargetExtractionParams):
         super().__init__()
-        if params.target_label is None and params.prompt_pixel is None:
-            raise ValueError("TargetExtractionParams needs target_label (with a label image) or prompt_pixel")
+        if params.target_label is None and params.prompt_pixel is None and params.prompt_box is None:
+            raise ValueError("TargetExtractionParams needs target_label (with a label image) or prompt_pixel "
+                             "(or prompt_box)")
         self.params = params
+        self.segmenter = params.make_segmenter() if params.target_label is None else None
         w, h = params.intrinsics.width, params.intrinsics.height
         self._depth = self.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F(w, h)))
         self._label = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I(w, h)))
         self._X_WC = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+        self._rgb = self.DeclareAbstractInputPort("rgb_image", AbstractValue.Make(ImageRgba8U(w, h)))
         self._cache = self.DeclareCacheEntry(
             "extracted",
             ValueProducer(allocate=AbstractValue.Make(ExtractedClouds(np.zeros((0, 3)), np.zeros((0, 3)))).Clone,
@@ -98,7 +125,7 @@ class TargetExtractionSystem(LeafSystem):
                                        {self._cache.ticket()})
 
     # -- computation --------------------------------------------------------------
-    def extract(self, depth: np.ndarray, labels: np.ndarray | None, X_WC) -> ExtractedClouds:
+    def extract(self, depth: np.ndarray, labels: np.ndarray | None, X_WC, rgb: np.ndarray | None = None) -> ExtractedClouds:
         """The system's computation on plain arrays (also handy outside a diagram)."""
         p = self.params
         rng = np.random.default_rng(p.seed)
@@ -136,27 +163,14 @@ class TargetExtractionSystem(LeafSystem):
                 env_W = np.concatenate((env_W, target_W[~keep]))
                 target_W = target_W[keep]
         else:
-            u, v = p.prompt_pixel
-            if not (0 <= u < p.intrinsics.width and 0 <= v < p.intrinsics.height):
-                raise PointCloudError(f"prompt pixel ({u}, {v}) is outside the {p.intrinsics.width}x"
-                                      f"{p.intrinsics.height} image")
-            all_C, uv = backproject_depth(depth, p.intrinsics, mask=valid, depth_range=p.depth_range,
-                                          return_pixels=True)
-            all_W = transform_points(T_WC, all_C)
-            plane = fit_support_plane(all_W, distance_threshold=max(0.004, 0.5 * p.cluster_eps), seed=p.seed)
-            on_plane = plane.inlier_mask
-            hit = np.flatnonzero((uv[:, 0] == u) & (uv[:, 1] == v))
-            if hit.size == 0:
-                return ExtractedClouds(np.zeros((0, 3)), all_W, f"prompt pixel ({u}, {v}) has no valid depth")
-            if on_plane[hit[0]]:
-                return ExtractedClouds(np.zeros((0, 3)), all_W,
-                                       f"prompt pixel ({u}, {v}) lies on the support plane, not on an object")
-            off = ~on_plane
-            objects = all_W[off]
-            labels_c = euclidean_clusters(objects, p.cluster_eps, min_points=p.min_cluster_points)
-            sel = select_target_cluster(objects, labels_c, prompt=all_W[hit[0]])
-            target_W = objects[sel]
-            env_W = np.concatenate((all_W[on_plane], objects[~sel]))
+            # real frames: the layer-1 segmenter and mask -> clouds pipeline (as `egrasp estimate --rgbd`)
+            frame = RGBDFrame(rgb, np.where(valid, depth, 0.0), p.intrinsics, source="depth_image")
+            prompt = Prompt(point=p.prompt_pixel) if p.prompt_pixel is not None else Prompt(box=p.prompt_box)
+            seg = self.segmenter.segment(frame, prompt)
+            ep = p.extraction_params()
+            plane = seg.plane if seg.plane is not None else frame.support_plane(ep.plane_threshold, ep.depth_range)
+            clouds = extract_clouds(frame, seg.mask, T_WC, seg.prompt_point, ep, plane)
+            target_W, env_W = clouds.target, clouds.environment
         if p.gaussian_sigma > 0 and target_W.shape[0]:
             target_W = add_gaussian_noise(target_W, p.gaussian_sigma, seed=rng)
         if p.environment_voxel > 0 and env_W.shape[0]:
@@ -173,8 +187,9 @@ class TargetExtractionSystem(LeafSystem):
         depth = depth_array(self._depth.Eval(context))
         labels = label_array(self._label.Eval(context)) if self._label.HasValue(context) else None
         X_WC = self._X_WC.Eval(context) if self._X_WC.HasValue(context) else RigidTransform()
+        rgb = rgb_array(self._rgb.Eval(context))[:, :, :3] if self._rgb.HasValue(context) else None
         try:
-            result = self.extract(depth, labels, X_WC)
+            result = self.extract(depth, labels, X_WC, rgb)
         except PointCloudError as exc:
             result = ExtractedClouds(np.zeros((0, 3)), np.zeros((0, 3)), str(exc))
         value.set_value(result)
