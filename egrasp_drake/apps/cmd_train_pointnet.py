@@ -1,0 +1,290 @@
+"""``egrasp train-pointnet``: label antipodal candidates by simulated picks, train
+the PointNetGPD-style scorer, write a checkpoint with its provenance.
+
+Usage::
+
+    egrasp train-pointnet [--trials 480] [--objects pen,banana,...] [--seed-start 1000]
+                          [--noise 0.005] [--scenario tabletop] [--workers 2]
+                          [--dataset labels.npz] [--from-dataset labels.npz]
+                          [--epochs 60] [--held-out 0.25] [--out pointnet.pt]
+
+Each trial is one full simulated pick (``run_pick``, the harness's trial) of
+one object placed by its seed: the perceived target and environment clouds
+go to the GPD-style sampler, one of its candidates is drawn (half the time
+among its five best, otherwise among all) and executed, and the outcome is
+the label (success 1; the object not coming up or slipping 0; the
+validator rejecting the candidate: no label).  Trials are spread over
+``--workers`` processes; the labelled set is saved to ``--dataset`` every
+few trials (and reused with ``--from-dataset``).  Then the network trains on
+all but ``--held-out`` of the labelled rows, is evaluated on those, and the
+checkpoint (plus ``<out>.json``, the provenance: objects, seeds, noise,
+scenario, label counts, dataset hash, held-out metrics, git commit,
+command line) is written.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+import zlib
+from pathlib import Path
+
+DEFAULT_OBJECTS = ("pen", "banana", "apple", "bottle", "can", "gamepad", "scissors", "glasses_case",
+                   "mobile_phone", "box")
+LABEL_METHOD = "_pointnet_label"
+
+
+class _LabelMethod:
+    """A grasp method that draws one antipodal candidate, records its features and
+    returns it alone, so that the pick executes exactly that candidate."""
+
+    name = LABEL_METHOD
+
+    def __init__(self, gripper, rng, num_points: int, top_fraction: float = 0.5):
+        from ..estimation.antipodal import AntipodalSampler
+
+        self.sampler = AntipodalSampler(gripper)
+        self.rng = rng
+        self.num_points = num_points
+        self.top_fraction = top_fraction
+        self.record = None
+
+    def estimate(self, target, environment=None, X_WB=None):
+        import numpy as np
+
+        from ..learning.pointnet import candidate_features
+
+        cs = self.sampler.candidates(target, environment)
+        if self.rng.random() < self.top_fraction:
+            pool = self.sampler.select(cs)
+        else:
+            pool = np.arange(len(cs))
+        i = int(self.rng.choice(pool))
+        pts, glob = candidate_features(cs, [i], X_WB, self.num_points, seed=int(self.rng.integers(1 << 31)))
+        self.record = {"points": pts[0], "globals": glob[0], "heuristic_score": float(cs.score[i]),
+                       "antipodal": int(cs.antipodal[i]), "candidates": len(cs), "rank": i}
+        return self.sampler.grasps(cs, np.array([i]), np.array([0.0]), X_WB, mode=LABEL_METHOD)
+
+
+def label_trial(job: dict) -> dict:
+    """One labelled trial (runs in a worker process)."""
+    import numpy as np
+
+    from ..estimation.methods import register_method
+    from .pick import run_pick
+
+    rng = np.random.default_rng([job["seed"], zlib.crc32(job["object"].encode())])
+    holder = {}
+
+    def factory(gripper, **_):
+        holder["m"] = _LabelMethod(gripper, rng, job["num_points"])
+        return holder["m"]
+
+    register_method(LABEL_METHOD, factory)
+    t = time.perf_counter()
+    try:
+        r = run_pick(job["scenario"], job["object"], noise=job["noise"], seed=job["seed"], method=LABEL_METHOD)
+        outcome, reason = r.outcome, r.reason
+    except Exception as exc:  # a broken trial must not end a long labelling run
+        outcome, reason = "error", f"{type(exc).__name__}: {exc}"
+    rec = holder.get("m").record if holder.get("m") is not None else None
+    label = 1 if outcome == "success" else 0 if outcome in ("execution", "slip") else -1
+    meta = {"object": job["object"], "seed": job["seed"], "noise": job["noise"], "outcome": outcome,
+            "reason": reason[:160], "seconds": time.perf_counter() - t}
+    if rec is not None:
+        meta.update({k: rec[k] for k in ("heuristic_score", "antipodal", "candidates", "rank")})
+    return {"meta": meta, "label": label if rec is not None else -1,
+            "points": None if rec is None else rec["points"], "globals": None if rec is None else rec["globals"]}
+
+
+def _worker_init():
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+
+
+def make_jobs(objects, trials: int, seed_start: int, noise: float, scenario: str, num_points: int) -> list[dict]:
+    """``trials`` jobs, objects in turn, seeds counting up from ``seed_start``."""
+    objects = list(objects)
+    return [{"object": objects[i % len(objects)], "seed": seed_start + i // len(objects), "noise": noise,
+             "scenario": scenario, "num_points": num_points} for i in range(trials)]
+
+
+def generate(jobs: list[dict], workers: int = 2, dataset_path=None, log=print, existing=None):
+    """Run the labelling trials; returns a GraspDataset (also saved to ``dataset_path``
+    every 20 trials).  Jobs already in ``existing`` (same object and seed) are skipped."""
+    import multiprocessing as mp
+
+    import numpy as np
+
+    from ..learning.pointnet import GraspDataset
+
+    rows_p, rows_g, rows_y, meta = [], [], [], []
+    if existing is not None and len(existing):
+        rows_p, rows_g, rows_y, meta = list(existing.points), list(existing.globals), list(existing.labels), \
+            list(existing.meta)
+    done = {(m["object"], m["seed"]) for m in meta}
+    todo = [j for j in jobs if (j["object"], j["seed"]) not in done]
+    skipped = []
+    num_points = jobs[0]["num_points"] if jobs else 128
+
+    def snapshot():
+        if not rows_y:
+            return GraspDataset(np.zeros((0, num_points, 4), np.float32), np.zeros((0, 4), np.float32),
+                                np.zeros(0, np.int64), [], {})
+        return GraspDataset(np.stack(rows_p), np.stack(rows_g), np.array(rows_y, dtype=np.int64), list(meta), {})
+
+    def take(res):
+        if res["points"] is None:
+            skipped.append(res["meta"])
+            return
+        rows_p.append(res["points"])
+        rows_g.append(res["globals"])
+        rows_y.append(res["label"])
+        meta.append(res["meta"])
+
+    t0 = time.perf_counter()
+    if workers <= 1:
+        _worker_init()
+        results = map(label_trial, todo)
+        pool = None
+    else:
+        pool = mp.get_context("spawn").Pool(workers, initializer=_worker_init)
+        results = pool.imap_unordered(label_trial, todo)
+    try:
+        for n, res in enumerate(results, 1):
+            take(res)
+            m = res["meta"]
+            log(f"[{n}/{len(todo)}] {m['object']:12s} seed {m['seed']:5d} {m['outcome']:18s} "
+                f"label {res['label']:+d}  {m['seconds']:.1f} s  ({time.perf_counter() - t0:.0f} s)")
+            if dataset_path is not None and n % 20 == 0:
+                snapshot().save(dataset_path)
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+    ds = snapshot()
+    ds.info = {"skipped_without_candidate": len(skipped)}
+    if dataset_path is not None:
+        ds.save(dataset_path)
+    return ds
+
+
+def _git_commit() -> str | None:
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent, capture_output=True,
+                             text=True, timeout=5)
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def provenance_of(ds, metrics: dict, args_dict: dict, dataset_sha: str | None) -> dict:
+    import collections
+
+    lab = ds.labelled()
+    objects = collections.Counter(m["object"] for m in lab.meta)
+    outcomes = collections.Counter(m["outcome"] for m in ds.meta)
+    seeds = [m["seed"] for m in ds.meta]
+    return {
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "git_commit": _git_commit(),
+        "command": "egrasp train-pointnet " + " ".join(sys.argv[2:]) if len(sys.argv) > 1 else None,
+        "arguments": args_dict,
+        "dataset": {
+            "sha256": dataset_sha, "trials": len(ds), "labelled": len(lab),
+            "successes": int((lab.labels == 1).sum()), "failures": int((lab.labels == 0).sum()),
+            "objects": dict(objects), "outcomes": dict(outcomes),
+            "seeds": [min(seeds), max(seeds)] if seeds else None,
+            "noise": sorted({m["noise"] for m in ds.meta}),
+            "labels": "one full simulated pick per candidate (egrasp_drake.apps.pick.run_pick); "
+                      "success = lifted >= 0.18 m and still held after the hold",
+        },
+        "metrics": metrics,
+    }
+
+
+def cmd_train_pointnet(args) -> int:
+    import numpy as np
+
+    from ..estimation.errors import GraspEstimationError
+    from ..learning.pointnet import GraspDataset, ModelConfig, save_checkpoint, sha256, train
+
+    log = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
+    dataset_path = Path(args.dataset) if args.dataset else None
+    if args.from_dataset:
+        ds = GraspDataset.load(args.from_dataset)
+        dataset_path = Path(args.from_dataset)
+        log(f"loaded {len(ds)} trials from {args.from_dataset}")
+    else:
+        objects = [o for o in args.objects.split(",") if o]
+        from ..systems import models as M
+
+        bad = [o for o in objects if o not in M.OBJECTS]
+        if bad:
+            raise GraspEstimationError(f"unknown object(s) {bad}; known: {sorted(M.OBJECTS)}")
+        existing = GraspDataset.load(dataset_path) if (dataset_path and dataset_path.exists() and args.resume) else None
+        jobs = make_jobs(objects, args.trials, args.seed_start, args.noise, args.scenario, args.num_points)
+        ds = generate(jobs, args.workers, dataset_path, log, existing)
+    lab = ds.labelled()
+    log(f"{len(ds)} trials, {len(lab)} labelled: {int((lab.labels == 1).sum())} successes, "
+        f"{int((lab.labels == 0).sum())} failures")
+    from ..systems.scenario import load_scenario
+
+    gripper = load_scenario(args.scenario).gripper.spec.spec if not args.gripper else None
+    if args.gripper:
+        from ..estimation.gripper import gripper_by_name
+
+        gripper = gripper_by_name(args.gripper)
+    config = ModelConfig(num_points=int(ds.points.shape[1]), global_features=not args.points_only)
+    model, metrics = train(ds, config, epochs=args.epochs, held_out=args.held_out, seed=args.train_seed, log=log)
+    if "held_out" in metrics:
+        h = metrics["held_out"]
+        log(f"held-out: n {h['n']}, accuracy {h['accuracy']:.3f} (majority {h['majority_baseline']:.3f}), "
+            f"balanced {h['balanced_accuracy']:.3f}, AUC {h['auc']:.3f}"
+            + (f" (antipodal heuristic AUC {h['heuristic_auc']:.3f})" if "heuristic_auc" in h else ""))
+    if args.final_all and args.held_out > 0:
+        # the reported numbers are from the split; the shipped weights then see every row
+        model, m_all = train(ds, config, epochs=args.epochs, held_out=0.0, seed=args.train_seed, log=log)
+        metrics["final_model"] = "retrained on all labelled rows after the held-out evaluation"
+        metrics["train_all"] = m_all["train"]
+    args_dict = {k: v for k, v in vars(args).items() if k != "func"}
+    dataset_sha = sha256(dataset_path) if dataset_path and dataset_path.exists() else None
+    prov = provenance_of(ds, metrics, args_dict, dataset_sha)
+    out = save_checkpoint(args.out, model, gripper, prov)
+    log(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB) and {out.with_suffix('.json')}")
+    return 0
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("train-pointnet", help="label candidates by simulated picks and train the "
+                              "PointNetGPD-style scorer", description=__doc__.split("\n\n")[0])
+    p.add_argument("--trials", type=int, default=480, help="simulated trials (one labelled candidate each)")
+    p.add_argument("--objects", default=",".join(DEFAULT_OBJECTS))
+    p.add_argument("--seed-start", type=int, default=1000, help="first placement seed (evaluations use 0-99)")
+    p.add_argument("--noise", type=float, default=0.005, help="depth noise sigma (m)")
+    p.add_argument("--scenario", default="tabletop")
+    p.add_argument("--gripper", default=None, help="gripper preset (default: the scenario's)")
+    p.add_argument("--workers", type=int, default=max(1, min(2, os.cpu_count() or 1)))
+    p.add_argument("--num-points", type=int, default=128, help="points per candidate region")
+    p.add_argument("--dataset", default=None, help="save the labelled set here (.npz), every 20 trials")
+    p.add_argument("--resume", action="store_true", help="keep the trials already in --dataset")
+    p.add_argument("--from-dataset", default=None, help="train on this labelled set; simulate nothing")
+    p.add_argument("--epochs", type=int, default=60)
+    p.add_argument("--held-out", type=float, default=0.25, help="fraction of labelled rows kept for evaluation")
+    p.add_argument("--train-seed", type=int, default=0)
+    p.add_argument("--points-only", action="store_true",
+                   help="no global features (up direction in G, opening): the network sees the points only")
+    p.add_argument("--final-all", action="store_true",
+                   help="after the held-out evaluation, retrain on every labelled row for the written weights")
+    p.add_argument("--out", default="pointnet.pt", help="checkpoint path (.pt; provenance beside it as .json)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_train_pointnet)
