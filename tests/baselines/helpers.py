@@ -55,3 +55,34 @@ def hand_hits(grasp, environment: np.ndarray, opening: float | None = None) -> d
     P_G = (environment - T[:3, 3]) @ T[:3, :3]
     boxes = grasp.gripper.collision_boxes(grasp.width if opening is None else opening, 0.0)
     return {b.name: int(b.contains(P_G).sum()) for b in boxes}
+
+
+def tiny_dataset(scenes=(("can", 0), ("box", 1), ("apple", 2), ("can", 3), ("box", 4), ("apple", 5)),
+                 per_scene: int = 12, num_points: int = 64, seed: int = 0):
+    """A small labelled set from synthetic scenes: antipodal candidates, labelled
+    1 when the target between the pads is centred on the hand (|mean x_G| < 8 mm):
+    a rule the points alone decide, so a working train loop must learn it."""
+    from egrasp_drake.estimation.antipodal import AntipodalSampler
+    from egrasp_drake.estimation.gripper import ROBOTIQ_2F85
+    from egrasp_drake.learning.pointnet import GraspDataset, candidate_features
+
+    from ..estimation.scenes import tabletop
+
+    rng = np.random.default_rng(seed)
+    sampler = AntipodalSampler(ROBOTIQ_2F85, num_samples=20)
+    P, G, Y, meta = [], [], [], []
+    for name, s in scenes:
+        sc = tabletop(name, seed=s, sigma=0.002)
+        cs = sampler.candidates(sc.target, sc.environment)
+        idx = rng.choice(len(cs), size=min(per_scene, len(cs)), replace=False)
+        pts, glob = candidate_features(cs, idx, None, num_points, seed=s)
+        for k, i in enumerate(idx):
+            T = cs.T_WG[i]
+            q = (cs.target - T[:3, 3]) @ T[:3, :3]
+            pad = (np.abs(q[:, 1]) <= 0.5 * ROBOTIQ_2F85.pad_width) & (np.abs(q[:, 2]) <= 0.5 * ROBOTIQ_2F85.pad_length) \
+                & (np.abs(q[:, 0]) <= 0.5 * cs.width[i])
+            centred = pad.any() and abs(q[pad, 0].mean()) < 0.008
+            P.append(pts[k]); G.append(glob[k]); Y.append(int(centred))
+            meta.append({"object": name, "seed": s, "noise": 0.002, "outcome": "synthetic",
+                         "heuristic_score": float(cs.score[i])})
+    return GraspDataset(np.stack(P), np.stack(G), np.array(Y, dtype=np.int64), meta, {"synthetic": True})
