@@ -67,6 +67,8 @@ def add_parser(sub) -> None:
                    help="stop after N new trials (for measurements; the rest resume later)")
     p.add_argument("--no-reuse", action="store_true",
                    help="build a new pick diagram for every trial (the outcome is the same; slower)")
+    p.add_argument("--busy-timeout", type=float, default=10.0, metavar="SECONDS",
+                   help="how long to wait for a database locked by another program (default 10)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_bench)
 
@@ -80,7 +82,7 @@ def cmd_bench(args) -> int:
     grid = load_grid(args.grid)
     methods = args.methods or grid.methods
     check_methods(methods)
-    store = ResultStore(args.db)
+    store = ResultStore(args.db, busy_timeout=args.busy_timeout)
     try:
         summary = run_grid(grid, store, methods=methods, trials=args.trials, workers=args.workers, ray=args.ray,
                            progress=None if args.quiet else Progress(), reuse=not args.no_reuse,

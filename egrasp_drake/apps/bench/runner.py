@@ -351,14 +351,27 @@ def _run_pool(todo, settings, workers, on_result, reuse, _ray, log):
 def ray_init(address: str, workers: int, log):
     """Connect to Ray: ``auto`` starts a local instance bound to 127.0.0.1 (no
     dashboard), anything else is the address of an existing cluster."""
+    if address == "auto":
+        # Ray resolves a node IP of 127.0.0.1 to the machine's LAN address (and
+        # then listens on all interfaces) unless "clusters" are disabled, as on
+        # macOS/Windows; with them disabled every server binds to 127.0.0.1.
+        os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
     try:
         import ray
+        import ray._private.ray_constants as ray_constants
     except ImportError:
         raise GridError("--ray needs Ray: pip install -e '.[distributed]'") from None
     env = {"env_vars": {v: "1" for v in THREAD_VARS}}
     if address == "auto":
+        ray_constants.ENABLE_RAY_CLUSTER = False   # (read at import; ray may be imported already)
         ray.init(address="local", num_cpus=workers, include_dashboard=False, _node_ip_address="127.0.0.1",
                  runtime_env=env, log_to_driver=False, configure_logging=False)
+        ips = {n["NodeManagerAddress"] for n in ray.nodes()}
+        if ips != {"127.0.0.1"}:
+            ray.shutdown()
+            raise GridError(f"the local Ray came up on {sorted(ips)}, not 127.0.0.1 only; refusing to run "
+                            "(start a cluster yourself with `ray start --head --node-ip-address 127.0.0.1` "
+                            "and pass its address to --ray)")
         log(f"started a local Ray on 127.0.0.1 with {workers} CPUs")
     else:
         ray.init(address=address, runtime_env=env, log_to_driver=False)

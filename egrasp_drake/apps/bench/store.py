@@ -92,7 +92,8 @@ class ResultStore:
             return
         if self.path.parent and not self.path.parent.exists():
             self.path.parent.mkdir(parents=True, exist_ok=True)
-        if self.path.exists() and not os.access(self.path, os.W_OK):
+        # (a file without write permission bits counts as read-only even for root, who could write it)
+        if self.path.exists() and (not os.access(self.path, os.W_OK) or not self.path.stat().st_mode & 0o222):
             raise DatabaseError(f"results database {str(self.path)!r} is read-only; make it writable "
                                 "(chmod u+w) or pass another --db (its finished trials are untouched)")
         try:
