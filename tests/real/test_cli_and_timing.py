@@ -40,9 +40,11 @@ def test_cli_errors_exit_2(tmp_path, capsys):
     assert "4 comma-separated" in capsys.readouterr().err
 
 
-def frame_to_grasp_times(repeats: int = 7) -> dict:
+def frame_to_grasp_times(repeats: int = 7, clock=time.perf_counter) -> dict:
     """Median frame-to-grasp seconds per (frame, prompt), each run on a freshly
-    loaded frame (no cached grids or planes); loading the .npz is not counted."""
+    loaded frame (no cached grids or planes); loading the .npz is not counted.
+    ``clock``: wall time (default) or ``time.process_time`` (CPU time of this
+    process, which other processes on a shared machine do not inflate)."""
     out = {}
     for index, prompt in TIMED:
         path = frame_path(index)
@@ -50,9 +52,9 @@ def frame_to_grasp_times(repeats: int = 7) -> dict:
         times = []
         for _ in range(repeats):
             frame = load_rgbd(path)
-            t = time.perf_counter()
+            t = clock()
             estimate_from_frame(frame, prompt)
-            times.append(time.perf_counter() - t)
+            times.append(clock() - t)
         out[(index, prompt)] = float(np.median(times))
     return out
 
@@ -73,5 +75,6 @@ def test_frame_to_grasp_time_on_one_core():
 
 
 if __name__ == "__main__":  # python -m tests.real.test_cli_and_timing (set OMP_NUM_THREADS=1 first)
+    cpu = frame_to_grasp_times(15, time.process_time)
     for key, value in frame_to_grasp_times(15).items():
-        print(f"frame {key[0]:02d} prompt {key[1]}: {1e3 * value:.1f} ms")
+        print(f"frame {key[0]:02d} prompt {key[1]}: wall {1e3 * value:.1f} ms, CPU {1e3 * cpu[key]:.1f} ms")
