@@ -30,6 +30,7 @@ from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
 from egrasp_drake.estimation.camera import CameraIntrinsics, depth_to_metres
 from egrasp_drake.estimation.errors import EgraspError
+from egrasp_drake.estimation.rgbd import FrameError, load_rgbd
 
 __all__ = ["CameraSourceError", "RealSenseCameraSource", "ReplayCameraSource", "load_rgbd_frame",
            "make_camera_source"]
@@ -56,33 +57,14 @@ def _depth(depth: np.ndarray) -> ImageDepth32F:
 
 def load_rgbd_frame(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(rgb uint8 (H, W, 3), depth float32 (H, W) metres, K (3, 3))`` from
-    one ``.npz`` frame, with a :class:`CameraSourceError` naming the file and
-    the problem."""
-    path = Path(path)
+    one ``.npz`` frame (read and checked by layer 1's
+    :func:`~egrasp_drake.estimation.rgbd.load_rgbd`), with a
+    :class:`CameraSourceError` naming the file and the problem."""
     try:
-        with np.load(path, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-    except Exception as e:
-        raise CameraSourceError(f"{path}: cannot read an RGB-D frame: {e}") from None
-    missing = [k for k in ("depth", "rgb", "K") if k not in data]
-    if missing:
-        raise CameraSourceError(f"{path}: missing {missing}; an RGB-D frame needs 'depth' (metres), "
-                                f"'rgb' (uint8 H x W x 3) and 'K' (3 x 3)")
-    scale = float(data["depth_scale"]) if "depth_scale" in data else None
-    try:
-        depth = depth_to_metres(data["depth"], scale)
-    except EgraspError as e:
-        raise CameraSourceError(f"{path}: 'depth': {e}") from None
-    rgb = np.asarray(data["rgb"])
-    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] not in (3, 4):
-        raise CameraSourceError(f"{path}: 'rgb' must be uint8 (H, W, 3), got {rgb.dtype} {rgb.shape}")
-    if rgb.shape[:2] != depth.shape[:2]:
-        raise CameraSourceError(f"{path}: 'rgb' {rgb.shape[:2]} and 'depth' {depth.shape[:2]} differ in size "
-                                f"(colour must be registered to depth)")
-    K = np.asarray(data["K"], dtype=float)
-    if K.shape != (3, 3):
-        raise CameraSourceError(f"{path}: 'K' must be 3 x 3, got {K.shape}")
-    return rgb[:, :, :3], depth.astype(np.float32), K
+        frame = load_rgbd(path)
+    except FrameError as e:
+        raise CameraSourceError(str(e)) from None
+    return frame.rgb, frame.depth, np.array(frame.K, dtype=float)
 
 
 class ReplayCameraSource(LeafSystem):

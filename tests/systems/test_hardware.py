@@ -110,7 +110,7 @@ def test_replay_source_errors_name_the_file(tmp_path):
         ReplayCameraSource(str(tmp_path / "*.npz"))
     bad = tmp_path / "bad.npz"
     np.savez(bad, depth=np.zeros((4, 4), np.float32), K=np.eye(3))
-    with pytest.raises(CameraSourceError, match=r"bad\.npz: missing \['rgb'\]"):
+    with pytest.raises(CameraSourceError, match=r"bad\.npz: no 'rgb' array"):
         load_rgbd_frame(bad)
     mm = tmp_path / "mm.npz"
     np.savez(mm, depth=np.zeros((4, 4), np.uint16), rgb=np.zeros((4, 4, 3), np.uint8), K=np.eye(3))
