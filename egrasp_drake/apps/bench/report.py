@@ -249,8 +249,8 @@ def _failures(g, g_rows, methods, bins, fail_rows) -> list[str]:
 def _timings(g_rows, methods) -> list[str]:
     import numpy as np
 
-    md = ["### Wall time per trial (median, seconds)", ""]
-    keys = ("t_perception", "t_estimation", "t_validation", "t_simulation", "t_build", "t_total")
+    md = ["### Time per trial (median, seconds; wall per stage, `cpu` the worker's CPU time for the whole trial)", ""]
+    keys = ("t_perception", "t_estimation", "t_validation", "t_simulation", "t_build", "t_total", "t_cpu")
     header = ["Method"] + [k[2:] for k in keys] + ["trials"]
     body = []
     for m in methods:
@@ -335,9 +335,10 @@ def plot_times(path: Path, rows, grids, orders) -> list[Path]:
         ax.set_xticks(range(1, len(keep) + 1), [f"{m}\n(n={len(d)})" for m, d in keep])
         lo = min(min(d) for _, d in keep)
         hi = max(max(d) for _, d in keep)
-        if lo > 0 and hi / lo > 50:
+        log = lo > 0 and hi / lo > 50
+        if log:
             ax.set_yscale("log")
-    ax.set_ylabel("grasp estimation time (ms)")
+        ax.set_ylabel("grasp estimation time (ms" + (", log scale)" if log else ")"))
     ax.set_title("Grasp estimation time per trial (one CPU core)", fontsize=10)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()

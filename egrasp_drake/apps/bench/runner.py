@@ -121,7 +121,7 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
     an unexpected exception becomes outcome ``error`` with the traceback)."""
     from ..pick import run_pick
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row = {"grid": trial.grid, "method": trial.method, "cell": trial.cell, "idx": trial.index,
            "object": trial.object, "bin": trial.bin.name, "bin_min": trial.bin.min, "bin_max": trial.bin.max,
            "noise": trial.noise, "placement_seed": trial.placement_seed, "noise_seed": trial.noise_seed,
@@ -136,7 +136,7 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
     except Exception as exc:  # a bug or a broken scene: stored, counted as a failure, shown in the report
         tb = traceback.format_exc(limit=6)
         row.update(outcome="error", success=0, failure_stage="error", reason=f"{type(exc).__name__}: {exc}",
-                   t_total=time.perf_counter() - t0, finished_at=time.time(),
+                   t_total=time.perf_counter() - t0, t_cpu=time.process_time() - c0, finished_at=time.time(),
                    result_json=json.dumps({"traceback": tb}))
         return row
     t = r.timings
@@ -144,7 +144,8 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
                reason=r.reason, lifted_height=r.lifted_height, distance=r.distance, width=r.width,
                t_perception=t.get("perception"), t_estimation=t.get("estimation"),
                t_validation=t.get("validation"), t_simulation=t.get("simulation"), t_build=t.get("build"),
-               t_total=t.get("total"), finished_at=time.time(), result_json=json.dumps(r.to_dict()))
+               t_total=t.get("total"), t_cpu=time.process_time() - c0, finished_at=time.time(),
+               result_json=json.dumps(r.to_dict()))
     return row
 
 

@@ -33,7 +33,7 @@ COLUMNS = {
     "outcome": "TEXT NOT NULL", "success": "INTEGER NOT NULL", "failure_stage": "TEXT NOT NULL",
     "reason": "TEXT", "lifted_height": "REAL", "distance": "REAL", "width": "REAL",
     "t_perception": "REAL", "t_estimation": "REAL", "t_validation": "REAL", "t_simulation": "REAL",
-    "t_build": "REAL", "t_total": "REAL", "code_version": "TEXT", "worker": "TEXT",
+    "t_build": "REAL", "t_total": "REAL", "t_cpu": "REAL", "code_version": "TEXT", "worker": "TEXT",
     "finished_at": "REAL", "result_json": "TEXT", "trial_json": "TEXT",
 }
 
@@ -104,6 +104,10 @@ class ResultStore:
                 raise sqlite3.OperationalError(f"cannot switch to WAL journal (got {mode})")
             self.conn.execute("PRAGMA synchronous=NORMAL")
             self.conn.executescript(_SCHEMA)
+            have = {r[1] for r in self.conn.execute("PRAGMA table_info(trials)")}
+            for c, t in COLUMNS.items():   # a database of an older version gains the new columns
+                if c not in have:
+                    self.conn.execute(f"ALTER TABLE trials ADD COLUMN {c} {t.replace(' NOT NULL', '')}")
             # fail now, before any trial runs, if another program holds the write lock
             self.conn.execute("BEGIN IMMEDIATE")
             self.conn.execute("COMMIT")
