@@ -205,6 +205,7 @@ def provenance_of(ds, metrics: dict, args_dict: dict, dataset_sha: str | None) -
             "objects": dict(objects), "outcomes": dict(outcomes),
             "seeds": [min(seeds), max(seeds)] if seeds else None,
             "noise": sorted({m["noise"] for m in ds.meta}),
+            "generation": {k: v for k, v in ds.info.items()},
             "labels": "one full simulated pick per candidate (egrasp_drake.apps.pick.run_pick); "
                       "success = lifted >= 0.18 m and still held after the hold",
         },
@@ -234,6 +235,13 @@ def cmd_train_pointnet(args) -> int:
         existing = GraspDataset.load(dataset_path) if (dataset_path and dataset_path.exists() and args.resume) else None
         jobs = make_jobs(objects, args.trials, args.seed_start, args.noise, args.scenario, args.num_points)
         ds = generate(jobs, args.workers, dataset_path, log, existing)
+        ds.info.update({"generated_by": "egrasp train-pointnet " + " ".join(sys.argv[2:]),
+                        "git_commit": _git_commit(), "objects": objects, "trials": args.trials,
+                        "seed_start": args.seed_start, "noise": args.noise, "scenario": args.scenario,
+                        "num_points": args.num_points, "candidate_draw": "half among the sampler's 5 best, "
+                        "half among all its candidates (seeded by object and seed)"})
+        if dataset_path is not None:
+            ds.save(dataset_path)
     lab = ds.labelled()
     log(f"{len(ds)} trials, {len(lab)} labelled: {int((lab.labels == 1).sum())} successes, "
         f"{int((lab.labels == 0).sum())} failures")
@@ -244,7 +252,7 @@ def cmd_train_pointnet(args) -> int:
         from ..estimation.gripper import gripper_by_name
 
         gripper = gripper_by_name(args.gripper)
-    config = ModelConfig(num_points=int(ds.points.shape[1]), global_features=not args.points_only)
+    config = ModelConfig(num_points=int(ds.points.shape[1]), global_features=args.global_features)
     model, metrics = train(ds, config, epochs=args.epochs, held_out=args.held_out, seed=args.train_seed, log=log)
     if "held_out" in metrics:
         h = metrics["held_out"]
@@ -257,7 +265,20 @@ def cmd_train_pointnet(args) -> int:
         metrics["final_model"] = "retrained on all labelled rows after the held-out evaluation"
         metrics["train_all"] = m_all["train"]
     args_dict = {k: v for k, v in vars(args).items() if k != "func"}
+    if args.from_dataset:  # nothing was simulated: the generation settings are the dataset's own (below)
+        for k in ("trials", "objects", "seed_start", "noise", "scenario", "workers", "resume", "dataset",
+                  "num_points"):
+            args_dict.pop(k, None)
     dataset_sha = sha256(dataset_path) if dataset_path and dataset_path.exists() else None
+    if args.export_held_out and args.held_out > 0:
+        from ..learning.pointnet import split_indices
+
+        _, te_idx = split_indices(len(lab), args.held_out, args.train_seed)
+        held = lab.subset(te_idx)
+        held.info = {"held_out_of": str(dataset_path) if dataset_path else None, "dataset_sha256": dataset_sha,
+                     "split": {"fraction": args.held_out, "seed": args.train_seed}}
+        held.save(args.export_held_out)
+        log(f"wrote the {len(held)} held-out rows to {args.export_held_out}")
     prov = provenance_of(ds, metrics, args_dict, dataset_sha)
     out = save_checkpoint(args.out, model, gripper, prov)
     log(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB) and {out.with_suffix('.json')}")
@@ -281,10 +302,13 @@ def add_parser(subparsers) -> None:
     p.add_argument("--epochs", type=int, default=60)
     p.add_argument("--held-out", type=float, default=0.25, help="fraction of labelled rows kept for evaluation")
     p.add_argument("--train-seed", type=int, default=0)
-    p.add_argument("--points-only", action="store_true",
-                   help="no global features (up direction in G, opening): the network sees the points only")
+    p.add_argument("--global-features", action="store_true",
+                   help="give the network the up direction in G and the opening besides the points "
+                        "(PointNetGPD, and the default, use the points only)")
     p.add_argument("--final-all", action="store_true",
                    help="after the held-out evaluation, retrain on every labelled row for the written weights")
+    p.add_argument("--export-held-out", default=None,
+                   help="also write the held-out rows (.npz) for later evaluation of these weights")
     p.add_argument("--out", default="pointnet.pt", help="checkpoint path (.pt; provenance beside it as .json)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_train_pointnet)

@@ -17,9 +17,9 @@ Pieces (all here, torch only in this module):
   the tips), in G, scaled by half the maximum opening, with a fourth channel
   1 for target points and 0 for environment points, resampled to
   ``num_points`` rows (with replacement when fewer, as PointNetGPD does);
-  plus ``global_features``: the world's up direction in G and the opening
-  relative to the maximum (gravity decides what a simulated pick does, and
-  one view of a table tells it only partly);
+  optionally (``ModelConfig.global_features``, off by default and in the
+  shipped weights, as in PointNetGPD) four global features beside the pooled
+  ones: the world's up direction in G and the opening relative to the maximum;
 * :class:`PointNetScorer` -- shared per-point MLP (4 -> 64 -> 128 -> 256),
   max pooling, then an MLP head (256 + globals -> 128 -> 64 -> 1 logit);
 * :class:`GraspDataset` -- arrays (points, globals, labels, meta) in one
@@ -85,7 +85,7 @@ class ModelConfig:
 
     num_points: int = 128
     channels: int = 4
-    global_features: bool = True
+    global_features: bool = False
     widths: tuple = (64, 128, 256)
     head: tuple = (128, 64)
     dropout: float = 0.3
