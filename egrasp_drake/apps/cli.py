@@ -449,7 +449,7 @@ def cmd_demo(args) -> int:
               + ("reproduced it" if same else f"differs: {result.outcome}, lifted {result.lifted_height:.4f} m"))
         return 0 if result.success else 1
     result = run_demo(args.scenario, args.object, noise=args.noise, seed=args.seed, method=args.method,
-                      out=args.out, serve_meshcat=args.meshcat)
+                      out=args.out, serve_meshcat=args.meshcat, look_at=args.look_at)
     return 0 if result.success else 1
 
 
@@ -483,6 +483,9 @@ def _add_demo(sub) -> None:
     p.add_argument("--method", choices=method_names(), default="adaptive",
                    help="grasp method (default adaptive)")
     p.add_argument("--out", default="demo_out", metavar="DIR", help="output folder (default demo_out)")
+    p.add_argument("--look-at", action="store_true",
+                   help="aim the wrist camera at the middle of the target's placement region instead of "
+                        "the scenario's own observation pose")
     p.add_argument("--meshcat", action="store_true", help="serve the live Meshcat view on localhost and print its URL")
     p.add_argument("--replay", nargs=2, metavar=("DB", "TRIAL_ID"),
                    help="re-run one trial of an egrasp bench database (its row id, or METHOD/OBJECT/BIN/NOISE/INDEX "

@@ -45,7 +45,8 @@ def write_images(out: Path, keep: dict, result: TrialResult) -> None:
 
 def run_demo(scenario="tabletop", obj=None, noise=0.005, seed=0, method="adaptive", out="demo_out",
              serve_meshcat=False, stream=sys.stdout, placement_seed=None, pick_params=None,
-             validator_params=None, success_height=SUCCESS_HEIGHT, extra: dict | None = None) -> TrialResult:
+             validator_params=None, success_height=SUCCESS_HEIGHT, extra: dict | None = None,
+             look_at: bool = False) -> TrialResult:
     """Run one pick and write the files above; returns the trial result.
 
     ``placement_seed``, ``pick_params``, ``validator_params`` and
@@ -63,7 +64,7 @@ def run_demo(scenario="tabletop", obj=None, noise=0.005, seed=0, method="adaptiv
     t0 = time.perf_counter()
     result = run_pick(scenario, obj, noise=noise, seed=seed, method=method, meshcat=meshcat, keep=keep,
                       record=True, placement_seed=placement_seed, pick_params=pick_params,
-                      validator_params=validator_params, success_height=success_height)
+                      validator_params=validator_params, success_height=success_height, look_at=look_at)
     wall = time.perf_counter() - t0
     (out / "recording.html").write_text(meshcat.StaticHtml())
     write_images(out, keep, result)

@@ -73,6 +73,23 @@ def scenario_with_object(scenario: Scenario | str, obj: str | None) -> Scenario:
     return dataclasses.replace(scenario, objects=[first] + list(scenario.objects[1:]))
 
 
+def _observation_positions(pick: PickDiagram):
+    """Joints that aim the wrist camera at the middle of the target's placement region."""
+    from ..systems.scenario import support_surface_pose
+
+    s = pick.scenario
+    target = next(o for o in s.objects if o.name == pick.target)
+    if target.placement is None:
+        return None
+    pl = target.placement
+    d = 0.5 * (pl.min_distance + pl.max_distance)
+    bearing = np.radians(0.5 * (pl.bearing_deg[0] + pl.bearing_deg[1])) if pl.bearing_deg else 0.0
+    X_WB = s.arm.base_pose.GetDeterministicValue()
+    p = X_WB.translation() + X_WB.rotation().matrix() @ np.array([d * np.cos(bearing), d * np.sin(bearing), 0.0])
+    p[2] = support_surface_pose(s, pl.support).translation()[2]
+    return pick.validator.validator.look_at(p, q_seed=s.arm.q0())
+
+
 def _object_pose(pick: PickDiagram, context) -> RigidTransform:
     plant = pick.plant
     pc = plant.GetMyContextFromRoot(context)
@@ -115,7 +132,7 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
              seed: int = 0, method: str = "adaptive", meshcat=None, pick_params: PickParams | None = None,
              placement_seed: int | None = None, keep=None, record: bool = False,
              camera: str | None = None, validator_params=None, success_height: float = SUCCESS_HEIGHT,
-             cache: dict | None = None) -> TrialResult:
+             cache: dict | None = None, look_at: bool = False) -> TrialResult:
     """Build the scene, place the object (seeded), run the pick, judge it.
 
     ``seed`` seeds both the placement and the noise draw unless
@@ -124,6 +141,11 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
     (``camera_rgb``, with ``X_WC`` and the clouds) for callers that want
     images.  With ``meshcat`` and ``record``, the run is recorded in it and
     the perceived cloud, ellipsoid and grasp frame are drawn.
+
+    ``look_at``: start from arm joints that point the wrist camera at the
+    middle of the target's placement region (its distance annulus and bearing
+    range, on the support), instead of the scenario's fixed observation pose,
+    which suits one distance range only.  The object's true pose is not used.
 
     ``validator_params`` (``GraspValidatorParams``; its ``lift_height`` is
     the lift the arm is planned to) and ``success_height`` (how far up the
@@ -151,6 +173,12 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
     context = simulator.get_mutable_context()
     poses = sample_placements(scenario, seed if placement_seed is None else placement_seed)
     set_object_poses(pick.station, context, poses)  # (any root context holding the station)
+    if look_at:
+        q_obs = _observation_positions(pick)
+        if q_obs is not None:
+            plant = pick.plant
+            plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
+                               plant.GetModelInstanceByName(scenario.arm.name), q_obs)
     X_WO0 = _object_pose(pick, context)
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()

@@ -291,6 +291,41 @@ class GraspValidator:
                 best, who = pair.distance, plant.GetBodyFromFrameId(inspector.GetFrameId(robot)).name()
         return best, who
 
+    def look_at(self, p_WT: np.ndarray, distance: tuple[float, float] = (0.45, 0.60),
+                q_seed: np.ndarray | None = None, clearance: float = 0.15) -> np.ndarray | None:
+        """Arm joint positions that point the wrist camera's optical axis at the
+        point ``p_WT`` from ``distance`` (m) away, with the camera and the
+        fingertips at least ``clearance`` above it, close to ``q_seed``; None
+        when there is none (or no wrist camera).  Used to observe a region."""
+        if self.camera is None:
+            return None
+        plant = self.plant
+        context = plant.CreateDefaultContext()
+        ik = InverseKinematics(plant, context, with_joint_limits=True)
+        q = ik.q()
+        C = plant.GetFrameByName(M.D455.depth_frame, self.camera)
+        p = np.asarray(p_WT, dtype=float)
+        ik.AddGazeTargetConstraint(C, np.zeros(3), np.array([0.0, 0.0, 1.0]), plant.world_frame(), p,
+                                   np.radians(3.0))
+        ik.AddPointToPointDistanceConstraint(C, np.zeros(3), plant.world_frame(), p, distance[0], distance[1])
+        up = np.array([np.inf, np.inf, np.inf])
+        for frame in (C, self.G):
+            ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(),
+                                     np.array([-np.inf, -np.inf, p[2] + clearance]), up)
+        q_seed = self.home if q_seed is None else np.asarray(q_seed, dtype=float)
+        prog = ik.prog()
+        full_seed = np.zeros(plant.num_positions())
+        full_seed[self.arm_q_index] = q_seed
+        open_q = np.full(2, 0.5 * self.gripper_model.max_opening)
+        full_seed[self.finger_q_index] = open_q
+        prog.AddBoundingBoxConstraint(open_q, open_q, q[self.finger_q_index])
+        prog.AddQuadraticErrorCost(np.eye(len(self.arm_q_index)), q_seed, q[self.arm_q_index])
+        opts = SolverOptions()
+        solver = SnoptSolver()
+        opts.SetOption(solver.solver_id(), "Major iterations limit", self.params.snopt_major_iterations)
+        result = solver.Solve(prog, full_seed, opts)
+        return result.GetSolution(q)[self.arm_q_index] if result.is_success() else None
+
     def validate(self, grasp: Grasp, environment: np.ndarray | None = None,
                  q_seed: np.ndarray | None = None) -> ValidationResult:
         """Try ``grasp.candidates`` (or the grasp itself) in order; see the module docstring."""

@@ -110,3 +110,22 @@ def test_demo_command_writes_its_files(tmp_path, capsys):
     blobs = b"".join(base64.b64decode(c) for c in re.findall(r"base64,([A-Za-z0-9+/=]{100,})", html))
     for path in (b"perception/target_cloud", b"perception/ellipsoid", b"perception/grasp_frame"):
         assert path in blobs, path
+
+
+def test_look_at_observes_a_farther_bin():
+    # the tabletop scenario's fixed observation pose suits 0.8-1.0 m; at 1.0-1.2 m the
+    # camera must be aimed at the bin first
+    s = load_scenario("tabletop")
+    o = s.objects[0]
+    far = dataclasses.replace(s, objects=[dataclasses.replace(
+        o, placement=dataclasses.replace(o.placement, min_distance=1.0, max_distance=1.2))])
+    keep: dict = {}
+    r = run_pick(far, "can", seed=0, look_at=True, keep=keep)
+    assert r.outcome == "success", (r.outcome, r.reason)
+    assert 1.0 - 0.01 <= r.distance <= 1.2 + 0.01
+    # the camera's optical axis passes near the middle of the bin (1.1 m, bearing 0, table top)
+    X_WC = keep["X_WC"].GetAsMatrix4()
+    axis, origin = X_WC[:3, 2], X_WC[:3, 3]
+    target = np.array([1.1, 0.0, 0.0])
+    off = (target - origin) - np.dot(target - origin, axis) * axis
+    assert np.linalg.norm(off) < 0.06

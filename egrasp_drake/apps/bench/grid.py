@@ -20,6 +20,8 @@ the number of trials per cell and the pick's success criterion::
     hold_time: 1.0                    # s
     seed: 0                           # the grid's base seed
     distractors_follow_bin: true      # other randomly placed objects use the bin too
+    observe: look_at                  # aim the wrist camera at the bin's middle (or: fixed, the
+                                      # scenario's own observation pose)
 
 A *cell* is one (object, distance bin, noise level), named
 ``"<object>/<bin>/<noise mm>mm"`` (``can/d2/10mm``).  Trial ``index`` of a cell
@@ -121,6 +123,7 @@ class Grid:
     hold_time: float = 1.0
     seed: int = 0
     distractors_follow_bin: bool = True
+    observe: str = "look_at"
     source: str = "<grid>"
 
     # -- cells and trials -------------------------------------------------------
@@ -185,7 +188,7 @@ def _scenario_text(scenario: str) -> str:
 _KEYS = {
     "name": str, "scenario": str, "trials": int, "methods": list, "objects": list, "distances": list,
     "noise_mm": list, "success_height": float, "lift_height": float, "lift_peak_acceleration": float,
-    "hold_time": float, "seed": int, "distractors_follow_bin": bool,
+    "hold_time": float, "seed": int, "distractors_follow_bin": bool, "observe": str,
 }
 _REQUIRED = ("name", "scenario", "trials", "objects", "distances", "noise_mm")
 
@@ -304,7 +307,9 @@ def grid_from_dict(raw, src: str = "<grid>", base_dir: Path | None = None, check
     grid = Grid(name=name, scenario=_resolve_scenario(vals["scenario"], base_dir, src), trials=vals["trials"],
                 objects=objects, distances=bins, noise=noise, methods=methods, source=src,
                 **{k: vals[k] for k in ("success_height", "lift_height", "lift_peak_acceleration", "hold_time",
-                                        "seed", "distractors_follow_bin") if k in vals})
+                                        "seed", "distractors_follow_bin", "observe") if k in vals})
+    if grid.observe not in ("look_at", "fixed"):
+        fail("observe", f"must be 'look_at' or 'fixed', got {grid.observe!r}")
     if grid.success_height > grid.lift_height:
         fail("success_height", f"{grid.success_height} m can never be reached with lift_height {grid.lift_height} m")
     return grid

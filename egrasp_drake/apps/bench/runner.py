@@ -52,11 +52,12 @@ class TrialSettings:
     hold_time: float
     distractors_follow_bin: bool
     code_version: str
+    observe: str = "look_at"     # rows stored before this field existed were "fixed"
 
     @classmethod
     def from_grid(cls, grid: Grid, version: str | None = None) -> "TrialSettings":
         return cls(grid.scenario, grid.success_height, grid.lift_height, grid.lift_peak_acceleration,
-                   grid.hold_time, grid.distractors_follow_bin, version or code_version())
+                   grid.hold_time, grid.distractors_follow_bin, version or code_version(), grid.observe)
 
 
 # ---------------------------------------------------------------------------
@@ -132,7 +133,8 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
         pp, vp = pick_params(settings)
         r = run_pick(scenario, None, noise=trial.noise, seed=trial.noise_seed, method=trial.method,
                      placement_seed=trial.placement_seed, pick_params=pp, validator_params=vp,
-                     success_height=settings.success_height, cache=_DIAGRAMS if reuse else None)
+                     success_height=settings.success_height, cache=_DIAGRAMS if reuse else None,
+                     look_at=settings.observe == "look_at")
     except Exception as exc:  # a bug or a broken scene: stored, counted as a failure, shown in the report
         tb = traceback.format_exc(limit=6)
         row.update(outcome="error", success=0, failure_stage="error", reason=f"{type(exc).__name__}: {exc}",
