@@ -112,9 +112,13 @@ def _load_generator():
 def test_example_clouds_regenerate_byte_identically(tmp_path):
     gen = _load_generator()
     assert gen.main(["--out", str(tmp_path), "--quiet"]) == 0
-    bundled = sorted(p.name for p in DATA_DIR.iterdir() if p.suffix in (".npy", ".json"))
+    index = json.loads((DATA_DIR / "examples.json").read_text())
+    # the example set: its index, its environment and each example's target (other
+    # data, such as trained weights, may sit beside it)
+    listed = {"examples.json", index["environment"]} | {e["file"] for e in index["examples"].values()}
     made = sorted(p.name for p in tmp_path.iterdir())
-    assert made == bundled
+    assert made == sorted(listed)
+    assert all((DATA_DIR / name).is_file() for name in listed)
     for name in made:
         assert (tmp_path / name).read_bytes() == (DATA_DIR / name).read_bytes(), f"{name} differs from the bundled file"
 
