@@ -115,7 +115,7 @@ def test_example_clouds_regenerate_byte_identically(tmp_path):
     index = json.loads((DATA_DIR / "examples.json").read_text())
     # the example set: its index, its environment and each example's target (other
     # data, such as trained weights, may sit beside it)
-    listed = {"examples.json", index["environment"]} | {e["file"] for e in index["examples"].values()}
+    listed = {"examples.json", index["environment"]["file"]} | {e["file"] for e in index["examples"].values()}
     made = sorted(p.name for p in tmp_path.iterdir())
     assert made == sorted(listed)
     assert all((DATA_DIR / name).is_file() for name in listed)
