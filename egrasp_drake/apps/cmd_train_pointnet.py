@@ -245,13 +245,20 @@ def cmd_train_pointnet(args) -> int:
     lab = ds.labelled()
     log(f"{len(ds)} trials, {len(lab)} labelled: {int((lab.labels == 1).sum())} successes, "
         f"{int((lab.labels == 0).sum())} failures")
-    from ..systems.scenario import load_scenario
+    # the weights belong to the gripper the labels were simulated with
+    from ..estimation.gripper import gripper_by_name
 
-    gripper = load_scenario(args.scenario).gripper.spec.spec if not args.gripper else None
     if args.gripper:
-        from ..estimation.gripper import gripper_by_name
-
         gripper = gripper_by_name(args.gripper)
+    if not args.gripper or not args.from_dataset:
+        from ..systems.scenario import load_scenario
+
+        scenario = ds.info.get("scenario", args.scenario) if args.from_dataset else args.scenario
+        simulated = load_scenario(scenario).gripper.spec.spec
+        if args.gripper and simulated.name != gripper.name:
+            raise GraspEstimationError(f"--gripper {args.gripper}: the labels come from scenario {scenario!r}, "
+                                       f"whose gripper is {simulated.name!r}")
+        gripper = simulated
     config = ModelConfig(num_points=int(ds.points.shape[1]), global_features=args.global_features)
     model, metrics = train(ds, config, epochs=args.epochs, held_out=args.held_out, seed=args.train_seed, log=log)
     if "held_out" in metrics:

@@ -432,6 +432,13 @@ class PointNetGraspMethod:
             self.checkpoint = None
         else:
             self.checkpoint = Path(checkpoint) if checkpoint is not None else default_checkpoint(gripper)
+            if checkpoint is None and not self.checkpoint.exists():
+                shipped = sorted(p.stem[len("pointnet_"):] for p in DATA_DIR.glob("pointnet_*.pt"))
+                raise CheckpointError(
+                    f"no shipped PointNet weights for gripper {gripper.name!r} (shipped: "
+                    f"{', '.join(shipped) or 'none'}); use one of those grippers (egrasp estimate --gripper ...), "
+                    f"pass checkpoint=<path>, or train weights for it with `egrasp train-pointnet --gripper "
+                    f"{gripper.name} --out {self.checkpoint}` (on a scenario with that gripper)")
             self.model, self.provenance = load_checkpoint(self.checkpoint)
             trained_for = self.provenance.get("gripper")
             if trained_for and trained_for != gripper.name:

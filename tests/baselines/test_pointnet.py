@@ -71,6 +71,11 @@ def test_missing_corrupt_and_foreign_checkpoints_are_clear_errors(tmp_path):
         make_method("pointnet", ROBOTIQ_2F85, checkpoint=tmp_path / "nope.pt")
 
 
+def test_a_gripper_without_shipped_weights_is_told_what_exists():
+    with pytest.raises(CheckpointError, match="no shipped PointNet weights for gripper 'ag95'.*robotiq_2f85"):
+        make_method("pointnet", AG95)
+
+
 def test_checkpoint_for_another_gripper_is_refused(tmp_path, tiny_model):
     path = save_checkpoint(tmp_path / "ag.pt", tiny_model[0], AG95, {})
     with pytest.raises(CheckpointError, match="trained for gripper 'ag95'"):
