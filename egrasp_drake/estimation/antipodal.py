@@ -240,6 +240,8 @@ class AntipodalSampler:
         bites = p.init_bite + p.depth_step * np.arange(max(n_depth, 1))
         D = bites.size
         cos_fc = np.cos(np.radians(p.friction_deg))
+        # nothing beyond this along y_G touches any hand box (with clearance)
+        y_keep = max(0.5 * hy, 0.5 * pw) + c + 1e-9
 
         out_T, out_w, out_anti, out_enc, out_L, out_R = [], [], [], [], [], []
         reasons = {"environment in the fingers": 0, "housing collides": 0, "target in a finger": 0,
@@ -255,11 +257,14 @@ class AntipodalSampler:
             x_G = ct * b - st * n
             z_G = -n_t
             R = np.stack((x_G, np.broadcast_to(a, x_G.shape), z_G), axis=2)  # (O, 3, 3): columns x, y, z
-            # the target (all of it: clouds are small after the voxel grid) and nearby environment, in H
+            # the target in H; y_H = a for every orientation, so the points beyond the
+            # widest box (the housing) along a can be dropped once, exactly
             rel = tgt - ps
+            near_y = np.abs(rel @ a) <= y_keep
+            rel = rel[near_y]
             H = np.einsum("oij,mi->ojm", R, rel)        # (O, 3, m)
             X, Y, Z = H[:, 0], H[:, 1], H[:, 2]
-            Nx = np.einsum("oi,mi->om", x_G, normals)   # normals along the closing axis (O, m)
+            Nx = np.einsum("oi,mi->om", x_G, normals[near_y])  # normals along the closing axis (O, m)
             Xp = X[:, None, :] - ox[None, :, None]      # (O, F, m)
             band_t = (np.abs(Y) <= 0.5 * pw)[:, None, :]
             col = band_t & (np.abs(Xp) <= half_open)
@@ -291,8 +296,10 @@ class AntipodalSampler:
             bad_env_finger = np.zeros((O, F, D), dtype=bool)
             if env_tree is not None:
                 e_idx = env_tree.query_ball_point(ps, reach)
-                if e_idx:
-                    He = np.einsum("oij,mi->ojm", R, env[e_idx] - ps)
+                rel_e = env[e_idx] - ps if e_idx else np.zeros((0, 3))
+                rel_e = rel_e[np.abs(rel_e @ a) <= y_keep]
+                if rel_e.shape[0]:
+                    He = np.einsum("oij,mi->ojm", R, rel_e)
                     Xe, Ye, Ze = He[:, 0], He[:, 1], He[:, 2]
                     Xep = np.abs(Xe[:, None, :] - ox[None, :, None])            # (O, F, me)
                     Ze4 = Ze[:, None, None, :]
