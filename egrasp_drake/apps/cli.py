@@ -324,8 +324,9 @@ def _summary(grasp, params, target, target_label, env, env_label, args) -> str:
         ("target", f"{target_label}, {target.shape[0]} points"),
         ("environment", f"{env_label}, {n_env} points" if env is not None else "none"),
         ("gripper", f"{g.name} (opening up to {1e3 * g.max_opening:.0f} mm)"),
-        ("mode", params.mode + (f", approach within {args.from_above:g} deg of -z"
-                                if args.from_above is not None and params.mode == "adaptive" else "")),
+        ("method", (getattr(args, "method", None) or params.mode)
+         + (f", approach within {args.from_above:g} deg of -z"
+            if args.from_above is not None and params.mode == "adaptive" else "")),
         ("ellipsoid", f"{ell.method} fit, centre {_vec(ell.center)} m, radii {_vec(1e3 * ell.radii, '{:.1f}')} mm"),
         ("position", f"{_vec(grasp.position)} m (G origin, backed off {1e3 * grasp.depth_shift + 0.0:.1f} mm "
                      "from the ellipsoid centre)"),

@@ -191,7 +191,7 @@ def test_json_has_grasp_dict_and_graspnet_row(capsys):
 def test_human_summary(capsys):
     status, out, err = run(capsys, "estimate", "--example", "box", "--environment-example")
     assert status == 0, err
-    for word in ("gripper", "ag95", "mode", "adaptive", "ellipsoid", "radii", "position", "approach",
+    for word in ("gripper", "ag95", "method", "adaptive", "ellipsoid", "radii", "position", "approach",
                  "closing", "width", "pitch", "yaw", "deg", "candidates", "timings", "ms"):
         assert word in out, word
     assert err == ""
