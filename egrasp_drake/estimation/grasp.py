@@ -365,21 +365,25 @@ class GraspEstimator:
         is at most ``max_support_noise``.
         """
         p = self.params
-        nbr = nbr[:: max(1, nbr.shape[0] // 1500)]
-        if nbr.shape[0] < 30:
+        nbr = nbr[:: max(1, nbr.shape[0] // 800)]
+        n_pts = nbr.shape[0]
+        if n_pts < 30:
             return None
-        pts = nbr
+        w = np.ones(n_pts)
+        S = nbr.T @ nbr                       # moments: no centred (N, 3) copies
         for _ in range(2):
-            mean = np.ones(pts.shape[0]) @ pts / pts.shape[0]
-            c = pts - mean
-            _, vecs = np.linalg.eigh(c.T @ c / pts.shape[0])
+            m = float(w.sum())
+            mean = (w @ nbr) / m
+            _, vecs = np.linalg.eigh(S / m - np.outer(mean, mean))
             n = vecs[:, 0]
-            dist = (nbr - mean) @ n
+            dist = nbr @ n - mean @ n
             sigma = 1.4826 * _median(np.abs(dist - _median(dist)))
             inlier = np.abs(dist) <= 3.0 * sigma + 1e-4
             if inlier.sum() < 30:
                 return None
-            pts = nbr[inlier]
+            w = inlier.astype(float)
+            inl = np.compress(inlier, nbr, axis=0)
+            S = inl.T @ inl
         if inlier.mean() < 0.8 or sigma > p.max_support_noise:
             return None
         return n, float(mean @ n), float(sigma)
