@@ -60,6 +60,8 @@ def frame_to_grasp_times(repeats: int = 7, clock=time.perf_counter) -> dict:
 
 
 def test_frame_to_grasp_time_on_one_core():
+    for index, _ in TIMED:
+        frame_path(index)  # skips here, with the reason, when the shared frames are absent
     # one core: a child process with the BLAS/OpenMP pools at one thread
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
     code = ("import json; from tests.real.test_cli_and_timing import frame_to_grasp_times as f; "
