@@ -123,7 +123,7 @@ class GraspEstimatorParams:
     weight_base: float = 0.5
     weight_width: float = 0.1
     # collision test
-    collision_clearance: float = 0.003
+    collision_clearance: float = 0.0015
     collision_outliers: int = 2
     min_pad_overlap: float = 0.5
 
