@@ -1,8 +1,11 @@
 """Full simulated picks: success per object and wall time per trial (one core).
 
-``python benchmarks/bench_pick.py [--objects can,box,apple,pen] [--seeds 5] [--method adaptive]``
+``python benchmarks/bench_pick.py [--objects can,box,apple,pen] [--seeds 5] [--method adaptive] [--reuse]``
 prints each trial, then per object the successes and the median wall time of
 a trial (scene build, perception, estimation, validation and simulation).
+Each trial builds its scene afresh, unless ``--reuse``: then, as the
+benchmark harness does, the pick diagram of an object is built at its first
+trial and reused (each trial still starts from a fresh context).
 """
 
 from __future__ import annotations
@@ -27,13 +30,15 @@ def main(argv=None) -> int:
     ap.add_argument("--noise", type=float, default=0.005)
     ap.add_argument("--method", default="adaptive", choices=("adaptive", "paper"))
     ap.add_argument("--scenario", default="tabletop")
+    ap.add_argument("--reuse", action="store_true", help="reuse each object's diagram across its trials")
     args = ap.parse_args(argv)
     walls, stages = [], {}
+    cache = {} if args.reuse else None
     for obj in args.objects.split(","):
         ok = 0
         for seed in range(args.seeds):
             t = time.perf_counter()
-            r = run_pick(args.scenario, obj, noise=args.noise, seed=seed, method=args.method)
+            r = run_pick(args.scenario, obj, noise=args.noise, seed=seed, method=args.method, cache=cache)
             wall = time.perf_counter() - t
             walls.append(wall)
             ok += r.success

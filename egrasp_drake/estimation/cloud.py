@@ -261,6 +261,7 @@ def fit_support_plane(
     iterations: int = 200,
     seed: int | np.random.Generator = 0,
     up=(0.0, 0.0, 1.0),
+    max_score_points: int | None = None,
 ) -> SupportPlane:
     """Fit the dominant plane (a table, an inclined support) by RANSAC.
 
@@ -270,6 +271,12 @@ def fit_support_plane(
     (ties: the first drawn) is refitted by total least squares (SVD) to its
     inliers, and the inliers are re-selected with the refitted plane, which
     removes the jitter of the best sample.
+
+    ``max_score_points``: sample and score the hypotheses on an even stride
+    subsample of at most this many points (the refit and the inliers still
+    use every point).  A dominant plane wins on a few thousand points as it
+    does on all of them, at a fraction of the cost on 50k-point clouds;
+    None scores on all points.
 
     This is open3d's ``segment_plane`` algorithm, done in numpy (vectorised
     over hypotheses and points) because open3d's parallel RANSAC is not
@@ -296,6 +303,10 @@ def fit_support_plane(
     if up_v.shape != (3,) or not np.isfinite(up_v).all() or np.linalg.norm(up_v) == 0.0:
         raise EgraspError(f"up = {up!r} must be a nonzero finite 3-vector")
 
+    all_pts = pts
+    if max_score_points is not None:
+        stride = -(-pts.shape[0] // _count(max_score_points, "max_score_points", 3))
+        pts = pts[::stride]
     n_pts = pts.shape[0]
     # Sampling with replacement is vectorised; a sample with a repeated index
     # is degenerate (rank < 2) and discarded below like a collinear one.
@@ -323,6 +334,7 @@ def fit_support_plane(
     best = int(np.argmax(counts))
     n, d = normals[best], float(offsets[best])
 
+    pts = all_pts
     sel = pts[np.abs(pts @ n + d) <= thr]
     centroid = sel.mean(axis=0)
     centred = sel - centroid

@@ -187,7 +187,9 @@ class TargetExtractionSystem(LeafSystem):
         depth = depth_array(self._depth.Eval(context))
         labels = label_array(self._label.Eval(context)) if self._label.HasValue(context) else None
         X_WC = self._X_WC.Eval(context) if self._X_WC.HasValue(context) else RigidTransform()
-        rgb = rgb_array(self._rgb.Eval(context))[:, :, :3] if self._rgb.HasValue(context) else None
+        # the label path needs no colour: skipping it saves a render of the frame
+        wants_rgb = self.params.target_label is None and self._rgb.HasValue(context)
+        rgb = rgb_array(self._rgb.Eval(context))[:, :, :3] if wants_rgb else None
         try:
             result = self.extract(depth, labels, X_WC, rgb)
         except PointCloudError as exc:

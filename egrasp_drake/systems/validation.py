@@ -190,7 +190,7 @@ class GraspValidator:
             return boxes
         rest = env
         try:
-            plane = fit_support_plane(env, distance_threshold=0.5 * p.voxel_size, seed=0)
+            plane = fit_support_plane(env, distance_threshold=0.5 * p.voxel_size, seed=0, max_score_points=4000)
         except PointCloudError:
             plane = None
         if plane is not None and plane.inlier_mask.mean() >= 0.3:

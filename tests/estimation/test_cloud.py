@@ -199,6 +199,21 @@ def test_ransac_recovers_inclined_plane(scene_seed, ransac_n):
     np.testing.assert_allclose(plane.signed_distance(plane.point[None]), 0.0, atol=1e-12)
 
 
+@pytest.mark.parametrize("scene_seed", range(3))
+def test_ransac_scored_on_a_subsample_finds_the_same_plane(scene_seed):
+    pts, n_true, d_true, n_plane = inclined_scene(seed=scene_seed)
+    full = fit_support_plane(pts, distance_threshold=0.006, seed=0)
+    sub = fit_support_plane(pts, distance_threshold=0.006, seed=0, max_score_points=700)
+    angle = math.degrees(math.acos(min(1.0, float(sub.normal @ n_true))))
+    assert angle < 1.0 and sub.offset == pytest.approx(d_true, abs=0.002)
+    # the refit and the inliers use every point, not the 700 scored ones
+    assert sub.inlier_mask.shape == (len(pts),)
+    assert sub.inlier_mask[:n_plane].mean() > 0.95
+    assert (sub.inlier_mask == full.inlier_mask).mean() > 0.99
+    with pytest.raises(EgraspError, match="max_score_points = 2"):
+        fit_support_plane(pts, max_score_points=2)
+
+
 def test_ransac_up_orientation_and_determinism():
     pts, n_true, _, _ = inclined_scene(seed=1)
     down = fit_support_plane(pts, seed=3, up=(0, 0, -1))

@@ -128,7 +128,8 @@ def gripper_opening(gripper: M.GripperModel, target_opening: float, seconds=1.0)
     return opening, mid_G, X_WG, X_WM, centres
 
 
-def rest_on_support(obj: M.ObjectModel, support="table", seconds=2.0, drop=0.001, time_step=0.005):
+def rest_on_support(obj: M.ObjectModel, support="table", seconds=2.0, drop=0.001,
+                    time_step=M.CONTACT["time_step"]):
     """Drops ``obj`` from ``drop`` above its resting pose on the table top (or
     the inclined board's surface) and simulates.  Returns (X_W_start,
     X_W_end, end speed, wall time)."""
@@ -162,7 +163,7 @@ def rest_on_support(obj: M.ObjectModel, support="table", seconds=2.0, drop=0.001
     return X_WS, X_W0, X_W1, float(np.linalg.norm(v.translational())), wall
 
 
-def lift_with_floating_gripper(gripper: M.GripperModel, obj: M.ObjectModel, time_step=0.005,
+def lift_with_floating_gripper(gripper: M.GripperModel, obj: M.ObjectModel, time_step=M.CONTACT["time_step"],
                                accel=4.0, height=0.2):
     """The gripper, pointing down and moved by a PD-driven vertical prismatic
     joint, closes on ``obj`` resting on the table (pads just below the top,

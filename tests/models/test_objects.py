@@ -49,9 +49,11 @@ def test_size_mass_and_contact_properties(o):
         assert 0.5 <= mu.dynamic_friction() <= 1.0
 
 
+# the scenarios step at 10 ms; 5 ms must give the same rest (the step is not a tuning knob)
+@pytest.mark.parametrize("time_step", [0.005, M.CONTACT["time_step"]])
 @pytest.mark.parametrize("o", OBJECTS, ids=IDS)
-def test_rests_stably_on_the_table(o):
-    X_WS, X_W0, X_W1, speed, wall = rest_on_support(o)
+def test_rests_stably_on_the_table(o, time_step):
+    X_WS, X_W0, X_W1, speed, wall = rest_on_support(o, time_step=time_step)
     drift = X_W1.translation() - (X_W0.translation() - [0, 0, 0.001])
     assert np.linalg.norm(drift[:2]) < 2e-3, drift
     # no sinking: the body sits within 1 mm of its resting height
