@@ -1,7 +1,7 @@
 # Clutter: an open bin on the table with several of the paper's objects
 # dropped in at random, in front of the long-reach arm.
 plant_config:
-  time_step: 0.01
+  time_step: 0.005
   discrete_contact_approximation: sap
   contact_model: hydroelastic_with_fallback
 arm:

@@ -1,7 +1,7 @@
 # The paper's real-test arm (Elfin5) with an AG-95 and an eye-in-hand D455 on
 # a table; one object 0.4-0.6 m from the base (within the Elfin5's reach).
 plant_config:
-  time_step: 0.01
+  time_step: 0.005
   discrete_contact_approximation: sap
   contact_model: hydroelastic_with_fallback
 arm:

@@ -3,7 +3,7 @@
 # drivers), the camera replaying recorded RealSense frames (change the
 # camera's kind to realsense for the live device).
 plant_config:
-  time_step: 0.01
+  time_step: 0.005
   discrete_contact_approximation: sap
   contact_model: hydroelastic_with_fallback
 arm:

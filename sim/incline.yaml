@@ -1,7 +1,7 @@
 # The paper's Fig. 7b: an object on a board inclined 30 degrees (rising away
 # from the arm), on the table, 0.8-1.0 m from the long-reach arm's base.
 plant_config:
-  time_step: 0.01
+  time_step: 0.005
   discrete_contact_approximation: sap
   contact_model: hydroelastic_with_fallback
 arm:

@@ -3,7 +3,7 @@
 # 0.8-1.0 m from the arm base (the paper's simulated distance grid).
 # World frame: on the table top above the arm base, x away from the table edge.
 plant_config:
-  time_step: 0.01
+  time_step: 0.005
   discrete_contact_approximation: sap      # TAMSI/lagged ignore the PD actuators
   contact_model: hydroelastic_with_fallback
 arm:

@@ -375,7 +375,7 @@ CONTACT = dict(
     support_modulus=1.0e8,         # Pa, table / board / bin tops (effectively rigid, see README)
     pad_mu=1.0,
     table_mu=0.6,
-    time_step=0.01,
+    time_step=0.005,
     discrete_contact_approximation="sap",
     contact_model="hydroelastic_with_fallback",
 )

@@ -1,7 +1,7 @@
 # The tabletop scene with three distractors placed at random around the target
 # (the benchmark grid puts them in the target's distance bin).
 plant_config:
-  time_step: 0.01
+  time_step: 0.005
   discrete_contact_approximation: sap      # TAMSI/lagged ignore the PD actuators
   contact_model: hydroelastic_with_fallback
 arm:

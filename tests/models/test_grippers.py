@@ -69,7 +69,7 @@ def test_geometry_is_the_estimators_gripper_spec(g):
     assert g.spec.max_force == pytest.approx(g.force_range[1])
 
 
-@pytest.mark.parametrize("time_step", [0.005, M.CONTACT["time_step"]])
+@pytest.mark.parametrize("time_step", [M.CONTACT["time_step"], 0.01])
 @pytest.mark.parametrize("g", GRIPPERS, ids=IDS)
 def test_holds_a_can_through_a_20cm_lift_at_4_m_s2(g, time_step):
     r = lift_with_floating_gripper(g, M.OBJECTS["can"], time_step=time_step)

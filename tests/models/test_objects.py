@@ -49,8 +49,8 @@ def test_size_mass_and_contact_properties(o):
         assert 0.5 <= mu.dynamic_friction() <= 1.0
 
 
-# the scenarios step at 10 ms; 5 ms must give the same rest (the step is not a tuning knob)
-@pytest.mark.parametrize("time_step", [0.005, M.CONTACT["time_step"]])
+# the scenarios step at 5 ms; 10 ms (twice as fast to simulate, README) must rest the same
+@pytest.mark.parametrize("time_step", [M.CONTACT["time_step"], 0.01])
 @pytest.mark.parametrize("o", OBJECTS, ids=IDS)
 def test_rests_stably_on_the_table(o, time_step):
     X_WS, X_W0, X_W1, speed, wall = rest_on_support(o, time_step=time_step)

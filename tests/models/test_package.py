@@ -96,4 +96,4 @@ def test_plant_config_is_sap_hydroelastic():
     cfg = M.plant_config()
     assert cfg.discrete_contact_approximation == "sap"
     assert cfg.contact_model == "hydroelastic_with_fallback"
-    assert cfg.time_step == 0.01
+    assert cfg.time_step == 0.005

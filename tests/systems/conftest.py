@@ -20,7 +20,7 @@ needs_real_rgbd = pytest.mark.skipif(
 #: A fixed camera 0.6 m above the table looking straight down (the mount
 #: frame's z forward = world -z), the Elfin5 at its home pose out of view.
 FIXED_CAMERA_SCENE = """
-plant_config: {time_step: 0.01, discrete_contact_approximation: sap, contact_model: hydroelastic_with_fallback}
+plant_config: {time_step: 0.005, discrete_contact_approximation: sap, contact_model: hydroelastic_with_fallback}
 arm: {model: elfin5}
 gripper: {model: ag95}
 cameras:

@@ -46,7 +46,7 @@ def _write(tmp_path, text, name="scene.yaml"):
 
 @pytest.mark.parametrize("old,new,key,expected", [
     ("min_distance: 0.8", "min_distanse: 0.8", "objects[0].placement.min_distanse", "unknown key 'min_distanse'"),
-    ("time_step: 0.01", "time_stepp: 0.01", "plant_config.time_stepp", "expected one of"),
+    ("time_step: 0.005", "time_stepp: 0.005", "plant_config.time_stepp", "expected one of"),
     ("width: 848", "widht: 848", "cameras[0].config.widht", "unknown key"),
     ("  grip_force: 60", "  grip_forse: 60", "gripper.grip_forse", "expected one of ['grip_force'"),
     ("min_distance: 0.8", "min_distance: far", "objects[0].placement.min_distance", "expected a number, got 'far'"),

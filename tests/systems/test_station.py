@@ -48,7 +48,7 @@ def test_station_exports_exactly_the_design_ports(name, tabletop):
     assert station_port_sizes(station) == expected_ports(s)
     plant = station.GetSubsystemByName("plant")
     cfg = s.plant_config
-    assert plant.time_step() == cfg.time_step == M.CONTACT["time_step"] == 0.01
+    assert plant.time_step() == cfg.time_step == M.CONTACT["time_step"] == 0.005
     assert plant.get_discrete_contact_approximation().name == "kSap"
     assert plant.get_contact_model().name == "kHydroelasticWithFallback"
 
