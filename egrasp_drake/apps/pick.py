@@ -73,11 +73,12 @@ def scenario_with_object(scenario: Scenario | str, obj: str | None) -> Scenario:
     return dataclasses.replace(scenario, objects=[first] + list(scenario.objects[1:]))
 
 
-def _observation_positions(pick: PickDiagram):
-    """Joints that aim the wrist camera at the middle of the target's placement region."""
+def _observation_positions(pick: PickDiagram, s: Scenario):
+    """Joints that aim the wrist camera at the middle of the target's placement
+    region in ``s``, the trial's scenario (a reused diagram's ``pick.scenario``
+    may hold another distance bin)."""
     from ..systems.scenario import support_surface_pose
 
-    s = pick.scenario
     target = next(o for o in s.objects if o.name == pick.target)
     if target.placement is None:
         return None
@@ -180,7 +181,7 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
     poses = sample_placements(scenario, seed if placement_seed is None else placement_seed)
     set_object_poses(pick.station, context, poses)  # (any root context holding the station)
     if look_at:
-        q_obs = _observation_positions(pick)
+        q_obs = _observation_positions(pick, scenario)
         if q_obs is not None:
             plant = pick.plant
             plant.SetPositions(plant.GetMyMutableContextFromRoot(context),

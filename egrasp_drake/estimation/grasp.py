@@ -273,10 +273,16 @@ class GraspEstimator:
     """Estimate a parallel-jaw grasp from a target cloud and its environment.
 
     >>> est = GraspEstimator(GraspEstimatorParams(gripper=ROBOTIQ_2F85))
+    >>> est = GraspEstimator(ROBOTIQ_2F85, mode="paper")     # the same, with overrides
     >>> grasp = est.estimate(target_W, environment_W, X_WB=np.eye(4))
     """
 
-    def __init__(self, params: GraspEstimatorParams | None = None, **overrides):
+    def __init__(self, params: GraspEstimatorParams | GripperSpec | None = None, **overrides):
+        # a bare gripper is the common case in a notebook: GraspEstimator(ROBOTIQ_2F85)
+        if isinstance(params, GripperSpec):
+            params = GraspEstimatorParams(gripper=params)
+        elif params is not None and not isinstance(params, GraspEstimatorParams):
+            raise GraspEstimationError(f"params = {params!r} must be a GraspEstimatorParams or a GripperSpec")
         params = params or GraspEstimatorParams()
         if overrides:
             params = replace(params, **overrides)

@@ -149,6 +149,15 @@ def test_bad_environment_and_params():
         GripperSpec.custom("broken", max_opening=0.1, pad_length=0.0, pad_width=0.02)
 
 
+def test_a_bare_gripper_spec_is_accepted_as_params():
+    scene = tabletop("can", seed=0)
+    a = GraspEstimator(ROBOTIQ_2F85, mode="paper").estimate(scene.target, scene.environment, X_WB=np.eye(4))
+    b = estimate(scene, mode="paper")
+    np.testing.assert_array_equal(a.T_WG, b.T_WG)
+    with pytest.raises(GraspEstimationError, match="params = 'robotiq' must be a GraspEstimatorParams or a GripperSpec"):
+        GraspEstimator("robotiq")
+
+
 def test_custom_gripper_changes_feasibility():
     scene = tabletop("can", seed=0)
     narrow = GripperSpec.custom("narrow", max_opening=0.05, pad_length=0.03, pad_width=0.02)
