@@ -126,6 +126,9 @@ class GraspEstimatorParams:
     collision_clearance: float = 0.0015
     collision_outliers: int = 2
     min_pad_overlap: float = 0.5
+    # adaptive: move the hand along y_G (up to a pad width) to the middle of the
+    # target in the pads' depth band before the collision test
+    recentre_pads: bool = True
 
     def validate(self) -> None:
         if self.mode not in MODES:
@@ -623,12 +626,14 @@ class GraspEstimator:
             Ai, Xi = A[idx], X[idx]
             R = np.stack((Xi, _cross_rows(Ai, Xi), Ai), axis=2)  # (n, 3, 3), columns x, y, z
             openings = O[idx]
-            ok, shifts, why = checker.test(R, openings)
+            # the approach line through the centre can pass beside the part the pads
+            # reach (a tilted hand over a bottle's neck): recentre moves the hand over it
+            ok, shifts, why, lateral = checker.test(R, openings, recentre=p.recentre_pads)
             for k, j in enumerate(idx):
                 if not ok[k]:
                     reasons[why[k]] = reasons.get(why[k], 0) + 1
                     continue
-                T = make_transform(R[k], ell.center + shifts[k] * A[j])
+                T = make_transform(R[k], ell.center + shifts[k] * A[j] + lateral[k] * R[k][:, 1])
                 found.append(Grasp(T, float(openings[k]), ell, float(elevation[j]), float(yaw[j]), float(cost[j]),
                                    closing_axis=int(axis_idx[j]), depth_shift=float(-shifts[k]),
                                    mode="adaptive", gripper=g))
@@ -712,8 +717,39 @@ class _HandCollisionChecker:
         big = R.transpose(0, 2, 1).reshape(3 * n, 3)  # rows: x, y, z of each frame; one GEMM
         return (big @ points.T).reshape(n, 3, points.shape[0])
 
-    def test(self, R: np.ndarray, openings: np.ndarray):
-        """For rotations R (n, 3, 3) and pad openings (n,): (ok (n,), shift (n,), reasons (n,))."""
+    def _housing_shift(self, T: np.ndarray) -> np.ndarray:
+        """(b) How far back (<= 0, along z_G) the hand must stay for its housing to clear the target."""
+        g, clear = self.g, self.p.collision_clearance
+        hx, hy, _ = g.housing
+        under_housing = (np.abs(T[:, 0]) <= 0.5 * hx) & (np.abs(T[:, 1]) <= 0.5 * hy)
+        z_front = np.where(under_housing, T[:, 2], np.inf).min(axis=1)
+        return np.minimum(0.0, np.where(np.isfinite(z_front), z_front - clear - g.tip_offset + g.finger_length, 0.0))
+
+    def _across(self, T: np.ndarray, shifts: np.ndarray, openings: np.ndarray) -> np.ndarray:
+        """Where along y_G to move each hand so its pads sit across what they will
+        grip: the middle (2nd-98th percentile) of the target between the fingers
+        in the pads' depth band, within two pad widths either side; limited to a
+        pad width, and 0 for moves under a tenth of it."""
+        g = self.g
+        n = T.shape[0]
+        rows = np.arange(n)
+        tz, ty = T[:, 2], T[:, 1]
+        band = ((tz >= (shifts - g.tip_offset)[:, None]) & (tz <= (shifts + g.tip_offset)[:, None])
+                & (np.abs(T[:, 0]) < 0.5 * openings[:, None]) & (np.abs(ty) <= 2.5 * g.pad_width))
+        nb = band.sum(axis=1)
+        yb = np.sort(np.where(band, ty, np.inf), axis=1)
+        j_lo = (0.02 * np.maximum(nb - 1, 0)).astype(int)
+        j_hi = np.minimum(np.maximum(nb - 1 - j_lo, 0), yb.shape[1] - 1)
+        across = np.where(nb >= 5, 0.5 * (yb[rows, j_lo] + yb[rows, j_hi]), 0.0)
+        across = np.clip(across, -g.pad_width, g.pad_width)
+        return np.where(np.abs(across) > 0.1 * g.pad_width, across, 0.0)
+
+    def test(self, R: np.ndarray, openings: np.ndarray, recentre: bool = False):
+        """For rotations R (n, 3, 3) and pad openings (n,): (ok (n,), shift (n,),
+        reasons (n,), lateral (n,)).  The hand lies on the approach line through
+        the centre, ``shift`` along z_G; with ``recentre``, first moved
+        ``lateral`` along y_G over the part its pads reach (:meth:`_across`, at
+        the depth the target allows), and tested there."""
         g, p = self.g, self.p
         n = R.shape[0]
         rows = np.arange(n)
@@ -721,17 +757,23 @@ class _HandCollisionChecker:
         hx, hy, hz = g.housing
         half_x = (0.5 * openings + g.finger_thickness)[:, None]
         half_y = 0.5 * g.pad_width
-        shifts = np.zeros(n)
 
         # (b) the housing must stay behind the target
         T = self._in_frames(self.target, R)
-        under_housing = (np.abs(T[:, 0]) <= 0.5 * hx) & (np.abs(T[:, 1]) <= 0.5 * hy)
-        z_front = np.where(under_housing, T[:, 2], np.inf).min(axis=1)
-        shifts = np.minimum(shifts, np.where(np.isfinite(z_front), z_front - clear - tip + g.finger_length, 0.0))
+        shifts = self._housing_shift(T)
+        lateral = np.zeros(n)
+        if recentre:
+            lateral = self._across(T, shifts, openings)
+            if lateral.any():
+                T[:, 1] -= lateral[:, None]
+                shifts = self._housing_shift(T)
+        dy = lateral[:, None] if lateral.any() else None
 
         # (a) the fingertips stop short of the environment ahead of them
         if self.fine.shape[0]:
             F = self._in_frames(self.fine, R)
+            if dy is not None:
+                F[:, 1] -= dy
             column = (np.abs(F[:, 0]) <= half_x + clear) & (np.abs(F[:, 1]) <= half_y + clear)
             z = F[:, 2] + self.allowance
             z_ahead = np.sort(np.where(column & (z > -tip), z, np.inf), axis=1)
@@ -747,6 +789,8 @@ class _HandCollisionChecker:
             hit_column = np.zeros(n, dtype=bool)
         if self.coarse.shape[0]:
             H = self._in_frames(self.coarse, R)
+            if dy is not None:
+                H[:, 1] -= dy
             back = (shifts + tip - g.finger_length)[:, None]
             in_h = ((np.abs(H[:, 0]) <= 0.5 * hx + clear) & (np.abs(H[:, 1]) <= 0.5 * hy + clear)
                     & (H[:, 2] + self.allowance <= back + 0.5 * clear) & (H[:, 2] >= back - hz - clear))
@@ -777,4 +821,4 @@ class _HandCollisionChecker:
         reasons[hit_housing] = "environment in the housing"
         reasons[hit_column] = "environment in the fingers"
         reasons[~reach_ok] = "pads would miss the object (support or housing too close)"
-        return ok, shifts, reasons
+        return ok, shifts, reasons, lateral

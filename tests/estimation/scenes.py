@@ -7,9 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from egrasp_drake.estimation.frames import make_transform, rot_x, rot_z, transform_points
-from egrasp_drake.estimation.synthetic import (box_surface, curved_tube_surface, cylinder_surface,
-                                               drop_hidden_by_support, ellipsoid_surface, plane_patch,
-                                               resting_on_table)
+from egrasp_drake.estimation.synthetic import (SurfaceSample, box_surface, curved_tube_surface,
+                                               cylinder_surface, drop_hidden_by_support, ellipsoid_surface,
+                                               plane_patch, resting_on_table)
 
 CAMERA = np.array([0.35, 0.0, 0.6])
 
@@ -61,6 +61,27 @@ def tabletop(name: str, seed: int = 0, sigma: float = 0.005, xy=(0.8, 0.1), yaw:
         X_WO = T @ X_WO
         normal = T[:3, :3] @ normal
     return Scene(target, env, X_WO, camera, normal)
+
+
+BOTTLE = dict(body_radius=0.0325, body_height=0.16, neck_radius=0.012, neck_height=0.055)
+
+
+def upright_bottle(seed: int = 0, sigma: float = 0.005, xy=(0.8, 0.1)) -> Scene:
+    """A 500 ml bottle standing on the table (body and neck cylinders, BOTTLE's
+    sizes), seen by CAMERA: the hand comes from above, tilted towards the base,
+    and its pads reach only the neck."""
+    rng = np.random.default_rng(seed)
+    b = BOTTLE
+    body = cylinder_surface(b["body_radius"], b["body_height"], 3000, rng)
+    neck = cylinder_surface(b["neck_radius"], b["neck_height"], 600, rng)
+    pts = np.vstack([body.points + [0, 0, 0.5 * b["body_height"]],
+                     neck.points + [0, 0, b["body_height"] + 0.5 * b["neck_height"]]]) + [xy[0], xy[1], 0.0]
+    seen = drop_hidden_by_support(SurfaceSample(pts, np.vstack([body.normals, neck.normals]))).visible_from(CAMERA)
+    target = seen.points + rng.normal(scale=sigma, size=seen.points.shape)
+    env = plane_patch((xy[0], xy[1], 0.0), (0, 0, 1), 0.6, 15000, rng)
+    env = env[np.linalg.norm(env[:, :2] - np.asarray(xy), axis=1) > b["body_radius"]]
+    return Scene(target, env, make_transform(np.eye(3), np.array([xy[0], xy[1], 0.0])), CAMERA.copy(),
+                 np.array([0.0, 0.0, 1.0]))
 
 
 def hand_hits(grasp, environment: np.ndarray) -> dict[str, int]:

@@ -12,7 +12,7 @@ from egrasp_drake import (AG95, ROBOTIQ_2F85, ApproachCone, GraspEstimationError
 from egrasp_drake.estimation.frames import make_transform, transform_points
 from egrasp_drake.estimation.synthetic import ellipsoid_surface, random_rotation
 
-from .scenes import OBJECTS, hand_hits, tabletop
+from .scenes import BOTTLE, OBJECTS, hand_hits, tabletop, upright_bottle
 
 
 def angle_deg(a, b) -> float:
@@ -147,6 +147,25 @@ def test_bad_environment_and_params():
         GraspEstimator(GraspEstimatorParams(mode="fast"))
     with pytest.raises(ValueError, match="pad_length must be > 0"):
         GripperSpec.custom("broken", max_opening=0.1, pad_length=0.0, pad_width=0.02)
+
+
+@pytest.mark.parametrize("sigma", [0.005, 0.010])
+@pytest.mark.parametrize("seed", range(4))
+def test_tilted_hand_over_a_bottle_closes_across_its_neck(seed, sigma):
+    # the hand comes from above, tilted towards the base; its pads reach only the
+    # neck, which the approach line through the ellipsoid centre passes beside
+    # (recentre_pads=False, seeds 0-7 at both sigmas: 15.7-20.2 mm from its axis,
+    # outside the 12 mm neck); moved over the neck: 0.6-10.7 mm (the single view
+    # sees the neck's near half, so the middle of what is seen stays short of the axis)
+    scene = upright_bottle(seed, sigma)
+    g = estimate(scene)
+    T = g.T_WG
+    p, closing = T[:3, 3], T[:3, 0]
+    assert p[2] > BOTTLE["body_height"] + 0.01            # the pads are at the neck
+    n = np.cross(closing, [0.0, 0.0, 1.0])
+    miss = abs((scene.X_WO[:3, 3] - p) @ n) / np.linalg.norm(n)  # closing line to the neck's axis
+    assert miss < BOTTLE["neck_radius"], miss     # the closing line passes through the neck
+    assert not any(hand_hits(g, scene.environment).values())
 
 
 def test_a_bare_gripper_spec_is_accepted_as_params():
