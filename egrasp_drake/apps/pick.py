@@ -197,6 +197,9 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
         meshcat.StartRecording(set_visualizations_while_recording=False)
     simulator.AdvanceTo(p.settle_time + 2 * p.period)
     status: PickStatus = status_port.Eval(context)
+    if status.stage == "look":  # to the second observation
+        simulator.AdvanceTo(status.times["relook"] + 2 * p.period)
+        status = status_port.Eval(context)
     if keep is not None or (meshcat is not None and record):
         _observed(pick, context, status, keep if keep is not None else {}, meshcat)
     lifted_at_top = None

@@ -442,9 +442,10 @@ class GraspEstimator:
     def _widths_along(self, tgt: np.ndarray, ell: Ellipsoid, dirs: np.ndarray):
         """Widths of the object along unit directions (rows of ``dirs``, W).
 
-        Returns ``(width, extent)``.  ``extent`` is the cloud's raw 1st-99th
-        percentile extent, which sensor noise only makes larger: the opening
-        is chosen from it, so the fingers clear the object on the way in.
+        Returns ``(width, extent)``.  ``extent`` is what the opening must
+        clear: the larger of the cloud's raw 1st-99th percentile extent, which
+        sensor noise only makes larger, and the fitted ellipsoid's width, which
+        covers the far side a single view does not see.
         ``width`` is the best estimate of the true width, used to decide
         whether the gripper can span the object: the smaller of the
         ellipsoid's width, shrunk for the ``sigma^2 / r`` growth of a
@@ -465,7 +466,9 @@ class GraspEstimator:
         half = ell.half_extent_along(dirs)
         w_ell = 2.0 * np.sqrt(np.maximum(half**2 - sigma**2, (0.5 * half) ** 2))
         width = np.minimum(w_ell, np.maximum(extent - 2.0 * sigma, 0.5 * w_ell))
-        return width, np.maximum(extent, width)
+        # a single view covers only the near side along the line of sight, where the
+        # points' extent falls short of the object: the opening also clears the ellipsoid
+        return width, np.maximum(np.maximum(extent, width), 2.0 * half)
 
     def _opening(self, width, extent):
         g = self.params.gripper

@@ -11,6 +11,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 from ..estimation.errors import GraspEstimationError
 from ..estimation.grasp import Grasp, GraspEstimator, GraspEstimatorParams
 from .drake_values import from_point_cloud, to_matrix
+from .validation import LOOK_DISTANCE
 
 
 class GraspOutcome:
@@ -118,6 +119,56 @@ class GraspValidatorSystem(LeafSystem):
             return
         env = from_point_cloud(self._env.Eval(context))
         value.set_value(self.validator.validate(outcome.grasp, env, q_seed=np.array(self._q.Eval(context))))
+
+    def _calc(self, context, output):
+        output.set_value(self._cache.Eval(context))
+
+
+class LookAtPlanner(LeafSystem):
+    """Arm joints for a closer look: the wrist camera's optical axis on the
+    target cloud's centroid, from ``distance`` (m) away
+    (:meth:`GraspValidator.look_at`).
+
+    Only when it is closer: a camera already within ``distance[1]`` of the
+    centroid gets None (measured on the paper's grid: a second look from
+    0.45-0.6 m helped first views from 0.55 m and beyond, and lost grasps
+    seen first from 0.33-0.44 m).
+
+    Input ports:
+        target_cloud (PointCloud, W), arm.position_measured (n: the IK seed).
+    Output ports:
+        look_positions (n-vector as an ndarray, or None: no cloud, close
+        enough already, or no such pose is reachable), computed once per
+        input change.
+    """
+
+    def __init__(self, validator, distance: tuple[float, float] = LOOK_DISTANCE):
+        super().__init__()
+        self.validator = validator
+        self.distance = (float(distance[0]), float(distance[1]))
+        n = len(validator.arm_q_index)
+        self._target = self.DeclareAbstractInputPort("target_cloud", AbstractValue.Make(PointCloud(0)))
+        self._q = self.DeclareVectorInputPort("arm.position_measured", n)
+        self._cache = self.DeclareCacheEntry(
+            "look_positions",
+            ValueProducer(allocate=AbstractValue.Make(object()).Clone, calc=self._plan),
+            {self.all_input_ports_ticket()},
+        )
+        self.DeclareAbstractOutputPort("look_positions", lambda: AbstractValue.Make(object()),
+                                       self._calc, {self._cache.ticket()})
+
+    def _plan(self, context, value):
+        target = from_point_cloud(self._target.Eval(context))
+        if target.shape[0] == 0:
+            value.set_value(None)
+            return
+        q = np.array(self._q.Eval(context))
+        centroid = target.mean(axis=0)
+        X_WC = self.validator.camera_pose(q)
+        if X_WC is None or np.linalg.norm(centroid - X_WC.translation()) <= self.distance[1]:
+            value.set_value(None)
+            return
+        value.set_value(self.validator.look_at(centroid, self.distance, q_seed=q))
 
     def _calc(self, context, output):
         output.set_value(self._cache.Eval(context))

@@ -1,8 +1,10 @@
 """The pick: a controller state machine and the diagram that wires it to a
 station, perception and the grasp estimator.
 
-Stages (``PickStatus.stage``): ``wait`` -> ``observe`` (perceive, estimate,
-validate, plan) -> ``approach`` (to the pregrasp) -> ``descend`` (to the
+Stages (``PickStatus.stage``): ``wait`` -> ``observe`` (perceive; then, with
+``second_look``, ``look``: the wrist camera is moved to look at the target
+from close by and the target perceived again; estimate, validate, plan) ->
+``approach`` (to the pregrasp) -> ``descend`` (to the
 grasp) -> ``close`` (force-limited fingers) -> ``lift`` (0.20 m with a peak
 acceleration of 4 m/s^2) -> ``hold`` (1 s) -> ``done``; or ``failed`` with
 ``failed_stage`` one of ``perception``, ``estimation``, ``no_valid_candidate``,
@@ -31,7 +33,8 @@ from pydrake.trajectories import PiecewisePolynomial
 from ..estimation.grasp import Grasp, GraspEstimatorParams
 from .drake_values import from_point_cloud
 from ..estimation.methods import make_method
-from .grasp_systems import EllipsoidGraspSystem, GraspEstimationSystem, GraspOutcome, GraspValidatorSystem
+from .grasp_systems import (EllipsoidGraspSystem, GraspEstimationSystem, GraspOutcome, GraspValidatorSystem,
+                            LookAtPlanner)
 from .perception import TargetExtractionParams, TargetExtractionSystem
 from .scenario import Scenario, load_scenario
 from .station import camera_intrinsics, make_station
@@ -56,6 +59,12 @@ class PickParams:
             follows (a cubic with zero end speeds peaks at 6 L / T^2).
         hold_time: held at the top before the outcome is judged.
         missed_opening: an opening below this after closing means the fingers met nothing.
+        second_look: after the first observation, look at the target's centroid
+            from close by (the ``look_positions`` input, when connected) and
+            observe again: the first view, aimed at a region, can see the target
+            small, at the image's edge or behind the fingers.
+        min_look_time: shortest move to the second look.
+        look_settle_time: still time before the second observation.
     """
 
     settle_time: float = 0.05
@@ -68,6 +77,9 @@ class PickParams:
     lift_peak_acceleration: float = 4.0
     hold_time: float = 1.0
     missed_opening: float = 0.002
+    second_look: bool = True
+    min_look_time: float = 0.3
+    look_settle_time: float = 0.1
 
     @property
     def lift_time(self) -> float:
@@ -89,6 +101,7 @@ class PickStatus:
     grasp: Grasp | None = None
     validation: ValidationResult | None = None
     target_points: int = 0
+    looks: int = 0                                  # observations made
 
     def __deepcopy__(self, memo):
         # Drake copies abstract state on every update; a PickStatus is never
@@ -116,11 +129,13 @@ class PickController(LeafSystem):
     Input ports:
         arm.position_measured (n), gripper.state_measured (2: opening, rate),
         perception_status (str: "" or why perception failed),
-        grasp (:class:`GraspOutcome`), validation (:class:`ValidationResult` or None).
+        grasp (:class:`GraspOutcome`), validation (:class:`ValidationResult` or None),
+        look_positions (optional: joints for a second look, or None).
     Output ports:
         arm.position (n), gripper.position (1: opening, m), status (:class:`PickStatus`).
-    The three perception-side inputs are evaluated once, at the observation,
-    in that order (so each stage's wall time is measured on its own).
+    The perception-side inputs are evaluated at the observation, in that
+    order (so each stage's wall time is measured on its own); with a second
+    look, perception and look_positions at the first, all of them at the second.
     """
 
     def __init__(self, num_joints: int = 6, params: PickParams | None = None, max_opening: float = 0.085):
@@ -133,6 +148,7 @@ class PickController(LeafSystem):
         self._perception = self.DeclareAbstractInputPort("perception_status", AbstractValue.Make(""))
         self._grasp = self.DeclareAbstractInputPort("grasp", AbstractValue.Make(GraspOutcome()))
         self._validation = self.DeclareAbstractInputPort("validation", AbstractValue.Make(object()))
+        self._look = self.DeclareAbstractInputPort("look_positions", AbstractValue.Make(object()))
         self._state = self.DeclareAbstractState(AbstractValue.Make(PickStatus()))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialise)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.params.period, 0.0, self._update)
@@ -155,6 +171,9 @@ class PickController(LeafSystem):
         new = None
         if s.stage == "wait" and t >= p.settle_time - 1e-9:
             new = self._observe(context, s, t)
+        elif s.stage == "look":
+            if t >= s.times["relook"] - 1e-9:
+                new = self._observe(context, s, t)
         elif s.stage not in ("wait", "observe", "done", "failed"):
             new = self._advance(context, s, t)
         if new is not None:
@@ -170,10 +189,20 @@ class PickController(LeafSystem):
         timings = dict(s.timings)
         t0 = time.perf_counter()
         problem = self._perception.Eval(context)           # renders, extracts the target
-        timings["perception"] = time.perf_counter() - t0
-        s = replace(s, stage="observe", times={**s.times, "observe": t}, timings=timings, q_hold=q_now)
+        timings["perception"] = timings.get("perception", 0.0) + time.perf_counter() - t0
+        s = replace(s, stage="observe", times={**s.times, "observe": t}, timings=timings, q_hold=q_now,
+                    looks=s.looks + 1)
         if problem:
             return self._fail(s, t, "perception", problem)
+        if p.second_look and s.looks == 1 and self._look.HasValue(context):
+            t3 = time.perf_counter()
+            q_look = self._look.Eval(context)
+            timings["look"] = time.perf_counter() - t3
+            if q_look is not None and np.max(np.abs(q_look - q_now)) > 1e-3:
+                t_l = t + max(p.min_look_time, np.max(np.abs(q_look - q_now)) / p.max_joint_speed)
+                return replace(s, stage="look", arm_trajectory=_segment(t, t_l, q_now, np.asarray(q_look)),
+                               times={**s.times, "look": t, "relook": t_l + p.look_settle_time},
+                               timings=timings)
         t1 = time.perf_counter()
         outcome: GraspOutcome = self._grasp.Eval(context)
         timings["estimation"] = time.perf_counter() - t1
@@ -253,6 +282,7 @@ class PickDiagram:
     scenario: Scenario
     target: str
     camera: str
+    look_planner: LookAtPlanner | None = None
 
 
 def robot_labels(plant, scenario: Scenario) -> tuple[int, ...]:
@@ -304,6 +334,7 @@ def make_pick_diagram(scenario: Scenario | str, *, target: str | None = None, me
     wrist = cam.pose.GetDeterministicValue() if cam.mode == "wrist" else None
     validator = builder.AddNamedSystem("grasp_validator", GraspValidatorSystem(GraspValidator(
         a.model, scenario.gripper.model, X_WB=X_WB, wrist_camera=wrist, params=validator_params)))
+    looker = builder.AddNamedSystem("look_planner", LookAtPlanner(validator.validator)) if wrist is not None else None
     controller = builder.AddNamedSystem("pick_controller", PickController(
         len(a.spec.joint_names), pick_params, max_opening=gripper_spec.max_opening))
     base = builder.AddNamedSystem("arm_base_pose", ConstantValueSource(AbstractValue.Make(X_WB)))
@@ -321,6 +352,11 @@ def make_pick_diagram(scenario: Scenario | str, *, target: str | None = None, me
     builder.Connect(estimator.GetOutputPort("grasp"), controller.GetInputPort("grasp"))
     builder.Connect(validator.GetOutputPort("validation"), controller.GetInputPort("validation"))
     builder.Connect(extraction.GetOutputPort("status"), controller.GetInputPort("perception_status"))
+    if looker is not None:  # a second, closer look needs the camera on the wrist
+        builder.Connect(extraction.GetOutputPort("target_cloud"), looker.GetInputPort("target_cloud"))
+        builder.Connect(station.GetOutputPort(f"{a.name}.position_measured"),
+                        looker.GetInputPort("arm.position_measured"))
+        builder.Connect(looker.GetOutputPort("look_positions"), controller.GetInputPort("look_positions"))
     builder.Connect(station.GetOutputPort(f"{a.name}.position_measured"), controller.GetInputPort("arm.position_measured"))
     builder.Connect(station.GetOutputPort(f"{g}.state_measured"), controller.GetInputPort("gripper.state_measured"))
     builder.Connect(controller.GetOutputPort("arm.position"), station.GetInputPort(f"{a.name}.position"))
@@ -331,4 +367,4 @@ def make_pick_diagram(scenario: Scenario | str, *, target: str | None = None, me
     diagram = builder.Build()
     diagram.set_name("pick")
     return PickDiagram(diagram, station, plant, controller, extraction, estimator, validator, scenario, target,
-                       cam.name)
+                       cam.name, looker)

@@ -42,6 +42,10 @@ from ..estimation.grasp import Grasp
 from . import models as M
 
 
+#: How far (m) :meth:`GraspValidator.look_at` puts the wrist camera from what it looks at.
+LOOK_DISTANCE = (0.45, 0.60)
+
+
 @dataclass
 class GraspValidatorParams:
     """Options of :class:`GraspValidator` (SI units).
@@ -291,7 +295,18 @@ class GraspValidator:
                 best, who = pair.distance, plant.GetBodyFromFrameId(inspector.GetFrameId(robot)).name()
         return best, who
 
-    def look_at(self, p_WT: np.ndarray, distance: tuple[float, float] = (0.45, 0.60),
+    def camera_pose(self, q: np.ndarray) -> RigidTransform | None:
+        """X_WC of the wrist camera's depth frame at arm joints ``q`` (None without one)."""
+        if self.camera is None:
+            return None
+        plant = self.plant
+        context = plant.CreateDefaultContext()
+        full = plant.GetPositions(context)
+        full[self.arm_q_index] = np.asarray(q, dtype=float)
+        plant.SetPositions(context, full)
+        return plant.GetFrameByName(M.D455.depth_frame, self.camera).CalcPoseInWorld(context)
+
+    def look_at(self, p_WT: np.ndarray, distance: tuple[float, float] = LOOK_DISTANCE,
                 q_seed: np.ndarray | None = None, clearance: float = 0.15) -> np.ndarray | None:
         """Arm joint positions that point the wrist camera's optical axis at the
         point ``p_WT`` from ``distance`` (m) away, with the camera and the

@@ -18,7 +18,9 @@ import pytest
 
 from egrasp_drake.apps.cli import main
 from egrasp_drake.apps.pick import SUCCESS_HEIGHT, run_pick
+from egrasp_drake.systems.pick import PickParams
 from egrasp_drake.systems.scenario import load_scenario
+from egrasp_drake.systems.validation import LOOK_DISTANCE
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -112,20 +114,34 @@ def test_demo_command_writes_its_files(tmp_path, capsys):
         assert path in blobs, path
 
 
-def test_look_at_observes_a_farther_bin():
+def _axis_miss(X_WC, p_W) -> float:
+    """Distance of p_W from the camera's optical axis."""
+    T = X_WC.GetAsMatrix4()
+    axis, origin = T[:3, 2], T[:3, 3]
+    d = np.asarray(p_W) - origin
+    return float(np.linalg.norm(d - np.dot(d, axis) * axis))
+
+
+def test_look_at_observes_a_farther_bin_then_looks_again_at_the_target():
     # the tabletop scenario's fixed observation pose suits 0.8-1.0 m; at 1.0-1.2 m the
-    # camera must be aimed at the bin first
+    # camera must be aimed at the bin first; from there the can is far and off-centre
+    # (the table-1 grid's d3 cans failed so), and a second look centres it
     s = load_scenario("tabletop")
     o = s.objects[0]
     far = dataclasses.replace(s, objects=[dataclasses.replace(
         o, placement=dataclasses.replace(o.placement, min_distance=1.0, max_distance=1.2))])
+    first: dict = {}
+    run_pick(far, "can", seed=1, look_at=True, keep=first, pick_params=PickParams(second_look=False))
+    # the first look: the optical axis passes near the middle of the bin (1.1 m, bearing 0, table top)
+    assert _axis_miss(first["X_WC"], [1.1, 0.0, 0.0]) < 0.06
     keep: dict = {}
-    r = run_pick(far, "can", seed=0, look_at=True, keep=keep)
+    r = run_pick(far, "can", seed=1, look_at=True, keep=keep)
     assert r.outcome == "success", (r.outcome, r.reason)
     assert 1.0 - 0.01 <= r.distance <= 1.2 + 0.01
-    # the camera's optical axis passes near the middle of the bin (1.1 m, bearing 0, table top)
-    X_WC = keep["X_WC"].GetAsMatrix4()
-    axis, origin = X_WC[:3, 2], X_WC[:3, 3]
-    target = np.array([1.1, 0.0, 0.0])
-    off = (target - origin) - np.dot(target - origin, axis) * axis
-    assert np.linalg.norm(off) < 0.06
+    assert keep["status"].looks == 2
+    # the second look: the can's centre within a few cm of the axis, and closer than the first
+    p_WO = r.X_WO_start[:3, 3]
+    assert _axis_miss(keep["X_WC"], p_WO) < 0.04
+    d1 = np.linalg.norm(p_WO - first["X_WC"].translation())
+    d2 = np.linalg.norm(p_WO - keep["X_WC"].translation())
+    assert d2 < d1 and d2 <= LOOK_DISTANCE[1] + 0.05
