@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 from egrasp_drake.apps.pick import run_pick
+from egrasp_drake.systems.scenario import load_scenario
 
 
 def main(argv=None) -> int:
@@ -33,12 +34,13 @@ def main(argv=None) -> int:
     ap.add_argument("--reuse", action="store_true", help="reuse each object's diagram across its trials")
     args = ap.parse_args(argv)
     walls, stages = [], {}
+    scenario = load_scenario(args.scenario)  # once: the YAML is not part of a trial
     cache = {} if args.reuse else None
     for obj in args.objects.split(","):
         ok = 0
         for seed in range(args.seeds):
             t = time.perf_counter()
-            r = run_pick(args.scenario, obj, noise=args.noise, seed=seed, method=args.method, cache=cache)
+            r = run_pick(scenario, obj, noise=args.noise, seed=seed, method=args.method, cache=cache)
             wall = time.perf_counter() - t
             walls.append(wall)
             ok += r.success

@@ -151,18 +151,12 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
     ``validator_params`` (``GraspValidatorParams``; its ``lift_height`` is
     the lift the arm is planned to) and ``success_height`` (how far up the
     object must end) are for the benchmark harness.  ``cache`` (a dict the
-    caller keeps across trials): a scenario named by file is loaded once;
-    without meshcat, the pick diagram for the
+    caller keeps across trials, without meshcat): the pick diagram for the
     same scenario source, objects, method, camera and parameters is built
     once and reused; each trial runs from a fresh default context with its
     own noise draw, so its outcome is the same as with a new diagram.
     """
     t0 = time.perf_counter()
-    if cache is not None and not isinstance(scenario, Scenario):
-        key = ("scenario", str(scenario))
-        if key not in cache:
-            cache[key] = load_scenario(scenario)
-        scenario = cache[key]
     scenario = scenario_with_object(scenario, obj)
     key = None
     if cache is not None and meshcat is None:

@@ -303,20 +303,19 @@ def fit_support_plane(
     if up_v.shape != (3,) or not np.isfinite(up_v).all() or np.linalg.norm(up_v) == 0.0:
         raise EgraspError(f"up = {up!r} must be a nonzero finite 3-vector")
 
-    all_pts = pts
+    scored = pts  # the points hypotheses are drawn from and scored on
     if max_score_points is not None:
-        stride = -(-pts.shape[0] // _count(max_score_points, "max_score_points", 3))
-        pts = pts[::stride]
-    n_pts = pts.shape[0]
+        scored = pts[:: -(-pts.shape[0] // _count(max_score_points, "max_score_points", 3))]
+    n_pts = scored.shape[0]
     # Sampling with replacement is vectorised; a sample with a repeated index
     # is degenerate (rank < 2) and discarded below like a collinear one.
     idx = rng.integers(0, n_pts, size=(iterations, ransac_n))
-    samples = pts[idx]
+    samples = scored[idx]
     centroids = samples.mean(axis=1)
     _, sv, vt = np.linalg.svd(samples - centroids[:, None, :], full_matrices=False)
     normals = vt[:, -1, :]
     offsets = -np.einsum("ij,ij->i", normals, centroids)
-    scale = max(float(np.ptp(pts, axis=0).max()), thr)
+    scale = max(float(np.ptp(scored, axis=0).max()), thr)
     ok = sv[:, 1] > 1e-9 * scale  # two independent directions span a plane
     if not ok.any():
         raise PointCloudError(
@@ -329,12 +328,11 @@ def fit_support_plane(
     counts = np.empty(normals.shape[0], dtype=np.int64)
     block = max(1, 4_000_000 // n_pts)
     for start in range(0, normals.shape[0], block):
-        res = pts @ normals[start : start + block].T + offsets[start : start + block]
+        res = scored @ normals[start : start + block].T + offsets[start : start + block]
         counts[start : start + block] = (np.abs(res) <= thr).sum(axis=0)
     best = int(np.argmax(counts))
     n, d = normals[best], float(offsets[best])
 
-    pts = all_pts
     sel = pts[np.abs(pts @ n + d) <= thr]
     centroid = sel.mean(axis=0)
     centred = sel - centroid
