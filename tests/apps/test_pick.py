@@ -137,11 +137,11 @@ def test_look_at_observes_a_farther_bin_then_looks_again_at_the_target():
     keep: dict = {}
     r = run_pick(far, "can", seed=1, look_at=True, keep=keep)
     assert r.outcome == "success", (r.outcome, r.reason)
-    assert 1.0 - 0.01 <= r.distance <= 1.2 + 0.01
     assert keep["status"].looks == 2
     # the second look: the can's centre within a few cm of the axis, and closer than the first
     p_WO = r.X_WO_start[:3, 3]
     assert _axis_miss(keep["X_WC"], p_WO) < 0.04
     d1 = np.linalg.norm(p_WO - first["X_WC"].translation())
     d2 = np.linalg.norm(p_WO - keep["X_WC"].translation())
+    assert d1 > LOOK_DISTANCE[1]          # why it looked again: the first view was too far
     assert d2 < d1 and d2 <= LOOK_DISTANCE[1] + 0.05

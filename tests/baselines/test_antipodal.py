@@ -41,7 +41,7 @@ def test_candidates_are_ranked_and_the_hands_miss_the_table(shape):
     target, _, env = complete_scene(shape)
     m = AntipodalSampler(ROBOTIQ_2F85)
     grasp = m.estimate(target, env)
-    assert 1 <= len(grasp.candidates) <= m.params.num_selected
+    assert len(grasp.candidates) == m.params.num_selected  # a clean scene has plenty
     costs = [c.cost for c in grasp.candidates]
     assert costs == sorted(costs)
     assert grasp.candidates[0].cost == grasp.cost

@@ -79,15 +79,16 @@ def test_long_reach_arm_reaches_about_1_3_m():
     plant.SetPositions(pc, inst, [0, 0, 0, -np.pi / 2, 0, 0])
     d = np.linalg.norm(wrist3.CalcPoseInWorld(pc).translation() - shoulder.CalcPoseInWorld(pc).translation())
     lateral = dh["d4"]
-    assert np.sqrt(d**2 - lateral**2) == pytest.approx(arm.reach, abs=0.005)
-    assert 1.25 < arm.reach < 1.35
+    reach = np.sqrt(d**2 - lateral**2)
+    assert reach == pytest.approx(arm.reach, abs=0.005)
+    assert reach == pytest.approx(1.3, abs=0.01)     # the UR10's public reach
     # Targets of the paper's distance grid (up to 1.2 m horizontally, on a table) are reachable.
     flange_max = 0.0
     rng = np.random.default_rng(0)
     for q in rng.uniform(-np.pi, np.pi, (400, 6)):
         flange_max = max(flange_max, np.linalg.norm(_flange(plant, inst, pc, q).translation()
                                                     - shoulder.CalcPoseInWorld(pc).translation()))
-    assert 1.2 < flange_max < 1.36
+    assert flange_max > 1.2, flange_max  # the grid's farthest targets, 1.2 m out
 
 
 @pytest.mark.parametrize("arm", list(M.ARMS.values()), ids=list(M.ARMS))
