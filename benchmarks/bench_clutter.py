@@ -96,20 +96,31 @@ def grasp_checks(fg, cf, label: int, frame, gripper) -> dict:
     hand = HandModel(gripper)
     support = fit_support(env_W, (0.0, 0.0, 1.0), fg.target)
     obstacles = env_W
-    if support is not None:   # (the support's own points, within its noise band, are the half-space's)
+    if (
+        support is not None
+    ):  # (the support's own points, within its noise band, are the half-space's)
         obstacles = env_W[support.height(env_W) > max(4.0 * support.noise, hand.clearance)]
-    ok_points, why_points = hand.test(R, origin, [opening], Surroundings(obstacles, np.zeros(obstacles.shape[0])))
+    ok_points, why_points = hand.test(
+        R, origin, [opening], Surroundings(obstacles, np.zeros(obstacles.shape[0]))
+    )
     ok_plane, why_plane = True, [""]
     if support is not None:
-        ok_plane, why_plane = hand.test(R, origin, [opening], Surroundings(
-            np.zeros((0, 3)), np.zeros(0), support.normal, support.offset))
+        ok_plane, why_plane = hand.test(
+            R,
+            origin,
+            [opening],
+            Surroundings(np.zeros((0, 3)), np.zeros(0), support.normal, support.offset),
+        )
         ok_plane = bool(ok_plane[0])
     # (b) on the truth: other bodies' points (clean depth) in the hand, the closing line on the object
     K = frame.intrinsics
     body_labels = {o["label"] for o in cf.objects.values()} | set(cf.robot_labels)
     others = (cf.labels != label) & (cf.depth_clean > 0) & np.isin(cf.labels, list(body_labels))
-    pts_o = transform_points(cf.X_WC, backproject_depth(cf.depth_clean, K, mask=others)) if others.any() \
+    pts_o = (
+        transform_points(cf.X_WC, backproject_depth(cf.depth_clean, K, mask=others))
+        if others.any()
         else np.zeros((0, 3))
+    )
     mine = (cf.labels == label) & (cf.depth_clean > 0)
     pts_t = transform_points(cf.X_WC, backproject_depth(cf.depth_clean, K, mask=mine))
     inside = 0
@@ -120,11 +131,16 @@ def grasp_checks(fg, cf, label: int, frame, gripper) -> dict:
     tips = g.fingertip_positions()
     ab = tips[1] - tips[0]
     t = np.clip((pts_t - tips[0]) @ ab / (ab @ ab), 0.0, 1.0)
-    near_line = int(np.count_nonzero(np.linalg.norm(pts_t - (tips[0] + t[:, None] * ab), axis=1) <= 0.01))
-    return {"contract": bool(ok_points[0]) and ok_plane,
-            "contract_reason": "; ".join(r for r in (str(why_points[0]), str(why_plane[0])) if r),
-            "others_in_hand": inside, "closing_on_object": near_line >= 3,
-            "environment_points": int(env_W.shape[0])}
+    near_line = int(
+        np.count_nonzero(np.linalg.norm(pts_t - (tips[0] + t[:, None] * ab), axis=1) <= 0.01)
+    )
+    return {
+        "contract": bool(ok_points[0]) and ok_plane,
+        "contract_reason": "; ".join(r for r in (str(why_points[0]), str(why_plane[0])) if r),
+        "others_in_hand": inside,
+        "closing_on_object": near_line >= 3,
+        "environment_points": int(env_W.shape[0]),
+    }
 
 
 def run(seeds, grasps: bool = False, min_pixels: int = 300, verbose: bool = True) -> dict:
@@ -148,8 +164,15 @@ def run(seeds, grasps: bool = False, min_pixels: int = 300, verbose: bool = True
             u, v = centre_pixel(truth)
             vs, us = np.nonzero(truth)
             box = (int(us.min()), int(vs.min()), int(us.max()), int(vs.max()))
-            row = {"seed": seed, "object": name, "model": o["model"], "touching": bool(o["touching"]),
-                   "pixels": int(np.count_nonzero(truth)), "point": (u, v), "box": box}
+            row = {
+                "seed": seed,
+                "object": name,
+                "model": o["model"],
+                "touching": bool(o["touching"]),
+                "pixels": int(np.count_nonzero(truth)),
+                "point": (u, v),
+                "box": box,
+            }
             for kind, prompt in (("point", Prompt(point=(u, v))), ("box", Prompt(box=box))):
                 t0 = time.perf_counter()
                 try:
@@ -160,8 +183,9 @@ def run(seeds, grasps: bool = False, min_pixels: int = 300, verbose: bool = True
                 row[f"seconds_{kind}"] = time.perf_counter() - t0
             if grasps:
                 try:
-                    fg = estimate_from_frame(frame, Prompt(point=(u, v)), segmenter=seg, method=method,
-                                             T_WC=cf.X_WC)
+                    fg = estimate_from_frame(
+                        frame, Prompt(point=(u, v)), segmenter=seg, method=method, T_WC=cf.X_WC
+                    )
                     row.update(grasp_checks(fg, cf, o["label"], frame, ROBOTIQ_2F85))
                     row["grasp"] = True
                     row["frame_seconds"] = fg.timings["total"]
@@ -171,11 +195,18 @@ def run(seeds, grasps: bool = False, min_pixels: int = 300, verbose: bool = True
             if verbose:
                 extra = ""
                 if grasps:
-                    extra = (f" grasp {'-' if not row['grasp'] else ('contract ok' if row['contract'] else 'CONTRACT')}"
-                             + (f" others-in-hand {row['others_in_hand']} on-object {row['closing_on_object']}"
-                                if row.get("grasp") else ""))
-                print(f"seed {seed} {name:16s} iou point {row['iou_point']:.2f} box {row['iou_box']:.2f}{extra}",
-                      flush=True)
+                    extra = (
+                        f" grasp {'-' if not row['grasp'] else ('contract ok' if row['contract'] else 'CONTRACT')}"
+                        + (
+                            f" others-in-hand {row['others_in_hand']} on-object {row['closing_on_object']}"
+                            if row.get("grasp")
+                            else ""
+                        )
+                    )
+                print(
+                    f"seed {seed} {name:16s} iou point {row['iou_point']:.2f} box {row['iou_box']:.2f}{extra}",
+                    flush=True,
+                )
     return {"seeds": list(seeds), "rows": rows, "summary": summarise(rows, grasps)}
 
 
@@ -188,29 +219,56 @@ def summarise(rows, grasps: bool) -> dict:
 
     out = {}
     for kind in ("point", "box"):
-        for subset, sel in (("all", rows), ("touching", [r for r in rows if r["touching"]]),
-                            ("apart", [r for r in rows if not r["touching"]])):
-            out[f"iou>=0.8 {kind} {subset}"] = rate(sum(r[f"iou_{kind}"] >= 0.8 for r in sel), len(sel))
-        out[f"median iou {kind}"] = float(np.median([r[f"iou_{kind}"] for r in rows])) if rows else 0.0
+        for subset, sel in (
+            ("all", rows),
+            ("touching", [r for r in rows if r["touching"]]),
+            ("apart", [r for r in rows if not r["touching"]]),
+        ):
+            out[f"iou>=0.8 {kind} {subset}"] = rate(
+                sum(r[f"iou_{kind}"] >= 0.8 for r in sel), len(sel)
+            )
+        out[f"median iou {kind}"] = (
+            float(np.median([r[f"iou_{kind}"] for r in rows])) if rows else 0.0
+        )
     if grasps:
         found = [r for r in rows if r.get("grasp")]
         out["grasp found"] = rate(len(found), len(rows))
         out["hand contract (of found)"] = rate(sum(r["contract"] for r in found), len(found))
-        out["no other body in the hand (of found)"] = rate(sum(r["others_in_hand"] == 0 for r in found), len(found))
-        out["closing across the object (of found)"] = rate(sum(r["closing_on_object"] for r in found), len(found))
-        good = sum(r["contract"] and r["others_in_hand"] == 0 and r["closing_on_object"] for r in found)
+        out["no other body in the hand (of found)"] = rate(
+            sum(r["others_in_hand"] == 0 for r in found), len(found)
+        )
+        out["closing across the object (of found)"] = rate(
+            sum(r["closing_on_object"] for r in found), len(found)
+        )
+        good = sum(
+            r["contract"] and r["others_in_hand"] == 0 and r["closing_on_object"] for r in found
+        )
         out["all checks (of all prompts)"] = rate(good, len(rows))
     return out
 
 
 #: Prompts on the shared real frames with touching objects (../shared/data/real_rgbd), by eye
 REAL_PROMPTS = {
-    2: {"soup can": (150, 180), "potted meat can": (150, 262), "mustard bottle": (185, 125),
-        "cracker box": (262, 70), "drill": (385, 175), "mug": (482, 135), "can in the bowl": (310, 200),
-        "teal bowl (rim)": (262, 190)},
-    3: {"soup can": (150, 180), "potted meat can": (150, 262), "mustard bottle": (185, 125),
-        "cracker box": (262, 70), "drill": (385, 175), "mug": (490, 120), "water bottle": (530, 160),
-        "can in the bowl": (310, 200)},
+    2: {
+        "soup can": (150, 180),
+        "potted meat can": (150, 262),
+        "mustard bottle": (185, 125),
+        "cracker box": (262, 70),
+        "drill": (385, 175),
+        "mug": (482, 135),
+        "can in the bowl": (310, 200),
+        "teal bowl (rim)": (262, 190),
+    },
+    3: {
+        "soup can": (150, 180),
+        "potted meat can": (150, 262),
+        "mustard bottle": (185, 125),
+        "cracker box": (262, 70),
+        "drill": (385, 175),
+        "mug": (490, 120),
+        "water bottle": (530, 160),
+        "can in the bowl": (310, 200),
+    },
 }
 
 
@@ -223,8 +281,13 @@ def real_frames(folder: Path, out: Path | None = None, verbose: bool = True) -> 
     its own colour, the closing line between the fingertips in red, the prompts as crosses)."""
     from egrasp_drake.data import frame_info, frame_path
 
-    jobs = [(f"{i:02d}", folder / f"uois_realsense_{i:02d}.npz", prompts) for i, prompts in REAL_PROMPTS.items()]
-    bundled = {name: tuple(o["centre_pixel"]) for name, o in frame_info("clutter")["objects"].items()}
+    jobs = [
+        (f"{i:02d}", folder / f"uois_realsense_{i:02d}.npz", prompts)
+        for i, prompts in REAL_PROMPTS.items()
+    ]
+    bundled = {
+        name: tuple(o["centre_pixel"]) for name, o in frame_info("clutter")["objects"].items()
+    }
     jobs.append(("clutter", frame_path("clutter"), bundled))
     from egrasp_drake.estimation.errors import EgraspError
     from egrasp_drake.estimation.frames import invert_transform, transform_points
@@ -239,8 +302,19 @@ def real_frames(folder: Path, out: Path | None = None, verbose: bool = True) -> 
             continue
         frame = load_rgbd(path)
         picture = frame.rgb.astype(np.float64).copy()
-        colours = np.array([[255, 200, 0], [0, 200, 255], [255, 0, 200], [120, 255, 0], [255, 120, 0],
-                            [0, 120, 255], [200, 0, 255], [0, 255, 160]], float)
+        colours = np.array(
+            [
+                [255, 200, 0],
+                [0, 200, 255],
+                [255, 0, 200],
+                [120, 255, 0],
+                [255, 120, 0],
+                [0, 120, 255],
+                [200, 0, 255],
+                [0, 255, 160],
+            ],
+            float,
+        )
         lines = []
         for k, (name, prompt) in enumerate(prompts.items()):
             row = {"frame": index, "object": name, "prompt": prompt}
@@ -260,31 +334,57 @@ def real_frames(folder: Path, out: Path | None = None, verbose: bool = True) -> 
             env_W = transform_points(fg.T_WC, frame.backproject(*np.nonzero(valid)[::-1]))
             support = fit_support(env_W, (0.0, 0.0, 1.0), fg.target)
             hand = HandModel(AG95)
-            obstacles = env_W if support is None else \
-                env_W[support.height(env_W) > max(4.0 * support.noise, hand.clearance)]
+            obstacles = (
+                env_W
+                if support is None
+                else env_W[support.height(env_W) > max(4.0 * support.noise, hand.clearance)]
+            )
             R, origin = g.T_WG[:3, :3][None], g.position[None]
-            ok = bool(hand.test(R, origin, [opening], Surroundings(obstacles, np.zeros(len(obstacles))))[0][0])
+            ok = bool(
+                hand.test(R, origin, [opening], Surroundings(obstacles, np.zeros(len(obstacles))))[
+                    0
+                ][0]
+            )
             if support is not None:
-                ok &= bool(hand.test(R, origin, [opening], Surroundings(
-                    np.zeros((0, 3)), np.zeros(0), support.normal, support.offset))[0][0])
+                ok &= bool(
+                    hand.test(
+                        R,
+                        origin,
+                        [opening],
+                        Surroundings(np.zeros((0, 3)), np.zeros(0), support.normal, support.offset),
+                    )[0][0]
+                )
             tips = g.fingertip_positions()
             ab = tips[1] - tips[0]
             t = np.clip((fg.target - tips[0]) @ ab / (ab @ ab), 0.0, 1.0)
-            on_line = int(np.count_nonzero(np.linalg.norm(fg.target - (tips[0] + t[:, None] * ab), axis=1) <= 0.01))
+            on_line = int(
+                np.count_nonzero(
+                    np.linalg.norm(fg.target - (tips[0] + t[:, None] * ab), axis=1) <= 0.01
+                )
+            )
             ray = g.position - fg.camera_position
-            row.update({"grasp": True, "mask_pixels": int(m.sum()), "width": g.width, "contract": ok,
-                        "closing_on_target": on_line >= 3,
-                        "from_camera_side": bool(g.approach @ ray / np.linalg.norm(ray) > 0.2),
-                        "frame_seconds": fg.timings["total"]})
+            row.update(
+                {
+                    "grasp": True,
+                    "mask_pixels": int(m.sum()),
+                    "width": g.width,
+                    "contract": ok,
+                    "closing_on_target": on_line >= 3,
+                    "from_camera_side": bool(g.approach @ ray / np.linalg.norm(ray) > 0.2),
+                    "frame_seconds": fg.timings["total"],
+                }
+            )
             rows.append(row)
             tips_C = transform_points(invert_transform(fg.T_WC), tips)
             K = frame.K
             uv = (tips_C[:, :2] / tips_C[:, 2:]) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
             lines.append(uv)
             if verbose:
-                print(f"frame {index} {name:18s} mask {row['mask_pixels']:6d} px, width {1e3 * g.width:.0f} mm, "
-                      f"contract {'ok' if ok else 'FAILS'}, closing on target {row['closing_on_target']}, "
-                      f"from the camera's side {row['from_camera_side']}")
+                print(
+                    f"frame {index} {name:18s} mask {row['mask_pixels']:6d} px, width {1e3 * g.width:.0f} mm, "
+                    f"contract {'ok' if ok else 'FAILS'}, closing on target {row['closing_on_target']}, "
+                    f"from the camera's side {row['from_camera_side']}"
+                )
         if out is not None:
             _save_overlay(out / f"clutter_frame_{index}.jpg", picture, lines, prompts)
     return rows
@@ -313,30 +413,56 @@ def _save_overlay(path: Path, picture: np.ndarray, lines, prompts) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", default="100-129", help="scene seeds, e.g. 100-129 or 0,1,2 (default 100-129)")
-    ap.add_argument("--grasps", action="store_true", help="also estimate a grasp per centre prompt and check it")
-    ap.add_argument("--min-pixels", type=int, default=300, help="objects with fewer visible pixels are skipped")
+    ap.add_argument(
+        "--seeds", default="100-129", help="scene seeds, e.g. 100-129 or 0,1,2 (default 100-129)"
+    )
+    ap.add_argument(
+        "--grasps", action="store_true", help="also estimate a grasp per centre prompt and check it"
+    )
+    ap.add_argument(
+        "--min-pixels", type=int, default=300, help="objects with fewer visible pixels are skipped"
+    )
     ap.add_argument("--json", type=Path, help="write the rows and the summary here")
     ap.add_argument("--quiet", action="store_true")
-    ap.add_argument("--real", type=Path, metavar="DIR", nargs="?", const=REAL_RGBD,
-                    help=f"instead: the real frames 02 and 03 of DIR (default {REAL_RGBD}) and the bundled frame")
-    ap.add_argument("--overlays", type=Path, metavar="DIR", help="with --real: write one overlay PNG per frame here")
+    ap.add_argument(
+        "--real",
+        type=Path,
+        metavar="DIR",
+        nargs="?",
+        const=REAL_RGBD,
+        help=f"instead: the real frames 02 and 03 of DIR (default {REAL_RGBD}) and the bundled frame",
+    )
+    ap.add_argument(
+        "--overlays",
+        type=Path,
+        metavar="DIR",
+        help="with --real: write one overlay PNG per frame here",
+    )
     args = ap.parse_args(argv)
     if args.real is not None:
         rows = real_frames(args.real, args.overlays, verbose=not args.quiet)
         found = [r for r in rows if r["grasp"]]
         for key in ("contract", "closing_on_target", "from_camera_side"):
-            print(f"{key}: {sum(r[key] for r in found)}/{len(found)} of the grasps found "
-                  f"({len(found)}/{len(rows)} prompts)")
+            print(
+                f"{key}: {sum(r[key] for r in found)}/{len(found)} of the grasps found "
+                f"({len(found)}/{len(rows)} prompts)"
+            )
         if args.json is not None:
             args.json.parent.mkdir(parents=True, exist_ok=True)
             args.json.write_text(json.dumps(rows, indent=1))
         return 0
-    result = run(parse_seeds(args.seeds), grasps=args.grasps, min_pixels=args.min_pixels, verbose=not args.quiet)
+    result = run(
+        parse_seeds(args.seeds),
+        grasps=args.grasps,
+        min_pixels=args.min_pixels,
+        verbose=not args.quiet,
+    )
     for key, val in result["summary"].items():
         if isinstance(val, dict):
             lo, hi = val["wilson95"]
-            print(f"{key}: {val['k']}/{val['n']} = {100 * val['rate']:.0f} % [{100 * lo:.0f}-{100 * hi:.0f}]")
+            print(
+                f"{key}: {val['k']}/{val['n']} = {100 * val['rate']:.0f} % [{100 * lo:.0f}-{100 * hi:.0f}]"
+            )
         else:
             print(f"{key}: {val:.3f}")
     if args.json is not None:

@@ -27,8 +27,12 @@ import numpy as np
 from egrasp_drake.estimation.ellipsoid import design_matrix
 from egrasp_drake.estimation.grasp import GraspEstimator, GraspEstimatorParams
 from egrasp_drake.estimation.gripper import ROBOTIQ_2F85
-from egrasp_drake.estimation.synthetic import (cylinder_surface, drop_hidden_by_support, plane_patch,
-                                               resting_on_table)
+from egrasp_drake.estimation.synthetic import (
+    cylinder_surface,
+    drop_hidden_by_support,
+    plane_patch,
+    resting_on_table,
+)
 
 
 def make_scene(n_target: int, n_env: int, seed: int = 0):
@@ -67,28 +71,42 @@ def main(argv=None) -> int:
     est = GraspEstimator(GraspEstimatorParams(gripper=ROBOTIQ_2F85, mode=args.mode))
     rows = []
     print(f"mode={args.mode}, {args.repeats} repeats per cell, 1 thread")
-    print(f"{'target':>7} {'env':>7} {'median ms':>10} {'p95 ms':>8} {'lstsq ms':>9} {'ratio':>6} {'peak MiB':>9}")
+    print(
+        f"{'target':>7} {'env':>7} {'median ms':>10} {'p95 ms':>8} {'lstsq ms':>9} {'ratio':>6} {'peak MiB':>9}"
+    )
     for n_t in (1000, 5000, 20000):
         for n_e in (0, 20000, 100000):
             target, env = make_scene(n_t, n_e)
             D = design_matrix(target)
             ones = np.ones(len(target))
             lat = timeit(lambda: est.estimate(target, env), args.repeats)
-            floor = timeit(lambda: np.linalg.lstsq(design_matrix(target), ones, rcond=None), args.repeats)
+            floor = timeit(
+                lambda: np.linalg.lstsq(design_matrix(target), ones, rcond=None), args.repeats
+            )
             tracemalloc.start()
             est.estimate(target, env)
             peak = tracemalloc.get_traced_memory()[1] / 2**20
             tracemalloc.stop()
-            row = dict(target=n_t, env=n_e, median_ms=1e3 * np.median(lat), p95_ms=1e3 * np.percentile(lat, 95),
-                       lstsq_ms=1e3 * np.median(floor), peak_mib=peak)
+            row = dict(
+                target=n_t,
+                env=n_e,
+                median_ms=1e3 * np.median(lat),
+                p95_ms=1e3 * np.percentile(lat, 95),
+                lstsq_ms=1e3 * np.median(floor),
+                peak_mib=peak,
+            )
             row["ratio"] = row["median_ms"] / row["lstsq_ms"]
             rows.append(row)
-            print(f"{n_t:>7} {n_e:>7} {row['median_ms']:>10.3f} {row['p95_ms']:>8.3f} {row['lstsq_ms']:>9.3f} "
-                  f"{row['ratio']:>6.1f} {peak:>9.2f}")
+            print(
+                f"{n_t:>7} {n_e:>7} {row['median_ms']:>10.3f} {row['p95_ms']:>8.3f} {row['lstsq_ms']:>9.3f} "
+                f"{row['ratio']:>6.1f} {peak:>9.2f}"
+            )
     key = next(r for r in rows if r["target"] == 5000 and r["env"] == 20000)
     verdict = lambda bound: "meets" if key["median_ms"] <= bound else "MISSES"  # noqa: E731
-    print(f"5k target + 20k environment: median {key['median_ms']:.3f} ms ({verdict(2.5)} the 2.5 ms bound, "
-          f"{verdict(1.0)} the 1 ms design target)")
+    print(
+        f"5k target + 20k environment: median {key['median_ms']:.3f} ms ({verdict(2.5)} the 2.5 ms bound, "
+        f"{verdict(1.0)} the 1 ms design target)"
+    )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)

@@ -50,18 +50,29 @@ def frame_to_grasp_times(repeats: int = 7, clock=time.perf_counter, root: Path =
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
-    ap.add_argument("--frames", type=Path, default=REAL_RGBD, help=f"folder of the frames (default {REAL_RGBD})")
+    ap.add_argument(
+        "--frames", type=Path, default=REAL_RGBD, help=f"folder of the frames (default {REAL_RGBD})"
+    )
     args = ap.parse_args(argv)
     if not (args.frames / "uois_realsense_00.npz").is_file():
-        print(f"no real frames at {args.frames} (../shared/data is absent in a fresh clone)", file=sys.stderr)
+        print(
+            f"no real frames at {args.frames} (../shared/data is absent in a fresh clone)",
+            file=sys.stderr,
+        )
         return 2
     wall = frame_to_grasp_times(args.repeats, root=args.frames)
     cpu = frame_to_grasp_times(args.repeats, time.process_time, root=args.frames)
-    print(f"frame to grasp, one BLAS thread, median of {args.repeats} (target {1e3 * TARGET_S:.0f} ms)")
+    print(
+        f"frame to grasp, one BLAS thread, median of {args.repeats} (target {1e3 * TARGET_S:.0f} ms)"
+    )
     for key in wall:
-        print(f"frame {key[0]:02d} prompt {key[1]}: wall {1e3 * wall[key]:.1f} ms, CPU {1e3 * cpu[key]:.1f} ms")
+        print(
+            f"frame {key[0]:02d} prompt {key[1]}: wall {1e3 * wall[key]:.1f} ms, CPU {1e3 * cpu[key]:.1f} ms"
+        )
     worst = max(cpu.values())
-    print(f"worst CPU {1e3 * worst:.1f} ms: the {1e3 * TARGET_S:.0f} ms target is {'met' if worst <= TARGET_S else 'not met'}")
+    print(
+        f"worst CPU {1e3 * worst:.1f} ms: the {1e3 * TARGET_S:.0f} ms target is {'met' if worst <= TARGET_S else 'not met'}"
+    )
     return 0
 
 

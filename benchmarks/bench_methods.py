@@ -63,12 +63,20 @@ def latency(methods, repeats: int, gripper_name: str) -> dict:
                     ok = False
                 if i:  # the first call warms up
                     times.append(time.perf_counter() - t)
-            per[obj] = {"median_ms": 1e3 * float(np.median(times)), "p95_ms": 1e3 * float(np.percentile(times, 95)),
-                        "found": ok, "target_points": int(tgt.shape[0])}
+            per[obj] = {
+                "median_ms": 1e3 * float(np.median(times)),
+                "p95_ms": 1e3 * float(np.percentile(times, 95)),
+                "found": ok,
+                "target_points": int(tgt.shape[0]),
+            }
         allmed = float(np.median([v["median_ms"] for v in per.values()]))
         out[name] = {"per_object": per, "median_of_medians_ms": allmed}
-        print(f"{name:10s} " + "  ".join(f"{o} {v['median_ms']:7.1f} ms" for o, v in per.items())
-              + f"   | median {allmed:7.1f} ms", flush=True)
+        print(
+            f"{name:10s} "
+            + "  ".join(f"{o} {v['median_ms']:7.1f} ms" for o, v in per.items())
+            + f"   | median {allmed:7.1f} ms",
+            flush=True,
+        )
     print(f"(environment {env.shape[0]} points; {repeats} repeats after one warm-up; one thread)")
     return out
 
@@ -79,33 +87,57 @@ def _trial(job):
 
     t = time.perf_counter()
     try:
-        r = run_pick(job["scenario"], job["object"], noise=job["noise"], seed=job["seed"], method=job["method"])
-        res = {"outcome": r.outcome, "reason": r.reason[:100], "estimation": r.timings.get("estimation")}
+        r = run_pick(
+            job["scenario"],
+            job["object"],
+            noise=job["noise"],
+            seed=job["seed"],
+            method=job["method"],
+        )
+        res = {
+            "outcome": r.outcome,
+            "reason": r.reason[:100],
+            "estimation": r.timings.get("estimation"),
+        }
     except Exception as exc:  # report, do not stop the sweep
-        res = {"outcome": "error", "reason": f"{type(exc).__name__}: {exc}"[:100], "estimation": None}
+        res = {
+            "outcome": "error",
+            "reason": f"{type(exc).__name__}: {exc}"[:100],
+            "estimation": None,
+        }
     return {**job, **res, "wall": time.perf_counter() - t}
 
 
 def picks(methods, objects, seeds, noise: float, scenario: str, workers: int) -> list[dict]:
     import multiprocessing as mp
 
-    jobs = [{"method": m, "object": o, "seed": s, "noise": noise, "scenario": scenario}
-            for m in methods for o in objects for s in seeds]
+    jobs = [
+        {"method": m, "object": o, "seed": s, "noise": noise, "scenario": scenario}
+        for m in methods
+        for o in objects
+        for s in seeds
+    ]
     results = []
     if workers > 1:
         with mp.get_context("spawn").Pool(workers) as pool:
             for r in pool.imap_unordered(_trial, jobs):
                 results.append(r)
-                print(f"{r['method']:10s} {r['object']:8s} seed {r['seed']:3d} {r['outcome']:18s} "
-                      f"wall {r['wall']:.1f} s  {r['reason']}", flush=True)
+                print(
+                    f"{r['method']:10s} {r['object']:8s} seed {r['seed']:3d} {r['outcome']:18s} "
+                    f"wall {r['wall']:.1f} s  {r['reason']}",
+                    flush=True,
+                )
     else:
         for j in jobs:
             r = _trial(j)
             results.append(r)
-            print(f"{r['method']:10s} {r['object']:8s} seed {r['seed']:3d} {r['outcome']:18s} "
-                  f"wall {r['wall']:.1f} s  {r['reason']}", flush=True)
+            print(
+                f"{r['method']:10s} {r['object']:8s} seed {r['seed']:3d} {r['outcome']:18s} "
+                f"wall {r['wall']:.1f} s  {r['reason']}",
+                flush=True,
+            )
     print()
-    header = f"| method | " + " | ".join(objects) + " | total | median estimation in the pick |"
+    header = "| method | " + " | ".join(objects) + " | total | median estimation in the pick |"
     print(header)
     print("|" + "---|" * (len(objects) + 3))
     for m in methods:
@@ -116,8 +148,12 @@ def picks(methods, objects, seeds, noise: float, scenario: str, workers: int) ->
             cells.append(f"{sum(r['outcome'] == 'success' for r in ro)}/{len(ro)}")
         est = [r["estimation"] for r in rs if r["estimation"] is not None]
         tot = sum(r["outcome"] == "success" for r in rs)
-        print(f"| {m} | " + " | ".join(cells) + f" | {tot}/{len(rs)} ({100 * tot / max(len(rs), 1):.0f} %) | "
-              + (f"{1e3 * np.median(est):.0f} ms |" if est else "- |"))
+        print(
+            f"| {m} | "
+            + " | ".join(cells)
+            + f" | {tot}/{len(rs)} ({100 * tot / max(len(rs), 1):.0f} %) | "
+            + (f"{1e3 * np.median(est):.0f} ms |" if est else "- |")
+        )
     return results
 
 
@@ -149,7 +185,14 @@ def main(argv=None) -> int:
     if args.what == "latency":
         out = latency(methods, args.repeats, args.gripper)
     else:
-        out = picks(methods, args.objects.split(","), _seeds(args.seeds), args.noise, args.scenario, args.workers)
+        out = picks(
+            methods,
+            args.objects.split(","),
+            _seeds(args.seeds),
+            args.noise,
+            args.scenario,
+            args.workers,
+        )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)

@@ -31,7 +31,9 @@ def main(argv=None) -> int:
     ap.add_argument("--noise", type=float, default=0.005)
     ap.add_argument("--method", default="adaptive", choices=("adaptive", "paper"))
     ap.add_argument("--scenario", default="tabletop")
-    ap.add_argument("--reuse", action="store_true", help="reuse each object's diagram across its trials")
+    ap.add_argument(
+        "--reuse", action="store_true", help="reuse each object's diagram across its trials"
+    )
     args = ap.parse_args(argv)
     walls, stages = [], {}
     scenario = load_scenario(args.scenario)  # once: the YAML is not part of a trial
@@ -40,17 +42,24 @@ def main(argv=None) -> int:
         ok = 0
         for seed in range(args.seeds):
             t = time.perf_counter()
-            r = run_pick(scenario, obj, noise=args.noise, seed=seed, method=args.method, cache=cache)
+            r = run_pick(
+                scenario, obj, noise=args.noise, seed=seed, method=args.method, cache=cache
+            )
             wall = time.perf_counter() - t
             walls.append(wall)
             ok += r.success
             for k, v in r.timings.items():
                 stages.setdefault(k, []).append(v)
-            print(f"{obj:8s} seed {seed}  {r.outcome:18s} lifted {r.lifted_height:+.3f} m  d {r.distance:.2f} m  "
-                  f"wall {wall:.2f} s  {r.reason[:90]}", flush=True)
+            print(
+                f"{obj:8s} seed {seed}  {r.outcome:18s} lifted {r.lifted_height:+.3f} m  d {r.distance:.2f} m  "
+                f"wall {wall:.2f} s  {r.reason[:90]}",
+                flush=True,
+            )
         print(f"{obj}: {ok}/{args.seeds} succeeded", flush=True)
-    print(f"median wall per trial {np.median(walls):.2f} s over {len(walls)} trials; median per stage: "
-          + ", ".join(f"{k} {np.median(v):.3f} s" for k, v in stages.items()))
+    print(
+        f"median wall per trial {np.median(walls):.2f} s over {len(walls)} trials; median per stage: "
+        + ", ".join(f"{k} {np.median(v):.3f} s" for k, v in stages.items())
+    )
     return 0
 
 

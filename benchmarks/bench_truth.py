@@ -48,8 +48,14 @@ def _rate(rows) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", default="100,101", help="scene seeds, comma-separated (default 100,101: held out)")
-    ap.add_argument("--methods", default="adaptive", help="comma-separated methods (default adaptive)")
+    ap.add_argument(
+        "--seeds",
+        default="100,101",
+        help="scene seeds, comma-separated (default 100,101: held out)",
+    )
+    ap.add_argument(
+        "--methods", default="adaptive", help="comma-separated methods (default adaptive)"
+    )
     ap.add_argument("--gripper", default="robotiq_2f85")
     ap.add_argument("--kinds", default=None, help=f"shapes (default all: {','.join(SHAPES)})")
     ap.add_argument("--json", help="write the per-scene records here")
@@ -67,23 +73,45 @@ def main(argv=None) -> int:
         def progress(i, rec):
             done.append(rec)
             if i % 48 == 0:
-                print(f"  {name}: {i} scenes, {sum(r.ok for r in done)} acceptable", file=sys.stderr, flush=True)
+                print(
+                    f"  {name}: {i} scenes, {sum(r.ok for r in done)} acceptable",
+                    file=sys.stderr,
+                    flush=True,
+                )
 
         rows = evaluate(method, scenes, gripper, progress=progress)
         feas = [r for r in rows if r.feasible]
-        print(f"\n## {name} ({gripper.name}), seeds {seeds}: {len(rows)} scenes, {len(feas)} feasible")
+        print(
+            f"\n## {name} ({gripper.name}), seeds {seeds}: {len(rows)} scenes, {len(feas)} feasible"
+        )
         print(f"acceptable on feasible scenes: {_rate(feas)}")
-        print(f"grasps entering the true support: {sum(r.support_hit for r in rows)} of {len(rows)}")
-        print(f"infeasible scenes: {len(rows) - len(feas)}, of which a grasp was returned (and judged) in "
-              f"{sum(r.grasp is not None for r in rows if not r.feasible)}")
-        print(f"estimate() median {np.median([r.time_ms for r in rows]):.2f} ms, "
-              f"p95 {np.percentile([r.time_ms for r in rows], 95):.2f} ms (with the judge's process around it)")
-        for field, values in (("kind", list(kinds or SHAPES)), ("setting", None), ("sigma", None), ("view", None)):
+        print(
+            f"grasps entering the true support: {sum(r.support_hit for r in rows)} of {len(rows)}"
+        )
+        print(
+            f"infeasible scenes: {len(rows) - len(feas)}, of which a grasp was returned (and judged) in "
+            f"{sum(r.grasp is not None for r in rows if not r.feasible)}"
+        )
+        print(
+            f"estimate() median {np.median([r.time_ms for r in rows]):.2f} ms, "
+            f"p95 {np.percentile([r.time_ms for r in rows], 95):.2f} ms (with the judge's process around it)"
+        )
+        for field, values in (
+            ("kind", list(kinds or SHAPES)),
+            ("setting", None),
+            ("sigma", None),
+            ("view", None),
+        ):
             values = values or sorted({getattr(r, field) for r in feas})
             cells = [f"{v}: {_rate([r for r in feas if getattr(r, field) == v])}" for v in values]
             print(f"- by {field}: " + "; ".join(cells))
-        reasons = collections.Counter(r.reason.split(":")[0] if r.reason.startswith("no grasp") else
-                                      " ".join(r.reason.split()[:1] + r.reason.split()[3:]) for r in feas if not r.ok)
+        reasons = collections.Counter(
+            r.reason.split(":")[0]
+            if r.reason.startswith("no grasp")
+            else " ".join(r.reason.split()[:1] + r.reason.split()[3:])
+            for r in feas
+            if not r.ok
+        )
         print("- failures: " + "; ".join(f"{k} ({v})" for k, v in reasons.most_common()))
         for r in [r for r in feas if not r.ok][: args.failures]:
             print(f"    {r.key}: {r.reason[:160]}")

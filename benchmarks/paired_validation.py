@@ -51,16 +51,23 @@ def main(argv=None) -> int:
     ap.add_argument("--method", default="adaptive")
     args = ap.parse_args(argv)
 
-    ref, new = _rows(args.ref, args.ref_grid, args.method), _rows(args.new, args.new_grid, args.method)
+    ref, new = (
+        _rows(args.ref, args.ref_grid, args.method),
+        _rows(args.new, args.new_grid, args.method),
+    )
     keys = sorted(ref.keys() & new.keys())
     for k in keys:
         a, b = ref[k], new[k]
         if (a["placement_seed"], a["noise_seed"]) != (b["placement_seed"], b["noise_seed"]):
-            raise SystemExit(f"trial {k}: the seeds differ ({a['placement_seed']}, {a['noise_seed']} vs "
-                             f"{b['placement_seed']}, {b['noise_seed']}): the grids do not pair")
+            raise SystemExit(
+                f"trial {k}: the seeds differ ({a['placement_seed']}, {a['noise_seed']} vs "
+                f"{b['placement_seed']}, {b['noise_seed']}): the grids do not pair"
+            )
     n = len(keys)
     if n == 0:
-        raise SystemExit(f"no trial of method {args.method!r} is stored in both {args.ref} and {args.new}")
+        raise SystemExit(
+            f"no trial of method {args.method!r} is stored in both {args.ref} and {args.new}"
+        )
     table = collections.Counter((ref[k]["success"], new[k]["success"]) for k in keys)
     both, only_ref, only_new, neither = table[1, 1], table[1, 0], table[0, 1], table[0, 0]
     d, lo, hi = paired_difference(both, only_ref, only_new, neither)
@@ -68,9 +75,13 @@ def main(argv=None) -> int:
     print(f"{n} paired trials ({args.method}; {len(ref)} in {args.ref}, {len(new)} in {args.new})")
     print(f"TGSR reference: {_rate(both + only_ref, n)}")
     print(f"TGSR new:       {_rate(both + only_new, n)}")
-    print(f"difference new - reference: {100 * d:+.1f} points [{100 * lo:+.1f}, {100 * hi:+.1f}] (paired, 95 %)")
-    print(f"flipped outcomes: {_rate(flips, n)} ({only_ref} succeeded only in the reference, "
-          f"{only_new} only in the new)")
+    print(
+        f"difference new - reference: {100 * d:+.1f} points [{100 * lo:+.1f}, {100 * hi:+.1f}] (paired, 95 %)"
+    )
+    print(
+        f"flipped outcomes: {_rate(flips, n)} ({only_ref} succeeded only in the reference, "
+        f"{only_new} only in the new)"
+    )
     for title, field in (("object", "object"), ("bin", "bin"), ("noise", "noise")):
         groups = collections.defaultdict(lambda: [0, 0])
         for k in keys:
@@ -78,22 +89,37 @@ def main(argv=None) -> int:
             g[0] += ref[k]["success"] != new[k]["success"]
             g[1] += 1
         label = (lambda v: f"{1e3 * v:g} mm") if field == "noise" else str
-        print(f"  flipped by {title}: " + ", ".join(f"{label(v)} {f}/{m}" for v, (f, m) in sorted(groups.items())))
-    changes = collections.Counter((ref[k]["outcome"], new[k]["outcome"]) for k in keys
-                                  if ref[k]["outcome"] != new[k]["outcome"])
-    print("outcome changes (reference -> new): "
-          + (", ".join(f"{a} -> {b} {c}" for (a, b), c in changes.most_common()) or "none"))
-    dl = [abs(new[k]["lifted_height"] - ref[k]["lifted_height"]) for k in keys
-          if ref[k]["success"] and new[k]["success"]]
+        print(
+            f"  flipped by {title}: "
+            + ", ".join(f"{label(v)} {f}/{m}" for v, (f, m) in sorted(groups.items()))
+        )
+    changes = collections.Counter(
+        (ref[k]["outcome"], new[k]["outcome"])
+        for k in keys
+        if ref[k]["outcome"] != new[k]["outcome"]
+    )
+    print(
+        "outcome changes (reference -> new): "
+        + (", ".join(f"{a} -> {b} {c}" for (a, b), c in changes.most_common()) or "none")
+    )
+    dl = [
+        abs(new[k]["lifted_height"] - ref[k]["lifted_height"])
+        for k in keys
+        if ref[k]["success"] and new[k]["success"]
+    ]
     if dl:
-        print(f"lifted height where both succeeded: median |change| {1e3 * np.median(dl):.2f} mm, "
-              f"max {1e3 * np.max(dl):.2f} mm ({len(dl)} trials)")
+        print(
+            f"lifted height where both succeeded: median |change| {1e3 * np.median(dl):.2f} mm, "
+            f"max {1e3 * np.max(dl):.2f} mm ({len(dl)} trials)"
+        )
     cpu = [(ref[k]["t_cpu"], new[k]["t_cpu"]) for k in keys if ref[k]["t_cpu"] and new[k]["t_cpu"]]
     if cpu:
         a, b = np.array(cpu).T
-        print(f"CPU per trial: reference median {np.median(a):.3f} s (mean {np.mean(a):.3f}), new median "
-              f"{np.median(b):.3f} s (mean {np.mean(b):.3f}); paired ratio new/reference median "
-              f"{np.median(b / a):.3f} ({len(cpu)} pairs)")
+        print(
+            f"CPU per trial: reference median {np.median(a):.3f} s (mean {np.mean(a):.3f}), new median "
+            f"{np.median(b):.3f} s (mean {np.mean(b):.3f}); paired ratio new/reference median "
+            f"{np.median(b / a):.3f} ({len(cpu)} pairs)"
+        )
     return 0
 
 

@@ -55,7 +55,7 @@ class TrialProfile:
         self.sim_time = collections.Counter()
         self.steps = collections.Counter()
         self.extract_cpu = 0.0
-        self.overhead = 0.0                 # the monitor's own CPU (not counted in the trial's)
+        self.overhead = 0.0  # the monitor's own CPU (not counted in the trial's)
         self._c = time.process_time()
         self._t = None
         self._stage = None
@@ -66,40 +66,47 @@ class TrialProfile:
         status = pick.diagram.GetOutputPort("status").Eval(context)
         t = context.get_time()
         delta = now - self._c
-        if self._stage is None:            # after Initialize: the set-up
+        if self._stage is None:  # after Initialize: the set-up
             self.cpu["init"] += delta
         else:
-            spent = 0.0                     # the controller's computations in this step
+            spent = 0.0  # the controller's computations in this step
             for k, v in status.timings.items():
                 d = v - self._timings.get(k, 0.0)
                 if d > 0:
                     spent += d
-                    if k == "perception":   # the rendering is what the extraction did not spend
+                    if k == "perception":  # the rendering is what the extraction did not spend
                         ext, self.extract_cpu = self.extract_cpu, 0.0
                         self.cpu["extraction"] += ext
                         self.cpu["render"] += d - ext
                     else:
                         self.cpu["look_ik" if k == "look" else k] += d
-            phase = self._stage if self._stage in PHASES else ("after" if self._stage in ("done", "failed")
-                                                               else "wait")
+            phase = (
+                self._stage
+                if self._stage in PHASES
+                else ("after" if self._stage in ("done", "failed") else "wait")
+            )
             self.cpu[phase] += max(0.0, delta - spent)
             self.sim_time[phase] += t - self._t
             self.steps[phase] += 1
         self._timings = dict(status.timings)
         self._stage = status.stage
         self._t = t
-        self._c = time.process_time()      # (the monitor's own time is not the trial's)
+        self._c = time.process_time()  # (the monitor's own time is not the trial's)
         self.overhead += self._c - now
 
     def finish(self, total: float) -> None:
         self.cpu["total"] = total - self.overhead
-        self.cpu["judge"] = max(0.0, self.cpu["total"] - sum(v for k, v in self.cpu.items() if k != "total"))
+        self.cpu["judge"] = max(
+            0.0, self.cpu["total"] - sum(v for k, v in self.cpu.items() if k != "total")
+        )
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--grid", default="paper_table1", help="grid YAML or name in sim/benchmarks/")
-    ap.add_argument("--trials", type=int, default=20, help="trials to profile (spread over the grid's cells)")
+    ap.add_argument(
+        "--trials", type=int, default=20, help="trials to profile (spread over the grid's cells)"
+    )
     ap.add_argument("--method", default="adaptive")
     args = ap.parse_args(argv)
 
@@ -113,14 +120,18 @@ def main(argv=None) -> int:
     grid = load_grid(args.grid)
     settings = runner.TrialSettings.from_grid(grid)
     cells = grid.cells()
-    picks = np.unique(np.linspace(0, len(cells) - 1, min(args.trials, len(cells))).round().astype(int))
+    picks = np.unique(
+        np.linspace(0, len(cells) - 1, min(args.trials, len(cells))).round().astype(int)
+    )
     trials = [grid.trial(args.method, *cells[i], 0) for i in picks]
-    trials += [grid.trial(args.method, *cells[i % len(cells)], 1) for i in range(args.trials - len(trials))]
+    trials += [
+        grid.trial(args.method, *cells[i % len(cells)], 1) for i in range(args.trials - len(trials))
+    ]
 
     current: list[TrialProfile] = []
     extract = TargetExtractionSystem.extract
 
-    def timed_extract(self, *a, **kw):   # (instrumentation: the extraction's share of perception)
+    def timed_extract(self, *a, **kw):  # (instrumentation: the extraction's share of perception)
         t0 = time.process_time()
         try:
             return extract(self, *a, **kw)
@@ -138,10 +149,20 @@ def main(argv=None) -> int:
     for trial in trials:
         scenario = runner.trial_scenario(settings, trial)
         pp, vp = runner.pick_params(settings)
-        kw = dict(noise=trial.noise, seed=trial.noise_seed, method=trial.method, placement_seed=trial.placement_seed,
-                  pick_params=pp, validator_params=vp, success_height=settings.success_height, cache=cache,
-                  look_at=settings.observe == "look_at")
-        if trial.object not in warmed:   # builds the object's diagram, as a worker's first trial does
+        kw = dict(
+            noise=trial.noise,
+            seed=trial.noise_seed,
+            method=trial.method,
+            placement_seed=trial.placement_seed,
+            pick_params=pp,
+            validator_params=vp,
+            success_height=settings.success_height,
+            cache=cache,
+            look_at=settings.observe == "look_at",
+        )
+        if (
+            trial.object not in warmed
+        ):  # builds the object's diagram, as a worker's first trial does
             run_pick(scenario, None, **kw)
             warmed.add(trial.object)
         prof = TrialProfile()
@@ -152,17 +173,31 @@ def main(argv=None) -> int:
         prof.finish(time.process_time() - c0)
         profiles.append(prof)
         outcomes[r.outcome] += 1
-        print(f"{trial.object:13s} {trial.bin.name} {1e3 * trial.noise:2.0f} mm  {r.outcome:18s} "
-              f"cpu {prof.cpu['total']:.3f} s  simulated {sum(prof.sim_time.values()):.2f} s", flush=True)
+        print(
+            f"{trial.object:13s} {trial.bin.name} {1e3 * trial.noise:2.0f} mm  {r.outcome:18s} "
+            f"cpu {prof.cpu['total']:.3f} s  simulated {sum(prof.sim_time.values()):.2f} s",
+            flush=True,
+        )
 
     n = len(profiles)
     totals = np.array([p.cpu["total"] for p in profiles])
-    print(f"\n{n} trials ({args.method}, grid {grid.name}; {dict(outcomes)}), load average "
-          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print(f"CPU per trial: median {np.median(totals):.3f} s (p10 {np.percentile(totals, 10):.3f}, "
-          f"p90 {np.percentile(totals, 90):.3f})\n")
-    print(f"{'item':12s} {'median CPU s':>12s} {'mean share':>10s} {'sim s':>6s} {'steps':>6s} {'CPU/sim s':>9s}")
-    groups = [("init", ("init",)), ("computations", COMPUTATIONS), ("simulated phases", PHASES), ("rest", ("judge",))]
+    print(
+        f"\n{n} trials ({args.method}, grid {grid.name}; {dict(outcomes)}), load average "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+    )
+    print(
+        f"CPU per trial: median {np.median(totals):.3f} s (p10 {np.percentile(totals, 10):.3f}, "
+        f"p90 {np.percentile(totals, 90):.3f})\n"
+    )
+    print(
+        f"{'item':12s} {'median CPU s':>12s} {'mean share':>10s} {'sim s':>6s} {'steps':>6s} {'CPU/sim s':>9s}"
+    )
+    groups = [
+        ("init", ("init",)),
+        ("computations", COMPUTATIONS),
+        ("simulated phases", PHASES),
+        ("rest", ("judge",)),
+    ]
     for title, items in groups:
         print(f"-- {title}")
         for k in items:
@@ -179,8 +214,10 @@ def main(argv=None) -> int:
     comp_all = np.array([sum(p.cpu.get(k, 0.0) for k in COMPUTATIONS) for p in profiles])
     over = np.array([p.overhead for p in profiles])
     print(f"(the profile's own monitor: median {np.median(over):.4f} s a trial, not counted above)")
-    print(f"\nall simulated phases: median {np.median(sim_all):.3f} s ({100 * np.mean(sim_all / totals):.0f} %); "
-          f"all computations: {np.median(comp_all):.3f} s ({100 * np.mean(comp_all / totals):.0f} %)")
+    print(
+        f"\nall simulated phases: median {np.median(sim_all):.3f} s ({100 * np.mean(sim_all / totals):.0f} %); "
+        f"all computations: {np.median(comp_all):.3f} s ({100 * np.mean(comp_all / totals):.0f} %)"
+    )
     return 0
 
 

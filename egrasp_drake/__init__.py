@@ -8,12 +8,33 @@ only when a ``RigidTransform`` is asked for).  The Drake systems live in
 from .estimation.ellipsoid import Ellipsoid, fit_ellipsoid
 from .estimation.errors import EgraspError, GraspEstimationError, PointCloudError
 from .estimation.grasp import ApproachCone, Grasp, GraspEstimator, GraspEstimatorParams
-from .estimation.gripper import AG95, GRIPPERS, ROBOTIQ_2F85, ROBOTIQ_2F140, GripperSpec, gripper_by_name
+from .estimation.gripper import (
+    AG95,
+    GRIPPERS,
+    ROBOTIQ_2F85,
+    ROBOTIQ_2F140,
+    GripperSpec,
+    gripper_by_name,
+)
 from .estimation.hand import HandModel, Surroundings
 
 __all__ = [
-    "AG95", "ApproachCone", "EgraspError", "Ellipsoid", "GRIPPERS", "Grasp", "GraspEstimationError",
-    "GraspEstimator", "GraspEstimatorParams", "GripperSpec", "HandModel", "PointCloudError", "ROBOTIQ_2F85",
-    "ROBOTIQ_2F140", "Surroundings", "fit_ellipsoid", "gripper_by_name",
+    "AG95",
+    "ApproachCone",
+    "EgraspError",
+    "Ellipsoid",
+    "GRIPPERS",
+    "Grasp",
+    "GraspEstimationError",
+    "GraspEstimator",
+    "GraspEstimatorParams",
+    "GripperSpec",
+    "HandModel",
+    "PointCloudError",
+    "ROBOTIQ_2F85",
+    "ROBOTIQ_2F140",
+    "Surroundings",
+    "fit_ellipsoid",
+    "gripper_by_name",
 ]
 __version__ = "0.1.0"

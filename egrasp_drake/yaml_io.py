@@ -58,7 +58,9 @@ def _expanded_size(root: yaml.Node) -> tuple[int, int]:
         if key in size:
             continue
         if key in open_nodes:
-            raise YamlError(f"{_line(node)}an alias refers to a node that contains it (a recursive alias)")
+            raise YamlError(
+                f"{_line(node)}an alias refers to a node that contains it (a recursive alias)"
+            )
         open_nodes.add(key)
         stack.append((node, True))
         stack.extend((c, False) for c in _children(node) if id(c) not in size)
@@ -79,8 +81,10 @@ def _line(node: yaml.Node) -> str:
 
 
 def _too_many(node: yaml.Node) -> str:
-    return (f"{_line(node)}its aliases (*name) expand to more than {MAX_ALIAS_NODES} nodes beyond those "
-            "written in the file; refusing it (an alias bomb?). Write the values out, or share fewer levels")
+    return (
+        f"{_line(node)}its aliases (*name) expand to more than {MAX_ALIAS_NODES} nodes beyond those "
+        "written in the file; refusing it (an alias bomb?). Write the values out, or share fewer levels"
+    )
 
 
 def _check(node):
@@ -122,4 +126,4 @@ def brief(value, limit: int = 200) -> str:
     """``repr(value)`` cut to at most about ``limit`` characters (a long list
     shows its first items then ``...``), for quoting input in error messages."""
     text = _REPR.repr(value)
-    return text if len(text) <= limit else text[:limit - 3] + "..."
+    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -23,6 +23,7 @@ sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
 import generate_meshes as gm  # noqa: E402
+
 from egrasp_drake.systems import models as M  # noqa: E402
 
 PI = math.pi
@@ -34,7 +35,14 @@ PKG = f"package://{M.PACKAGE_NAME}"
 
 
 def rpy_matrix(r, p, y):
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
     Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
     Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
     Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
@@ -57,7 +65,13 @@ class Shape:
     """A primitive in a body: kind, dims, pose (xyz, rpy) in the body frame."""
 
     def __init__(self, kind, dims, xyz=(0, 0, 0), rpy=(0, 0, 0), name=None):
-        self.kind, self.dims, self.xyz, self.rpy, self.name = kind, tuple(dims), tuple(xyz), tuple(rpy), name
+        self.kind, self.dims, self.xyz, self.rpy, self.name = (
+            kind,
+            tuple(dims),
+            tuple(xyz),
+            tuple(rpy),
+            name,
+        )
 
     def volume(self):
         d = self.dims
@@ -86,10 +100,12 @@ class Shape:
         if self.kind == "capsule":
             r, h = d
             mc = PI * r * r * h
-            mh = 2.0 / 3.0 * PI * r ** 3
+            mh = 2.0 / 3.0 * PI * r**3
             m = mc + 2 * mh
             izz = mc * r * r / 2 + 2 * mh * 2 * r * r / 5
-            ixx = mc * (r * r / 4 + h * h / 12) + 2 * mh * (2 * r * r / 5 + h * h / 4 + 3 * h * r / 8)
+            ixx = mc * (r * r / 4 + h * h / 12) + 2 * mh * (
+                2 * r * r / 5 + h * h / 4 + 3 * h * r / 8
+            )
             return np.diag([ixx, ixx, izz]) / m
         if self.kind == "sphere":
             return np.eye(3) * 0.4 * d[0] ** 2
@@ -179,13 +195,17 @@ def rgba(c) -> str:
 
 
 def visual(name, s: Shape, color, geometry=None) -> str:
-    return (f'<visual name="{name}">{pose(s.xyz, s.rpy)}<geometry>{geometry or s.geometry()}</geometry>'
-            f"{rgba(color)}</visual>")
+    return (
+        f'<visual name="{name}">{pose(s.xyz, s.rpy)}<geometry>{geometry or s.geometry()}</geometry>'
+        f"{rgba(color)}</visual>"
+    )
 
 
 def collision(name, s: Shape, props, geometry=None) -> str:
-    return (f'<collision name="{name}">{pose(s.xyz, s.rpy)}<geometry>{geometry or s.geometry()}</geometry>'
-            f"{props}</collision>")
+    return (
+        f'<collision name="{name}">{pose(s.xyz, s.rpy)}<geometry>{geometry or s.geometry()}</geometry>'
+        f"{props}</collision>"
+    )
 
 
 def link(name, body: str, pose_str="") -> str:
@@ -246,17 +266,40 @@ def cyl_axis(centre, axis, r, L, name=None):
     return Shape("cylinder", (r, L), centre, rpy, name)
 
 
-def arm_sdf(arm: M.ArmModel, joints, links_shapes, base_shapes, base_mass, flange_xyz, filters, comment):
+def arm_sdf(
+    arm: M.ArmModel, joints, links_shapes, base_shapes, base_mass, flange_xyz, filters, comment
+):
     """joints: list of (xyz, rpy) of joint i in link i-1 (base for joint1)."""
     parts = [shapes_link("base", base_shapes, base_mass, ARM_DARK, point_props(ARM_MU))]
     parent = "base"
-    for i, ((xyz, rpy), shapes, mass) in enumerate(zip(joints, links_shapes, arm.link_masses), start=1):
+    for i, ((xyz, rpy), shapes, mass) in enumerate(
+        zip(joints, links_shapes, arm.link_masses), start=1
+    ):
         child = f"link{i}"
-        parts.append(revolute(f"joint{i}", parent, child, xyz, rpy, arm.joint_lower[i - 1], arm.joint_upper[i - 1],
-                              arm.velocity_limit[i - 1], arm.effort_limit[i - 1]))
+        parts.append(
+            revolute(
+                f"joint{i}",
+                parent,
+                child,
+                xyz,
+                rpy,
+                arm.joint_lower[i - 1],
+                arm.joint_upper[i - 1],
+                arm.velocity_limit[i - 1],
+                arm.effort_limit[i - 1],
+            )
+        )
         color = ARM_GREY if i % 2 else ARM_DARK
-        parts.append(shapes_link(child, shapes, mass, color, point_props(ARM_MU),
-                                 pose_str=pose(relative_to=f"joint{i}")))
+        parts.append(
+            shapes_link(
+                child,
+                shapes,
+                mass,
+                color,
+                point_props(ARM_MU),
+                pose_str=pose(relative_to=f"joint{i}"),
+            )
+        )
         parent = child
     parts.append(f'<frame name="flange" attached_to="link6">{pose(flange_xyz)}</frame>')
     for gname, members in filters:
@@ -264,7 +307,8 @@ def arm_sdf(arm: M.ArmModel, joints, links_shapes, base_shapes, base_mass, flang
             f'<drake:collision_filter_group name="{gname}">'
             + "".join(f"<drake:member>{m}</drake:member>" for m in members)
             + f"<drake:ignored_collision_filter_group>{gname}</drake:ignored_collision_filter_group>"
-            "</drake:collision_filter_group>")
+            "</drake:collision_filter_group>"
+        )
     return sdf_document(arm.name, "".join(parts), comment)
 
 
@@ -281,8 +325,10 @@ def elfin5_sdf():
     base = [cyl_between((0, 0, 0), (0, 0, 0.13), 0.075, "base_column")]
     links = [
         # link1: column up to the shoulder, shoulder motor along joint2's axis (link1's y)
-        [cyl_between((0, 0, -0.085), (0, 0, -0.02), 0.065, "column"),
-         cyl_axis((0, 0, 0), "y", 0.062, 0.15, "shoulder_housing")],
+        [
+            cyl_between((0, 0, -0.085), (0, 0, -0.02), 0.065, "column"),
+            cyl_axis((0, 0, 0), "y", 0.062, 0.15, "shoulder_housing"),
+        ],
         # link2: upper arm along y to the elbow at y = 0.38
         [cyl_between((0, 0.075, 0), (0, 0.315, 0), 0.045, "upper_arm")],
         # link3: elbow housing about joint3 (z)
@@ -295,9 +341,17 @@ def elfin5_sdf():
         [cyl_between((0, 0, 0.052), (0, 0, 0.1565), 0.04, "flange_column")],
     ]
     filters = [("shoulder", ["base", "link1", "link2"]), ("wrist", ["link4", "link5", "link6"])]
-    return arm_sdf(a, joints, links, base, 2.0, (0, 0, 0.1565), filters,
-                   "Elfin5-like 6-DoF arm: the vendor's public joint origins and limits, primitive links.\n"
-                   "     Frames: base (on the mounting surface, z up), flange (tool flange face, z out).")
+    return arm_sdf(
+        a,
+        joints,
+        links,
+        base,
+        2.0,
+        (0, 0, 0.1565),
+        filters,
+        "Elfin5-like 6-DoF arm: the vendor's public joint origins and limits, primitive links.\n"
+        "     Frames: base (on the mounting surface, z up), flange (tool flange face, z out).",
+    )
 
 
 def ur10_class_sdf():
@@ -318,21 +372,36 @@ def ur10_class_sdf():
     # arm runs 0.176 m out along z2, the forearm 0.049 m, the wrist at d4.
     base = [cyl_between((0, 0, 0), (0, 0, 0.05), 0.09, "base_column")]
     links = [
-        [cyl_between((0, 0, 0.05), (0, 0, d1 - 0.075), 0.075, "column"),
-         cyl_axis((0, -0.09, d1), "y", 0.075, 0.18, "shoulder_housing")],
-        [cyl_axis((0, 0, 0.176), "z", 0.075, 0.09, "shoulder_cap"),
-         cyl_between((-0.07, 0, 0.176), (a2 + 0.06, 0, 0.176), 0.054, "upper_arm"),
-         cyl_axis((a2, 0, 0.12), "z", 0.06, 0.18, "elbow_housing")],
+        [
+            cyl_between((0, 0, 0.05), (0, 0, d1 - 0.075), 0.075, "column"),
+            cyl_axis((0, -0.09, d1), "y", 0.075, 0.18, "shoulder_housing"),
+        ],
+        [
+            cyl_axis((0, 0, 0.176), "z", 0.075, 0.09, "shoulder_cap"),
+            cyl_between((-0.07, 0, 0.176), (a2 + 0.06, 0, 0.176), 0.054, "upper_arm"),
+            cyl_axis((a2, 0, 0.12), "z", 0.06, 0.18, "elbow_housing"),
+        ],
         [cyl_between((-0.06, 0, 0.049), (a3 + 0.05, 0, 0.049), 0.043, "forearm")],
         [cyl_axis((0, 0, 0.1), "z", 0.046, 0.13, "wrist1_housing")],
         [cyl_axis((0, 0, 0.058), "z", 0.046, 0.12, "wrist2_housing")],
         [cyl_between((0, 0, 0.03), (0, 0, d6), 0.045, "wrist3_flange")],
     ]
-    filters = [("shoulder", ["base", "link1", "link2"]), ("wrist", ["link3", "link4", "link5", "link6"])]
-    return arm_sdf(a, joints, links, base, 4.0, (0, 0, d6), filters,
-                   "Long-reach (about 1.3 m) 6-DoF arm with the public UR10 Denavit-Hartenberg kinematics\n"
-                   "     (d1 0.1273, a2 -0.612, a3 -0.5723, d4 0.163941, d5 0.1157, d6 0.0922) and primitive links.\n"
-                   "     Frames: base (z up), flange (z out of the flange).")
+    filters = [
+        ("shoulder", ["base", "link1", "link2"]),
+        ("wrist", ["link3", "link4", "link5", "link6"]),
+    ]
+    return arm_sdf(
+        a,
+        joints,
+        links,
+        base,
+        4.0,
+        (0, 0, d6),
+        filters,
+        "Long-reach (about 1.3 m) 6-DoF arm with the public UR10 Denavit-Hartenberg kinematics\n"
+        "     (d1 0.1273, a2 -0.612, a3 -0.5723, d4 0.163941, d5 0.1157, d6 0.0922) and primitive links.\n"
+        "     Frames: base (z up), flange (z out of the flange).",
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -352,25 +421,40 @@ def gripper_sdf(g: M.GripperModel, comment):
     hx, hy, hz = g.housing
     t, w, L, pl = g.pad_thickness, g.pad_width, g.finger_length, g.pad_length
     housing = Shape("box", (hx, hy, hz), (0, 0, hz / 2), name="housing")
-    parts = [shapes_link("base", [housing], g.mass - 2 * g.finger_mass, HAND_COLOR, point_props(0.6))]
+    parts = [
+        shapes_link("base", [housing], g.mass - 2 * g.finger_mass, HAND_COLOR, point_props(0.6))
+    ]
     # Fingers: at q = 0 the pad's inner face is at x = 0; q > 0 opens outwards.
     for side, sign in (("left", -1.0), ("right", 1.0)):
         upper_len = L - pl
-        upper = Shape("box", (t, w, upper_len), (sign * t / 2, 0, hz + upper_len / 2), name="finger")
+        upper = Shape(
+            "box", (t, w, upper_len), (sign * t / 2, 0, hz + upper_len / 2), name="finger"
+        )
         pad = Shape("box", (t, w, pl), (sign * t / 2, 0, hz + L - pl / 2), name="pad")
         # the pad: a rubber layer on the rigid finger (a compliant box as thick as the whole finger
         # pushes along the approach wherever an object is nearer its tip face than its half
         # thickness, 3.2 mm: a thin object pinched by the fingertips is squeezed out)
         lt = min(PAD_LAYER, t)
         layer = Shape("box", (lt, w, pl), (sign * lt / 2, 0, hz + L - pl / 2), name="pad")
-        backing = Shape("box", (t - lt, w, pl), (sign * (lt + (t - lt) / 2), 0, hz + L - pl / 2), name="pad_backing")
+        backing = Shape(
+            "box",
+            (t - lt, w, pl),
+            (sign * (lt + (t - lt) / 2), 0, hz + L - pl / 2),
+            name="pad_backing",
+        )
         com, I = composite_inertia([upper, pad], g.finger_mass)
-        body = (inertial(g.finger_mass, com, I)
-                + visual("finger_visual", upper, FINGER_COLOR)
-                + visual("pad_visual", pad, PAD_COLOR)
-                + collision("finger", upper, point_props(M.CONTACT["pad_mu"]))
-                + (collision("pad_backing", backing, point_props(M.CONTACT["pad_mu"])) if t > lt else "")
-                + collision("pad", layer, compliant(g.pad_modulus, 0.01, M.CONTACT["pad_mu"])))
+        body = (
+            inertial(g.finger_mass, com, I)
+            + visual("finger_visual", upper, FINGER_COLOR)
+            + visual("pad_visual", pad, PAD_COLOR)
+            + collision("finger", upper, point_props(M.CONTACT["pad_mu"]))
+            + (
+                collision("pad_backing", backing, point_props(M.CONTACT["pad_mu"]))
+                if t > lt
+                else ""
+            )
+            + collision("pad", layer, compliant(g.pad_modulus, 0.01, M.CONTACT["pad_mu"]))
+        )
         parts.append(
             f'<joint name="{side}_finger_joint" type="prismatic">{pose(relative_to="base")}'
             f"<parent>base</parent><child>{side}_finger</child>"
@@ -379,16 +463,25 @@ def gripper_sdf(g: M.GripperModel, comment):
             "<dynamics><damping>1</damping></dynamics></axis>"
             f'<drake:controller_gains p="{f(g.kp)}" d="{f(g.kd)}"/>'
             # one motor and a symmetric linkage in the real grippers: the right finger mimics the left
-            + ('<drake:mimic joint="left_finger_joint" multiplier="1" offset="0"/>' if side == "right" else "")
-            + "</joint>")
+            + (
+                '<drake:mimic joint="left_finger_joint" multiplier="1" offset="0"/>'
+                if side == "right"
+                else ""
+            )
+            + "</joint>"
+        )
         parts.append(link(f"{side}_finger", body, pose(relative_to=f"{side}_finger_joint")))
     parts.append(f'<frame name="mount" attached_to="base">{pose()}</frame>')
-    parts.append(f'<frame name="grasp_frame" attached_to="base">{pose((0, 0, g.grasp_depth))}</frame>')
-    parts.append('<drake:collision_filter_group name="hand">'
-                 "<drake:member>base</drake:member><drake:member>left_finger</drake:member>"
-                 "<drake:member>right_finger</drake:member>"
-                 "<drake:ignored_collision_filter_group>hand</drake:ignored_collision_filter_group>"
-                 "</drake:collision_filter_group>")
+    parts.append(
+        f'<frame name="grasp_frame" attached_to="base">{pose((0, 0, g.grasp_depth))}</frame>'
+    )
+    parts.append(
+        '<drake:collision_filter_group name="hand">'
+        "<drake:member>base</drake:member><drake:member>left_finger</drake:member>"
+        "<drake:member>right_finger</drake:member>"
+        "<drake:ignored_collision_filter_group>hand</drake:ignored_collision_filter_group>"
+        "</drake:collision_filter_group>"
+    )
     return sdf_document(g.name, "".join(parts), comment)
 
 
@@ -402,16 +495,24 @@ def d455_sdf():
     box = Shape("box", c.size, name="body")
     glass = Shape("box", (sx - 0.01, sy - 0.008, 0.001), (0, 0, sz / 2 - 0.0004), name="glass")
     com, I = composite_inertia([box], c.mass)
-    body = (inertial(c.mass, com, I) + visual("body_visual", box, (0.55, 0.57, 0.6, 1.0))
-            + visual("glass_visual", glass, (0.05, 0.05, 0.05, 1.0))
-            + collision("body", box, point_props(0.5)))
-    parts = [link("d455", body),
-             f'<frame name="mount" attached_to="d455">{pose((0, 0, -sz / 2))}</frame>',
-             f'<frame name="depth_optical" attached_to="d455">{pose(c.depth_origin)}</frame>']
-    return sdf_document("d455", "".join(parts),
-                        "Intel RealSense D455 body (124 x 26 x 29 mm box; x along the length, y down, z forward).\n"
-                        "     Frames: d455 (body centre), mount (back face centre), depth_optical (left imager,\n"
-                        "     Drake camera convention +z forward, +x right, +y down). Intrinsics come from CameraConfig.")
+    body = (
+        inertial(c.mass, com, I)
+        + visual("body_visual", box, (0.55, 0.57, 0.6, 1.0))
+        + visual("glass_visual", glass, (0.05, 0.05, 0.05, 1.0))
+        + collision("body", box, point_props(0.5))
+    )
+    parts = [
+        link("d455", body),
+        f'<frame name="mount" attached_to="d455">{pose((0, 0, -sz / 2))}</frame>',
+        f'<frame name="depth_optical" attached_to="d455">{pose(c.depth_origin)}</frame>',
+    ]
+    return sdf_document(
+        "d455",
+        "".join(parts),
+        "Intel RealSense D455 body (124 x 26 x 29 mm box; x along the length, y down, z forward).\n"
+        "     Frames: d455 (body centre), mount (back face centre), depth_optical (left imager,\n"
+        "     Drake camera convention +z forward, +x right, +y down). Intrinsics come from CameraConfig.",
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -437,14 +538,31 @@ def table_sdf():
     top_t = 0.04
     shapes = [Shape("box", (lx, ly, top_t), (0, 0, -top_t / 2), name="top")]
     for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
-        shapes.append(Shape("box", (0.05, 0.05, h - top_t),
-                            (sx * (lx / 2 - 0.05), sy * (ly / 2 - 0.05), -top_t - (h - top_t) / 2), name=f"leg{i}"))
+        shapes.append(
+            Shape(
+                "box",
+                (0.05, 0.05, h - top_t),
+                (sx * (lx / 2 - 0.05), sy * (ly / 2 - 0.05), -top_t - (h - top_t) / 2),
+                name=f"leg{i}",
+            )
+        )
     tmu = M.CONTACT["table_mu"]
-    body = static_link("table", shapes, lambda s: support_props(tmu) if s.name == "top" else point_props(tmu), WOOD, 30.0)
-    body = body.replace("</link>", f'</link><frame name="table_top" attached_to="table">{pose()}</frame>')
-    return sdf_document("table", body,
-                        "Table 1.6 x 1.2 m, top surface at z = 0 of the model frame, 0.75 m high; stiff compliant-hydroelastic top (E 1e8 Pa).\n"
-                        "     Weld its 'table' body (or frame 'table_top') to the world.")
+    body = static_link(
+        "table",
+        shapes,
+        lambda s: support_props(tmu) if s.name == "top" else point_props(tmu),
+        WOOD,
+        30.0,
+    )
+    body = body.replace(
+        "</link>", f'</link><frame name="table_top" attached_to="table">{pose()}</frame>'
+    )
+    return sdf_document(
+        "table",
+        body,
+        "Table 1.6 x 1.2 m, top surface at z = 0 of the model frame, 0.75 m high; stiff compliant-hydroelastic top (E 1e8 Pa).\n"
+        "     Weld its 'table' body (or frame 'table_top') to the world.",
+    )
 
 
 def inclined_board_sdf():
@@ -469,10 +587,15 @@ def inclined_board_sdf():
     ]
     body = static_link("inclined_board", shapes, lambda s: support_props(0.8), WHITE, 3.0)
     body = body.replace(
-        "</link>", f'</link><frame name="surface" attached_to="inclined_board">{pose(top_centre, rpy)}</frame>')
-    return sdf_document("inclined_board", body,
-                        "Board inclined 30 degrees (rising along +x), 0.4 x 0.4 m, 2 cm lip at the lower edge;\n"
-                        "     stands on z = 0 of its model frame. Frame 'surface': top face centre, z normal, x uphill.")
+        "</link>",
+        f'</link><frame name="surface" attached_to="inclined_board">{pose(top_centre, rpy)}</frame>',
+    )
+    return sdf_document(
+        "inclined_board",
+        body,
+        "Board inclined 30 degrees (rising along +x), 0.4 x 0.4 m, 2 cm lip at the lower edge;\n"
+        "     stands on z = 0 of its model frame. Frame 'surface': top face centre, z normal, x uphill.",
+    )
 
 
 def bin_sdf():
@@ -486,21 +609,35 @@ def bin_sdf():
         Shape("box", (lx - 2 * t, t, h), (0, -ly / 2 + t / 2, h / 2), name="wall_ny"),
     ]
     body = static_link("bin", shapes, lambda s: support_props(0.6), (0.3, 0.45, 0.7, 1.0), 2.0)
-    body = body.replace("</link>", f'</link><frame name="floor" attached_to="bin">{pose((0, 0, t))}</frame>')
-    return sdf_document("bin", body,
-                        "Open bin 0.40 x 0.30 x 0.12 m with 1 cm walls, standing on z = 0 of its model frame;\n"
-                        "     frame 'floor' on the inner floor centre. Stiff compliant hydroelastic (E 1e8 Pa).")
+    body = body.replace(
+        "</link>", f'</link><frame name="floor" attached_to="bin">{pose((0, 0, t))}</frame>'
+    )
+    return sdf_document(
+        "bin",
+        body,
+        "Open bin 0.40 x 0.30 x 0.12 m with 1 cm walls, standing on z = 0 of its model frame;\n"
+        "     frame 'floor' on the inner floor centre. Stiff compliant hydroelastic (E 1e8 Pa).",
+    )
 
 
 # ---------------------------------------------------------------------------
 # Objects
 
 OBJ_COLORS = {
-    "pen": (0.1, 0.2, 0.8, 1.0), "banana": (0.95, 0.85, 0.2, 1.0), "apple": (0.8, 0.1, 0.1, 1.0),
-    "bottle": (0.6, 0.8, 0.95, 1.0), "can": (0.85, 0.1, 0.15, 1.0), "gamepad": (0.15, 0.15, 0.15, 1.0),
-    "scissors": (0.9, 0.4, 0.1, 1.0), "glasses_case": (0.3, 0.2, 0.15, 1.0),
-    "mobile_phone": (0.05, 0.05, 0.08, 1.0), "box": (0.7, 0.55, 0.35, 1.0), "tape": (0.85, 0.8, 0.6, 1.0),
-    "glue": (0.9, 0.9, 0.2, 1.0), "cup": (0.95, 0.95, 0.95, 1.0), "mouse": (0.4, 0.4, 0.45, 1.0),
+    "pen": (0.1, 0.2, 0.8, 1.0),
+    "banana": (0.95, 0.85, 0.2, 1.0),
+    "apple": (0.8, 0.1, 0.1, 1.0),
+    "bottle": (0.6, 0.8, 0.95, 1.0),
+    "can": (0.85, 0.1, 0.15, 1.0),
+    "gamepad": (0.15, 0.15, 0.15, 1.0),
+    "scissors": (0.9, 0.4, 0.1, 1.0),
+    "glasses_case": (0.3, 0.2, 0.15, 1.0),
+    "mobile_phone": (0.05, 0.05, 0.08, 1.0),
+    "box": (0.7, 0.55, 0.35, 1.0),
+    "tape": (0.85, 0.8, 0.6, 1.0),
+    "glue": (0.9, 0.9, 0.2, 1.0),
+    "cup": (0.95, 0.95, 0.95, 1.0),
+    "mouse": (0.4, 0.4, 0.45, 1.0),
 }
 
 
@@ -510,9 +647,15 @@ def ring_boxes(r_out, r_in, z0, z1, n, name, offset=(0, 0)):
     out = []
     for k in range(n):
         phi = 2 * PI * k / n
-        out.append(Shape("box", (tr, chord, z1 - z0),
-                         (offset[0] + rm * math.cos(phi), offset[1] + rm * math.sin(phi), 0.5 * (z0 + z1)),
-                         (0, 0, phi), name=f"{name}{k}"))
+        out.append(
+            Shape(
+                "box",
+                (tr, chord, z1 - z0),
+                (offset[0] + rm * math.cos(phi), offset[1] + rm * math.sin(phi), 0.5 * (z0 + z1)),
+                (0, 0, phi),
+                name=f"{name}{k}",
+            )
+        )
     return out
 
 
@@ -538,8 +681,12 @@ def object_shapes(o: M.ObjectModel):
         return s, s, None
     if n == "bottle":
         body_h, neck_r = 0.165, 0.013
-        s = [Shape("cylinder", (sx / 2, body_h), (0, 0, -sz / 2 + body_h / 2), name="body"),
-             Shape("cylinder", (neck_r, sz - body_h), (0, 0, sz / 2 - (sz - body_h) / 2), name="neck")]
+        s = [
+            Shape("cylinder", (sx / 2, body_h), (0, 0, -sz / 2 + body_h / 2), name="body"),
+            Shape(
+                "cylinder", (neck_r, sz - body_h), (0, 0, sz / 2 - (sz - body_h) / 2), name="neck"
+            ),
+        ]
         return s, s, None
     if n == "tape":
         s = ring_boxes(sx / 2, 0.038, -sz / 2, sz / 2, 16, "ring")
@@ -547,13 +694,24 @@ def object_shapes(o: M.ObjectModel):
     if n == "cup":
         r_out, wall, floor_t, cup_h = 0.041, 0.005, 0.008, sz
         cx = -sx / 2 + r_out  # cup axis; the handle reaches +x to the bbox edge
-        s = [Shape("cylinder", (r_out - wall / 2, floor_t), (cx, 0, -sz / 2 + floor_t / 2), name="floor")]
+        s = [
+            Shape(
+                "cylinder",
+                (r_out - wall / 2, floor_t),
+                (cx, 0, -sz / 2 + floor_t / 2),
+                name="floor",
+            )
+        ]
         s += ring_boxes(r_out, r_out - wall, -sz / 2 + floor_t, sz / 2, 16, "wall", (cx, 0))
         hx0 = cx + r_out - 0.002
         hx1 = sx / 2
-        s += [Shape("box", (hx1 - hx0, 0.012, 0.01), ((hx0 + hx1) / 2, 0, 0.028), name="handle_top"),
-              Shape("box", (hx1 - hx0, 0.012, 0.01), ((hx0 + hx1) / 2, 0, -0.032), name="handle_bottom"),
-              Shape("box", (0.01, 0.012, 0.07), (hx1 - 0.005, 0, -0.002), name="handle_side")]
+        s += [
+            Shape("box", (hx1 - hx0, 0.012, 0.01), ((hx0 + hx1) / 2, 0, 0.028), name="handle_top"),
+            Shape(
+                "box", (hx1 - hx0, 0.012, 0.01), ((hx0 + hx1) / 2, 0, -0.032), name="handle_bottom"
+            ),
+            Shape("box", (0.01, 0.012, 0.07), (hx1 - 0.005, 0, -0.002), name="handle_side"),
+        ]
         return s, s, None
     if n == "banana":
         pts, tans = gm.banana_arc_points(7)
@@ -562,8 +720,15 @@ def object_shapes(o: M.ObjectModel):
             p0, p1 = pts[k], pts[k + 1]
             mid, d = 0.5 * (p0 + p1), p1 - p0
             yaw = math.atan2(d[1], d[0])
-            s.append(Shape("capsule", (gm.BANANA_RADIUS, float(np.linalg.norm(d))), tuple(mid),
-                           (0, PI / 2, yaw), name=f"segment{k}"))
+            s.append(
+                Shape(
+                    "capsule",
+                    (gm.BANANA_RADIUS, float(np.linalg.norm(d))),
+                    tuple(mid),
+                    (0, PI / 2, yaw),
+                    name=f"segment{k}",
+                )
+            )
         return s, None, "banana"
     if n == "gamepad":
         return [], None, "gamepad"
@@ -573,8 +738,14 @@ def object_shapes(o: M.ObjectModel):
         for name, geom, z0, z1 in gm.scissors_parts():
             zc = 0.5 * (z0 + z1) - off[2]
             if name.startswith("ring"):
-                s.append(Shape("cylinder", (gm.SCISSORS_RING_OUTER, z1 - z0),
-                               (geom[0] - off[0], geom[1] - off[1], zc), name=name))
+                s.append(
+                    Shape(
+                        "cylinder",
+                        (gm.SCISSORS_RING_OUTER, z1 - z0),
+                        (geom[0] - off[0], geom[1] - off[1], zc),
+                        name=name,
+                    )
+                )
             else:
                 s.append(_box_around_polygon(geom, z1 - z0, (off[0], off[1], -zc), name))
         return s, None, "scissors"
@@ -597,8 +768,13 @@ def _box_around_polygon(poly, thickness, off, name):
             c = R.T @ c_local
             best = (area, hi - lo, c, ang)
     _, dims, c, ang = best
-    return Shape("box", (dims[0], dims[1], thickness), (c[0] - off[0], c[1] - off[1], -off[2]), (0, 0, ang),
-                 name=name)
+    return Shape(
+        "box",
+        (dims[0], dims[1], thickness),
+        (c[0] - off[0], c[1] - off[1], -off[2]),
+        (0, 0, ang),
+        name=name,
+    )
 
 
 def object_sdf(o: M.ObjectModel):
@@ -619,16 +795,26 @@ def object_sdf(o: M.ObjectModel):
         if not coll:  # convex pieces, each a compliant hydroelastic convex hull
             for part in CONVEX_PARTS[mesh]:
                 curi = f"{PKG}/meshes/{mesh}_{part}.obj"
-                parts.append(collision(part, mshape, props, f"<mesh><uri>{curi}</uri><drake:declare_convex/></mesh>"))
+                parts.append(
+                    collision(
+                        part,
+                        mshape,
+                        props,
+                        f"<mesh><uri>{curi}</uri><drake:declare_convex/></mesh>",
+                    )
+                )
     for i, s in enumerate(coll):
         if mesh is None:
             parts.append(visual(f"{s.name}_visual", s, color))
         parts.append(collision(s.name, s, props))
-    return sdf_document(o.name, link(o.name, "".join(parts)),
-                        f"{o.name}: {o.shape}; size {' x '.join(f(v) for v in o.size)} m, {f(o.mass)} kg.\n"
-                        f"     Body frame at the bounding-box centre; identity = resting pose.\n"
-                        f"     Compliant hydroelastic, E = {f(o.modulus)} Pa, resolution hint {f(o.resolution_hint)} m,"
-                        f" mu = {f(o.mu)}.")
+    return sdf_document(
+        o.name,
+        link(o.name, "".join(parts)),
+        f"{o.name}: {o.shape}; size {' x '.join(f(v) for v in o.size)} m, {f(o.mass)} kg.\n"
+        f"     Body frame at the bounding-box centre; identity = resting pose.\n"
+        f"     Compliant hydroelastic, E = {f(o.modulus)} Pa, resolution hint {f(o.resolution_hint)} m,"
+        f" mu = {f(o.mu)}.",
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -638,11 +824,16 @@ def all_files() -> dict[str, str]:
     out = {
         "arms/elfin5.sdf": elfin5_sdf(),
         "arms/ur10_class.sdf": ur10_class_sdf(),
-        "grippers/ag95.sdf": gripper_sdf(M.AG95, "DH-Robotics AG-95-like parallel gripper (primitive shapes).\n"
-                                         "     Frames: mount (back of the housing), grasp_frame (G of docs/design.md)."),
-        "grippers/robotiq_2f85.sdf": gripper_sdf(M.ROBOTIQ_2F85,
-                                                 "Robotiq 2F-85-like parallel gripper, modelled with two prismatic\n"
-                                                 "     fingers (the real one is a linkage). Frames: mount, grasp_frame (G)."),
+        "grippers/ag95.sdf": gripper_sdf(
+            M.AG95,
+            "DH-Robotics AG-95-like parallel gripper (primitive shapes).\n"
+            "     Frames: mount (back of the housing), grasp_frame (G of docs/design.md).",
+        ),
+        "grippers/robotiq_2f85.sdf": gripper_sdf(
+            M.ROBOTIQ_2F85,
+            "Robotiq 2F-85-like parallel gripper, modelled with two prismatic\n"
+            "     fingers (the real one is a linkage). Frames: mount, grasp_frame (G).",
+        ),
         "sensors/d455.sdf": d455_sdf(),
         "env/table.sdf": table_sdf(),
         "env/inclined_board.sdf": inclined_board_sdf(),

@@ -22,7 +22,7 @@ from egrasp_drake.systems.clutter import render_clutter_frame
 
 SEED = 3
 DATA = Path(__file__).resolve().parents[1] / "egrasp_drake" / "data"
-DEPTH_SCALE = 0.0001   # 0.1 mm per unit: the sensor's noise is ten times that
+DEPTH_SCALE = 0.0001  # 0.1 mm per unit: the sensor's noise is ten times that
 
 
 def main() -> None:
@@ -40,17 +40,39 @@ def main() -> None:
         dt = ndimage.distance_transform_edt(np.pad(m, 1))[1:-1, 1:-1]
         v, u = np.unravel_index(int(np.argmax(dt)), m.shape)
         vs, us = np.nonzero(m)
-        objects[name] = {"label": i + 1, "model": cf.objects[name]["model"], "touching": cf.objects[name]["touching"],
-                         "centre_pixel": [int(u), int(v)], "pixels": int(m.sum()),
-                         "box": [int(us.min()), int(vs.min()), int(us.max()), int(vs.max())]}
+        objects[name] = {
+            "label": i + 1,
+            "model": cf.objects[name]["model"],
+            "touching": cf.objects[name]["touching"],
+            "centre_pixel": [int(u), int(v)],
+            "pixels": int(m.sum()),
+            "box": [int(us.min()), int(vs.min()), int(us.max()), int(vs.max())],
+        }
     depth = np.round(cf.depth / DEPTH_SCALE).astype(np.uint16)
-    np.savez_compressed(DATA / "clutter_frame.npz", rgb=cf.rgb, depth=depth, depth_scale=np.float64(DEPTH_SCALE),
-                        K=cf.K, labels=labels, names=np.array(names), X_WC=cf.X_WC)
-    info = {"clutter": {"file": "clutter_frame.npz", "seed": SEED, "camera": "simulated D455, 640x480, fixed",
-                        "noise": "REALSENSE_NOISE (egrasp_drake.systems.clutter)", "X_WC": cf.X_WC.tolist(),
-                        "objects": objects}}
+    np.savez_compressed(
+        DATA / "clutter_frame.npz",
+        rgb=cf.rgb,
+        depth=depth,
+        depth_scale=np.float64(DEPTH_SCALE),
+        K=cf.K,
+        labels=labels,
+        names=np.array(names),
+        X_WC=cf.X_WC,
+    )
+    info = {
+        "clutter": {
+            "file": "clutter_frame.npz",
+            "seed": SEED,
+            "camera": "simulated D455, 640x480, fixed",
+            "noise": "REALSENSE_NOISE (egrasp_drake.systems.clutter)",
+            "X_WC": cf.X_WC.tolist(),
+            "objects": objects,
+        }
+    }
     (DATA / "frames.json").write_text(json.dumps(info, indent=1) + "\n")
-    print(f"wrote {DATA / 'clutter_frame.npz'} ({(DATA / 'clutter_frame.npz').stat().st_size // 1024} kB)")
+    print(
+        f"wrote {DATA / 'clutter_frame.npz'} ({(DATA / 'clutter_frame.npz').stat().st_size // 1024} kB)"
+    )
     for name, o in objects.items():
         print(name, o["centre_pixel"], o["box"], o["touching"])
 

@@ -65,7 +65,9 @@ print("grasp position", np.round(grasp.position, 3), "approach", np.round(grasp.
 result = pick.validator.validator.validate(grasp, environment)   # the GraspValidatorSystem's validator
 print(result.summary())
 print("joint targets (rad): pregrasp", np.round(result.q_pregrasp, 2), "grasp", np.round(result.q_grasp, 2))"""),
-    new_markdown_cell("## Run the whole pick\n`run_pick` builds its own diagram, simulates observe -> approach -> close -> lift 0.22 m -> hold 1 s, and judges the outcome on the simulated object: success when it ends at least 0.20 m up, still between the fingers (`egrasp_drake/apps/success.py`)."),
+    new_markdown_cell(
+        "## Run the whole pick\n`run_pick` builds its own diagram, simulates observe -> approach -> close -> lift 0.22 m -> hold 1 s, and judges the outcome on the simulated object: success when it ends at least 0.20 m up, still between the fingers (`egrasp_drake/apps/success.py`)."
+    ),
     new_code_cell("""from egrasp_drake.apps.pick import run_pick
 keep = {}
 trial = run_pick("tabletop", "can", noise=0.005, seed=0, keep=keep)
@@ -75,7 +77,10 @@ from egrasp_drake.apps.visualize import demo_figure
 demo_figure(keep["camera_rgb"], keep["intrinsics"], keep["X_WC"].GetAsMatrix4(), keep["status"].grasp,
             keep["target_cloud"], title=f"{trial.object}: {trial.outcome}", near_mask=keep["camera_depth"] == 0)"""),
 ]
-nb = new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"}})
+nb = new_notebook(
+    cells=cells,
+    metadata={"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"}},
+)
 out = Path(__file__).resolve().parents[1] / "notebooks" / "quickstart.ipynb"
 out.parent.mkdir(exist_ok=True)
 nbformat.write(nb, out)

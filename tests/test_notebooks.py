@@ -22,7 +22,9 @@ def _blue_share(png: bytes) -> float:
 @pytest.mark.parametrize("name", ["quickstart.ipynb"])
 def test_notebook_executes(name, tmp_path):
     nb = nbformat.read(REPO / "notebooks" / name, as_version=4)
-    NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+    NotebookClient(
+        nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    ).execute()
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not [o for o in outputs if o.get("output_type") == "error"]
     text = "".join(o.get("text", "") for o in outputs if o.get("output_type") == "stream")
@@ -31,6 +33,11 @@ def test_notebook_executes(name, tmp_path):
     images = [o for o in outputs if "image/png" in o.get("data", {})]
     assert len(images) >= 3
     # the 3-D plot shows the fitted ellipsoid as a surface one can see, not a few faint dots
-    (plot,) = [o for c in nb.cells if c.cell_type == "code" and 'projection="3d"' in c.source
-               for o in c.get("outputs", []) if "image/png" in o.get("data", {})]
+    (plot,) = [
+        o
+        for c in nb.cells
+        if c.cell_type == "code" and 'projection="3d"' in c.source
+        for o in c.get("outputs", [])
+        if "image/png" in o.get("data", {})
+    ]
     assert _blue_share(base64.b64decode(plot["data"]["image/png"])) > 0.03

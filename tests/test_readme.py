@@ -36,45 +36,51 @@ BIN = Path(sys.executable).parent
 #: README lines not run, and why
 NOT_RUN = {
     "make test": "it is this test run (CI runs it: test_ci_runs_the_readme_test_command)",
-    ".venv/bin/pip install torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu":
-        "it downloads torch and the tests run offline (test_make_test_installs_the_test_extras checks what "
-        "make test installs)",
-    "egrasp estimate --rgbd frame.npz --prompt 540,360 --segmenter mobilesam --checkpoint mobile_sam.pt":
-        "it needs the reader's own frame and MobileSAM's weights, which the project does not ship "
-        "(tests/real/test_mobilesam.py tests that backend)",
+    ".venv/bin/pip install torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu": "it downloads torch and the tests run offline (test_make_test_installs_the_test_extras checks what "
+    "make test installs)",
+    "egrasp estimate --rgbd frame.npz --prompt 540,360 --segmenter mobilesam --checkpoint mobile_sam.pt": "it needs the reader's own frame and MobileSAM's weights, which the project does not ship "
+    "(tests/real/test_mobilesam.py tests that backend)",
 }
 #: README lines run with extra arguments: (arguments, why)
 SHORTENED = {
-    "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --db table1.sqlite":
-        (["--max-new", "1"], "the grid is 288,000 trials (days); one trial shows that the command runs, and "
-                             "writes the database the report line reads"),
-    "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --ray auto --db table1.sqlite":
-        (["--max-new", "1", "--workers", "1"], "as above, on one Ray worker"),
-    "egrasp bench --grid paper_table2 --methods adaptive,paper,antipodal --db table2.sqlite":
-        (["--max-new", "1"], "the grid is 360 trials (minutes); one trial shows that the command runs, and writes "
-                             "the database the report line reads (tests/bench/test_store_report.py checks the "
-                             "Table 2 layout)"),
-    "python benchmarks/bench_clutter.py --seeds 100-129 --grasps --json out/clutter.json":
-        (["--seeds", "100"], "the 30 scenes take minutes; one scene shows that the command runs "
-                             "(tests/estimation/test_clutter_frames.py checks the segmenter on the bundled clutter frame)"),
-    "python benchmarks/bench_truth.py --seeds 100,101,102 --methods adaptive,paper":
-        (["--seeds", "100", "--kinds", "box", "--methods", "adaptive"],
-         "the 576 scenes take minutes; one shape of one seed shows that the command runs (the default "
-         "tests run seed 102 in full: tests/grasp_systems/test_truth_suite.py)"),
+    "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --db table1.sqlite": (
+        ["--max-new", "1"],
+        "the grid is 288,000 trials (days); one trial shows that the command runs, and "
+        "writes the database the report line reads",
+    ),
+    "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --ray auto --db table1.sqlite": (
+        ["--max-new", "1", "--workers", "1"],
+        "as above, on one Ray worker",
+    ),
+    "egrasp bench --grid paper_table2 --methods adaptive,paper,antipodal --db table2.sqlite": (
+        ["--max-new", "1"],
+        "the grid is 360 trials (minutes); one trial shows that the command runs, and writes "
+        "the database the report line reads (tests/bench/test_store_report.py checks the "
+        "Table 2 layout)",
+    ),
+    "python benchmarks/bench_clutter.py --seeds 100-129 --grasps --json out/clutter.json": (
+        ["--seeds", "100"],
+        "the 30 scenes take minutes; one scene shows that the command runs "
+        "(tests/estimation/test_clutter_frames.py checks the segmenter on the bundled clutter frame)",
+    ),
+    "python benchmarks/bench_truth.py --seeds 100,101,102 --methods adaptive,paper": (
+        ["--seeds", "100", "--kinds", "box", "--methods", "adaptive"],
+        "the 576 scenes take minutes; one shape of one seed shows that the command runs (the default "
+        "tests run seed 102 in full: tests/grasp_systems/test_truth_suite.py)",
+    ),
 }
 #: README lines run only by `make test-slow`, and why
 SLOW = {
-    "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --ray auto --db table1.sqlite":
-        "it starts a local Ray (tens of seconds)",
+    "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --ray auto --db table1.sqlite": "it starts a local Ray (tens of seconds)",
 }
 
 
 @dataclass(frozen=True)
 class Example:
-    lang: str       # bash, python or yaml
-    code: str       # a bash line (without its comment), or a whole block
-    comment: str    # a bash line's trailing comment
-    line: int       # where it starts in README.md
+    lang: str  # bash, python or yaml
+    code: str  # a bash line (without its comment), or a whole block
+    comment: str  # a bash line's trailing comment
+    line: int  # where it starts in README.md
 
     @property
     def id(self) -> str:
@@ -124,23 +130,42 @@ LINKED = ("sim", "benchmarks")
 
 
 def _files(root: Path) -> set[str]:
-    return {str(p.relative_to(root)) for p in root.rglob("*")
-            if p.is_file() and not any(p.is_relative_to(root / linked) for linked in LINKED)}
+    return {
+        str(p.relative_to(root))
+        for p in root.rglob("*")
+        if p.is_file() and not any(p.is_relative_to(root / linked) for linked in LINKED)
+    }
 
 
 def _unignored(paths: set[str]) -> list[str]:
     """The paths (relative to a clone's root) that the repository's .gitignore does not ignore."""
     if not paths or shutil.which("git") is None or not (REPO / ".git").exists():
         return []
-    done = subprocess.run(["git", "check-ignore", "--no-index", "--stdin"], cwd=REPO, input="\n".join(sorted(paths)),
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        ["git", "check-ignore", "--no-index", "--stdin"],
+        cwd=REPO,
+        input="\n".join(sorted(paths)),
+        capture_output=True,
+        text=True,
+    )
     return sorted(paths - set(done.stdout.split()))
 
 
 def _shell(command: str, cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PATH": f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}", "OMP_NUM_THREADS": "2"}
-    return subprocess.run(["bash", "-c", command], cwd=cwd, env=env, stdin=subprocess.DEVNULL, capture_output=True,
-                          text=True, timeout=timeout)
+    env = {
+        **os.environ,
+        "PATH": f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}",
+        "OMP_NUM_THREADS": "2",
+    }
+    return subprocess.run(
+        ["bash", "-c", command],
+        cwd=cwd,
+        env=env,
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def _command(e: Example, clone: Path) -> tuple[str, Path]:
@@ -183,12 +208,16 @@ def test_readme_example_runs(example: Example, clone, monkeypatch):
             assert ("meshcat: http://localhost:" in done.stdout) == served, printed[-2000:]
             assert served or "Meshcat" not in printed, printed[-2000:]
     created = _files(clone) - before
-    assert not _unignored(created), f"README line {example.line} leaves files git would track: {_unignored(created)}"
+    assert not _unignored(created), (
+        f"README line {example.line} leaves files git would track: {_unignored(created)}"
+    )
 
 
 def _check_python(example: Example, clone: Path) -> None:
     """What the README's python blocks promise beyond running."""
-    if "fit_ellipsoid(target)" in example.code:  # the ten lines: a top-down grasp within 60 degrees of -z
+    if (
+        "fit_ellipsoid(target)" in example.code
+    ):  # the ten lines: a top-down grasp within 60 degrees of -z
         grasp = SCOPE["grasp"]
         assert np.degrees(np.arccos(-grasp.approach[2])) <= 60 + 1e-6
         assert SCOPE["row"].shape == (17,)
@@ -216,16 +245,31 @@ def test_readme_examples_are_found():
     text = "x\n```bash\na  # exit 1\n# only a comment\n\nb\n```\n```python\nc = 1\n```\n"
     found = readme_examples(text)
     assert [(e.lang, e.code, e.comment, e.line) for e in found] == [
-        ("bash", "a", "exit 1", 3), ("bash", "b", "", 6), ("python", "c = 1\n", "", 9)]
+        ("bash", "a", "exit 1", 3),
+        ("bash", "b", "", 6),
+        ("python", "c = 1\n", "", 9),
+    ]
     assert {e.lang for e in EXAMPLES} == {"bash", "python", "yaml"} and len(EXAMPLES) > 20
 
 
-@pytest.mark.skipif(shutil.which("git") is None or not (REPO / ".git").exists(), reason="not a git checkout")
+@pytest.mark.skipif(
+    shutil.which("git") is None or not (REPO / ".git").exists(), reason="not a git checkout"
+)
 def test_gitignore_covers_what_benchmarks_and_examples_leave():
     # what egrasp bench and report leave beside a database, and the README's own files
-    left = {"quick.sqlite", "quick.sqlite-wal", "quick.sqlite-shm", "t1.sqlite.pending.jsonl", "quick_report/report.md",
-            "report/tgsr.csv", "demo_out/frame.npz", "out/box3/grasp.png", "my_object.ply", "scene.pcd",
-            "my_gripper.yaml"}
+    left = {
+        "quick.sqlite",
+        "quick.sqlite-wal",
+        "quick.sqlite-shm",
+        "t1.sqlite.pending.jsonl",
+        "quick_report/report.md",
+        "report/tgsr.csv",
+        "demo_out/frame.npz",
+        "out/box3/grasp.png",
+        "my_object.ply",
+        "scene.pcd",
+        "my_gripper.yaml",
+    }
     assert _unignored(left | {"stray.txt"}) == ["stray.txt"]
 
 
@@ -237,7 +281,9 @@ def _make_dry_run(tmp_path: Path, target: str) -> list[str]:
         shutil.copy2(REPO / rel, tmp_path / rel)
     done = subprocess.run(["make", "-n", target], cwd=tmp_path, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    return [ln for ln in done.stdout.splitlines() if "pip install" in ln and "--upgrade pip" not in ln]
+    return [
+        ln for ln in done.stdout.splitlines() if "pip install" in ln and "--upgrade pip" not in ln
+    ]
 
 
 def test_make_demo_installs_only_the_main_job(tmp_path):
@@ -248,8 +294,12 @@ def test_make_demo_installs_only_the_main_job(tmp_path):
 def test_make_test_installs_the_test_extras(tmp_path):
     installs = _make_dry_run(tmp_path, "test")
     assert installs == ['.venv/bin/python -m pip install -q -e ".[dev,learning]"'], installs
-    extras = __import__("tomllib").loads((REPO / "pyproject.toml").read_text())["project"]["optional-dependencies"]
-    assert extras["learning"] == ["torch==2.13.0"] and any(d.startswith("ray") for d in extras["dev"])
+    extras = __import__("tomllib").loads((REPO / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"
+    ]
+    assert extras["learning"] == ["torch==2.13.0"] and any(
+        d.startswith("ray") for d in extras["dev"]
+    )
 
 
 def test_the_setup_is_two_commands():

@@ -23,10 +23,12 @@ def alias_bomb(levels: int, width: int = 10) -> str:
 
 
 def test_loader_refuses_an_alias_bomb_and_a_recursive_alias():
-    bomb = f"x: {alias_bomb(6)}\n"          # 10^6 numbers in 300 characters
+    bomb = f"x: {alias_bomb(6)}\n"  # 10^6 numbers in 300 characters
     assert len(bomb) < 400
     for load in (compose_yaml, load_yaml):
-        with pytest.raises(YamlError, match=f"aliases .* expand to more than {MAX_ALIAS_NODES} nodes"):
+        with pytest.raises(
+            YamlError, match=f"aliases .* expand to more than {MAX_ALIAS_NODES} nodes"
+        ):
             load(bomb)
         with pytest.raises(YamlError, match="recursive alias"):
             load("x: &a [1, *a]\n")
@@ -35,7 +37,9 @@ def test_loader_refuses_an_alias_bomb_and_a_recursive_alias():
 
 
 def test_loader_keeps_ordinary_aliases():
-    text = "base: &b {x: 1, y: [1, 2, 3]}\ncopies: [*b, *b, *b]\n" + f"small: {alias_bomb(3)}\n"   # 1000 numbers
+    text = (
+        "base: &b {x: 1, y: [1, 2, 3]}\ncopies: [*b, *b, *b]\n" + f"small: {alias_bomb(3)}\n"
+    )  # 1000 numbers
     data = load_yaml(text)
     assert data["copies"] == [{"x": 1, "y": [1, 2, 3]}] * 3
     assert sum(len(b) for a in data["small"][2] for b in a) == 1000
@@ -56,7 +60,9 @@ def test_scenario_alias_bomb_is_refused_with_file_and_line(tmp_path):
     assert "arm:\n" in text
     p = tmp_path / "bomb.yaml"
     # translation: 10^7 floats (Drake's typed loader would expand them all)
-    p.write_text(text.replace("arm:\n", f"arm:\n  base_pose:\n    translation: {alias_bomb(7)}\n", 1))
+    p.write_text(
+        text.replace("arm:\n", f"arm:\n  base_pose:\n    translation: {alias_bomb(7)}\n", 1)
+    )
     assert p.stat().st_size < 4000
     with pytest.raises(ScenarioError, match="an alias bomb") as e:
         load_scenario(p)
@@ -69,20 +75,25 @@ def test_scenario_with_a_shared_block_still_loads(tmp_path):
     text = (SIM / "tabletop.yaml").read_text()
     assert "bearing_deg: [-25, 25]" in text and "yaw_deg: [-180, 180]" in text
     p = tmp_path / "shared.yaml"
-    p.write_text(text.replace("bearing_deg: [-25, 25]", "bearing_deg: &b [-25, 25]", 1)
-                 .replace("yaw_deg: [-180, 180]", "yaw_deg: *b", 1))
+    p.write_text(
+        text.replace("bearing_deg: [-25, 25]", "bearing_deg: &b [-25, 25]", 1).replace(
+            "yaw_deg: [-180, 180]", "yaw_deg: *b", 1
+        )
+    )
     s = load_scenario(p)
     assert s.objects[0].placement.yaw_deg == [-25.0, 25.0]
 
 
 def _grid_text(name_value: str) -> str:
-    return (f"name: {name_value}\nscenario: {SIM / 'tabletop.yaml'}\ntrials: 1\nobjects: [can]\n"
-            "distances: [{name: d1, min: 0.6, max: 0.8}]\nnoise_mm: [5]\n")
+    return (
+        f"name: {name_value}\nscenario: {SIM / 'tabletop.yaml'}\ntrials: 1\nobjects: [can]\n"
+        "distances: [{name: d1, min: 0.6, max: 0.8}]\nnoise_mm: [5]\n"
+    )
 
 
 def test_grid_alias_bomb_is_refused(tmp_path):
     p = tmp_path / "bomb.yaml"
-    p.write_text(_grid_text(alias_bomb(6)))    # quoted whole by the old "expected str" message
+    p.write_text(_grid_text(alias_bomb(6)))  # quoted whole by the old "expected str" message
     with pytest.raises(GridError, match="an alias bomb") as e:
         load_grid(p)
     assert str(p) in str(e.value) and len(str(e.value)) < 500
@@ -90,7 +101,7 @@ def test_grid_alias_bomb_is_refused(tmp_path):
 
 def test_grid_error_quotes_a_long_value_briefly(tmp_path):
     p = tmp_path / "long.yaml"
-    p.write_text(_grid_text("[" + ", ".join(["can"] * 20_000) + "]"))   # no alias: a long value
+    p.write_text(_grid_text("[" + ", ".join(["can"] * 20_000) + "]"))  # no alias: a long value
     with pytest.raises(GridError, match="key 'name': expected str, got list") as e:
         load_grid(p)
     assert len(str(e.value)) < 500

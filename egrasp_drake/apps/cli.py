@@ -46,16 +46,28 @@ import numpy as np
 from ..estimation.errors import EgraspError, PointCloudError
 from ..estimation.validation import MAX_COORDINATE, as_points
 
-__all__ = ["build_parser", "main", "load_cloud", "load_gripper_spec", "check_units", "refuse_mesh", "cmd_estimate",
-           "parse_base_pose", "InputError"]
+__all__ = [
+    "build_parser",
+    "main",
+    "load_cloud",
+    "load_gripper_spec",
+    "check_units",
+    "refuse_mesh",
+    "cmd_estimate",
+    "parse_base_pose",
+    "InputError",
+]
 
 NUMPY_SUFFIXES = (".npy",)
 OPEN3D_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
 TEXT_SUFFIXES = (".csv", ".txt")
 CLOUD_SUFFIXES = NUMPY_SUFFIXES + OPEN3D_SUFFIXES + TEXT_SUFFIXES
 
-GRASPNET_COLUMNS = ["score", "width", "height", "depth"] + [f"R{i}{j}" for i in range(3) for j in range(3)] \
+GRASPNET_COLUMNS = (
+    ["score", "width", "height", "depth"]
+    + [f"R{i}{j}" for i in range(3) for j in range(3)]
     + ["tx", "ty", "tz", "object_id"]
+)
 AXIS_NAMES = ("long", "middle", "short")
 
 #: Largest plausible extent (m) of a cloud: a target wider than this cannot be
@@ -128,13 +140,17 @@ def _read_open3d(p: Path, label: str) -> np.ndarray:
 
     from ..estimation.point_files import check_point_file
 
-    declared = check_point_file(p, label)   # (open3d reads a short file as zeros, with a warning only)
+    declared = check_point_file(
+        p, label
+    )  # (open3d reads a short file as zeros, with a warning only)
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         pcd = o3d.io.read_point_cloud(str(p))
     pts = np.asarray(pcd.points, dtype=np.float64)
     if declared is not None and pts.shape[0] not in (0, declared):
-        raise PointCloudError(f"{label} cannot be read whole: its header declares {declared} points, "
-                              f"open3d read {pts.shape[0]} (a truncated or corrupt file)")
+        raise PointCloudError(
+            f"{label} cannot be read whole: its header declares {declared} points, "
+            f"open3d read {pts.shape[0]} (a truncated or corrupt file)"
+        )
     if pts.shape[0] == 0:
         size = p.stat().st_size
         raise PointCloudError(
@@ -216,8 +232,10 @@ def load_gripper_spec(path):
     if not p.is_file():
         raise InputError(f"{label}: {'is a directory' if p.is_dir() else 'file not found'}")
     if p.stat().st_size > MAX_GRIPPER_FILE_BYTES:
-        raise InputError(f"{label} is {p.stat().st_size} bytes; a gripper file is a few lines "
-                         f"(at most {MAX_GRIPPER_FILE_BYTES} bytes)")
+        raise InputError(
+            f"{label} is {p.stat().st_size} bytes; a gripper file is a few lines "
+            f"(at most {MAX_GRIPPER_FILE_BYTES} bytes)"
+        )
     from ..yaml_io import YamlError, load_yaml
 
     try:
@@ -230,10 +248,14 @@ def load_gripper_spec(path):
     params = inspect.signature(GripperSpec.custom).parameters
     required = [k for k, v in params.items() if v.default is inspect.Parameter.empty]
     if not isinstance(data, dict):
-        raise InputError(f"{label} must be a mapping of {', '.join(params)} (got a {type(data).__name__})")
+        raise InputError(
+            f"{label} must be a mapping of {', '.join(params)} (got a {type(data).__name__})"
+        )
     unknown = sorted(str(k) for k in data if k not in params)
     if unknown:
-        raise InputError(f"{label}: unknown key(s) {', '.join(unknown)}; known: {', '.join(params)}")
+        raise InputError(
+            f"{label}: unknown key(s) {', '.join(unknown)}; known: {', '.join(params)}"
+        )
     missing = [k for k in required if k not in data]
     if missing:
         raise InputError(f"{label}: missing {', '.join(missing)} (required: {', '.join(required)})")
@@ -250,7 +272,10 @@ def _check_gripper_value(label: str, key: str, value) -> None:
         return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
     if key == "name":
-        ok, want = isinstance(value, str) and 0 < len(value) <= 100, "a name (text, at most 100 characters)"
+        ok, want = (
+            isinstance(value, str) and 0 < len(value) <= 100,
+            "a name (text, at most 100 characters)",
+        )
     elif key == "housing":
         ok = isinstance(value, list) and len(value) == 3 and all(number(v) for v in value)
         want = "three finite sizes [x, y, z] in metres"
@@ -300,7 +325,9 @@ def _cone_angle(text: str) -> float:
     try:
         deg = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"from-above angle {text!r} is not a number of degrees") from None
+        raise argparse.ArgumentTypeError(
+            f"from-above angle {text!r} is not a number of degrees"
+        ) from None
     if not 0.0 < deg <= 180.0:
         raise argparse.ArgumentTypeError(f"from-above angle {text!r} must be in (0, 180] degrees")
     return deg
@@ -327,8 +354,12 @@ def _inputs(args):
         fg = args.frame_grasp
         prompt = args.prompt or args.box
         how = f"prompt {_pixels(prompt)}" if prompt else f"mask {args.mask}"
-        return (fg.target, f"{args.rgbd} ({fg.segmentation.backend} segmenter, {how})", fg.environment,
-                "the rest of the frame (strided valid pixels)")
+        return (
+            fg.target,
+            f"{args.rgbd} ({fg.segmentation.backend} segmenter, {how})",
+            fg.environment,
+            "the rest of the frame (strided valid pixels)",
+        )
     if args.example is not None:
         try:
             path = data.example_path(args.example)
@@ -360,13 +391,18 @@ def _pixel_list(n: int, what: str):
         try:
             vals = [float(x) for x in text.split(",")]
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{what} {text!r} is not {n} comma-separated pixel numbers") from None
+            raise argparse.ArgumentTypeError(
+                f"{what} {text!r} is not {n} comma-separated pixel numbers"
+            ) from None
         if not all(math.isfinite(v) for v in vals):
             raise argparse.ArgumentTypeError(f"{what} {text!r}: pixel numbers must be finite")
         vals = [int(round(v)) for v in vals]
         if len(vals) != n:
-            raise argparse.ArgumentTypeError(f"{what} {text!r} must be {n} comma-separated pixel numbers")
+            raise argparse.ArgumentTypeError(
+                f"{what} {text!r} must be {n} comma-separated pixel numbers"
+            )
         return tuple(vals)
+
     return parse
 
 
@@ -374,12 +410,20 @@ def _transform_file(text: str) -> np.ndarray:
     """A 4x4 transform from a .npy file or 16 comma-separated numbers (row-major)."""
     p = Path(text)
     try:
-        T = np.load(p, allow_pickle=False) if p.suffix == ".npy" else np.array([float(x) for x in text.split(",")])
+        T = (
+            np.load(p, allow_pickle=False)
+            if p.suffix == ".npy"
+            else np.array([float(x) for x in text.split(",")])
+        )
     except (OSError, ValueError) as exc:
-        raise argparse.ArgumentTypeError(f"transform {text!r}: {exc} (expected a .npy 4x4 or 16 numbers)") from None
+        raise argparse.ArgumentTypeError(
+            f"transform {text!r}: {exc} (expected a .npy 4x4 or 16 numbers)"
+        ) from None
     T = np.asarray(T, dtype=float).reshape(-1)
     if T.size != 16:
-        raise argparse.ArgumentTypeError(f"transform {text!r} has {T.size} numbers; expected 16 (a 4x4)")
+        raise argparse.ArgumentTypeError(
+            f"transform {text!r} has {T.size} numbers; expected 16 (a 4x4)"
+        )
     return T.reshape(4, 4)
 
 
@@ -396,8 +440,16 @@ def _frame_grasp(args, method):
         segmenter = make_segmenter("mobilesam", checkpoint=args.checkpoint)
     else:
         segmenter = make_segmenter(args.segmenter)
-    fg = estimate_from_frame(frame, prompt, segmenter=segmenter, method=method, T_WC=args.camera_pose,
-                             T_BF=args.flange_pose, T_FC=args.hand_eye, X_WB=args.base_pose)
+    fg = estimate_from_frame(
+        frame,
+        prompt,
+        segmenter=segmenter,
+        method=method,
+        T_WC=args.camera_pose,
+        T_BF=args.flange_pose,
+        T_FC=args.hand_eye,
+        X_WB=args.base_pose,
+    )
     return frame, fg
 
 
@@ -410,13 +462,21 @@ def _method_name(args) -> str:
     two when they disagree, and ``--from-above`` for a method that has no
     approach cone (it would be ignored)."""
     if args.method is not None and args.mode is not None and args.method != args.mode:
-        raise InputError(f"--mode {args.mode} and --method {args.method} disagree; give one "
-                         "(--method adaptive|paper|antipodal|pointnet; --mode adaptive|paper is its older name)")
+        raise InputError(
+            f"--mode {args.mode} and --method {args.method} disagree; give one "
+            "(--method adaptive|paper|antipodal|pointnet; --mode adaptive|paper is its older name)"
+        )
     name = args.method or args.mode or "adaptive"
     if args.from_above is not None and name not in CONE_METHODS:
-        why = " (its approach follows from the ellipsoid's axes and the pitch formula)" if name == "paper" else ""
-        raise InputError(f"--from-above {args.from_above:g}: method {name!r} has no approach cone and would ignore "
-                         f"it{why}; use --method {' or '.join(CONE_METHODS)} for a cone, or leave --from-above out")
+        why = (
+            " (its approach follows from the ellipsoid's axes and the pitch formula)"
+            if name == "paper"
+            else ""
+        )
+        raise InputError(
+            f"--from-above {args.from_above:g}: method {name!r} has no approach cone and would ignore "
+            f"it{why}; use --method {' or '.join(CONE_METHODS)} for a cone, or leave --from-above out"
+        )
     return name
 
 
@@ -426,8 +486,10 @@ def cmd_estimate(args) -> int:
 
     rgbd = getattr(args, "rgbd", None)
     if rgbd is not None and (rgbd == BUNDLED_FRAME) != (args.example is not None):
-        raise InputError("give --rgbd FRAME.npz, or --rgbd --example NAME for a bundled frame "
-                         f"({_frame_names()}), with --target/--example left out")
+        raise InputError(
+            "give --rgbd FRAME.npz, or --rgbd --example NAME for a bundled frame "
+            f"({_frame_names()}), with --target/--example left out"
+        )
     if rgbd == BUNDLED_FRAME:
         from .. import data
 
@@ -437,25 +499,39 @@ def cmd_estimate(args) -> int:
             raise PointCloudError(str(exc)) from None
         args.example = None
     if rgbd is None and args.target is None and args.example is None:
-        raise InputError("say what to grasp: --target FILE, --example NAME or --rgbd FRAME.npz "
-                         "(or --rgbd --example NAME)")
+        raise InputError(
+            "say what to grasp: --target FILE, --example NAME or --rgbd FRAME.npz "
+            "(or --rgbd --example NAME)"
+        )
     if rgbd is not None and args.target is not None:
         raise InputError("--rgbd and --target are two sources of the target; give one")
     if rgbd is None and (args.prompt or args.box or args.mask or args.overlay):
-        raise PointCloudError("--prompt, --box, --mask and --overlay need an RGB-D frame (--rgbd FRAME.npz)")
+        raise PointCloudError(
+            "--prompt, --box, --mask and --overlay need an RGB-D frame (--rgbd FRAME.npz)"
+        )
     if rgbd is not None and not (args.prompt or args.box or args.mask):
-        raise PointCloudError(f"--rgbd {rgbd}: say where the target is with --prompt U,V, --box U0,V0,U1,V1 "
-                              f"or --mask M.png")
+        raise PointCloudError(
+            f"--rgbd {rgbd}: say where the target is with --prompt U,V, --box U0,V0,U1,V1 "
+            f"or --mask M.png"
+        )
     if args.segmenter == "mobilesam" and not args.checkpoint:
-        raise PointCloudError("--segmenter mobilesam needs --checkpoint PATH/mobile_sam.pt (see docs/real_frames.md)")
+        raise PointCloudError(
+            "--segmenter mobilesam needs --checkpoint PATH/mobile_sam.pt (see docs/real_frames.md)"
+        )
     args.method = _method_name(args)
-    gripper = load_gripper_spec(args.gripper_spec) if args.gripper_spec is not None else (args.gripper or AG95)
+    gripper = (
+        load_gripper_spec(args.gripper_spec)
+        if args.gripper_spec is not None
+        else (args.gripper or AG95)
+    )
     params = GraspEstimatorParams(
         gripper=gripper,
         mode=args.method if args.method in MODES else "adaptive",
         fit_method=args.fit_method,
         num_candidates=args.num_candidates,
-        approach_cone=ApproachCone.from_above(args.from_above) if args.from_above is not None else None,
+        approach_cone=ApproachCone.from_above(args.from_above)
+        if args.from_above is not None
+        else None,
     )
     if args.method in MODES:
         method = GraspEstimator(params)
@@ -482,17 +558,25 @@ def cmd_estimate(args) -> int:
         out["graspnet_columns"] = GRASPNET_COLUMNS
         out["graspnet_candidates"] = [c.to_graspnet_array().tolist() for c in grasp.candidates]
         out["inputs"] = {
-            "target": target_label, "target_points": int(target.shape[0]),
-            "environment": env_label, "environment_points": 0 if env is None else int(env.shape[0]),
+            "target": target_label,
+            "target_points": int(target.shape[0]),
+            "environment": env_label,
+            "environment_points": 0 if env is None else int(env.shape[0]),
             "X_WB": np.asarray(args.base_pose).tolist(),
             "from_above_deg": args.from_above,
         }
         if rgbd is not None:
             fg = args.frame_grasp
-            out["inputs"].update({"rgbd": str(rgbd), "prompt": list(args.prompt or args.box or []) or None,
-                                  "mask": None if args.mask is None else str(args.mask),
-                                  "segmenter": fg.segmentation.backend, "camera_pose": fg.pose_source,
-                                  "overlay": None if args.overlay is None else str(args.overlay)})
+            out["inputs"].update(
+                {
+                    "rgbd": str(rgbd),
+                    "prompt": list(args.prompt or args.box or []) or None,
+                    "mask": None if args.mask is None else str(args.mask),
+                    "segmenter": fg.segmentation.backend,
+                    "camera_pose": fg.pose_source,
+                    "overlay": None if args.overlay is None else str(args.overlay),
+                }
+            )
             out["T_WC"] = fg.T_WC.tolist()
             out["extraction"] = dict(fg.clouds.stats)
             out["frame_timings"] = {k: float(v) for k, v in fg.timings.items()}
@@ -512,15 +596,34 @@ def _summary(grasp, params, target, target_label, env, env_label, args) -> str:
     rows = [
         ("target", f"{target_label}, {target.shape[0]} points"),
         ("environment", f"{env_label}, {n_env} points" if env is not None else "none"),
-        ("gripper", f"{g.name} (opening up to {1e3 * g.max_opening:.0f} mm"
-                    + (f", from {args.gripper_spec})" if args.gripper_spec is not None else ")")),
-        ("method", args.method + (f", approach within {args.from_above:g} deg of -z"
-                                  if args.from_above is not None else "")),
-        ("ellipsoid", f"{ell.method} fit, centre {_vec(ell.center)} m, radii {_vec(1e3 * ell.radii, '{:.1f}')} mm"),
-        ("position", f"{_vec(grasp.position)} m (G origin, backed off {1e3 * grasp.depth_shift + 0.0:.1f} mm "
-                     "from the ellipsoid centre)"),
+        (
+            "gripper",
+            f"{g.name} (opening up to {1e3 * g.max_opening:.0f} mm"
+            + (f", from {args.gripper_spec})" if args.gripper_spec is not None else ")"),
+        ),
+        (
+            "method",
+            args.method
+            + (
+                f", approach within {args.from_above:g} deg of -z"
+                if args.from_above is not None
+                else ""
+            ),
+        ),
+        (
+            "ellipsoid",
+            f"{ell.method} fit, centre {_vec(ell.center)} m, radii {_vec(1e3 * ell.radii, '{:.1f}')} mm",
+        ),
+        (
+            "position",
+            f"{_vec(grasp.position)} m (G origin, backed off {1e3 * grasp.depth_shift + 0.0:.1f} mm "
+            "from the ellipsoid centre)",
+        ),
         ("approach", f"{_vec(grasp.approach)} (+z_G in W)"),
-        ("closing", f"{_vec(grasp.closing)} (+x_G in W, across the {AXIS_NAMES[grasp.closing_axis]} axis)"),
+        (
+            "closing",
+            f"{_vec(grasp.closing)} (+x_G in W, across the {AXIS_NAMES[grasp.closing_axis]} axis)",
+        ),
         ("width", f"{1e3 * grasp.width:.1f} mm"),
         ("pitch, yaw", f"{math.degrees(grasp.pitch):.1f} deg, {math.degrees(grasp.yaw):.1f} deg"),
         ("score", f"{grasp.score:.3f} (cost {grasp.cost:.3f})"),
@@ -562,88 +665,185 @@ def _example_names() -> str:
 
 
 def _add_estimate(sub) -> None:
-    from ..estimation.grasp import MODES
-    from ..estimation.methods import method_names
     from ..estimation.ellipsoid import FIT_METHODS
+    from ..estimation.grasp import MODES
     from ..estimation.gripper import AG95, GRIPPERS
+    from ..estimation.methods import method_names
 
     p = sub.add_parser(
         "estimate",
         help="estimate a grasp for a target cloud",
         description="Estimate a parallel-jaw grasp for a target cloud (N x 3 points in W, metres),\n"
-                    "optionally among environment points (the scene without the target).",
+        "optionally among environment points (the scene without the target).",
         epilog="examples:\n"
-               "  egrasp estimate --example can --environment-example\n"
-               "  egrasp estimate --target mug.ply --environment scene.pcd --gripper robotiq_2f85 --json\n"
-               "  egrasp estimate --example box --gripper-spec my_gripper.yaml\n"
-               "  egrasp estimate --target t.npy --from-above 30 --base-pose=-0.1,0,0,90\n"
-               "  egrasp estimate --rgbd frame.npz --prompt 540,360 --overlay grasp.png\n"
-               "  egrasp estimate --rgbd --example clutter --prompt 322,194 --overlay can.png\n"
-               "(start a negative --base-pose with '=' so it is not read as an option)",
+        "  egrasp estimate --example can --environment-example\n"
+        "  egrasp estimate --target mug.ply --environment scene.pcd --gripper robotiq_2f85 --json\n"
+        "  egrasp estimate --example box --gripper-spec my_gripper.yaml\n"
+        "  egrasp estimate --target t.npy --from-above 30 --base-pose=-0.1,0,0,90\n"
+        "  egrasp estimate --rgbd frame.npz --prompt 540,360 --overlay grasp.png\n"
+        "  egrasp estimate --rgbd --example clutter --prompt 322,194 --overlay can.png\n"
+        "(start a negative --base-pose with '=' so it is not read as an option)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--target", type=Path, metavar="FILE",
-                     help=f"target cloud file ({', '.join(CLOUD_SUFFIXES)})")
-    src.add_argument("--example", metavar="NAME",
-                     help=f"a bundled example's target cloud ({_example_names()}); with --rgbd and no "
-                          f"file, a bundled RGB-D frame ({_frame_names()})")
-    p.add_argument("--rgbd", type=Path, metavar="FRAME.npz", nargs="?", const=BUNDLED_FRAME, default=None,
-                   help="an RGB-D frame (.npz: depth float32 metres, rgb uint8, K 3x3); the target is "
-                        "found with --prompt, --box or --mask and the environment is the rest of the frame; "
-                        "'--rgbd --example clutter' takes the bundled frame")
+    src.add_argument(
+        "--target",
+        type=Path,
+        metavar="FILE",
+        help=f"target cloud file ({', '.join(CLOUD_SUFFIXES)})",
+    )
+    src.add_argument(
+        "--example",
+        metavar="NAME",
+        help=f"a bundled example's target cloud ({_example_names()}); with --rgbd and no "
+        f"file, a bundled RGB-D frame ({_frame_names()})",
+    )
+    p.add_argument(
+        "--rgbd",
+        type=Path,
+        metavar="FRAME.npz",
+        nargs="?",
+        const=BUNDLED_FRAME,
+        default=None,
+        help="an RGB-D frame (.npz: depth float32 metres, rgb uint8, K 3x3); the target is "
+        "found with --prompt, --box or --mask and the environment is the rest of the frame; "
+        "'--rgbd --example clutter' takes the bundled frame",
+    )
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--prompt", type=_pixel_list(2, "prompt"), metavar="U,V",
-                       help="a pixel on the target (column, row) in the frame's colour image")
-    where.add_argument("--box", type=_pixel_list(4, "box"), metavar="U0,V0,U1,V1",
-                       help="a box around the target (pixels, inclusive corners)")
-    where.add_argument("--mask", type=Path, metavar="M.png",
-                       help="the target mask (PNG of the frame's size, nonzero = target) from your own segmenter")
-    p.add_argument("--segmenter", choices=("region", "plane", "mobilesam"), default="region",
-                   help="how --prompt/--box become a mask: region (default: region growing on the organised "
-                        "cloud, which separates touching objects), plane (support-plane removal + Euclidean "
-                        "clustering) or mobilesam (needs torch and --checkpoint)")
-    p.add_argument("--checkpoint", type=Path, metavar="mobile_sam.pt",
-                   help="local MobileSAM checkpoint for --segmenter mobilesam (docs/real_frames.md)")
-    p.add_argument("--overlay", type=Path, metavar="OUT.png",
-                   help="with --rgbd: write the colour image with the mask, ellipsoid, fingertips, "
-                        "closing line and approach drawn on it")
-    pose = p.add_argument_group("camera pose (with --rgbd; default: the table frame of the support plane)")
-    pose.add_argument("--camera-pose", type=_transform_file, metavar="T_WC", default=None,
-                      help="the camera's pose in W: a .npy 4x4 or 16 numbers row-major")
-    pose.add_argument("--flange-pose", type=_transform_file, metavar="T_BF", default=None,
-                      help="eye-in-hand: the flange pose in the arm base (W = B); needs --hand-eye")
-    pose.add_argument("--hand-eye", type=_transform_file, metavar="T_FC", default=None,
-                      help="eye-in-hand: the camera in the flange frame (hand-eye calibration)")
+    where.add_argument(
+        "--prompt",
+        type=_pixel_list(2, "prompt"),
+        metavar="U,V",
+        help="a pixel on the target (column, row) in the frame's colour image",
+    )
+    where.add_argument(
+        "--box",
+        type=_pixel_list(4, "box"),
+        metavar="U0,V0,U1,V1",
+        help="a box around the target (pixels, inclusive corners)",
+    )
+    where.add_argument(
+        "--mask",
+        type=Path,
+        metavar="M.png",
+        help="the target mask (PNG of the frame's size, nonzero = target) from your own segmenter",
+    )
+    p.add_argument(
+        "--segmenter",
+        choices=("region", "plane", "mobilesam"),
+        default="region",
+        help="how --prompt/--box become a mask: region (default: region growing on the organised "
+        "cloud, which separates touching objects), plane (support-plane removal + Euclidean "
+        "clustering) or mobilesam (needs torch and --checkpoint)",
+    )
+    p.add_argument(
+        "--checkpoint",
+        type=Path,
+        metavar="mobile_sam.pt",
+        help="local MobileSAM checkpoint for --segmenter mobilesam (docs/real_frames.md)",
+    )
+    p.add_argument(
+        "--overlay",
+        type=Path,
+        metavar="OUT.png",
+        help="with --rgbd: write the colour image with the mask, ellipsoid, fingertips, "
+        "closing line and approach drawn on it",
+    )
+    pose = p.add_argument_group(
+        "camera pose (with --rgbd; default: the table frame of the support plane)"
+    )
+    pose.add_argument(
+        "--camera-pose",
+        type=_transform_file,
+        metavar="T_WC",
+        default=None,
+        help="the camera's pose in W: a .npy 4x4 or 16 numbers row-major",
+    )
+    pose.add_argument(
+        "--flange-pose",
+        type=_transform_file,
+        metavar="T_BF",
+        default=None,
+        help="eye-in-hand: the flange pose in the arm base (W = B); needs --hand-eye",
+    )
+    pose.add_argument(
+        "--hand-eye",
+        type=_transform_file,
+        metavar="T_FC",
+        default=None,
+        help="eye-in-hand: the camera in the flange frame (hand-eye calibration)",
+    )
     env = p.add_mutually_exclusive_group()
-    env.add_argument("--environment", type=Path, metavar="FILE",
-                     help="environment cloud file (the scene without the target)")
-    env.add_argument("--environment-example", action="store_true",
-                     help="the bundled table environment of the examples")
+    env.add_argument(
+        "--environment",
+        type=Path,
+        metavar="FILE",
+        help="environment cloud file (the scene without the target)",
+    )
+    env.add_argument(
+        "--environment-example",
+        action="store_true",
+        help="the bundled table environment of the examples",
+    )
     hand = p.add_mutually_exclusive_group()
-    hand.add_argument("--gripper", type=_gripper_arg, default=None, metavar="NAME",
-                      help=f"gripper preset: {' | '.join(sorted(GRIPPERS))} (default {AG95.name}, the paper's "
-                           "DH AG-95; note the simulated egrasp demo's tabletop scenario uses robotiq_2f85)")
-    hand.add_argument("--gripper-spec", type=Path, metavar="FILE.yaml",
-                      help="a custom gripper: a YAML mapping of GripperSpec.custom's arguments (name, max_opening, "
-                           "pad_length, pad_width; optional finger_thickness, finger_length, housing [x, y, z], "
-                           "max_force, width_margin), metres and newtons")
-    p.add_argument("--method", choices=method_names(), default=None,
-                   help="grasp method (default adaptive): adaptive and paper are the ellipsoid estimator's modes "
-                        "(paper: the paper's method as printed), the others are baselines")
-    p.add_argument("--mode", choices=MODES, default=None,
-                   help="the older name of --method adaptive|paper (default adaptive)")
-    p.add_argument("--fit-method", choices=FIT_METHODS, default="auto",
-                   help="ellipsoid fit (default auto)")
-    p.add_argument("--from-above", type=_cone_angle, metavar="DEG",
-                   help="only approaches within DEG degrees of straight down (-z of W); adaptive method only "
-                        "(default: any approach)")
-    p.add_argument("--base-pose", type=parse_base_pose, default=np.eye(4), metavar="X,Y,Z[,YAW]",
-                   help="arm base position in W (m) and yaw about z (deg); default the origin")
-    p.add_argument("--num-candidates", type=_positive_int, default=5, metavar="N",
-                   help="ranked alternatives to keep (default 5)")
-    p.add_argument("--json", action="store_true",
-                   help="print the grasp as JSON (Grasp.to_dict() plus the 17-column graspnet row)")
+    hand.add_argument(
+        "--gripper",
+        type=_gripper_arg,
+        default=None,
+        metavar="NAME",
+        help=f"gripper preset: {' | '.join(sorted(GRIPPERS))} (default {AG95.name}, the paper's "
+        "DH AG-95; note the simulated egrasp demo's tabletop scenario uses robotiq_2f85)",
+    )
+    hand.add_argument(
+        "--gripper-spec",
+        type=Path,
+        metavar="FILE.yaml",
+        help="a custom gripper: a YAML mapping of GripperSpec.custom's arguments (name, max_opening, "
+        "pad_length, pad_width; optional finger_thickness, finger_length, housing [x, y, z], "
+        "max_force, width_margin), metres and newtons",
+    )
+    p.add_argument(
+        "--method",
+        choices=method_names(),
+        default=None,
+        help="grasp method (default adaptive): adaptive and paper are the ellipsoid estimator's modes "
+        "(paper: the paper's method as printed), the others are baselines",
+    )
+    p.add_argument(
+        "--mode",
+        choices=MODES,
+        default=None,
+        help="the older name of --method adaptive|paper (default adaptive)",
+    )
+    p.add_argument(
+        "--fit-method", choices=FIT_METHODS, default="auto", help="ellipsoid fit (default auto)"
+    )
+    p.add_argument(
+        "--from-above",
+        type=_cone_angle,
+        metavar="DEG",
+        help="only approaches within DEG degrees of straight down (-z of W); adaptive method only "
+        "(default: any approach)",
+    )
+    p.add_argument(
+        "--base-pose",
+        type=parse_base_pose,
+        default=np.eye(4),
+        metavar="X,Y,Z[,YAW]",
+        help="arm base position in W (m) and yaw about z (deg); default the origin",
+    )
+    p.add_argument(
+        "--num-candidates",
+        type=_positive_int,
+        default=5,
+        metavar="N",
+        help="ranked alternatives to keep (default 5)",
+    )
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the grasp as JSON (Grasp.to_dict() plus the 17-column graspnet row)",
+    )
     p.set_defaults(func=cmd_estimate)
 
 
@@ -670,7 +870,8 @@ def cmd_demo(args) -> int:
             f"--gripper-spec {args.gripper_spec}: the simulated demo needs a Drake model of the gripper "
             "(its links, joints and collision geometry), and models/ has them for ag95 and robotiq_2f85 only "
             "(a scenario's gripper.model); a custom GripperSpec works with egrasp estimate --gripper-spec and "
-            "with GraspEstimator in Python")
+            "with GraspEstimator in Python"
+        )
     with _drake_info_hidden(not args.meshcat):
         return _run_demo_command(args)
 
@@ -687,12 +888,26 @@ def _run_demo_command(args) -> int:
         result = run_demo(out=args.out, serve_meshcat=args.meshcat, **kwargs)
         stored_lift = row["lifted_height"] if row["lifted_height"] is not None else float("nan")
         same = result.outcome == row["outcome"] and abs(result.lifted_height - stored_lift) < 1e-6
-        print(f"stored trial {row['id']} ({trial_key(row)}, code {row['code_version']}): "
-              f"{row['outcome']}, lifted {stored_lift:.4f} m; the replay "
-              + ("reproduced it" if same else f"differs: {result.outcome}, lifted {result.lifted_height:.4f} m"))
+        print(
+            f"stored trial {row['id']} ({trial_key(row)}, code {row['code_version']}): "
+            f"{row['outcome']}, lifted {stored_lift:.4f} m; the replay "
+            + (
+                "reproduced it"
+                if same
+                else f"differs: {result.outcome}, lifted {result.lifted_height:.4f} m"
+            )
+        )
         return 0 if result.success else 1
-    result = run_demo(args.scenario, args.object, noise=args.noise, seed=args.seed, method=args.method,
-                      out=args.out, serve_meshcat=args.meshcat, look_at=args.look_at)
+    result = run_demo(
+        args.scenario,
+        args.object,
+        noise=args.noise,
+        seed=args.seed,
+        method=args.method,
+        out=args.out,
+        serve_meshcat=args.meshcat,
+        look_at=args.look_at,
+    )
     return 0 if result.success else 1
 
 
@@ -714,33 +929,69 @@ def _add_demo(sub) -> None:
         "demo",
         help="run one full simulated pick and write pictures of it",
         description="Run one full simulated pick headless (observe, estimate, validate, approach, close, lift, "
-                    "hold) and write summary.json, recording.html, camera.png, grasp.png and frame.npz.  Success: "
-                    f"{describe()}.  Exit status 0 on success, 1 when the pick failed, 2 on bad input.  "
-                    "The gripper is the scenario's (tabletop: Robotiq 2F-85; egrasp estimate's default is the "
-                    "AG-95).",
+        "hold) and write summary.json, recording.html, camera.png, grasp.png and frame.npz.  Success: "
+        f"{describe()}.  Exit status 0 on success, 1 when the pick failed, 2 on bad input.  "
+        "The gripper is the scenario's (tabletop: Robotiq 2F-85; egrasp estimate's default is the "
+        "AG-95).",
     )
-    p.add_argument("--scenario", default="tabletop", metavar="FILE",
-                   help="scenario YAML, or the name of one in sim/ (default tabletop: a UR10-class arm with a "
-                        "Robotiq 2F-85 and a wrist D455)")
-    p.add_argument("--object", default=None, metavar="NAME",
-                   help="object to pick in place of the scenario's first (e.g. can, box, apple, pen)")
-    p.add_argument("--noise", type=_nonnegative_float, default=0.005, metavar="SIGMA",
-                   help="the paper's Gaussian noise on each target point, metres (default 0.005)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the placement and the noise (default 0)")
-    p.add_argument("--method", choices=method_names(), default="adaptive",
-                   help="grasp method (default adaptive)")
-    p.add_argument("--out", default="demo_out", metavar="DIR", help="output folder (default demo_out)")
-    p.add_argument("--look-at", action="store_true",
-                   help="aim the wrist camera at the middle of the target's placement region instead of "
-                        "the scenario's own observation pose")
-    p.add_argument("--meshcat", action="store_true", help="serve the live Meshcat view on localhost and print its URL")
-    p.add_argument("--gripper-spec", type=Path, metavar="FILE.yaml",
-                   help="refused: the simulated demo has Drake models of ag95 and robotiq_2f85 only (choose one with "
-                        "a scenario's gripper.model); custom grippers are for egrasp estimate")
-    p.add_argument("--replay", nargs=2, metavar=("DB", "TRIAL_ID"),
-                   help="re-run one trial of an egrasp bench database (its row id, or METHOD/OBJECT/BIN/NOISE/INDEX "
-                        "such as adaptive/can/d2/5mm/0: egrasp report DB --trials lists them) with its scene, seeds "
-                        "and method; the other options are ignored")
+    p.add_argument(
+        "--scenario",
+        default="tabletop",
+        metavar="FILE",
+        help="scenario YAML, or the name of one in sim/ (default tabletop: a UR10-class arm with a "
+        "Robotiq 2F-85 and a wrist D455)",
+    )
+    p.add_argument(
+        "--object",
+        default=None,
+        metavar="NAME",
+        help="object to pick in place of the scenario's first (e.g. can, box, apple, pen)",
+    )
+    p.add_argument(
+        "--noise",
+        type=_nonnegative_float,
+        default=0.005,
+        metavar="SIGMA",
+        help="the paper's Gaussian noise on each target point, metres (default 0.005)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of the placement and the noise (default 0)"
+    )
+    p.add_argument(
+        "--method",
+        choices=method_names(),
+        default="adaptive",
+        help="grasp method (default adaptive)",
+    )
+    p.add_argument(
+        "--out", default="demo_out", metavar="DIR", help="output folder (default demo_out)"
+    )
+    p.add_argument(
+        "--look-at",
+        action="store_true",
+        help="aim the wrist camera at the middle of the target's placement region instead of "
+        "the scenario's own observation pose",
+    )
+    p.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="serve the live Meshcat view on localhost and print its URL",
+    )
+    p.add_argument(
+        "--gripper-spec",
+        type=Path,
+        metavar="FILE.yaml",
+        help="refused: the simulated demo has Drake models of ag95 and robotiq_2f85 only (choose one with "
+        "a scenario's gripper.model); custom grippers are for egrasp estimate",
+    )
+    p.add_argument(
+        "--replay",
+        nargs=2,
+        metavar=("DB", "TRIAL_ID"),
+        help="re-run one trial of an egrasp bench database (its row id, or METHOD/OBJECT/BIN/NOISE/INDEX "
+        "such as adaptive/can/d2/5mm/0: egrasp report DB --trials lists them) with its scene, seeds "
+        "and method; the other options are ignored",
+    )
     p.set_defaults(func=cmd_demo)
 
 
@@ -757,7 +1008,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Training-free ellipsoid grasp estimation for parallel grippers.",
     )
     parser.add_argument("--version", action="version", version=f"egrasp_drake {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=_Parser)
+    sub = parser.add_subparsers(
+        dest="command", metavar="COMMAND", required=True, parser_class=_Parser
+    )
     _add_estimate(sub)
     _add_demo(sub)
     # further commands live in their own modules egrasp_drake.apps.cmd_<name>,

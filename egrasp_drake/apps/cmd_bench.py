@@ -16,7 +16,6 @@ database), 130 when interrupted (finished trials are kept).
 from __future__ import annotations
 
 import argparse
-import sys
 
 from .cli import _positive_int  # (cli imports this module only inside build_parser)
 
@@ -33,36 +32,71 @@ def add_parser(sub) -> None:
         "bench",
         help="run a benchmark grid of simulated picks (the paper's Table 1) into SQLite",
         description="Run every trial of a benchmark grid (objects x distance bins x noise levels x trials, "
-                    "for each method) as full simulated picks, one SQLite row per trial committed as it "
-                    "finishes.  Re-running the same command resumes where it stopped.",
+        "for each method) as full simulated picks, one SQLite row per trial committed as it "
+        "finishes.  Re-running the same command resumes where it stopped.",
         epilog="examples:\n"
-               "  egrasp bench --grid quick --db quick.sqlite --out quick_report\n"
-               "  egrasp bench --grid sim/benchmarks/paper_table1.yaml --methods adaptive,paper --db t1.sqlite\n"
-               "  egrasp bench --grid paper_table1 --ray auto --workers 2 --db t1.sqlite\n"
-               "  egrasp bench --grid paper_table1 --ray 10.0.0.5:6379 --db t1.sqlite   (an existing cluster)",
+        "  egrasp bench --grid quick --db quick.sqlite --out quick_report\n"
+        "  egrasp bench --grid sim/benchmarks/paper_table1.yaml --methods adaptive,paper --db t1.sqlite\n"
+        "  egrasp bench --grid paper_table1 --ray auto --workers 2 --db t1.sqlite\n"
+        "  egrasp bench --grid paper_table1 --ray 10.0.0.5:6379 --db t1.sqlite   (an existing cluster)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--grid", required=True, metavar="FILE",
-                   help="grid YAML, or the name of one in sim/benchmarks/ (quick, paper_table1, paper_table1_clutter, "
-                        "paper_table1_kinematic)")
-    p.add_argument("--trials", type=_positive_int, metavar="N",
-                   help="trials per cell (default the grid's; more later extends the same run)")
-    p.add_argument("--methods", type=_methods, metavar="M1,M2",
-                   help="grasp methods, comma-separated (default the grid's methods)")
-    p.add_argument("--workers", type=_positive_int, metavar="K",
-                   help="worker processes, or Ray CPUs with --ray auto (default all cores)")
-    p.add_argument("--ray", metavar="auto|ADDRESS",
-                   help="run trials as Ray tasks: 'auto' starts a local Ray on 127.0.0.1, "
-                        "ADDRESS connects to an existing cluster")
-    p.add_argument("--db", default="results.sqlite", metavar="FILE",
-                   help="results database (default results.sqlite; created if missing)")
+    p.add_argument(
+        "--grid",
+        required=True,
+        metavar="FILE",
+        help="grid YAML, or the name of one in sim/benchmarks/ (quick, paper_table1, paper_table1_clutter, "
+        "paper_table1_kinematic)",
+    )
+    p.add_argument(
+        "--trials",
+        type=_positive_int,
+        metavar="N",
+        help="trials per cell (default the grid's; more later extends the same run)",
+    )
+    p.add_argument(
+        "--methods",
+        type=_methods,
+        metavar="M1,M2",
+        help="grasp methods, comma-separated (default the grid's methods)",
+    )
+    p.add_argument(
+        "--workers",
+        type=_positive_int,
+        metavar="K",
+        help="worker processes, or Ray CPUs with --ray auto (default all cores)",
+    )
+    p.add_argument(
+        "--ray",
+        metavar="auto|ADDRESS",
+        help="run trials as Ray tasks: 'auto' starts a local Ray on 127.0.0.1, "
+        "ADDRESS connects to an existing cluster",
+    )
+    p.add_argument(
+        "--db",
+        default="results.sqlite",
+        metavar="FILE",
+        help="results database (default results.sqlite; created if missing)",
+    )
     p.add_argument("--out", metavar="DIR", help="write the report (egrasp report) here at the end")
-    p.add_argument("--max-new", type=_positive_int, metavar="N",
-                   help="stop after N new trials (for measurements; the rest resume later)")
-    p.add_argument("--no-reuse", action="store_true",
-                   help="build a new pick diagram for every trial (the outcome is the same; slower)")
-    p.add_argument("--busy-timeout", type=float, default=10.0, metavar="SECONDS",
-                   help="how long to wait for a database locked by another program (default 10)")
+    p.add_argument(
+        "--max-new",
+        type=_positive_int,
+        metavar="N",
+        help="stop after N new trials (for measurements; the rest resume later)",
+    )
+    p.add_argument(
+        "--no-reuse",
+        action="store_true",
+        help="build a new pick diagram for every trial (the outcome is the same; slower)",
+    )
+    p.add_argument(
+        "--busy-timeout",
+        type=float,
+        default=10.0,
+        metavar="SECONDS",
+        help="how long to wait for a database locked by another program (default 10)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_bench)
 
@@ -78,18 +112,28 @@ def cmd_bench(args) -> int:
     check_methods(methods)
     store = ResultStore(args.db, busy_timeout=args.busy_timeout)
     try:
-        summary = run_grid(grid, store, methods=methods, trials=args.trials, workers=args.workers, ray=args.ray,
-                           progress=None if args.quiet else Progress(), reuse=not args.no_reuse,
-                           max_trials=args.max_new)
+        summary = run_grid(
+            grid,
+            store,
+            methods=methods,
+            trials=args.trials,
+            workers=args.workers,
+            ray=args.ray,
+            progress=None if args.quiet else Progress(),
+            reuse=not args.no_reuse,
+            max_trials=args.max_new,
+        )
         stored = store.count(grid.name)
     finally:
         store.close()
     cores = summary.workers
-    print(f"{summary.ran} trials run in {summary.wall:.1f} s ({summary.rate_per_min:.1f}/min with {cores} "
-          f"{summary.backend} workers, {summary.rate_per_min / cores:.1f}/min per worker); "
-          f"{summary.successes} succeeded; {stored} trials of grid {grid.name!r} in {args.db}"
-          + (f"; {summary.duplicates} duplicate results ignored" if summary.duplicates else "")
-          + (f"; {summary.taken} left to another run on the same database" if summary.taken else ""))
+    print(
+        f"{summary.ran} trials run in {summary.wall:.1f} s ({summary.rate_per_min:.1f}/min with {cores} "
+        f"{summary.backend} workers, {summary.rate_per_min / cores:.1f}/min per worker); "
+        f"{summary.successes} succeeded; {stored} trials of grid {grid.name!r} in {args.db}"
+        + (f"; {summary.duplicates} duplicate results ignored" if summary.duplicates else "")
+        + (f"; {summary.taken} left to another run on the same database" if summary.taken else "")
+    )
     if args.out:
         from .bench.report import write_report
 

@@ -17,14 +17,19 @@ def add_parser(sub) -> None:
         "report",
         help="tables (Markdown, CSV) and plots (PNG) from a benchmark database, or its list of trials",
         description="Write report.md, tgsr.csv, failures.csv, tgsr_by_object.png and estimation_time.png "
-                    "from an egrasp bench database; with --trials, list its trials instead (the keys "
-                    "egrasp demo --replay DB KEY takes).",
+        "from an egrasp bench database; with --trials, list its trials instead (the keys "
+        "egrasp demo --replay DB KEY takes).",
     )
     p.add_argument("db", metavar="DB", help="results database written by egrasp bench")
     p.add_argument("--out", default="report", metavar="DIR", help="output folder (default report)")
-    p.add_argument("--grid", metavar="NAME", help="only this grid (default every grid in the database)")
-    p.add_argument("--trials", action="store_true",
-                   help="list the stored trials (key, outcome, lifted height, reason) instead of writing files")
+    p.add_argument(
+        "--grid", metavar="NAME", help="only this grid (default every grid in the database)"
+    )
+    p.add_argument(
+        "--trials",
+        action="store_true",
+        help="list the stored trials (key, outcome, lifted height, reason) instead of writing files",
+    )
     p.set_defaults(func=cmd_report)
 
 
@@ -43,7 +48,9 @@ def trial_lines(rows: list[dict]) -> list[str]:
     lines = [f"{'key':<{width}}  {'outcome':<18}  lifted  reason"]
     for k, r in zip(keys, rows):
         lifted = "-" if r["lifted_height"] is None else f"{r['lifted_height']:.3f}"
-        lines.append(f"{k:<{width}}  {r['outcome']:<18}  {lifted:>6}  {(r['reason'] or '')[:100]}".rstrip())
+        lines.append(
+            f"{k:<{width}}  {r['outcome']:<18}  {lifted:>6}  {(r['reason'] or '')[:100]}".rstrip()
+        )
     return lines
 
 

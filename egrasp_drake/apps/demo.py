@@ -39,22 +39,48 @@ def write_images(out: Path, keep: dict, result: TrialResult) -> None:
 
     rgb = keep["camera_rgb"]
     matplotlib.image.imsave(out / "camera.png", rgb)
-    title = (f"{result.object}: {result.outcome}"
-             + (f", width {1e3 * result.width:.0f} mm" if result.width else "")
-             + (f" -- {result.reason}" if result.reason else ""))
+    title = (
+        f"{result.object}: {result.outcome}"
+        + (f", width {1e3 * result.width:.0f} mm" if result.width else "")
+        + (f" -- {result.reason}" if result.reason else "")
+    )
     depth = keep["camera_depth"]
-    fig = demo_figure(rgb, keep["intrinsics"], keep["X_WC"].GetAsMatrix4(), keep["status"].grasp,
-                      keep.get("target_cloud"), title=title, near_mask=depth == 0.0)
+    fig = demo_figure(
+        rgb,
+        keep["intrinsics"],
+        keep["X_WC"].GetAsMatrix4(),
+        keep["status"].grasp,
+        keep.get("target_cloud"),
+        title=title,
+        near_mask=depth == 0.0,
+    )
     fig.savefig(out / "grasp.png")
     # Drake's depth: 0 nearer than the camera's range, inf beyond it; a frame has 0 for both
-    np.savez_compressed(out / "frame.npz", rgb=rgb, depth=np.where(np.isfinite(depth), depth, 0.0).astype(np.float32),
-                        K=keep["intrinsics"].K)
+    np.savez_compressed(
+        out / "frame.npz",
+        rgb=rgb,
+        depth=np.where(np.isfinite(depth), depth, 0.0).astype(np.float32),
+        K=keep["intrinsics"].K,
+    )
 
 
-def run_demo(scenario="tabletop", obj=None, noise=0.005, seed=0, method="adaptive", out="demo_out",
-             serve_meshcat=False, stream=None, placement_seed=None, pick_params=None,
-             validator_params=None, success_height=SUCCESS_HEIGHT, extra: dict | None = None,
-             look_at: bool = False, free_space: str = "simulated") -> TrialResult:
+def run_demo(
+    scenario="tabletop",
+    obj=None,
+    noise=0.005,
+    seed=0,
+    method="adaptive",
+    out="demo_out",
+    serve_meshcat=False,
+    stream=None,
+    placement_seed=None,
+    pick_params=None,
+    validator_params=None,
+    success_height=SUCCESS_HEIGHT,
+    extra: dict | None = None,
+    look_at: bool = False,
+    free_space: str = "simulated",
+) -> TrialResult:
     """Run one pick and write the files above; returns the trial result.
 
     ``placement_seed``, ``pick_params``, ``validator_params``,
@@ -74,26 +100,56 @@ def run_demo(scenario="tabletop", obj=None, noise=0.005, seed=0, method="adaptiv
         print(f"meshcat: {meshcat.web_url()}", file=stream, flush=True)
     keep: dict = {}
     t0 = time.perf_counter()
-    result = run_pick(scenario, obj, noise=noise, seed=seed, method=method, meshcat=meshcat, keep=keep,
-                      record=True, placement_seed=placement_seed, pick_params=pick_params,
-                      validator_params=validator_params, success_height=success_height, look_at=look_at,
-                      free_space=free_space)
+    result = run_pick(
+        scenario,
+        obj,
+        noise=noise,
+        seed=seed,
+        method=method,
+        meshcat=meshcat,
+        keep=keep,
+        record=True,
+        placement_seed=placement_seed,
+        pick_params=pick_params,
+        validator_params=validator_params,
+        success_height=success_height,
+        look_at=look_at,
+        free_space=free_space,
+    )
     wall = time.perf_counter() - t0
     (out / "recording.html").write_text(meshcat.StaticHtml())
     write_images(out, keep, result)
-    summary = {**result.to_dict(), "scenario": str(getattr(scenario, "source", scenario)),
-               "seeds": {"placement": seed if placement_seed is None else placement_seed, "noise": seed},
-               **(extra or {}),
-               "wall_time": wall, "files": list(DEMO_FILES)}
+    summary = {
+        **result.to_dict(),
+        "scenario": str(getattr(scenario, "source", scenario)),
+        "seeds": {"placement": seed if placement_seed is None else placement_seed, "noise": seed},
+        **(extra or {}),
+        "wall_time": wall,
+        "files": list(DEMO_FILES),
+    }
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     t = result.timings
-    print(f"object {result.object} at {result.distance:.2f} m, method {method}, noise {1e3 * noise:.1f} mm, seed {seed}"
-          + (f", placement seed {placement_seed}" if placement_seed is not None else ""), file=stream)
-    print(f"outcome: {result.outcome}" + (f" ({result.reason})" if result.reason else "")
-          + f", lifted {result.lifted_height:.3f} m", file=stream)
-    print("timings: " + ", ".join(f"{k} {1e3 * t[k]:.0f} ms" for k in
-                                  ("perception", "estimation", "validation", "simulation", "build") if k in t)
-          + f"; wall {wall:.2f} s", file=stream)
+    print(
+        f"object {result.object} at {result.distance:.2f} m, method {method}, noise {1e3 * noise:.1f} mm, seed {seed}"
+        + (f", placement seed {placement_seed}" if placement_seed is not None else ""),
+        file=stream,
+    )
+    print(
+        f"outcome: {result.outcome}"
+        + (f" ({result.reason})" if result.reason else "")
+        + f", lifted {result.lifted_height:.3f} m",
+        file=stream,
+    )
+    print(
+        "timings: "
+        + ", ".join(
+            f"{k} {1e3 * t[k]:.0f} ms"
+            for k in ("perception", "estimation", "validation", "simulation", "build")
+            if k in t
+        )
+        + f"; wall {wall:.2f} s",
+        file=stream,
+    )
     print(f"wrote {out}/{', '.join(DEMO_FILES)}", file=stream)
     if serve_meshcat and sys.stdin.isatty():
         input("meshcat is serving the live view; press Enter to quit ")

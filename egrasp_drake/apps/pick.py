@@ -23,32 +23,41 @@ from pydrake.systems.framework import EventStatus
 
 from ..systems import models as M
 from ..systems.pick import PickDiagram, PickParams, PickStatus, make_pick_diagram
-from ..systems.scenario import ObjectConfig, Scenario, load_scenario, sample_placements
+from ..systems.scenario import Scenario, load_scenario, sample_placements
 from ..systems.station import set_object_poses
 from ..systems.validation import GraspValidatorParams
 from .success import HOLD_TIME, LIFT_HEIGHT, LIFT_PEAK_ACCELERATION, SUCCESS_HEIGHT
 
-__all__ = ["FREE_SPACE", "SUCCESS_HEIGHT", "TrialResult", "default_pick_params", "run_pick", "scenario_with_object",
-           "skip_free_space"]
+__all__ = [
+    "FREE_SPACE",
+    "SUCCESS_HEIGHT",
+    "TrialResult",
+    "default_pick_params",
+    "run_pick",
+    "scenario_with_object",
+    "skip_free_space",
+]
 
 
 def default_pick_params() -> PickParams:
     """The pick's lift and hold of :mod:`~egrasp_drake.apps.success`."""
-    return PickParams(lift_height=LIFT_HEIGHT, lift_peak_acceleration=LIFT_PEAK_ACCELERATION, hold_time=HOLD_TIME)
+    return PickParams(
+        lift_height=LIFT_HEIGHT, lift_peak_acceleration=LIFT_PEAK_ACCELERATION, hold_time=HOLD_TIME
+    )
 
 
 @dataclass
 class TrialResult:
     """What one pick did (JSON-friendly via :meth:`to_dict`)."""
 
-    outcome: str                     # "success" or the failed stage
+    outcome: str  # "success" or the failed stage
     reason: str
     object: str
     method: str
     noise: float
     seed: int
-    lifted_height: float             # object z at the end minus at the start (m)
-    distance: float                  # horizontal distance of the object from the arm base (m)
+    lifted_height: float  # object z at the end minus at the start (m)
+    distance: float  # horizontal distance of the object from the arm base (m)
     X_WO_start: np.ndarray
     X_WG: np.ndarray | None
     width: float | None
@@ -96,7 +105,9 @@ def _observation_positions(pick: PickDiagram, s: Scenario):
     d = 0.5 * (pl.min_distance + pl.max_distance)
     bearing = np.radians(0.5 * (pl.bearing_deg[0] + pl.bearing_deg[1])) if pl.bearing_deg else 0.0
     X_WB = s.arm.base_pose.GetDeterministicValue()
-    p = X_WB.translation() + X_WB.rotation().matrix() @ np.array([d * np.cos(bearing), d * np.sin(bearing), 0.0])
+    p = X_WB.translation() + X_WB.rotation().matrix() @ np.array(
+        [d * np.cos(bearing), d * np.sin(bearing), 0.0]
+    )
     p[2] = support_surface_pose(s, pl.support).translation()[2]
     return pick.validator.validator.look_at(p, q_seed=s.arm.q0())
 
@@ -120,8 +131,11 @@ def _between_fingers(pick: PickDiagram, context, X_WO: RigidTransform) -> bool:
     size = np.array(M.OBJECTS[pick.scenario.objects[0].model].size)
     half = 0.5 * size.max()
     spec = g.spec.spec
-    return bool(abs(p_GO[0]) <= half + 0.5 * spec.max_opening and abs(p_GO[1]) <= half + 0.5 * spec.pad_width
-                and abs(p_GO[2]) <= half + spec.pad_length)
+    return bool(
+        abs(p_GO[0]) <= half + 0.5 * spec.max_opening
+        and abs(p_GO[1]) <= half + 0.5 * spec.pad_width
+        and abs(p_GO[2]) <= half + spec.pad_length
+    )
 
 
 def _observed(pick: PickDiagram, context, status: PickStatus, keep: dict, meshcat) -> None:
@@ -131,11 +145,17 @@ def _observed(pick: PickDiagram, context, status: PickStatus, keep: dict, meshca
     cam = pick.camera
     keep["camera_rgb"] = rgb_array(pick.diagram.GetOutputPort("rgb_image").Eval(context))
     station_ctx = pick.station.GetMyContextFromRoot(context)
-    keep["camera_depth"] = depth_array(pick.station.GetOutputPort(f"{cam}.depth_image").Eval(station_ctx)).copy()
+    keep["camera_depth"] = depth_array(
+        pick.station.GetOutputPort(f"{cam}.depth_image").Eval(station_ctx)
+    ).copy()
     keep["X_WC"] = pick.station.GetOutputPort(f"{cam}.X_WC").Eval(station_ctx)
     ext_ctx = pick.extraction.GetMyContextFromRoot(context)
-    keep["target_cloud"] = from_point_cloud(pick.extraction.GetOutputPort("target_cloud").Eval(ext_ctx))
-    keep["environment_cloud"] = from_point_cloud(pick.extraction.GetOutputPort("environment_cloud").Eval(ext_ctx))
+    keep["target_cloud"] = from_point_cloud(
+        pick.extraction.GetOutputPort("target_cloud").Eval(ext_ctx)
+    )
+    keep["environment_cloud"] = from_point_cloud(
+        pick.extraction.GetOutputPort("environment_cloud").Eval(ext_ctx)
+    )
     keep["intrinsics"] = pick.extraction.params.intrinsics
     if meshcat is not None:
         from .visualize import draw_perception
@@ -161,24 +181,39 @@ def skip_free_space(pick: PickDiagram, simulator: Simulator, t_end: float) -> No
     context.SetTime(t_end)
     s = pick.scenario
     plant, station = pick.plant, pick.station
-    q = pick.controller.GetOutputPort("arm.position").Eval(pick.controller.GetMyContextFromRoot(context))
+    q = pick.controller.GetOutputPort("arm.position").Eval(
+        pick.controller.GetMyContextFromRoot(context)
+    )
     interp = station.GetSubsystemByName(f"{s.arm.name}.desired_state_from_position")
     interp.set_initial_position(interp.GetMyMutableContextFromRoot(context), q)
     pc = plant.GetMyMutableContextFromRoot(context)
     for name in (s.arm.name, s.gripper.name):
         inst = plant.GetModelInstanceByName(name)
         x_d = plant.get_desired_state_input_port(inst).Eval(pc)
-        plant.SetPositions(pc, inst, x_d[:plant.num_positions(inst)])
+        plant.SetPositions(pc, inst, x_d[: plant.num_positions(inst)])
         plant.SetVelocities(pc, inst, np.zeros(plant.num_velocities(inst)))
     simulator.Initialize(InitializeParams(suppress_initialization_events=True))
 
 
-def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, noise: float = 0.005,
-             seed: int = 0, method: str = "adaptive", meshcat=None, pick_params: PickParams | None = None,
-             placement_seed: int | None = None, keep=None, record: bool = False,
-             camera: str | None = None, validator_params=None, success_height: float = SUCCESS_HEIGHT,
-             cache: dict | None = None, look_at: bool = False, monitor=None,
-             free_space: str = "simulated") -> TrialResult:
+def run_pick(
+    scenario: Scenario | str = "tabletop",
+    obj: str | None = None,
+    noise: float = 0.005,
+    seed: int = 0,
+    method: str = "adaptive",
+    meshcat=None,
+    pick_params: PickParams | None = None,
+    placement_seed: int | None = None,
+    keep=None,
+    record: bool = False,
+    camera: str | None = None,
+    validator_params=None,
+    success_height: float = SUCCESS_HEIGHT,
+    cache: dict | None = None,
+    look_at: bool = False,
+    monitor=None,
+    free_space: str = "simulated",
+) -> TrialResult:
     """Build the scene, place the object (seeded), run the pick, judge it.
 
     ``seed`` seeds both the placement and the noise draw unless
@@ -223,18 +258,35 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
         validator_params = GraspValidatorParams(lift_height=pick_params.lift_height)
     key = None
     if cache is not None and meshcat is None:
-        key = (scenario.source, tuple((o.name, o.model) for o in scenario.objects), method, camera,
-               repr(pick_params), repr(validator_params))
+        key = (
+            scenario.source,
+            tuple((o.name, o.model) for o in scenario.objects),
+            method,
+            camera,
+            repr(pick_params),
+            repr(validator_params),
+        )
     pick = cache.get(key) if key is not None else None
     if pick is None:
-        pick = make_pick_diagram(scenario, method=method, noise=noise, seed=seed, meshcat=meshcat,
-                                 pick_params=pick_params, camera=camera, validator_params=validator_params)
+        pick = make_pick_diagram(
+            scenario,
+            method=method,
+            noise=noise,
+            seed=seed,
+            meshcat=meshcat,
+            pick_params=pick_params,
+            camera=camera,
+            validator_params=validator_params,
+        )
         if key is not None:
             cache[key] = pick
     else:  # the extraction reads its noise and seed when it runs
-        pick.extraction.params = dataclasses.replace(pick.extraction.params, gaussian_sigma=noise, seed=seed)
+        pick.extraction.params = dataclasses.replace(
+            pick.extraction.params, gaussian_sigma=noise, seed=seed
+        )
     simulator = Simulator(pick.diagram)
     if monitor is not None:
+
         def _watch(root_context, _pick=pick):
             monitor(_pick, root_context)
             return EventStatus.Succeeded()
@@ -247,8 +299,11 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
         q_obs = _observation_positions(pick, scenario)
         if q_obs is not None:
             plant = pick.plant
-            plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
-                               plant.GetModelInstanceByName(scenario.arm.name), q_obs)
+            plant.SetPositions(
+                plant.GetMyMutableContextFromRoot(context),
+                plant.GetModelInstanceByName(scenario.arm.name),
+                q_obs,
+            )
     X_WO0 = _object_pose(pick, context)
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()
@@ -261,7 +316,7 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
     simulator.AdvanceTo(p.settle_time + 2 * p.period)
     status: PickStatus = status_port.Eval(context)
     if status.stage == "look":  # to the second observation
-        if kinematic:           # (the settling before it is simulated)
+        if kinematic:  # (the settling before it is simulated)
             skip_free_space(pick, simulator, status.times["relook"] - p.look_settle_time)
         simulator.AdvanceTo(status.times["relook"] + 2 * p.period)
         status = status_port.Eval(context)
@@ -292,15 +347,37 @@ def run_pick(scenario: Scenario | str = "tabletop", obj: str | None = None, nois
     elif lifted >= success_height and _between_fingers(pick, context, X_WO):
         outcome, reason = "success", ""
     elif lifted_at_top is not None and lifted_at_top >= success_height:
-        outcome, reason = "slip", f"lifted {lifted_at_top:.3f} m, then lost during the hold (now {lifted:.3f} m)"
+        outcome, reason = (
+            "slip",
+            f"lifted {lifted_at_top:.3f} m, then lost during the hold (now {lifted:.3f} m)",
+        )
     else:
-        outcome, reason = "execution", f"the object came up {lifted:.3f} m (needs {success_height} m)"
+        outcome, reason = (
+            "execution",
+            f"the object came up {lifted:.3f} m (needs {success_height} m)",
+        )
     g = status.grasp
-    timings = {**status.timings, "build": t_build, "simulation": t_sim - sum(status.timings.values()),
-               "total": time.perf_counter() - t0}
+    timings = {
+        **status.timings,
+        "build": t_build,
+        "simulation": t_sim - sum(status.timings.values()),
+        "total": time.perf_counter() - t0,
+    }
     if keep is not None:
         keep.update(pick=pick, simulator=simulator, context=context, status=status, poses=poses)
-    return TrialResult(outcome, reason, scenario.objects[0].model, method, float(noise), int(seed), lifted,
-                       distance, X_WO0.GetAsMatrix4(), None if g is None else g.T_WG,
-                       None if g is None else float(g.width), None if g is None else g.ellipsoid.to_dict(),
-                       timings, dict(status.times))
+    return TrialResult(
+        outcome,
+        reason,
+        scenario.objects[0].model,
+        method,
+        float(noise),
+        int(seed),
+        lifted,
+        distance,
+        X_WO0.GetAsMatrix4(),
+        None if g is None else g.T_WG,
+        None if g is None else float(g.width),
+        None if g is None else g.ellipsoid.to_dict(),
+        timings,
+        dict(status.times),
+    )

@@ -23,8 +23,14 @@ LIFT_PEAK_ACCELERATION = 4.0
 HOLD_TIME = 1.0
 
 
-def describe(success_height: float = SUCCESS_HEIGHT, lift_height: float = LIFT_HEIGHT,
-             acceleration: float = LIFT_PEAK_ACCELERATION, hold_time: float = HOLD_TIME) -> str:
+def describe(
+    success_height: float = SUCCESS_HEIGHT,
+    lift_height: float = LIFT_HEIGHT,
+    acceleration: float = LIFT_PEAK_ACCELERATION,
+    hold_time: float = HOLD_TIME,
+) -> str:
     """The criterion in words, e.g. for help texts and reports."""
-    return (f"the object ends at least {success_height:.2f} m up after a {lift_height:.2f} m lift "
-            f"(peak {acceleration:g} m/s^2) and a {hold_time:g} s hold, still between the fingers")
+    return (
+        f"the object ends at least {success_height:.2f} m up after a {lift_height:.2f} m lift "
+        f"(peak {acceleration:g} m/s^2) and a {hold_time:g} s hold, still between the fingers"
+    )

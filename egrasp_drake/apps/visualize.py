@@ -14,12 +14,18 @@ from ..estimation.frames import invert_transform, transform_points
 from ..estimation.grasp import Grasp
 
 
-def draw_perception(meshcat, target: np.ndarray, environment: np.ndarray | None, grasp: Grasp | None,
-                    prefix: str = "perception") -> None:
+def draw_perception(
+    meshcat,
+    target: np.ndarray,
+    environment: np.ndarray | None,
+    grasp: Grasp | None,
+    prefix: str = "perception",
+) -> None:
     """Draw the target cloud (red), the environment cloud (grey), the fitted
     ellipsoid (translucent) and the grasp frame G (a triad: x red = closing,
     y green, z blue = approach) in Meshcat."""
-    from pydrake.geometry import Cylinder, Ellipsoid as DrakeEllipsoid, Rgba
+    from pydrake.geometry import Cylinder, Rgba
+    from pydrake.geometry import Ellipsoid as DrakeEllipsoid
     from pydrake.math import RigidTransform, RotationMatrix
     from pydrake.perception import PointCloud
 
@@ -32,7 +38,12 @@ def draw_perception(meshcat, target: np.ndarray, environment: np.ndarray | None,
 
     cloud("target_cloud", target, Rgba(0.9, 0.1, 0.1, 1.0), 0.004)
     if environment is not None:
-        cloud("environment_cloud", environment[:: max(1, len(environment) // 20000)], Rgba(0.6, 0.6, 0.6, 1.0), 0.002)
+        cloud(
+            "environment_cloud",
+            environment[:: max(1, len(environment) // 20000)],
+            Rgba(0.6, 0.6, 0.6, 1.0),
+            0.002,
+        )
     if grasp is None:
         return
     e: Ellipsoid = grasp.ellipsoid
@@ -40,9 +51,11 @@ def draw_perception(meshcat, target: np.ndarray, environment: np.ndarray | None,
     meshcat.SetTransform(f"{prefix}/ellipsoid", e.X_WE)
     length, radius = 0.08, 0.003
     meshcat.SetTransform(f"{prefix}/grasp_frame", grasp.X_WG)
-    for axis, rgba, R in (("x", Rgba(1, 0, 0, 1), RotationMatrix.MakeYRotation(np.pi / 2)),
-                          ("y", Rgba(0, 1, 0, 1), RotationMatrix.MakeXRotation(-np.pi / 2)),
-                          ("z", Rgba(0, 0, 1, 1), RotationMatrix())):
+    for axis, rgba, R in (
+        ("x", Rgba(1, 0, 0, 1), RotationMatrix.MakeYRotation(np.pi / 2)),
+        ("y", Rgba(0, 1, 0, 1), RotationMatrix.MakeXRotation(-np.pi / 2)),
+        ("z", Rgba(0, 0, 1, 1), RotationMatrix()),
+    ):
         path = f"{prefix}/grasp_frame/{axis}"
         meshcat.SetObject(path, Cylinder(radius, length), rgba)
         meshcat.SetTransform(path, RigidTransform(R, R.matrix()[:, 2] * length / 2))
@@ -52,9 +65,19 @@ def draw_perception(meshcat, target: np.ndarray, environment: np.ndarray | None,
 NEAR_LABEL = "too near for depth: the gripper's own finger"
 
 
-def grasp_overlay(ax, rgb: np.ndarray, K: CameraIntrinsics, T_WC: np.ndarray, grasp: Grasp | None,
-                  target: np.ndarray | None = None, title: str = "", mask: np.ndarray | None = None,
-                  gripper=None, legend: bool = True, near_mask: np.ndarray | None = None) -> np.ndarray:
+def grasp_overlay(
+    ax,
+    rgb: np.ndarray,
+    K: CameraIntrinsics,
+    T_WC: np.ndarray,
+    grasp: Grasp | None,
+    target: np.ndarray | None = None,
+    title: str = "",
+    mask: np.ndarray | None = None,
+    gripper=None,
+    legend: bool = True,
+    near_mask: np.ndarray | None = None,
+) -> np.ndarray:
     """Draw on a matplotlib axis the camera image with the target (its pixel
     ``mask`` as a translucent fill with an outline, and/or its points), the
     outline of the fitted ellipsoid, the two fingertips (the pads, drawn as
@@ -94,7 +117,9 @@ def grasp_overlay(ax, rgb: np.ndarray, K: CameraIntrinsics, T_WC: np.ndarray, gr
         ax.plot([], [], "o", color="yellow", mec="goldenrod", ms=5, label="target points")
         drawn.append(uv)
     if grasp is not None:
-        drawn += _draw_grasp(ax, grasp, gripper if gripper is not None else getattr(grasp, "gripper", None), to_image)
+        drawn += _draw_grasp(
+            ax, grasp, gripper if gripper is not None else getattr(grasp, "gripper", None), to_image
+        )
     if legend:
         ax.legend(loc="lower left", fontsize=7, framealpha=0.8)
     return np.concatenate(drawn)
@@ -107,7 +132,9 @@ def _hatch(ax, near: np.ndarray) -> None:
     ax.imshow(fill, interpolation="nearest")
     ax.contourf(near.astype(float), levels=[0.5, 1.5], colors="none", hatches=["//"])
     ax.contour(near.astype(float), levels=[0.5], colors="white", linewidths=0.8)
-    ax.fill([], [], facecolor=(0.55, 0.55, 0.55, 0.55), edgecolor="white", hatch="//", label=NEAR_LABEL)
+    ax.fill(
+        [], [], facecolor=(0.55, 0.55, 0.55, 0.55), edgecolor="white", hatch="//", label=NEAR_LABEL
+    )
 
 
 def _draw_grasp(ax, grasp: Grasp, g, to_image) -> list[np.ndarray]:
@@ -123,11 +150,18 @@ def _draw_grasp(ax, grasp: Grasp, g, to_image) -> list[np.ndarray]:
         loop = np.append(hull.vertices, hull.vertices[0])
         ax.plot(uv[loop, 0], uv[loop, 1], "-", color="deepskyblue", lw=1.5, label="ellipsoid")
         drawn.append(uv[hull.vertices])
-    start = grasp.position - (0.10 if g is None else g.finger_length + 0.5 * g.housing[2]) * grasp.approach
+    start = (
+        grasp.position
+        - (0.10 if g is None else g.finger_length + 0.5 * g.housing[2]) * grasp.approach
+    )
     uv_a = to_image(np.stack((start, grasp.position)))
     if len(uv_a) == 2:
-        ax.annotate("", xy=uv_a[1], xytext=uv_a[0],
-                    arrowprops=dict(arrowstyle="-|>", color="lime", lw=2.5, mutation_scale=14))
+        ax.annotate(
+            "",
+            xy=uv_a[1],
+            xytext=uv_a[0],
+            arrowprops=dict(arrowstyle="-|>", color="lime", lw=2.5, mutation_scale=14),
+        )
         ax.plot([], [], "-", color="lime", lw=2.5, label="approach (from the hand)")
         drawn.append(uv_a)
     tips = grasp.fingertip_positions()
@@ -145,8 +179,9 @@ def _draw_grasp(ax, grasp: Grasp, g, to_image) -> list[np.ndarray]:
     return drawn
 
 
-def zoom_window(uv: np.ndarray, shape: tuple[int, int], margin: float = 0.15,
-                min_size: float = 60.0) -> tuple[float, float, float, float]:
+def zoom_window(
+    uv: np.ndarray, shape: tuple[int, int], margin: float = 0.15, min_size: float = 60.0
+) -> tuple[float, float, float, float]:
     """(x0, x1, y0, y1): a window of the image's aspect ratio around the pixels
     ``uv`` with ``margin`` (a fraction of their extent) on each side, at
     least ``min_size`` pixels high, kept inside the image (``shape`` (H, W));
@@ -173,9 +208,17 @@ def wrapped(text: str, width_px: float, fontsize: float) -> str:
     return textwrap.fill(text, chars)
 
 
-def demo_figure(rgb: np.ndarray, K: CameraIntrinsics, T_WC: np.ndarray, grasp: Grasp | None,
-                target: np.ndarray | None, title: str = "", near_mask: np.ndarray | None = None,
-                gripper=None, dpi: int = 100):
+def demo_figure(
+    rgb: np.ndarray,
+    K: CameraIntrinsics,
+    T_WC: np.ndarray,
+    grasp: Grasp | None,
+    target: np.ndarray | None,
+    title: str = "",
+    near_mask: np.ndarray | None = None,
+    gripper=None,
+    dpi: int = 100,
+):
     """The demo's ``grasp.png``: on the left the whole wrist-camera view (the
     drawings, the enlarged window outlined), on the right the target enlarged
     with the drawings and their legend; ``title`` wrapped to the figure's
@@ -190,7 +233,9 @@ def demo_figure(rgb: np.ndarray, K: CameraIntrinsics, T_WC: np.ndarray, grasp: G
     frac = h / (h + top)
     whole = fig.add_axes([0.0, 0.0, 0.5, frac])
     near = fig.add_axes([0.5, 0.0, 0.5, frac])
-    grasp_overlay(whole, rgb, K, T_WC, grasp, target, near_mask=near_mask, gripper=gripper, legend=False)
+    grasp_overlay(
+        whole, rgb, K, T_WC, grasp, target, near_mask=near_mask, gripper=gripper, legend=False
+    )
     whole.set_title("the wrist camera's view", fontsize=9)
     uv = grasp_overlay(near, rgb, K, T_WC, grasp, target, near_mask=near_mask, gripper=gripper)
     x0, x1, y0, y1 = zoom_window(uv, (h, w))
@@ -199,7 +244,9 @@ def demo_figure(rgb: np.ndarray, K: CameraIntrinsics, T_WC: np.ndarray, grasp: G
     near.set_title(f"the target, enlarged {w / (x1 - x0):.1f}x", fontsize=9)
     whole.add_patch(Rectangle((x0, y1), x1 - x0, y0 - y1, fill=False, ec="white", lw=1.2, ls="--"))
     if title:
-        fig.suptitle(wrapped(title, 2 * w, 10), fontsize=10, y=1.0 - 0.08 * dpi / (h + top), va="top")
+        fig.suptitle(
+            wrapped(title, 2 * w, 10), fontsize=10, y=1.0 - 0.08 * dpi / (h + top), va="top"
+        )
     return fig
 
 
@@ -214,12 +261,22 @@ def save_frame_overlay(path, frame_grasp, frame, title: str | None = None, dpi: 
     if title is None:
         cam = frame_grasp.T_WC[:3, 3]
         toward = float(g.approach @ (g.position - cam) / np.linalg.norm(g.position - cam))
-        title = (f"{frame_grasp.segmentation.backend} mask, {frame_grasp.clouds.stats.get('target_points', 0)} "
-                 f"target points; width {1e3 * g.width:.0f} mm; approach . view ray {toward:+.2f}")
+        title = (
+            f"{frame_grasp.segmentation.backend} mask, {frame_grasp.clouds.stats.get('target_points', 0)} "
+            f"target points; width {1e3 * g.width:.0f} mm; approach . view ray {toward:+.2f}"
+        )
     title = wrapped(title, w, 9)
     top = (0.1 + 0.17 * (title.count("\n") + 1)) * dpi
     fig = Figure(figsize=(w / dpi, (h + top) / dpi), dpi=dpi)
     ax = fig.add_axes([0, 0, 1, h / (h + top)])
-    grasp_overlay(ax, frame.rgb, frame.intrinsics, frame_grasp.T_WC, g, target=frame_grasp.target,
-                  title=title, mask=frame_grasp.clouds.target_mask)
+    grasp_overlay(
+        ax,
+        frame.rgb,
+        frame.intrinsics,
+        frame_grasp.T_WC,
+        g,
+        target=frame_grasp.target,
+        title=title,
+        mask=frame_grasp.clouds.target_mask,
+    )
     fig.savefig(str(path), dpi=dpi)

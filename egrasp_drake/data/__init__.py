@@ -30,8 +30,19 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DATA_DIR", "example_names", "example_info", "examples_info", "load_example",
-           "load_environment", "example_path", "environment_path", "frame_names", "frame_info", "frame_path"]
+__all__ = [
+    "DATA_DIR",
+    "example_names",
+    "example_info",
+    "examples_info",
+    "load_example",
+    "load_environment",
+    "example_path",
+    "environment_path",
+    "frame_names",
+    "frame_info",
+    "frame_path",
+]
 
 DATA_DIR = Path(__file__).resolve().parent
 
@@ -61,7 +72,9 @@ def example_info(name: str) -> dict:
     """Truth and provenance of example ``name``: shape, size, X_WO, center, seed, ..."""
     examples = _info()["examples"]
     if name not in examples:
-        raise ValueError(f"unknown example {name!r}; bundled examples: {', '.join(sorted(examples))}")
+        raise ValueError(
+            f"unknown example {name!r}; bundled examples: {', '.join(sorted(examples))}"
+        )
     return json.loads(json.dumps(examples[name]))
 
 
@@ -106,7 +119,9 @@ def frame_info(name: str) -> dict:
     (label, model, touching, centre pixel, box)."""
     frames = _frames()
     if name not in frames:
-        raise ValueError(f"unknown example frame {name!r}; bundled frames: {', '.join(sorted(frames))}")
+        raise ValueError(
+            f"unknown example frame {name!r}; bundled frames: {', '.join(sorted(frames))}"
+        )
     return json.loads(json.dumps(frames[name]))
 
 

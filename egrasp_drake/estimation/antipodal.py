@@ -61,7 +61,13 @@ from .gripper import AG95, GripperSpec
 from .hand import HandModel, Surroundings
 from .validation import as_points
 
-__all__ = ["AntipodalParams", "AntipodalSampler", "CandidateSet", "make_antipodal", "estimate_normals"]
+__all__ = [
+    "AntipodalParams",
+    "AntipodalSampler",
+    "CandidateSet",
+    "make_antipodal",
+    "estimate_normals",
+]
 
 
 @dataclass
@@ -100,22 +106,36 @@ class AntipodalParams:
 
     def validate(self) -> None:
         if not isinstance(self.gripper, GripperSpec):
-            raise GraspEstimationError(f"gripper must be a GripperSpec, got {type(self.gripper).__name__}")
+            raise GraspEstimationError(
+                f"gripper must be a GripperSpec, got {type(self.gripper).__name__}"
+            )
         for key in ("voxel_size", "nn_radius", "init_bite", "depth_step", "environment_voxel"):
             v = getattr(self, key)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise GraspEstimationError(f"antipodal: {key} must be a positive length in metres, got {v!r}")
-        for key in ("num_samples", "num_orientations", "num_finger_placements", "num_selected",
-                    "normal_neighbours", "min_viable", "min_enclosed"):
+                raise GraspEstimationError(
+                    f"antipodal: {key} must be a positive length in metres, got {v!r}"
+                )
+        for key in (
+            "num_samples",
+            "num_orientations",
+            "num_finger_placements",
+            "num_selected",
+            "normal_neighbours",
+            "min_viable",
+            "min_enclosed",
+        ):
             v = getattr(self, key)
             if not (isinstance(v, (int, np.integer)) and v >= 1):
                 raise GraspEstimationError(f"antipodal: {key} must be an integer >= 1, got {v!r}")
         if not 0 < self.friction_deg < 90:
-            raise GraspEstimationError(f"antipodal: friction_deg must be in (0, 90), got {self.friction_deg!r}")
+            raise GraspEstimationError(
+                f"antipodal: friction_deg must be in (0, 90), got {self.friction_deg!r}"
+            )
 
 
-def estimate_normals(points: np.ndarray, k: int = 20, center: np.ndarray | None = None,
-                     tree: cKDTree | None = None) -> np.ndarray:
+def estimate_normals(
+    points: np.ndarray, k: int = 20, center: np.ndarray | None = None, tree: cKDTree | None = None
+) -> np.ndarray:
     """(N, 3) unit normals by PCA of each point's ``k`` nearest neighbours,
     oriented away from ``center`` (default: the centroid)."""
     n = points.shape[0]
@@ -161,10 +181,16 @@ class CandidateSet:
     def __len__(self) -> int:
         return int(self.T_WG.shape[0])
 
-    def subset(self, idx) -> "CandidateSet":
+    def subset(self, idx) -> CandidateSet:
         idx = np.asarray(idx)
-        return replace(self, T_WG=self.T_WG[idx], width=self.width[idx], score=self.score[idx],
-                       antipodal=self.antipodal[idx], enclosed=self.enclosed[idx])
+        return replace(
+            self,
+            T_WG=self.T_WG[idx],
+            width=self.width[idx],
+            score=self.score[idx],
+            antipodal=self.antipodal[idx],
+            enclosed=self.enclosed[idx],
+        )
 
 
 def _darboux(normals_nb: np.ndarray, normal: np.ndarray):
@@ -189,7 +215,9 @@ class AntipodalSampler:
 
     name = "antipodal"
 
-    def __init__(self, gripper: GripperSpec | None = None, params: AntipodalParams | None = None, **overrides):
+    def __init__(
+        self, gripper: GripperSpec | None = None, params: AntipodalParams | None = None, **overrides
+    ):
         params = params or AntipodalParams()
         if gripper is not None:
             params = replace(params, gripper=gripper)
@@ -197,7 +225,9 @@ class AntipodalSampler:
             known = {f.name for f in fields(AntipodalParams)}
             bad = sorted(set(overrides) - known)
             if bad:
-                raise GraspEstimationError(f"antipodal: unknown parameter(s) {bad}; known: {sorted(known)}")
+                raise GraspEstimationError(
+                    f"antipodal: unknown parameter(s) {bad}; known: {sorted(known)}"
+                )
             params = replace(params, **overrides)
         params.validate()
         self.params = params
@@ -211,7 +241,9 @@ class AntipodalSampler:
         if environment is None:
             env_raw = np.zeros((0, 3))
         else:
-            env_raw = as_points(environment, "environment cloud", min_points=0, error=GraspEstimationError)
+            env_raw = as_points(
+                environment, "environment cloud", min_points=0, error=GraspEstimationError
+            )
         ell = fit_ellipsoid(tgt_raw)
         tgt = voxel_downsample(tgt_raw, p.voxel_size)
         if tgt.shape[0] < 10:
@@ -220,15 +252,23 @@ class AntipodalSampler:
         if env_raw.shape[0]:
             # only the environment the hand can reach from any sample matters
             near = np.linalg.norm(env_raw - ell.center, axis=1) <= reach + ell.radii[0]
-            env = voxel_downsample(env_raw[near], p.environment_voxel) if near.any() else np.zeros((0, 3))
+            env = (
+                voxel_downsample(env_raw[near], p.environment_voxel)
+                if near.any()
+                else np.zeros((0, 3))
+            )
         else:
             env = env_raw
         tree = cKDTree(tgt)
         normals = estimate_normals(tgt, p.normal_neighbours, ell.center, tree)
-        near_raw = env_raw[np.linalg.norm(env_raw - ell.center, axis=1) <= reach + ell.radii[0]] if env_raw.shape[0] \
+        near_raw = (
+            env_raw[np.linalg.norm(env_raw - ell.center, axis=1) <= reach + ell.radii[0]]
+            if env_raw.shape[0]
             else env_raw
-        surroundings = Surroundings.from_cloud(near_raw, up=(0.0, 0.0, 1.0), target=tgt_raw,
-                                               clearance=p.collision_clearance)
+        )
+        surroundings = Surroundings.from_cloud(
+            near_raw, up=(0.0, 0.0, 1.0), target=tgt_raw, clearance=p.collision_clearance
+        )
         hand = HandModel(g, p.collision_clearance)
         t1 = time.perf_counter()
 
@@ -251,8 +291,13 @@ class AntipodalSampler:
         y_keep = max(0.5 * hy, 0.5 * pw) + c + 1e-9
 
         out_T, out_w, out_anti, out_enc, out_L, out_R = [], [], [], [], [], []
-        reasons = {"environment in the fingers": 0, "housing collides": 0, "target in a finger": 0,
-                   "too few points between the pads": 0, "nothing in the finger column": 0}
+        reasons = {
+            "environment in the fingers": 0,
+            "housing collides": 0,
+            "target in a finger": 0,
+            "too few points between the pads": 0,
+            "nothing in the finger column": 0,
+        }
         for s in samples:
             ps = tgt[s]
             nb = tree.query_ball_point(ps, p.nn_radius)
@@ -260,19 +305,23 @@ class AntipodalSampler:
                 continue
             n, a, b = _darboux(normals[nb], normals[s])
             ct, st = np.cos(theta)[:, None], np.sin(theta)[:, None]
-            n_t = ct * n + st * b                       # (O, 3)
+            n_t = ct * n + st * b  # (O, 3)
             x_G = ct * b - st * n
             z_G = -n_t
-            R = np.stack((x_G, np.broadcast_to(a, x_G.shape), z_G), axis=2)  # (O, 3, 3): columns x, y, z
+            R = np.stack(
+                (x_G, np.broadcast_to(a, x_G.shape), z_G), axis=2
+            )  # (O, 3, 3): columns x, y, z
             # the target in H; y_H = a for every orientation, so the points beyond the
             # widest box (the housing) along a can be dropped once, exactly
             rel = tgt - ps
             near_y = np.abs(rel @ a) <= y_keep
             rel = rel[near_y]
-            H = np.einsum("oij,mi->ojm", R, rel)        # (O, 3, m)
+            H = np.einsum("oij,mi->ojm", R, rel)  # (O, 3, m)
             X, Y, Z = H[:, 0], H[:, 1], H[:, 2]
-            Nx = np.einsum("oi,mi->om", x_G, normals[near_y])  # normals along the closing axis (O, m)
-            Xp = X[:, None, :] - ox[None, :, None]      # (O, F, m)
+            Nx = np.einsum(
+                "oi,mi->om", x_G, normals[near_y]
+            )  # normals along the closing axis (O, m)
+            Xp = X[:, None, :] - ox[None, :, None]  # (O, F, m)
             band_t = (np.abs(Y) <= 0.5 * pw)[:, None, :]
             col = band_t & (np.abs(Xp) <= half_open)
             has = col.any(axis=2)
@@ -281,19 +330,24 @@ class AntipodalSampler:
             if not has.any():
                 continue
             z_top = np.where(has, z_top, 0.0)
-            tip = z_top[:, :, None] + bites[None, None, :]           # (O, F, D)
+            tip = z_top[:, :, None] + bites[None, None, :]  # (O, F, D)
             tip4 = tip[..., None]
             Z4 = Z[:, None, None, :]
             Xa4 = np.abs(Xp)[:, :, None, :]
             # target against the fingers: points in the finger span must stay inside the opening
-            in_span = (band_t[:, :, None, :] & (Xa4 <= half_open + t)
-                       & (Z4 <= tip4) & (Z4 >= tip4 - fl))
-            reach_x = np.where(in_span, Xa4, 0.0).max(axis=3)         # (O, F, D)
+            in_span = (
+                band_t[:, :, None, :] & (Xa4 <= half_open + t) & (Z4 <= tip4) & (Z4 >= tip4 - fl)
+            )
+            reach_x = np.where(in_span, Xa4, 0.0).max(axis=3)  # (O, F, D)
             opening = np.minimum(g.max_opening, 2.0 * reach_x + g.width_margin)
-            in_finger = in_span & (Xa4 > 0.5 * opening[..., None]) & (Xa4 <= 0.5 * opening[..., None] + t)
+            in_finger = (
+                in_span & (Xa4 > 0.5 * opening[..., None]) & (Xa4 <= 0.5 * opening[..., None] + t)
+            )
             bad_target_finger = in_finger.sum(axis=3) > k_out
             # the housing behind the fingers: neither target nor environment in it
-            foot_t = ((np.abs(Y) <= 0.5 * hy + c)[:, None, :] & (np.abs(Xp) <= 0.5 * hx + c))[:, :, None, :]
+            foot_t = ((np.abs(Y) <= 0.5 * hy + c)[:, None, :] & (np.abs(Xp) <= 0.5 * hx + c))[
+                :, :, None, :
+            ]
             back = tip4 - fl
             bad_housing = (foot_t & (Z4 <= back + c) & (Z4 >= back - hz)).sum(axis=3) > k_out
             # pads: target points between them
@@ -301,22 +355,38 @@ class AntipodalSampler:
             enclosed = in_pads.sum(axis=3)
             few = enclosed < p.min_enclosed
             # the environment and the support: the one hand model, pushed from the first bite on
-            open_of = opening.max(axis=2)                                # (O, F): the widest along the push
-            origin0 = ps + np.einsum("oij,ofj->ofi", R, np.stack(
-                (np.broadcast_to(ox, (O, F)), np.zeros((O, F)), tip[:, :, 0] - g.tip_offset), axis=2))
-            run = hand.free_run(np.repeat(R, F, axis=0), origin0.reshape(-1, 3), open_of.reshape(-1),
-                                surroundings, float(bites[-1] - bites[0])).reshape(O, F)
+            open_of = opening.max(axis=2)  # (O, F): the widest along the push
+            origin0 = ps + np.einsum(
+                "oij,ofj->ofi",
+                R,
+                np.stack(
+                    (np.broadcast_to(ox, (O, F)), np.zeros((O, F)), tip[:, :, 0] - g.tip_offset),
+                    axis=2,
+                ),
+            )
+            run = hand.free_run(
+                np.repeat(R, F, axis=0),
+                origin0.reshape(-1, 3),
+                open_of.reshape(-1),
+                surroundings,
+                float(bites[-1] - bites[0]),
+            ).reshape(O, F)
             d_env = np.where(np.isfinite(run), np.floor(run / p.depth_step + 1e-9), -1).astype(int)
             env_free = np.arange(D)[None, None, :] <= d_env[:, :, None]
             free = ~(bad_housing | bad_target_finger) & env_free
             # deepen: from the initial bite on while the hand stays free; keep the deepest
             prefix = np.cumprod(free, axis=2).astype(bool)
-            depth_i = prefix.sum(axis=2) - 1                             # (O, F); -1: not free at the bite
+            depth_i = prefix.sum(axis=2) - 1  # (O, F); -1: not free at the bite
             first = (~free[:, :, 0]) & has
             reasons["environment in the fingers"] += int((first & ~env_free[:, :, 0]).sum())
-            reasons["housing collides"] += int((first & env_free[:, :, 0] & bad_housing[:, :, 0]).sum())
-            reasons["target in a finger"] += int((first & env_free[:, :, 0] & ~bad_housing[:, :, 0]
-                                                  & bad_target_finger[:, :, 0]).sum())
+            reasons["housing collides"] += int(
+                (first & env_free[:, :, 0] & bad_housing[:, :, 0]).sum()
+            )
+            reasons["target in a finger"] += int(
+                (
+                    first & env_free[:, :, 0] & ~bad_housing[:, :, 0] & bad_target_finger[:, :, 0]
+                ).sum()
+            )
             oo, ff = np.nonzero(has & (depth_i >= 0))
             if oo.size == 0:
                 continue
@@ -327,16 +397,19 @@ class AntipodalSampler:
             if oo.size == 0:
                 continue
             # antipodal test on the points between the pads
-            pads = in_pads[oo, ff, dd]                                   # (K, m)
-            side = Xp[oo, ff]                                            # (K, m)
+            pads = in_pads[oo, ff, dd]  # (K, m)
+            side = Xp[oo, ff]  # (K, m)
             nx = Nx[oo]
             left = (pads & (side < 0) & (-nx >= cos_fc)).sum(axis=1)
             right = (pads & (side > 0) & (nx >= cos_fc)).sum(axis=1)
             full = (left >= p.min_viable) & (right >= p.min_viable)
             half = (left >= p.min_viable) | (right >= p.min_viable)
             Rk = R[oo]
-            origin = ps + np.einsum("kij,kj->ki", Rk, np.column_stack(
-                (ox[ff], np.zeros(oo.size), tip[oo, ff, dd] - g.tip_offset)))
+            origin = ps + np.einsum(
+                "kij,kj->ki",
+                Rk,
+                np.column_stack((ox[ff], np.zeros(oo.size), tip[oo, ff, dd] - g.tip_offset)),
+            )
             T = np.zeros((oo.size, 4, 4))
             T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = Rk, origin, 1.0
             out_T.append(T)
@@ -347,7 +420,9 @@ class AntipodalSampler:
             out_R.append(right)
         t2 = time.perf_counter()
         if not out_T:
-            detail = ", ".join(f"{k}: {v}" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1]) if v)
+            detail = ", ".join(
+                f"{k}: {v}" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1]) if v
+            )
             raise GraspEstimationError(
                 f"antipodal: no collision-free hand among {S} samples x {O} orientations x {F} finger "
                 f"placements ({detail or 'no sample had neighbours within nn_radius'}); "
@@ -359,16 +434,32 @@ class AntipodalSampler:
         enc = np.concatenate(out_enc)
         support = np.minimum(np.concatenate(out_L), np.concatenate(out_R))
         # full antipodal first, then half; within a class, balanced contacts and more points between the pads
-        score = (anti + 0.5 * np.minimum(support, 3 * p.min_viable) / (3 * p.min_viable)
-                 + 0.25 * enc / max(enc.max(), 1))
+        score = (
+            anti
+            + 0.5 * np.minimum(support, 3 * p.min_viable) / (3 * p.min_viable)
+            + 0.25 * enc / max(enc.max(), 1)
+        )
         order = np.argsort(-score, kind="stable")
-        cs = CandidateSet(T[order], width[order], score[order], anti[order], enc[order], tgt, normals, env,
-                          ell, g, reasons)
+        cs = CandidateSet(
+            T[order],
+            width[order],
+            score[order],
+            anti[order],
+            enc[order],
+            tgt,
+            normals,
+            env,
+            ell,
+            g,
+            reasons,
+        )
         cs.timings = {"normals": t1 - t0, "candidates": t2 - t1}
         return cs
 
     # -- selection ---------------------------------------------------------------------
-    def select(self, cs: CandidateSet, order: np.ndarray | None = None, k: int | None = None) -> np.ndarray:
+    def select(
+        self, cs: CandidateSet, order: np.ndarray | None = None, k: int | None = None
+    ) -> np.ndarray:
         """Indices of up to ``k`` candidates in ``order`` (default: as ranked), near-duplicates skipped."""
         p = self.params
         k = int(p.num_selected if k is None else k)
@@ -393,7 +484,14 @@ class AntipodalSampler:
                     break
         return np.array(chosen, dtype=int)
 
-    def grasps(self, cs: CandidateSet, idx: np.ndarray, cost: np.ndarray, X_WB=None, mode: str | None = None) -> Grasp:
+    def grasps(
+        self,
+        cs: CandidateSet,
+        idx: np.ndarray,
+        cost: np.ndarray,
+        X_WB=None,
+        mode: str | None = None,
+    ) -> Grasp:
         """Ranked :class:`Grasp` objects for candidates ``idx`` with ``cost`` (lower is better)."""
         T_WB = as_transform(X_WB)
         up = T_WB[:3, 2]
@@ -404,8 +502,20 @@ class AntipodalSampler:
             approach, closing = T[:3, 2], T[:3, 0]
             elevation = float(np.arcsin(np.clip(-approach @ up, -1.0, 1.0)))
             axis = int(np.argmax(np.abs(ell.R.T @ closing)))
-            found.append(Grasp(T, float(cs.width[i]), ell, elevation, 0.0, float(cst), closing_axis=axis,
-                               depth_shift=0.0, mode=mode or self.name, gripper=cs.gripper))
+            found.append(
+                Grasp(
+                    T,
+                    float(cs.width[i]),
+                    ell,
+                    elevation,
+                    0.0,
+                    float(cst),
+                    closing_axis=axis,
+                    depth_shift=0.0,
+                    mode=mode or self.name,
+                    gripper=cs.gripper,
+                )
+            )
         best = replace(found[0])
         best.candidates = found
         return best

@@ -98,9 +98,7 @@ class CameraIntrinsics:
     @property
     def K(self) -> np.ndarray:
         """The 3x3 intrinsic matrix ``[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`` (a new array)."""
-        return np.array(
-            [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]]
-        )
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     @property
     def size(self) -> tuple[int, int]:
@@ -125,7 +123,7 @@ class CameraIntrinsics:
     @classmethod
     def from_fov(
         cls, width: int, height: int, fov_x_deg: float, fov_y_deg: float
-    ) -> "CameraIntrinsics":
+    ) -> CameraIntrinsics:
         """Intrinsics from a field of view in **degrees** with a centred principal point.
 
         ``fx = width / (2 tan(fov_x / 2))`` and ``fy = height / (2 tan(fov_y / 2))``:
@@ -151,7 +149,7 @@ class CameraIntrinsics:
         return cls(width, height, fx, fy, width / 2.0 - 0.5, height / 2.0 - 0.5)
 
     @classmethod
-    def from_K(cls, K, width: int, height: int) -> "CameraIntrinsics":
+    def from_K(cls, K, width: int, height: int) -> CameraIntrinsics:
         """Intrinsics from a 3x3 matrix ``K`` (pixels) and the image size.
 
         ``K`` must be ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`` with zero skew
@@ -175,7 +173,7 @@ class CameraIntrinsics:
             raise EgraspError(f"K has skew K[0, 1] = {K[0, 1]}; only zero skew is supported")
         return cls(width, height, K[0, 0], K[1, 1], K[0, 2], K[1, 2])
 
-    def scaled(self, width: int, height: int) -> "CameraIntrinsics":
+    def scaled(self, width: int, height: int) -> CameraIntrinsics:
         """The intrinsics of this image resampled (resized, not cropped) to ``width x height``.
 
         Focal lengths scale with the size ratio; the principal point scales
@@ -196,7 +194,7 @@ class CameraIntrinsics:
             (self.cy + 0.5) * sy - 0.5,
         )
 
-    def cropped(self, left: int, top: int, width: int, height: int) -> "CameraIntrinsics":
+    def cropped(self, left: int, top: int, width: int, height: int) -> CameraIntrinsics:
         """The intrinsics of the ``width x height`` window whose top-left pixel is ``(left, top)``."""
         width = _positive_int(width, "width")
         height = _positive_int(height, "height")
@@ -284,7 +282,9 @@ def depth_to_metres(depth, depth_scale: float | None = None) -> np.ndarray:
     if depth_scale is not None:
         scale = _finite_float(depth_scale, "depth_scale")
         if scale <= 0.0:
-            raise PointCloudError(f"depth_scale = {depth_scale!r} must be positive (metres per unit)")
+            raise PointCloudError(
+                f"depth_scale = {depth_scale!r} must be positive (metres per unit)"
+            )
     else:
         scale = None
     if np.issubdtype(arr.dtype, np.integer):
@@ -308,9 +308,7 @@ def _check_depth_range(depth_range) -> tuple[float, float]:
             f"depth_range = {depth_range!r} must be a pair (near, far) of metres"
         ) from None
     if math.isnan(near) or math.isnan(far) or near < 0.0 or far < near:
-        raise EgraspError(
-            f"depth_range = {depth_range!r} must satisfy 0 <= near <= far (metres)"
-        )
+        raise EgraspError(f"depth_range = {depth_range!r} must satisfy 0 <= near <= far (metres)")
     return near, far
 
 
@@ -374,8 +372,7 @@ def backproject_depth(
         m2 = m[:, :, 0] if (m.ndim == 3 and m.shape[2] == 1) else m
         if m2.shape != d.shape:
             raise PointCloudError(
-                f"mask has shape {m.shape} but depth has shape {np.shape(depth)}; "
-                f"they must match"
+                f"mask has shape {m.shape} but depth has shape {np.shape(depth)}; they must match"
             )
         valid &= m2.astype(bool)
     v, u = np.nonzero(valid)
@@ -471,8 +468,7 @@ def align_depth_to_color(
     intr_d = _as_intrinsics(K_depth, "K_depth", shape=d.shape)
     if intr_d.shape != d.shape:
         raise PointCloudError(
-            f"depth has shape {np.shape(depth)} but K_depth is for "
-            f"{intr_d.width} x {intr_d.height}"
+            f"depth has shape {np.shape(depth)} but K_depth is for {intr_d.width} x {intr_d.height}"
         )
     if color_size is None:
         if not isinstance(K_color, CameraIntrinsics):

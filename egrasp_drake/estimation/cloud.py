@@ -94,7 +94,9 @@ def euclidean_clusters(points, eps: float, min_points: int = 10) -> np.ndarray:
     import open3d as o3d
 
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        raw = np.asarray(_o3d_cloud(pts).cluster_dbscan(eps, 1, print_progress=False), dtype=np.int64)
+        raw = np.asarray(
+            _o3d_cloud(pts).cluster_dbscan(eps, 1, print_progress=False), dtype=np.int64
+        )
 
     labels = np.full(pts.shape[0], -1, dtype=np.int64)
     clustered = raw >= 0  # always all of them with min_points=1; kept for safety
@@ -115,9 +117,7 @@ def euclidean_clusters(points, eps: float, min_points: int = 10) -> np.ndarray:
 def _prompt_point(prompt) -> np.ndarray:
     p = np.asarray(prompt, dtype=float).reshape(-1) if prompt is not None else None
     if p is None or p.shape != (3,) or not np.isfinite(p).all():
-        raise PointCloudError(
-            f"prompt = {prompt!r} must be a finite 3-D point (x, y, z) in metres"
-        )
+        raise PointCloudError(f"prompt = {prompt!r} must be a finite 3-D point (x, y, z) in metres")
     return p
 
 
@@ -258,8 +258,15 @@ class SupportPlane:
         return -self.offset * self.normal
 
 
-def ransac_plane(scored: np.ndarray, thr: float, iterations: int, rng: np.random.Generator, up: np.ndarray,
-                 ransac_n: int = 3, max_tilt: float | None = None):
+def ransac_plane(
+    scored: np.ndarray,
+    thr: float,
+    iterations: int,
+    rng: np.random.Generator,
+    up: np.ndarray,
+    ransac_n: int = 3,
+    max_tilt: float | None = None,
+):
     """The RANSAC core of :func:`fit_support_plane` on finite (N, 3) ``scored`` points (unit
     ``up``): the best hypothesis ``(normal, offset, inlier count)``, before any refit."""
     n_pts = scored.shape[0]
@@ -272,8 +279,13 @@ def ransac_plane(scored: np.ndarray, thr: float, iterations: int, rng: np.random
     if ransac_n == 3:
         # the plane through three points: a cross product (the same plane an SVD gives, cheaper)
         a, b = samples[:, 1] - samples[:, 0], samples[:, 2] - samples[:, 0]
-        cr = np.column_stack((a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                              a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+        cr = np.column_stack(
+            (
+                a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+                a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+            )
+        )
         norm = np.sqrt(np.einsum("ij,ij->i", cr, cr))
         normals = cr / np.maximum(norm, 1e-300)[:, None]
         # |cross| is twice the triangle's area: the second singular value's scale squared
@@ -365,7 +377,9 @@ def fit_support_plane(
         scored = pts[:: -(-pts.shape[0] // _count(max_score_points, "max_score_points", 3))]
     if max_tilt is not None and not 0.0 < float(max_tilt) <= np.pi / 2:
         raise EgraspError(f"max_tilt = {max_tilt!r} must be in (0, pi/2] rad")
-    n, d, _ = ransac_plane(scored, thr, iterations, rng, up_v / np.linalg.norm(up_v), ransac_n, max_tilt)
+    n, d, _ = ransac_plane(
+        scored, thr, iterations, rng, up_v / np.linalg.norm(up_v), ransac_n, max_tilt
+    )
     scale = max(float(np.ptp(scored, axis=0).max()), thr)
 
     sel = pts[np.abs(pts @ n + d) <= thr]

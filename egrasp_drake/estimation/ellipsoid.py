@@ -40,7 +40,7 @@ poses (the bounds asserted there):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -144,7 +144,9 @@ class _Normalised:
 
 def _design_matrix(q: np.ndarray) -> np.ndarray:
     x, y, z = q[:, 0], q[:, 1], q[:, 2]
-    return np.column_stack((x * x, y * y, z * z, 2 * x * y, 2 * x * z, 2 * y * z, 2 * x, 2 * y, 2 * z))
+    return np.column_stack(
+        (x * x, y * y, z * z, 2 * x * y, 2 * x * z, 2 * y * z, 2 * x, 2 * y, 2 * z)
+    )
 
 
 def design_matrix(points: np.ndarray) -> np.ndarray:
@@ -310,7 +312,9 @@ def fit_ellipsoid(
             quadric that is not an ellipsoid.
     """
     if method not in FIT_METHODS:
-        raise GraspEstimationError(f"unknown ellipsoid fit method {method!r}; choose one of {FIT_METHODS}")
+        raise GraspEstimationError(
+            f"unknown ellipsoid fit method {method!r}; choose one of {FIT_METHODS}"
+        )
     pts = as_points(points, "target cloud", min_points=10, error=GraspEstimationError)
     nm = _normalise(pts)
     prior_c, prior_r, prior_axes = _moment_prior(nm)

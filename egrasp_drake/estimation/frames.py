@@ -62,7 +62,9 @@ def as_transform(X) -> np.ndarray:
     return T
 
 
-def as_rigid_transform(X, name: str = "transform", error: type[ValueError] = ValueError) -> np.ndarray:
+def as_rigid_transform(
+    X, name: str = "transform", error: type[ValueError] = ValueError
+) -> np.ndarray:
     """:func:`as_transform`, checked: finite, a rotation (orthonormal, det +1, to 1e-6), the last
     row [0, 0, 0, 1] and a translation within
     :data:`~egrasp_drake.estimation.validation.MAX_COORDINATE`.  Raises ``error`` naming
@@ -81,8 +83,10 @@ def as_rigid_transform(X, name: str = "transform", error: type[ValueError] = Val
     err = float(np.abs(R.T @ R - np.eye(3)).max())
     if err > 1e-6:
         scales = np.linalg.norm(R, axis=0)
-        raise error(f"{name}: the 3x3 block is not a rotation (|R^T R - I| = {err:.3g}; column norms "
-                    f"{np.round(scales, 6).tolist()}): a scaled, sheared or zero matrix")
+        raise error(
+            f"{name}: the 3x3 block is not a rotation (|R^T R - I| = {err:.3g}; column norms "
+            f"{np.round(scales, 6).tolist()}): a scaled, sheared or zero matrix"
+        )
     if np.linalg.det(R) < 0:
         raise error(f"{name}: the 3x3 block is a reflection (det = -1), not a rotation")
     from .validation import MAX_COORDINATE

@@ -77,13 +77,17 @@ class ApproachCone:
     def __post_init__(self):
         d = np.asarray(self.direction, dtype=float)
         if d.shape != (3,) or not np.isfinite(d).all() or np.linalg.norm(d) < 1e-9:
-            raise ValueError(f"ApproachCone direction must be a non-zero 3-vector, got {self.direction!r}")
+            raise ValueError(
+                f"ApproachCone direction must be a non-zero 3-vector, got {self.direction!r}"
+            )
         if not 0 < self.half_angle <= np.pi:
-            raise ValueError(f"ApproachCone half_angle must be in (0, pi] rad, got {self.half_angle!r}")
+            raise ValueError(
+                f"ApproachCone half_angle must be in (0, pi] rad, got {self.half_angle!r}"
+            )
         object.__setattr__(self, "direction", d / np.linalg.norm(d))
 
     @classmethod
-    def from_above(cls, half_angle_deg: float = 60.0) -> "ApproachCone":
+    def from_above(cls, half_angle_deg: float = 60.0) -> ApproachCone:
         """Top-down grasps: the approach within ``half_angle_deg`` of -z_W."""
         return cls(np.array([0.0, 0.0, -1.0]), np.radians(half_angle_deg))
 
@@ -151,25 +155,43 @@ class GraspEstimatorParams:
         if self.mode not in MODES:
             raise GraspEstimationError(f"unknown mode {self.mode!r}; choose one of {MODES}")
         if not isinstance(self.gripper, GripperSpec):
-            raise GraspEstimationError(f"gripper must be a GripperSpec, got {type(self.gripper).__name__}")
+            raise GraspEstimationError(
+                f"gripper must be a GripperSpec, got {type(self.gripper).__name__}"
+            )
         if self.approach_cone is not None and not isinstance(self.approach_cone, ApproachCone):
-            raise GraspEstimationError(f"approach_cone must be an ApproachCone or None, got {self.approach_cone!r}")
+            raise GraspEstimationError(
+                f"approach_cone must be an ApproachCone or None, got {self.approach_cone!r}"
+            )
         # (name, low, high, low included): every real parameter is finite and in its range
         ranges = {
-            "theta0": (-np.pi / 2, np.pi / 2, True), "d0": (-10.0, 10.0, True), "h0": (-10.0, 10.0, True),
-            "sigma_d": (0.0, 10.0, False), "sigma_h": (0.0, 10.0, False),
-            "neighbourhood_radius": (0.0, 1.0, True), "closing_step": (np.radians(1.0), np.pi / 2, True),
-            "support_gap": (-0.5, 0.5, True), "max_support_gap": (0.0, 2.0, True),
-            "max_support_noise": (0.0, 0.1, True), "weight_variance": (0.0, 1e3, True),
-            "weight_pitch": (0.0, 1e3, True), "pitch_tolerance": (0.0, np.pi, False),
-            "weight_base": (0.0, 1e3, True), "weight_width": (0.0, 1e3, True),
-            "collision_clearance": (0.0, 0.05, True), "max_support_tilt": (0.0, np.pi / 2, False),
-            "min_pad_overlap": (0.0, 1.0, True), "part_max_tilt": (0.0, np.pi, True),
+            "theta0": (-np.pi / 2, np.pi / 2, True),
+            "d0": (-10.0, 10.0, True),
+            "h0": (-10.0, 10.0, True),
+            "sigma_d": (0.0, 10.0, False),
+            "sigma_h": (0.0, 10.0, False),
+            "neighbourhood_radius": (0.0, 1.0, True),
+            "closing_step": (np.radians(1.0), np.pi / 2, True),
+            "support_gap": (-0.5, 0.5, True),
+            "max_support_gap": (0.0, 2.0, True),
+            "max_support_noise": (0.0, 0.1, True),
+            "weight_variance": (0.0, 1e3, True),
+            "weight_pitch": (0.0, 1e3, True),
+            "pitch_tolerance": (0.0, np.pi, False),
+            "weight_base": (0.0, 1e3, True),
+            "weight_width": (0.0, 1e3, True),
+            "collision_clearance": (0.0, 0.05, True),
+            "max_support_tilt": (0.0, np.pi / 2, False),
+            "min_pad_overlap": (0.0, 1.0, True),
+            "part_max_tilt": (0.0, np.pi, True),
             "min_contact_height": (0.0, 0.05, True),
         }
         for key, (lo, hi, closed) in ranges.items():
             v = getattr(self, key)
-            ok = isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) and np.isfinite(v)
+            ok = (
+                isinstance(v, (int, float, np.floating, np.integer))
+                and not isinstance(v, bool)
+                and np.isfinite(v)
+            )
             if not ok or not ((lo <= v if closed else lo < v) and v <= hi):
                 raise GraspEstimationError(
                     f"{key} = {v!r} is out of range: expected a finite number in "
@@ -180,12 +202,19 @@ class GraspEstimatorParams:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
                 raise GraspEstimationError(f"{key} = {v!r} must be an integer in [{lo}, {hi}]")
         if self.fit_method not in FIT_METHODS:
-            raise GraspEstimationError(f"unknown fit_method {self.fit_method!r}; choose one of {FIT_METHODS}")
+            raise GraspEstimationError(
+                f"unknown fit_method {self.fit_method!r}; choose one of {FIT_METHODS}"
+            )
 
     def pitch_angle(self, d: float, h: float) -> float:
         """theta(h, d) of the paper's 2-D Gaussian, radians."""
-        return float(self.theta0 * np.exp(-((d - self.d0) ** 2) / (2 * self.sigma_d**2)
-                                          - ((h - self.h0) ** 2) / (2 * self.sigma_h**2)))
+        return float(
+            self.theta0
+            * np.exp(
+                -((d - self.d0) ** 2) / (2 * self.sigma_d**2)
+                - ((h - self.h0) ** 2) / (2 * self.sigma_h**2)
+            )
+        )
 
 
 @dataclass
@@ -212,7 +241,7 @@ class Grasp:
     closing_axis: int = 2
     depth_shift: float = 0.0
     mode: str = "adaptive"
-    candidates: list["Grasp"] = field(default_factory=list)
+    candidates: list[Grasp] = field(default_factory=list)
     timings: dict = field(default_factory=dict)
     gripper: GripperSpec | None = None
 
@@ -255,10 +284,14 @@ class Grasp:
         """
         g = self.gripper or AG95
         R = np.column_stack((self.T_WG[:3, 2], self.T_WG[:3, 0], self.T_WG[:3, 1]))
-        return np.concatenate((
-            [self.score, self.width, g.pad_width, g.tip_offset],
-            R.reshape(-1), self.T_WG[:3, 3], [float(object_id)],
-        ))
+        return np.concatenate(
+            (
+                [self.score, self.width, g.pad_width, g.tip_offset],
+                R.reshape(-1),
+                self.T_WG[:3, 3],
+                [float(object_id)],
+            )
+        )
 
     def to_dict(self) -> dict:
         return {
@@ -274,8 +307,6 @@ class Grasp:
             "timings": {k: float(v) for k, v in self.timings.items()},
             "num_candidates": len(self.candidates),
         }
-
-
 
 
 def _local_coordinates(points: np.ndarray, ell: Ellipsoid) -> np.ndarray:
@@ -325,7 +356,9 @@ class GraspEstimator:
         if isinstance(params, GripperSpec):
             params = GraspEstimatorParams(gripper=params)
         elif params is not None and not isinstance(params, GraspEstimatorParams):
-            raise GraspEstimationError(f"params = {params!r} must be a GraspEstimatorParams or a GripperSpec")
+            raise GraspEstimationError(
+                f"params = {params!r} must be a GraspEstimatorParams or a GripperSpec"
+            )
         params = params or GraspEstimatorParams()
         if overrides:
             params = replace(params, **overrides)
@@ -338,7 +371,9 @@ class GraspEstimator:
         """How far from the centre of a target of bounding ``radius`` the hand (or P_r) can
         reach: environment points farther away cannot matter."""
         g = self.params.gripper
-        return max(g.bounding_radius + radius + g.tip_offset, radius + self.params.neighbourhood_radius)
+        return max(
+            g.bounding_radius + radius + g.tip_offset, radius + self.params.neighbourhood_radius
+        )
 
     @staticmethod
     def _near(env: np.ndarray, centre: np.ndarray, reach: float) -> np.ndarray:
@@ -376,7 +411,9 @@ class GraspEstimator:
         if environment is None:
             env = np.zeros((0, 3))
         else:
-            env = as_points(environment, "environment cloud", min_points=0, error=GraspEstimationError)
+            env = as_points(
+                environment, "environment cloud", min_points=0, error=GraspEstimationError
+            )
         T_WB = as_rigid_transform(X_WB, "X_WB (the arm base pose)", error=GraspEstimationError)
         t1 = time.perf_counter()
         if p.mode == "paper":
@@ -386,7 +423,9 @@ class GraspEstimator:
             # support to the same environment)
             near = self._near(env, ell.center, self._reach(ell.radii[0]) + _COMPLETION_MARGIN)
             support = fit_support(near, T_WB[:3, 2], tgt, max_tilt=p.max_support_tilt)
-            surroundings = Surroundings.from_cloud(near, support=support, clearance=p.collision_clearance)
+            surroundings = Surroundings.from_cloud(
+                near, support=support, clearance=p.collision_clearance
+            )
             nbr = self._neighbourhood(near, ell)
             t3 = time.perf_counter()
             grasp = self._paper(tgt, ell, nbr, T_WB, surroundings)
@@ -411,18 +450,25 @@ class GraspEstimator:
             d_c = ell.center - centre
             if float(np.sqrt(d_c @ d_c)) + reach > region:
                 near = self._near(env, ell.center, reach + _COMPLETION_MARGIN)
-            surroundings = Surroundings.from_cloud(near, support=support, clearance=p.collision_clearance)
+            surroundings = Surroundings.from_cloud(
+                near, support=support, clearance=p.collision_clearance
+            )
             nbr = self._neighbourhood(near, ell)
             t3 = time.perf_counter()
             grasp = self._adaptive(tgt, ell, nbr, T_WB, surroundings, observed=seen)
         t4 = time.perf_counter()
         grasp.timings = {
-            "input": t1 - t0, "fit": t2 - t1, "surroundings": t3 - t2,
-            "pose": t4 - t3, "total": t4 - t0,
+            "input": t1 - t0,
+            "fit": t2 - t1,
+            "surroundings": t3 - t2,
+            "pose": t4 - t3,
+            "total": t4 - t0,
         }
         return grasp
 
-    def _complete_to_support(self, tgt: np.ndarray, support: SupportFit | None) -> np.ndarray | None:
+    def _complete_to_support(
+        self, tgt: np.ndarray, support: SupportFit | None
+    ) -> np.ndarray | None:
         """Add the visible points' shadows on the support plane under the target.
 
         One camera sees an object's top and front, never how far it reaches
@@ -500,7 +546,9 @@ class GraspEstimator:
         return np.minimum(g.max_opening, np.maximum(width, extent) + g.width_margin)
 
     # -- paper mode -------------------------------------------------------------
-    def _paper(self, tgt, ell: Ellipsoid, nbr: np.ndarray, T_WB, surroundings: Surroundings) -> Grasp:
+    def _paper(
+        self, tgt, ell: Ellipsoid, nbr: np.ndarray, T_WB, surroundings: Surroundings
+    ) -> Grasp:
         p, g = self.params, self.params.gripper
         Rt = ell.R
         x_t, y_t, z_t = Rt[:, 0], Rt[:, 1], Rt[:, 2]
@@ -518,7 +566,10 @@ class GraspEstimator:
         # pitch about the tilt axis (the long axis)
         tilt = x_t
         c, s = np.cos(theta), np.sin(theta)
-        approach, closing = c * approach + s * np.cross(tilt, approach), c * closing + s * np.cross(tilt, closing)
+        approach, closing = (
+            c * approach + s * np.cross(tilt, approach),
+            c * closing + s * np.cross(tilt, closing),
+        )
         # yaw about the closing axis, minimising J(alpha)
         yaw = 0.0
         u = approach
@@ -552,15 +603,32 @@ class GraspEstimator:
         # the paper checks nothing for collision; we check its pose with the one hand model,
         # backing off along the approach (from the centre, up to the fingers' length) until free
         Rn, origin, o = R[None], ell.center[None], np.array([opening])
-        shift = self.hand.free_shift(Rn, origin, o, surroundings, np.zeros(1), np.array([-g.finger_length]))[0]
+        shift = self.hand.free_shift(
+            Rn, origin, o, surroundings, np.zeros(1), np.array([-g.finger_length])
+        )[0]
         if not np.isfinite(shift):
-            why = ("it comes from the support's far side" if surroundings.has_plane and approach @ surroundings.normal > 0
-                   else "the hand meets the support or the environment at every depth up to "
-                        f"{1e3 * g.finger_length:.0f} mm back from the ellipsoid centre")
-            raise GraspEstimationError(f"paper mode: the paper's pose is not collision-free ({why}); "
-                                       f"approach {np.round(approach, 3).tolist()}, opening {1e3 * opening:.1f} mm")
-        grasp = Grasp(make_transform(R, ell.center + shift * approach), opening,
-                      ell, elevation, yaw, J, closing_axis=2, depth_shift=float(-shift), mode="paper", gripper=g)
+            why = (
+                "it comes from the support's far side"
+                if surroundings.has_plane and approach @ surroundings.normal > 0
+                else "the hand meets the support or the environment at every depth up to "
+                f"{1e3 * g.finger_length:.0f} mm back from the ellipsoid centre"
+            )
+            raise GraspEstimationError(
+                f"paper mode: the paper's pose is not collision-free ({why}); "
+                f"approach {np.round(approach, 3).tolist()}, opening {1e3 * opening:.1f} mm"
+            )
+        grasp = Grasp(
+            make_transform(R, ell.center + shift * approach),
+            opening,
+            ell,
+            elevation,
+            yaw,
+            J,
+            closing_axis=2,
+            depth_shift=float(-shift),
+            mode="paper",
+            gripper=g,
+        )
         grasp.candidates = [replace(grasp)]
         return grasp
 
@@ -574,7 +642,9 @@ class GraspEstimator:
             dirs.append(self.params.approach_cone.direction)
         return dirs
 
-    def _closing_directions(self, tgt, ell: Ellipsoid, preferred: list[np.ndarray], part: bool = False):
+    def _closing_directions(
+        self, tgt, ell: Ellipsoid, preferred: list[np.ndarray], part: bool = False
+    ):
         """Closing directions the gripper can span, with the width along each.
 
         The ellipsoid's axes, plus directions every ``closing_step`` in each
@@ -628,10 +698,19 @@ class GraspEstimator:
         k = np.argmin(np.abs(dl) + 1e-9 * np.arange(3), axis=1)
         u = np.eye(3)[k]
         u = _unit(u - np.sum(u * dl, axis=1, keepdims=True) * dl)
-        return dl @ ell.R.T, widths, self._opening(widths, extents), nearest, u @ ell.R.T, smallest, sigma
+        return (
+            dl @ ell.R.T,
+            widths,
+            self._opening(widths, extents),
+            nearest,
+            u @ ell.R.T,
+            smallest,
+            sigma,
+        )
 
-    def _footprint_closings(self, pts: np.ndarray, centre: np.ndarray, closing: np.ndarray,
-                            surroundings: Surroundings):
+    def _footprint_closings(
+        self, pts: np.ndarray, centre: np.ndarray, closing: np.ndarray, surroundings: Surroundings
+    ):
         """A footprint part's closing directions: every 15 degrees in the support's plane,
         starting across its narrow place; each one's width measured on the points of its strip
         (the pads' width about the closing line through ``centre``), and an approach basis u
@@ -642,7 +721,7 @@ class GraspEstimator:
         turns = np.radians(np.arange(0.0, 180.0, 15.0))
         dirs = np.outer(np.cos(turns), closing) + np.outer(np.sin(turns), other)
         rel = pts - centre
-        along = rel @ dirs.T                                   # (m, k)
+        along = rel @ dirs.T  # (m, k)
         across = rel @ np.cross(n, dirs).T
         strip = np.abs(across) <= 0.5 * g.pad_width + c
         # the width of what is joined to the centre along the strip: a gap a finger fits in
@@ -654,7 +733,7 @@ class GraspEstimator:
             if a.size < 3:
                 continue
             i = int(np.clip(np.searchsorted(a, 0.0), 0, a.size - 1))
-            breaks = np.flatnonzero(np.diff(a) > gap)             # a[b] | a[b + 1] is a gap
+            breaks = np.flatnonzero(np.diff(a) > gap)  # a[b] | a[b + 1] is a gap
             left = breaks[breaks < i]
             right = breaks[breaks >= i]
             lo = a[left[-1] + 1] if left.size else a[0]
@@ -675,9 +754,21 @@ class GraspEstimator:
         extent = proj[:, m - 1 - k] - proj[:, k]
         return extent, extent
 
-    def _candidates(self, closings, widths, openings_c, nearest_axis, u, ell: Ellipsoid, centre: np.ndarray,
-                    nbr: np.ndarray, T_WB, surroundings: Surroundings, preferred: list[np.ndarray],
-                    max_tilt: float | None = None):
+    def _candidates(
+        self,
+        closings,
+        widths,
+        openings_c,
+        nearest_axis,
+        u,
+        ell: Ellipsoid,
+        centre: np.ndarray,
+        nbr: np.ndarray,
+        T_WB,
+        surroundings: Surroundings,
+        preferred: list[np.ndarray],
+        max_tilt: float | None = None,
+    ):
         """Every (closing, approach) candidate about ``centre`` and its cost, cheapest first.
 
         About each closing direction, ``yaw_samples`` approaches over 360
@@ -696,7 +787,7 @@ class GraspEstimator:
         # an orthonormal (u, v) about each closing direction; approach(alpha) = cos u + sin v
         v = _cross_rows(closings, u)
         C = closings.shape[0]
-        A = ca[None, :, None] * u[:, None, :] + sa[None, :, None] * v[:, None, :]        # (C, K, 3)
+        A = ca[None, :, None] * u[:, None, :] + sa[None, :, None] * v[:, None, :]  # (C, K, 3)
         extra = []
         for a_W in preferred:
             a = a_W[None, :] - (closings @ a_W)[:, None] * closings
@@ -731,43 +822,76 @@ class GraspEstimator:
         pitch_cost = np.abs(elevation - theta) / p.pitch_tolerance
         # approaching towards the base puts the wrist beyond the object
         base_cost = np.maximum(0.0, -(A @ out_W))
-        cost = (p.weight_variance * J + p.weight_pitch * pitch_cost
-                + p.weight_base * base_cost + p.weight_width * W / g.max_opening)
+        cost = (
+            p.weight_variance * J
+            + p.weight_pitch * pitch_cost
+            + p.weight_base * base_cost
+            + p.weight_width * W / g.max_opening
+        )
         admissible = np.ones(len(A), dtype=bool)
         if surroundings.has_plane:
-            admissible &= A @ surroundings.normal <= 1e-9   # never from the support's far side
+            admissible &= A @ surroundings.normal <= 1e-9  # never from the support's far side
         if max_tilt is not None:
             admissible &= A @ preferred[0] >= np.cos(max_tilt) - 1e-12
         closest = np.inf
         if p.approach_cone is not None:
             if admissible.any():
-                closest = float(np.arccos(np.clip(A[admissible] @ p.approach_cone.direction, -1, 1)).min())
+                closest = float(
+                    np.arccos(np.clip(A[admissible] @ p.approach_cone.direction, -1, 1)).min()
+                )
             admissible &= p.approach_cone.admits(A)
         order = np.flatnonzero(admissible)[np.argsort(cost[admissible], kind="stable")]
-        return {"A": A[order], "X": X[order], "W": W[order], "O": O[order], "axis": axis_idx[order],
-                "yaw": yaw[order], "elevation": elevation[order], "cost": cost[order],
-                "C": np.broadcast_to(centre, (order.size, 3)), "closest": closest}
+        return {
+            "A": A[order],
+            "X": X[order],
+            "W": W[order],
+            "O": O[order],
+            "axis": axis_idx[order],
+            "yaw": yaw[order],
+            "elevation": elevation[order],
+            "cost": cost[order],
+            "C": np.broadcast_to(centre, (order.size, 3)),
+            "closest": closest,
+        }
 
-    def _place(self, cand: dict, tgt: np.ndarray, ell: Ellipsoid, surroundings: Surroundings, found: list,
-               reasons: dict, max_chunks: int | None = None, part: bool = False, noise: float = 0.0,
-               observed: np.ndarray | None = None) -> None:
+    def _place(
+        self,
+        cand: dict,
+        tgt: np.ndarray,
+        ell: Ellipsoid,
+        surroundings: Surroundings,
+        found: list,
+        reasons: dict,
+        max_chunks: int | None = None,
+        part: bool = False,
+        noise: float = 0.0,
+        observed: np.ndarray | None = None,
+    ) -> None:
         """Test ``cand`` in cost order with the hand model; append distinct free grasps to ``found``
         (up to ``num_candidates``) and count the reasons of the rejected ones."""
         p, g = self.params, self.params.gripper
-        placer = _HandPlacer(self.hand, surroundings, tgt, p, part=part, noise=noise, observed=observed)
+        placer = _HandPlacer(
+            self.hand, surroundings, tgt, p, part=part, noise=noise, observed=observed
+        )
         n = len(cand["A"])
         bounds = [0, p.num_candidates + _FIRST_CHUNK_EXTRA]
         while bounds[-1] < n:
             bounds.append(bounds[-1] + _CHUNK)
         for k_chunk, (start, stop) in enumerate(zip(bounds[:-1], bounds[1:])):
-            if len(found) >= p.num_candidates or start >= n or (max_chunks and k_chunk >= max_chunks):
+            if (
+                len(found) >= p.num_candidates
+                or start >= n
+                or (max_chunks and k_chunk >= max_chunks)
+            ):
                 break
             sl = slice(start, min(stop, n))
             Ai, Xi, Ci = cand["A"][sl], cand["X"][sl], cand["C"][sl]
             R = np.stack((Xi, _cross_rows(Ai, Xi), Ai), axis=2)  # (n, 3, 3), columns x, y, z
             # the approach line through the centre can pass beside the part the pads
             # reach (a tilted hand over a bottle's neck): recentre moves the hand over it
-            ok, positions, why, openings = placer.place(R, cand["O"][sl], Ci, recentre=p.recentre_pads)
+            ok, positions, why, openings = placer.place(
+                R, cand["O"][sl], Ci, recentre=p.recentre_pads
+            )
             for w in why[~ok]:
                 reasons[w] = reasons.get(w, 0) + 1
             free = np.flatnonzero(ok)
@@ -775,30 +899,53 @@ class GraspEstimator:
                 continue
             # each free hand against the better ones: those found before, and this chunk's
             T_found = np.array([f.T_WG for f in found]).reshape(-1, 4, 4)
-            same_found = _same_grasps(positions[free], R[free], T_found[:, :3, 3], T_found[:, :3, :3]).any(axis=1)
+            same_found = _same_grasps(
+                positions[free], R[free], T_found[:, :3, 3], T_found[:, :3, :3]
+            ).any(axis=1)
             same_here = _same_grasps(positions[free], R[free], positions[free], R[free])
             kept: list[int] = []
             for i, k in enumerate(free.tolist()):
                 if same_found[i] or same_here[i, kept].any():
-                    reasons["same as a better candidate"] = reasons.get("same as a better candidate", 0) + 1
+                    reasons["same as a better candidate"] = (
+                        reasons.get("same as a better candidate", 0) + 1
+                    )
                     continue
                 kept.append(i)
                 j = start + k
                 T = make_transform(R[k], positions[k])
-                found.append(Grasp(T, float(openings[k]), ell, float(cand["elevation"][j]), float(cand["yaw"][j]),
-                                   float(cand["cost"][j]), closing_axis=int(cand["axis"][j]),
-                                   depth_shift=float(-(positions[k] - Ci[k]) @ Ai[k]), mode="adaptive",
-                                   gripper=g))
+                found.append(
+                    Grasp(
+                        T,
+                        float(openings[k]),
+                        ell,
+                        float(cand["elevation"][j]),
+                        float(cand["yaw"][j]),
+                        float(cand["cost"][j]),
+                        closing_axis=int(cand["axis"][j]),
+                        depth_shift=float(-(positions[k] - Ci[k]) @ Ai[k]),
+                        mode="adaptive",
+                        gripper=g,
+                    )
+                )
                 if len(found) >= p.num_candidates:
                     break
 
-    def _adaptive(self, tgt, ell: Ellipsoid, nbr: np.ndarray, T_WB, surroundings: Surroundings,
-                  observed: np.ndarray | None = None) -> Grasp:
+    def _adaptive(
+        self,
+        tgt,
+        ell: Ellipsoid,
+        nbr: np.ndarray,
+        T_WB,
+        surroundings: Surroundings,
+        observed: np.ndarray | None = None,
+    ) -> Grasp:
         p, g = self.params, self.params.gripper
         preferred = self._preferred_directions(T_WB, surroundings)
         found: list[Grasp] = []
         reasons: dict[str, int] = {}
-        closings, widths, openings_c, nearest_axis, u, smallest, sigma = self._closing_directions(tgt, ell, preferred)
+        closings, widths, openings_c, nearest_axis, u, smallest, sigma = self._closing_directions(
+            tgt, ell, preferred
+        )
         n_tried, closest = 0, np.inf
         whole = ""
         if closings.shape[0]:
@@ -809,58 +956,114 @@ class GraspEstimator:
             low = False
             if surroundings.has_plane:
                 h = surroundings.height(tgt[:: max(1, tgt.shape[0] // 512)])
-                low = float(np.partition(h, int(0.98 * (h.size - 1)))[int(0.98 * (h.size - 1))]) < g.pad_length
+                low = (
+                    float(np.partition(h, int(0.98 * (h.size - 1)))[int(0.98 * (h.size - 1))])
+                    < g.pad_length
+                )
             if low:
                 level = np.abs(closings @ surroundings.normal) <= np.sin(np.radians(3.0))
                 if level.any():
                     closings, widths, openings_c, nearest_axis, u = (
-                        closings[level], widths[level], openings_c[level], nearest_axis[level], u[level])
-            cand = self._candidates(closings, widths, openings_c, nearest_axis, u, ell, ell.center, nbr, T_WB,
-                                    surroundings, preferred, max_tilt=p.part_max_tilt if low else None)
+                        closings[level],
+                        widths[level],
+                        openings_c[level],
+                        nearest_axis[level],
+                        u[level],
+                    )
+            cand = self._candidates(
+                closings,
+                widths,
+                openings_c,
+                nearest_axis,
+                u,
+                ell,
+                ell.center,
+                nbr,
+                T_WB,
+                surroundings,
+                preferred,
+                max_tilt=p.part_max_tilt if low else None,
+            )
             n_tried, closest = len(cand["A"]), cand["closest"]
             # the noise on the target: the larger of the support's sigma and the points' spread
             # about the ellipsoid (which also holds the ellipsoid's misfit: the whole-object check
             # in the placement is a veto of gross errors, not a fine one)
             noise = max(surroundings.noise, sigma)
-            self._place(cand, tgt, ell, surroundings, found, reasons, noise=noise, observed=observed)
+            self._place(
+                cand, tgt, ell, surroundings, found, reasons, noise=noise, observed=observed
+            )
         else:
-            whole = (f"object too wide for the gripper: smallest width {smallest:.3g} m + margin "
-                     f"{g.width_margin:.3g} m > opening {g.max_opening:.3g} m of {g.name}")
+            whole = (
+                f"object too wide for the gripper: smallest width {smallest:.3g} m + margin "
+                f"{g.width_margin:.3g} m > opening {g.max_opening:.3g} m of {g.name}"
+            )
         n_parts = 0
         spacing = _spacing(tgt) if not found else 0.0
         if not found and spacing > 0.5 * g.pad_width:
             whole += ("; " if whole else "") + (
                 f"the target cloud is too sparse to look for a part to hold (points {1e3 * spacing:.0f} mm "
-                f"apart; a part needs them closer than half a pad, {0.5e3 * g.pad_width:.0f} mm)")
+                f"apart; a part needs them closer than half a pad, {0.5e3 * g.pad_width:.0f} mm)"
+            )
         elif not found and not surroundings.has_plane:
             whole += ("; " if whole else "") + (
                 "no support plane was found under it, so no part of it is looked for (a part's "
-                "grasp relies on the object being solid down to its support)")
+                "grasp relies on the object being solid down to its support)"
+            )
         elif not found:
             # no grasp of the whole: one of a part the gripper can hold (a handle, a rim, a grip,
             # a flat object's edge), approached within part_max_tilt of the support's normal (a
             # tilted hand on a part holds it by an edge); first where the object's footprint on
             # its support is narrow, then on slabs of the cloud
-            sources = [list(_footprint_parts(tgt, surroundings, g, spacing, p.collision_clearance)),
-                       list(_parts(tgt, min_points=max(20, tgt.shape[0] // 40)))]
+            sources = [
+                list(_footprint_parts(tgt, surroundings, g, spacing, p.collision_clearance)),
+                list(_parts(tgt, min_points=max(20, tgt.shape[0] // 40))),
+            ]
             for parts in sources:
                 cands = []
                 for part_centre, part_ell, part_pts, closing in parts:
                     n_parts += 1
                     if closing is None:
-                        pc, pw, po, pn, pu, _, _ = self._closing_directions(part_pts, part_ell, preferred, part=True)
+                        pc, pw, po, pn, pu, _, _ = self._closing_directions(
+                            part_pts, part_ell, preferred, part=True
+                        )
                     else:
-                        pc, pw, po, pn, pu = self._footprint_closings(part_pts, part_centre, closing, surroundings)
+                        pc, pw, po, pn, pu = self._footprint_closings(
+                            part_pts, part_centre, closing, surroundings
+                        )
                     if pc.shape[0]:
-                        cands.append(self._candidates(pc, pw, po, pn, pu, ell, part_centre, nbr, T_WB, surroundings,
-                                                      preferred, max_tilt=p.part_max_tilt))
+                        cands.append(
+                            self._candidates(
+                                pc,
+                                pw,
+                                po,
+                                pn,
+                                pu,
+                                ell,
+                                part_centre,
+                                nbr,
+                                T_WB,
+                                surroundings,
+                                preferred,
+                                max_tilt=p.part_max_tilt,
+                            )
+                        )
                 if not cands:
                     continue
                 cand = _merge_candidates(cands)
                 n_tried += len(cand["A"])
                 closest = min(closest, cand["closest"])
-                self._place(cand, tgt, ell, surroundings, found, reasons, max_chunks=8, part=True, noise=spacing,
-                            observed=observed)
+                self._place(
+                    cand,
+                    tgt,
+                    ell,
+                    surroundings,
+                    found,
+                    reasons,
+                    max_chunks=8,
+                    part=True,
+                    noise=spacing,
+                    observed=observed,
+                )
                 if found:
                     break
             found.sort(key=lambda gr: gr.cost)
@@ -871,9 +1074,15 @@ class GraspEstimator:
                     + f"no candidate within the approach cone ({np.degrees(p.approach_cone.half_angle):.1f} deg "
                     f"about {np.round(p.approach_cone.direction, 3).tolist()}): the closest feasible approach "
                     f"is {np.degrees(closest):.1f} deg away"
-                    + (" (approaches from below the support are not feasible)" if surroundings.has_plane else "")
+                    + (
+                        " (approaches from below the support are not feasible)"
+                        if surroundings.has_plane
+                        else ""
+                    )
                 )
-            detail = ", ".join(f"{k}: {v}" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1]))
+            detail = ", ".join(
+                f"{k}: {v}" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1])
+            )
             raise GraspEstimationError(
                 (whole + "; and " if whole else "")
                 + f"no collision-free grasp of {'the object or of any' if not whole else 'any'} of its "
@@ -896,7 +1105,9 @@ _SAME_ANGLE = np.radians(5.0)
 def _same_grasp(T1: np.ndarray, T2: np.ndarray) -> bool:
     """True when two grasps are within 5 mm and 5 degrees (a parallel hand turned half a
     turn about its approach is the same hand)."""
-    return bool(_same_grasps(T1[None, :3, 3], T1[None, :3, :3], T2[None, :3, 3], T2[None, :3, :3])[0, 0])
+    return bool(
+        _same_grasps(T1[None, :3, 3], T1[None, :3, :3], T2[None, :3, 3], T2[None, :3, :3])[0, 0]
+    )
 
 
 def _same_grasps(p_a: np.ndarray, R_a: np.ndarray, p_b: np.ndarray, R_b: np.ndarray) -> np.ndarray:
@@ -934,8 +1145,15 @@ def _merge_candidates(cands: list[dict]) -> dict:
     return out
 
 
-def _footprint_parts(points: np.ndarray, support, g: GripperSpec, spacing: float, clearance: float,
-                     cell: float = 0.002, max_parts: int = 32):
+def _footprint_parts(
+    points: np.ndarray,
+    support,
+    g: GripperSpec,
+    spacing: float,
+    clearance: float,
+    cell: float = 0.002,
+    max_parts: int = 32,
+):
     """Narrow places of the target's footprint on its support: where a gripper can close
     across the object from above (a handle, a grip, a rim, the width of a flat object).
 
@@ -962,7 +1180,7 @@ def _footprint_parts(points: np.ndarray, support, g: GripperSpec, spacing: float
     lo = ij.min(axis=0) - border
     ij -= lo
     shape = tuple(ij.max(axis=0) + border + 1)
-    if shape[0] * shape[1] > 250_000:          # > 1 m x 1 m at 2 mm: not an object to hold by a part
+    if shape[0] * shape[1] > 250_000:  # > 1 m x 1 m at 2 mm: not an object to hold by a part
         return
     occ = np.zeros(shape, dtype=bool)
     occ[ij[:, 0], ij[:, 1]] = True
@@ -970,11 +1188,16 @@ def _footprint_parts(points: np.ndarray, support, g: GripperSpec, spacing: float
     np.maximum.at(top, (ij[:, 0], ij[:, 1]), h)
     # gaps between the points (a random sample leaves holes of a few times its spacing)
     close = max(2, int(np.ceil(3.0 * spacing / cell)))
-    occ = ndimage.binary_closing(occ, structure=np.ones((3, 3), bool), iterations=close, border_value=0)
+    occ = ndimage.binary_closing(
+        occ, structure=np.ones((3, 3), bool), iterations=close, border_value=0
+    )
     dist, (ni, nj) = ndimage.distance_transform_edt(occ, return_indices=True)
     half = dist * cell
-    ridge = ((dist >= ndimage.maximum_filter(dist, size=3) - 1e-9) & (half >= 2 * cell)
-             & (2 * half + 2 * clearance <= g.max_opening))
+    ridge = (
+        (dist >= ndimage.maximum_filter(dist, size=3) - 1e-9)
+        & (half >= 2 * cell)
+        & (2 * half + 2 * clearance <= g.max_opening)
+    )
     ci, cj = np.nonzero(ridge)
     if ci.size == 0:
         return
@@ -1055,9 +1278,16 @@ class _HandPlacer:
     max_target_points = 600
     max_part_points = 2400
 
-    def __init__(self, hand: HandModel, surroundings: Surroundings, target: np.ndarray,
-                 p: GraspEstimatorParams, part: bool = False, noise: float = 0.0,
-                 observed: np.ndarray | None = None):
+    def __init__(
+        self,
+        hand: HandModel,
+        surroundings: Surroundings,
+        target: np.ndarray,
+        p: GraspEstimatorParams,
+        part: bool = False,
+        noise: float = 0.0,
+        observed: np.ndarray | None = None,
+    ):
         self.hand, self.g, self.p, self.surroundings = hand, hand.gripper, p, surroundings
         self.part = part
         # the points the camera saw (not the single view's completion): how high the object
@@ -1078,8 +1308,11 @@ class _HandPlacer:
         self.grow = 0.5 * float(noise) * np.sqrt(stride) if part else 0.0
         self.target = target[::stride]
         # the target rests on the support too: it is solid below what is seen of it
-        self.target_columns = (np.maximum(surroundings.height(self.target), 0.0) if surroundings.has_plane
-                               else np.zeros(self.target.shape[0]))
+        self.target_columns = (
+            np.maximum(surroundings.height(self.target), 0.0)
+            if surroundings.has_plane
+            else np.zeros(self.target.shape[0])
+        )
 
     def _housing_shift(self, T: np.ndarray, D: np.ndarray, widen: float = 0.0) -> np.ndarray:
         """How far back (<= 0, along z_G) the hand must stay for its housing (``widen`` wider
@@ -1088,8 +1321,15 @@ class _HandPlacer:
         g = self.g
         hx, hy = 0.5 * g.housing[0], 0.5 * g.housing[1] + widen
         top = g.tip_offset - g.finger_length
-        lo, _ = segment_box_shifts(T.transpose(1, 0, 2), D.T[:, :, None], self.target_columns, (-hx, hx),
-                                   (-hy, hy), (top - g.housing[2], top), self.p.collision_clearance)
+        lo, _ = segment_box_shifts(
+            T.transpose(1, 0, 2),
+            D.T[:, :, None],
+            self.target_columns,
+            (-hx, hx),
+            (-hy, hy),
+            (top - g.housing[2], top),
+            self.p.collision_clearance,
+        )
         return np.minimum(0.0, lo.min(axis=1) - 1e-7)
 
     def _across(self, T: np.ndarray, shifts: np.ndarray, openings: np.ndarray) -> np.ndarray:
@@ -1101,8 +1341,12 @@ class _HandPlacer:
         n = T.shape[0]
         rows = np.arange(n)
         tz, ty = T[:, 2], T[:, 1]
-        band = ((tz >= (shifts - g.tip_offset)[:, None]) & (tz <= (shifts + g.tip_offset)[:, None])
-                & (np.abs(T[:, 0]) < 0.5 * openings[:, None]) & (np.abs(ty) <= 2.5 * g.pad_width))
+        band = (
+            (tz >= (shifts - g.tip_offset)[:, None])
+            & (tz <= (shifts + g.tip_offset)[:, None])
+            & (np.abs(T[:, 0]) < 0.5 * openings[:, None])
+            & (np.abs(ty) <= 2.5 * g.pad_width)
+        )
         nb = band.sum(axis=1)
         yb = np.sort(np.where(band, ty, np.inf), axis=1)
         j_lo = (0.02 * np.maximum(nb - 1, 0)).astype(int)
@@ -1111,7 +1355,9 @@ class _HandPlacer:
         across = np.clip(across, -g.pad_width, g.pad_width)
         return np.where(np.abs(across) > 0.1 * g.pad_width, across, 0.0)
 
-    def place(self, R: np.ndarray, openings: np.ndarray, centres: np.ndarray, recentre: bool = False):
+    def place(
+        self, R: np.ndarray, openings: np.ndarray, centres: np.ndarray, recentre: bool = False
+    ):
         """For rotations R (n, 3, 3), pad openings (n,) and centres (n, 3) the approach lines
         pass through: (ok (n,), origins (n, 3), reasons (n,), openings (n,)): where each
         hand's G sits, and the opening, widened where the target needs it."""
@@ -1140,7 +1386,9 @@ class _HandPlacer:
             mid = np.where(np.isfinite(x_lo), 0.5 * (x_lo + x_hi), 0.0)
             offset[:, 0] = np.where(np.abs(mid) > 1e-3, mid, 0.0)
             T[:, 0] -= offset[:, 0:1]
-            openings = np.maximum(openings, np.where(np.isfinite(x_lo), x_hi - x_lo + g.width_margin, 0.0))
+            openings = np.maximum(
+                openings, np.where(np.isfinite(x_lo), x_hi - x_lo + g.width_margin, 0.0)
+            )
             openings = np.minimum(openings, g.max_opening)
             s_hi = self._housing_shift(T, D, widen)
         origins = centres + (R @ offset[:, :, None])[:, :, 0]
@@ -1170,13 +1418,18 @@ class _HandPlacer:
         def needed(idx):
             at = np.where(np.isfinite(shifts[idx]), shifts[idx], s_hi[idx])
             if self.part:
-                return hand.finger_gap(T[idx], D[idx], self.target_columns, at, openings[idx], grow=self.grow)
+                return hand.finger_gap(
+                    T[idx], D[idx], self.target_columns, at, openings[idx], grow=self.grow
+                )
             x_lo, x_hi = hand.sweep_extent(T[idx], D[idx], self.target_columns, at)
             half = np.fmax(np.abs(x_lo), np.abs(x_hi)) - self.noise
             # the margin is what the opening should leave; the fingers need only the clearance
             need = np.where(np.isfinite(half), 2.0 * half + g.width_margin, 0.0)
-            return np.where(need - g.width_margin + 2.0 * p.collision_clearance <= g.max_opening,
-                            np.minimum(need, g.max_opening), np.nan)
+            return np.where(
+                need - g.width_margin + 2.0 * p.collision_clearance <= g.max_opening,
+                np.minimum(need, g.max_opening),
+                np.nan,
+            )
 
         # the whole object: where its opening was clamped to the stroke (elsewhere the opening
         # already clears the points, see _widths_along)
@@ -1186,9 +1439,12 @@ class _HandPlacer:
         redo = np.flatnonzero(np.isfinite(need) & (need > openings + 1e-9))
         if redo.size:
             openings[redo] = need[redo]
-            s_top[redo] = np.minimum(s_hi[redo], hand.plane_limit(R[redo], origins[redo], openings[redo], surr))
-            shifts[redo] = hand.free_shift(R[redo], origins[redo], openings[redo], surr, s_top[redo], s_lo[redo],
-                                           plane=False)
+            s_top[redo] = np.minimum(
+                s_hi[redo], hand.plane_limit(R[redo], origins[redo], openings[redo], surr)
+            )
+            shifts[redo] = hand.free_shift(
+                R[redo], origins[redo], openings[redo], surr, s_top[redo], s_lo[redo], plane=False
+            )
             need[redo] = needed(redo)
         too_narrow = ~np.isfinite(need) | (need > openings + 1e-9)
         placed = np.isfinite(shifts)
@@ -1206,7 +1462,9 @@ class _HandPlacer:
             near = placed & (tip_h < g.pad_length) & (R[:, :, 2] @ surr.normal < -0.5)
             if near.any():
                 Q = hand.local(R[near], tips[near], self.observed)
-                col = (np.abs(Q[:, 0]) < 0.5 * openings[near][:, None]) & (np.abs(Q[:, 1]) <= half_y)
+                col = (np.abs(Q[:, 0]) < 0.5 * openings[near][:, None]) & (
+                    np.abs(Q[:, 1]) <= half_y
+                )
                 cnt_o = col.sum(axis=1)
                 # the median height of what is seen between the pads: its top, as noise is symmetric
                 # (side walls seen pull it down: a low object is then judged thinner, not thicker)
@@ -1216,10 +1474,16 @@ class _HandPlacer:
                 thin[near] = (cnt_o < 5) | (med - tip_h[near] < p.min_contact_height)
         ok = placed & reach_ok & ~too_narrow & ~thin
         reasons = np.full(n, "", dtype=object)
-        reasons[thin] = "too thin where the pads close (they would touch less than min_contact_height of it)"
+        reasons[thin] = (
+            "too thin where the pads close (they would touch less than min_contact_height of it)"
+        )
         reasons[too_narrow] = "object wider than the stroke in the fingers' sweep"
         reasons[~reach_ok] = "pads would miss the object"
-        reasons[~placed & (s_top >= s_lo)] = "environment in the hand at every depth the pads reach the object"
-        reasons[~placed & (s_top < s_lo)] = "pads would miss the object (support or housing too close)"
+        reasons[~placed & (s_top >= s_lo)] = (
+            "environment in the hand at every depth the pads reach the object"
+        )
+        reasons[~placed & (s_top < s_lo)] = (
+            "pads would miss the object (support or housing too close)"
+        )
         reasons[cnt < 5] = "nothing between the pads"
         return ok, origins + shifts[:, None] * R[:, :, 2], reasons, openings

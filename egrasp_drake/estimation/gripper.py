@@ -20,7 +20,7 @@ validator.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -68,10 +68,23 @@ class GripperSpec:
     min_opening: float = 0.0
 
     def __post_init__(self):
-        for key in ("max_opening", "pad_length", "pad_width", "finger_thickness", "finger_length", "max_force"):
+        for key in (
+            "max_opening",
+            "pad_length",
+            "pad_width",
+            "finger_thickness",
+            "finger_length",
+            "max_force",
+        ):
             value = getattr(self, key)
-            if not (isinstance(value, (int, float, np.floating, np.integer)) and np.isfinite(value) and value > 0):
-                raise ValueError(f"GripperSpec {self.name!r}: {key} must be > 0 and finite, got {value!r}")
+            if not (
+                isinstance(value, (int, float, np.floating, np.integer))
+                and np.isfinite(value)
+                and value > 0
+            ):
+                raise ValueError(
+                    f"GripperSpec {self.name!r}: {key} must be > 0 and finite, got {value!r}"
+                )
         if self.finger_length < self.pad_length:
             raise ValueError(
                 f"GripperSpec {self.name!r}: finger_length {self.finger_length} < pad_length {self.pad_length}"
@@ -79,17 +92,25 @@ class GripperSpec:
         try:
             housing = tuple(float(h) for h in self.housing)
         except (TypeError, ValueError):
-            raise ValueError(f"GripperSpec {self.name!r}: housing must be three sizes (x, y, z) in m, "
-                             f"got {self.housing!r}") from None
+            raise ValueError(
+                f"GripperSpec {self.name!r}: housing must be three sizes (x, y, z) in m, "
+                f"got {self.housing!r}"
+            ) from None
         # NaN compares False with everything: test for what is valid, not for what is not
         if len(housing) != 3 or not all(np.isfinite(h) and h > 0 for h in housing):
-            raise ValueError(f"GripperSpec {self.name!r}: housing must be three finite sizes > 0, got {self.housing!r}")
+            raise ValueError(
+                f"GripperSpec {self.name!r}: housing must be three finite sizes > 0, got {self.housing!r}"
+            )
         object.__setattr__(self, "housing", housing)
         if not (np.isfinite(self.width_margin) and 0 <= self.width_margin < self.max_opening):
-            raise ValueError(f"GripperSpec {self.name!r}: width_margin {self.width_margin!r} out of [0, max_opening)")
+            raise ValueError(
+                f"GripperSpec {self.name!r}: width_margin {self.width_margin!r} out of [0, max_opening)"
+            )
         if not (np.isfinite(self.min_opening) and 0 <= self.min_opening < self.max_opening):
-            raise ValueError(f"GripperSpec {self.name!r}: min_opening {self.min_opening!r} must be in "
-                             f"[0, max_opening = {self.max_opening}) m")
+            raise ValueError(
+                f"GripperSpec {self.name!r}: min_opening {self.min_opening!r} must be in "
+                f"[0, max_opening = {self.max_opening}) m"
+            )
 
     @classmethod
     def custom(
@@ -103,7 +124,7 @@ class GripperSpec:
         housing: tuple[float, float, float] | None = None,
         max_force: float = 100.0,
         width_margin: float = 0.01,
-    ) -> "GripperSpec":
+    ) -> GripperSpec:
         """A gripper from its dimensions, with plausible defaults for the rest:
         fingers 1.5 pad lengths long and a housing a little wider than the
         fully open fingers."""
@@ -111,8 +132,17 @@ class GripperSpec:
             finger_length = 1.5 * pad_length
         if housing is None:
             housing = (max_opening + 2 * finger_thickness + 0.01, max(pad_width, 0.06), 0.10)
-        return cls(name, max_opening, pad_length, pad_width, finger_thickness, finger_length,
-                   tuple(float(h) for h in housing), max_force, width_margin)
+        return cls(
+            name,
+            max_opening,
+            pad_length,
+            pad_width,
+            finger_thickness,
+            finger_length,
+            tuple(float(h) for h in housing),
+            max_force,
+            width_margin,
+        )
 
     @property
     def tip_offset(self) -> float:
@@ -168,11 +198,16 @@ class GripperSpec:
         centres, half = self.hand_boxes([opening], shift)
         names = ("finger_left", "finger_right", "housing")
         boxes = [Box(name, centres[0, k], half[0, k]) for k, name in enumerate(names)]
-        boxes.append(Box("closing_region", np.array([0.0, 0.0, shift]),
-                         np.array([0.5 * opening, 0.5 * self.pad_width, 0.5 * self.pad_length])))
+        boxes.append(
+            Box(
+                "closing_region",
+                np.array([0.0, 0.0, shift]),
+                np.array([0.5 * opening, 0.5 * self.pad_width, 0.5 * self.pad_length]),
+            )
+        )
         return boxes
 
-    def with_(self, **changes) -> "GripperSpec":
+    def with_(self, **changes) -> GripperSpec:
         """A copy with some fields changed (e.g. ``AG95.with_(max_force=80)``)."""
         return replace(self, **changes)
 

@@ -99,9 +99,16 @@ class SupportFit:
         return points @ self.normal + self.offset
 
 
-def fit_support(points: np.ndarray, up, target: np.ndarray | None = None, max_tilt: float = np.radians(60.0),
-                max_gap: float = 0.30, threshold: float = 0.006, seed: int = 0,
-                max_points: int = 1200) -> SupportFit | None:
+def fit_support(
+    points: np.ndarray,
+    up,
+    target: np.ndarray | None = None,
+    max_tilt: float = np.radians(60.0),
+    max_gap: float = 0.30,
+    threshold: float = 0.006,
+    seed: int = 0,
+    max_points: int = 1200,
+) -> SupportFit | None:
     """The plane ``target`` rests on, among environment ``points`` (both (N, 3) in W), or None.
 
     RANSAC (:func:`~egrasp_drake.estimation.cloud.ransac_plane`, normal within ``max_tilt`` of ``up``)
@@ -126,8 +133,14 @@ def fit_support(points: np.ndarray, up, target: np.ndarray | None = None, max_ti
         return None
     try:
         # (the RANSAC core alone: the refits below replace fit_support_plane's own)
-        n, d, count = ransac_plane(cand[:: max(1, -(-cand.shape[0] // 384))], threshold, 48,
-                                   np.random.default_rng(seed), up, max_tilt=max_tilt)
+        n, d, count = ransac_plane(
+            cand[:: max(1, -(-cand.shape[0] // 384))],
+            threshold,
+            48,
+            np.random.default_rng(seed),
+            up,
+            max_tilt=max_tilt,
+        )
     except PointCloudError:
         return None
     if n @ up < 0.0:
@@ -199,9 +212,18 @@ class Surroundings:
         return points @ self.normal + self.offset
 
     @classmethod
-    def from_cloud(cls, points: np.ndarray, up=(0.0, 0.0, 1.0), target: np.ndarray | None = None,
-                   support: SupportFit | None | str = "fit", clearance: float = 0.0015, cell: float = 0.01,
-                   map_cell: float = 0.002, max_column: float = 0.20, **fit_options) -> "Surroundings":
+    def from_cloud(
+        cls,
+        points: np.ndarray,
+        up=(0.0, 0.0, 1.0),
+        target: np.ndarray | None = None,
+        support: SupportFit | None | str = "fit",
+        clearance: float = 0.0015,
+        cell: float = 0.01,
+        map_cell: float = 0.002,
+        max_column: float = 0.20,
+        **fit_options,
+    ) -> Surroundings:
         """The surroundings of ``target`` from environment ``points`` (both (N, 3) in W).
 
         ``support``: a :class:`SupportFit` (from :func:`fit_support`), None for
@@ -238,12 +260,27 @@ class Surroundings:
         tops, heights = cls._height_map(pts[resting], h[resting], n, d, uv_frame, map_cell)
         high = pts[keep & ~resting]
         if high.shape[0]:
-            tops, heights = np.concatenate((tops, high)), np.concatenate((heights, np.zeros(high.shape[0])))
-        return cls(tops, heights, n, d, sigma, band, 0.5 * np.sqrt(2.0) * map_cell, support.uncertainty,
-                   int((~keep).sum()), n_cells)
+            tops, heights = (
+                np.concatenate((tops, high)),
+                np.concatenate((heights, np.zeros(high.shape[0]))),
+            )
+        return cls(
+            tops,
+            heights,
+            n,
+            d,
+            sigma,
+            band,
+            0.5 * np.sqrt(2.0) * map_cell,
+            support.uncertainty,
+            int((~keep).sum()),
+            n_cells,
+        )
 
     @staticmethod
-    def _height_map(pts: np.ndarray, h: np.ndarray, n: np.ndarray, d: float, uv_frame: np.ndarray, cell: float):
+    def _height_map(
+        pts: np.ndarray, h: np.ndarray, n: np.ndarray, d: float, uv_frame: np.ndarray, cell: float
+    ):
         """The highest point of each ``cell`` of the plane, moved to the cell's centre, and its
         height (the column below it).  Any point of the cell lies within the cell's half
         diagonal, horizontally, of that column."""
@@ -266,14 +303,18 @@ class Surroundings:
         return centres @ uv_frame.T + np.outer(top_h - d, n), top_h
 
     @classmethod
-    def _points(cls, pts: np.ndarray, voxel: float = 0.003) -> "Surroundings":
+    def _points(cls, pts: np.ndarray, voxel: float = 0.003) -> Surroundings:
         """No support: the points as they are, or, beyond :data:`MAX_EXACT_POINTS`, one point
         per occupied ``voxel`` cube (its centre) with the boxes inflated by the cube's half
         diagonal: every point of a cell lies within that of its centre."""
         if pts.shape[0] <= MAX_EXACT_POINTS:
-            return cls(np.ascontiguousarray(pts, dtype=float).reshape(-1, 3), np.zeros(pts.shape[0]))
+            return cls(
+                np.ascontiguousarray(pts, dtype=float).reshape(-1, 3), np.zeros(pts.shape[0])
+            )
         keys = np.unique(np.floor(pts / voxel).astype(np.int64), axis=0)
-        return cls((keys + 0.5) * voxel, np.zeros(keys.shape[0]), inflation=0.5 * np.sqrt(3.0) * voxel)
+        return cls(
+            (keys + 0.5) * voxel, np.zeros(keys.shape[0]), inflation=0.5 * np.sqrt(3.0) * voxel
+        )
 
 
 def _clip_to_slab(t0, t1, q, d, lo, hi):
@@ -283,7 +324,7 @@ def _clip_to_slab(t0, t1, q, d, lo, hi):
     # positive d instead gives bounds far beyond any length, of the right signs (all t inside
     # the slab, none outside it), and keeps every bound finite
     d_safe = np.where(np.abs(d) < 1e-12, 1e-200, d)
-    ta, tb = (lo - q) / d_safe, (hi - q) / d_safe   # q + t d = bound
+    ta, tb = (lo - q) / d_safe, (hi - q) / d_safe  # q + t d = bound
     return np.maximum(t0, np.minimum(ta, tb)), np.minimum(t1, np.maximum(ta, tb))
 
 
@@ -357,8 +398,9 @@ class HandModel:
         half_y = max(0.5 * g.pad_width, 0.5 * g.housing[1]) + c
         # how far a column moves across x_G, y_G along its length
         reach = np.outer(np.hypot(D[:, 0], D[:, 1]), L)
-        near = ((np.abs(xy[:, 0] - o_local[:, 0:1]) <= half_x[:, None] + reach)
-                & (np.abs(xy[:, 1] - o_local[:, 1:2]) <= half_y + reach))
+        near = (np.abs(xy[:, 0] - o_local[:, 0:1]) <= half_x[:, None] + reach) & (
+            np.abs(xy[:, 1] - o_local[:, 1:2]) <= half_y + reach
+        )
         k, j = np.nonzero(near)
         z = loc[k, 2, j] - o_local[k, 2]
         q = (xy[k, 0, j] - o_local[k, 0], xy[k, 1, j] - o_local[k, 1], z)
@@ -375,15 +417,24 @@ class HandModel:
         c = self.clearance + surroundings.inflation
         tip, fl, hz = g.tip_offset, g.finger_length, g.housing[2]
         col_x = 0.5 * openings[k] + g.finger_thickness
-        lo_c, hi_c = segment_box_shifts(q, dvec, L, (-col_x, col_x), (-0.5 * g.pad_width, 0.5 * g.pad_width),
-                                        (tip - fl, tip), c)
+        lo_c, hi_c = segment_box_shifts(
+            q, dvec, L, (-col_x, col_x), (-0.5 * g.pad_width, 0.5 * g.pad_width), (tip - fl, tip), c
+        )
         hx, hy = 0.5 * g.housing[0], 0.5 * g.housing[1]
-        lo_h, hi_h = segment_box_shifts(q, dvec, L, (-hx, hx), (-hy, hy), (tip - fl - hz, tip - fl), c)
+        lo_h, hi_h = segment_box_shifts(
+            q, dvec, L, (-hx, hx), (-hy, hy), (tip - fl - hz, tip - fl), c
+        )
         return np.concatenate((k, k)), np.concatenate((lo_c, lo_h)), np.concatenate((hi_c, hi_h))
 
     @staticmethod
-    def highest_free(k: np.ndarray, lo: np.ndarray, hi: np.ndarray, s_hi: np.ndarray, s_lo: np.ndarray,
-                     max_steps: int = 48) -> np.ndarray:
+    def highest_free(
+        k: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        s_hi: np.ndarray,
+        s_lo: np.ndarray,
+        max_steps: int = 48,
+    ) -> np.ndarray:
         """(n,): for each hand, the largest s in [s_lo, s_hi] inside none of its intervals
         [lo, hi] (those with index k); NaN where there is none.  Steps below each interval that
         holds s in turn."""
@@ -409,23 +460,43 @@ class HandModel:
             s = np.where(stuck, -np.inf, s)
         return np.where(np.isfinite(s) & (s >= s_lo), s, np.nan)
 
-    def free_shift(self, R: np.ndarray, origins: np.ndarray, openings: np.ndarray, surroundings: Surroundings,
-                   s_hi: np.ndarray, s_lo: np.ndarray, plane: bool = True) -> np.ndarray:
+    def free_shift(
+        self,
+        R: np.ndarray,
+        origins: np.ndarray,
+        openings: np.ndarray,
+        surroundings: Surroundings,
+        s_hi: np.ndarray,
+        s_lo: np.ndarray,
+        plane: bool = True,
+    ) -> np.ndarray:
         """(n,): the largest shift s along z_G in [s_lo, s_hi] at which the hand passes the
         contract (no obstacle segment in its inflated boxes, clear of the support plane);
         NaN where there is none.  ``plane=False``: ``s_hi`` already holds :meth:`plane_limit`."""
-        s_top = np.minimum(s_hi, self.plane_limit(R, origins, openings, surroundings)) if plane else s_hi
+        s_top = (
+            np.minimum(s_hi, self.plane_limit(R, origins, openings, surroundings))
+            if plane
+            else s_hi
+        )
         if surroundings.points.shape[0] == 0:
             return np.where(s_top >= s_lo, s_top, np.nan)
         k, lo, hi = self.forbidden_shifts(R, origins, openings, surroundings)
         return self.highest_free(k, lo, hi, s_top, s_lo)
 
-    def free_run(self, R: np.ndarray, origins: np.ndarray, openings: np.ndarray, surroundings: Surroundings,
-                 s_end: float) -> np.ndarray:
+    def free_run(
+        self,
+        R: np.ndarray,
+        origins: np.ndarray,
+        openings: np.ndarray,
+        surroundings: Surroundings,
+        s_end: float,
+    ) -> np.ndarray:
         """(n,): the largest s in [0, s_end] such that the hand passes the contract all along
         its push from shift 0 to s (GPD's "deepen while free"); NaN where it does not at 0."""
         n = R.shape[0]
-        s = np.minimum(np.full(n, float(s_end)), self.plane_limit(R, origins, openings, surroundings))
+        s = np.minimum(
+            np.full(n, float(s_end)), self.plane_limit(R, origins, openings, surroundings)
+        )
         if surroundings.points.shape[0]:
             k, lo, hi = self.forbidden_shifts(R, origins, openings, surroundings)
             at_start = np.zeros(n, dtype=bool)
@@ -436,8 +507,9 @@ class HandModel:
             s = np.where(at_start, -np.inf, np.minimum(s, first - 1e-7))
         return np.where(s >= 0, s, np.nan)
 
-    def plane_limit(self, R: np.ndarray, origins: np.ndarray, openings: np.ndarray,
-                    surroundings: Surroundings) -> np.ndarray:
+    def plane_limit(
+        self, R: np.ndarray, origins: np.ndarray, openings: np.ndarray, surroundings: Surroundings
+    ) -> np.ndarray:
         """(n,): the largest shift along z_G at which every corner of the hand stays the
         clearance (and the plane's uncertainty) above the support plane: +inf without a plane,
         -inf for an approach from the support's far side or one parallel to it that is already
@@ -453,19 +525,35 @@ class HandModel:
         am = np.abs(m)
         tip = g.tip_offset
         z_col, z_hou = tip - 0.5 * g.finger_length, tip - g.finger_length - 0.5 * g.housing[2]
-        low_col = z_col * m[:, 2] - (am[:, 0] * (0.5 * openings + g.finger_thickness)
-                                     + am[:, 1] * (0.5 * g.pad_width) + am[:, 2] * (0.5 * g.finger_length))
+        low_col = z_col * m[:, 2] - (
+            am[:, 0] * (0.5 * openings + g.finger_thickness)
+            + am[:, 1] * (0.5 * g.pad_width)
+            + am[:, 2] * (0.5 * g.finger_length)
+        )
         low_hou = z_hou * m[:, 2] - (am @ (0.5 * np.asarray(g.housing, dtype=float)))
-        h_min = (np.minimum(low_col, low_hou) + origins @ nrm + surroundings.offset
-                 - self.clearance - surroundings.uncertainty)
+        h_min = (
+            np.minimum(low_col, low_hou)
+            + origins @ nrm
+            + surroundings.offset
+            - self.clearance
+            - surroundings.uncertainty
+        )
         a_n = m[:, 2]  # the approach along the normal: < 0 comes down onto the support
         down = a_n < -1e-9
         # a nanometre inside the limit, so that a hand placed at it passes the test there
-        limit = np.where(down, (h_min - 1e-9) / np.where(down, -a_n, 1.0), np.where(h_min >= 0, np.inf, -np.inf))
+        limit = np.where(
+            down, (h_min - 1e-9) / np.where(down, -a_n, 1.0), np.where(h_min >= 0, np.inf, -np.inf)
+        )
         return np.where(a_n > 1e-9, -np.inf, limit)
 
-    def sweep_segments(self, Q: np.ndarray, D: np.ndarray, columns: np.ndarray, shifts: np.ndarray,
-                       grow: float = 0.0):
+    def sweep_segments(
+        self,
+        Q: np.ndarray,
+        D: np.ndarray,
+        columns: np.ndarray,
+        shifts: np.ndarray,
+        grow: float = 0.0,
+    ):
         """The parts of segments within the fingers' sweep: the slab |y_G| <= pad_width / 2 +
         clearance (+ ``grow``), with z_G over the fingers' length at each hand's shift.
 
@@ -479,8 +567,10 @@ class HandModel:
         tip = shifts[:, None] + g.tip_offset
         t0 = np.zeros((n, m))
         t1 = np.broadcast_to(columns, (n, m)).astype(float)
-        for k, (lo_k, hi_k) in ((1, (-0.5 * g.pad_width - c, 0.5 * g.pad_width + c)),
-                                (2, (tip - g.finger_length - c, tip + c))):
+        for k, (lo_k, hi_k) in (
+            (1, (-0.5 * g.pad_width - c, 0.5 * g.pad_width + c)),
+            (2, (tip - g.finger_length - c, tip + c)),
+        ):
             t0, t1 = _clip_to_slab(t0, t1, Q[:, k], D[:, k][:, None], lo_k, hi_k)
         meets = t0 <= t1
         dx = D[:, 0][:, None]
@@ -488,8 +578,15 @@ class HandModel:
         xb = Q[:, 0] + t1 * dx
         return xa, xb, meets
 
-    def sweep_extent(self, Q: np.ndarray, D: np.ndarray, columns: np.ndarray, shifts: np.ndarray,
-                     quantile: float = 0.02, grow: float = 0.0):
+    def sweep_extent(
+        self,
+        Q: np.ndarray,
+        D: np.ndarray,
+        columns: np.ndarray,
+        shifts: np.ndarray,
+        quantile: float = 0.02,
+        grow: float = 0.0,
+    ):
         """Where along x_G segments reach within the fingers' sweep (:meth:`sweep_segments`):
         (x_lo, x_hi), the ``quantile`` and 1 - ``quantile`` of the x_G they span (robust to a
         few noisy points), NaN where none enters it.  Pads centred at (x_lo + x_hi) / 2 clear
@@ -506,8 +603,14 @@ class HandModel:
         none = count == 0
         return np.where(none, np.nan, x_lo), np.where(none, np.nan, x_hi)
 
-    def sweep_run(self, Q: np.ndarray, D: np.ndarray, columns: np.ndarray, shifts: np.ndarray,
-                  grow: float = 0.0):
+    def sweep_run(
+        self,
+        Q: np.ndarray,
+        D: np.ndarray,
+        columns: np.ndarray,
+        shifts: np.ndarray,
+        grow: float = 0.0,
+    ):
         """(x_lo, x_hi), each (n,): the run of what lies in the fingers' sweep
         (:meth:`sweep_segments`) joined to the closing centre along x_G, ended by a gap a
         finger fits in (the hole of a ring, the loop of a handle); NaN where nothing is there."""
@@ -527,8 +630,16 @@ class HandModel:
             hi[k] = a[right[0]] if right.size else a[-1]
         return lo, hi
 
-    def finger_gap(self, Q: np.ndarray, D: np.ndarray, columns: np.ndarray, shifts: np.ndarray,
-                   openings: np.ndarray, grow: float = 0.0, tolerance: int = 2) -> np.ndarray:
+    def finger_gap(
+        self,
+        Q: np.ndarray,
+        D: np.ndarray,
+        columns: np.ndarray,
+        shifts: np.ndarray,
+        openings: np.ndarray,
+        grow: float = 0.0,
+        tolerance: int = 2,
+    ) -> np.ndarray:
         """(n,): the smallest opening, at least ``openings`` and within the stroke, at which no
         segment (:meth:`sweep_segments`) lies in either finger's slab (|x_G| from o/2 to
         o/2 + finger_thickness, with the clearance), NaN where there is none.  What lies beyond
@@ -568,6 +679,10 @@ class HandModel:
             reasons[np.unique(k[(lo <= 0) & (hi >= 0)])] = "environment inside the hand"
         if surroundings.has_plane:
             # (a nanometre of slack: a hand placed at plane_limit, which keeps one, passes here)
-            reasons[self.plane_limit(R, origins, openings, surroundings) < -1e-9] = "the hand reaches into the support"
-            reasons[R[:, :, 2] @ surroundings.normal > 1e-9] = "approach from the support's far side"
+            reasons[self.plane_limit(R, origins, openings, surroundings) < -1e-9] = (
+                "the hand reaches into the support"
+            )
+            reasons[R[:, :, 2] @ surroundings.normal > 1e-9] = (
+                "approach from the support's far side"
+            )
         return reasons == "", reasons

@@ -16,7 +16,8 @@ learned scorer, needs the ``learning`` extra).
 from __future__ import annotations
 
 import importlib
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 from .errors import GraspEstimationError
 from .grasp import Grasp, GraspEstimator, GraspEstimatorParams
@@ -46,7 +47,9 @@ _REGISTRY: dict[str, Callable[..., GraspMethod] | str] = {
     "pointnet": "egrasp_drake.learning.pointnet:make_pointnet",
 }
 
-_EXTRA_HINT = {"pointnet": "it needs the learning extra: pip install -e '.[learning]' (torch==2.13.0)"}
+_EXTRA_HINT = {
+    "pointnet": "it needs the learning extra: pip install -e '.[learning]' (torch==2.13.0)"
+}
 
 
 def register_method(name: str, factory: Callable[..., GraspMethod] | str) -> None:
@@ -70,6 +73,8 @@ def make_method(name: str, gripper: GripperSpec, **params) -> GraspMethod:
             factory = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as exc:
             hint = _EXTRA_HINT.get(name, f"{module} is not available")
-            raise GraspEstimationError(f"grasp method {name!r} cannot be loaded: {hint} ({exc})") from None
+            raise GraspEstimationError(
+                f"grasp method {name!r} cannot be loaded: {hint} ({exc})"
+            ) from None
         _REGISTRY[name] = factory
     return factory(gripper, **params)

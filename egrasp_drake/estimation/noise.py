@@ -128,7 +128,9 @@ class StereoDepthNoise:
         """Axial std in metres at depth ``z`` metres (see :func:`stereo_depth_sigma`)."""
         return stereo_depth_sigma(z, focal_px, self.baseline, self.subpixel)
 
-    def apply(self, depth, focal_px: float, seed: SeedLike = None, depth_scale: float | None = None) -> np.ndarray:
+    def apply(
+        self, depth, focal_px: float, seed: SeedLike = None, depth_scale: float | None = None
+    ) -> np.ndarray:
         """Return a noisy copy of ``depth`` as a float32 image in metres.
 
         ``depth`` is (H, W) (or Drake's (H, W, 1)) in metres, or an integer

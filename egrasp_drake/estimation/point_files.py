@@ -29,8 +29,24 @@ __all__ = ["PlyElement", "check_point_file", "read_ply_header", "read_pcd_header
 #: Header bytes read before giving up on finding its end.
 MAX_HEADER_BYTES = 1 << 16
 
-_PLY_SIZES = {"char": 1, "int8": 1, "uchar": 1, "uint8": 1, "short": 2, "int16": 2, "ushort": 2, "uint16": 2,
-              "int": 4, "int32": 4, "uint": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
+_PLY_SIZES = {
+    "char": 1,
+    "int8": 1,
+    "uchar": 1,
+    "uint8": 1,
+    "short": 2,
+    "int16": 2,
+    "ushort": 2,
+    "uint16": 2,
+    "int": 4,
+    "int32": 4,
+    "uint": 4,
+    "uint32": 4,
+    "float": 4,
+    "float32": 4,
+    "double": 8,
+    "float64": 8,
+}
 _STRUCT = {1: "B", 2: "H", 4: "I"}
 
 
@@ -52,8 +68,9 @@ class PlyElement:
 
 
 def _corrupt(label: str, why: str) -> PointCloudError:
-    return PointCloudError(f"{label} cannot be read: the file is truncated or corrupt ({why}); "
-                           "re-export or re-copy it")
+    return PointCloudError(
+        f"{label} cannot be read: the file is truncated or corrupt ({why}); re-export or re-copy it"
+    )
 
 
 def _header_lines(data, label: str, end: bytes) -> tuple[list[str], int]:
@@ -69,8 +86,11 @@ def _header_lines(data, label: str, end: bytes) -> tuple[list[str], int]:
         pos = nl + 1
         if line.split(" ")[0] == end.decode():
             return lines, pos
-    raise _corrupt(label, f"no complete header (no '{end.decode()}' line in its first "
-                          f"{min(len(data), MAX_HEADER_BYTES)} bytes)")
+    raise _corrupt(
+        label,
+        f"no complete header (no '{end.decode()}' line in its first "
+        f"{min(len(data), MAX_HEADER_BYTES)} bytes)",
+    )
 
 
 def _int(text: str, label: str, what: str) -> int:
@@ -97,9 +117,16 @@ def read_ply_header(data, label: str) -> tuple[str, list[PlyElement], int]:
         if words[0] == "format" and len(words) >= 2:
             fmt = words[1]
         elif words[0] == "element" and len(words) == 3:
-            elements.append(PlyElement(words[1], _int(words[2], label, f"element {words[1]} count")))
+            elements.append(
+                PlyElement(words[1], _int(words[2], label, f"element {words[1]} count"))
+            )
         elif words[0] == "property" and elements:
-            if words[1] == "list" and len(words) == 5 and words[2] in _PLY_SIZES and words[3] in _PLY_SIZES:
+            if (
+                words[1] == "list"
+                and len(words) == 5
+                and words[2] in _PLY_SIZES
+                and words[3] in _PLY_SIZES
+            ):
                 elements[-1].properties.append((_PLY_SIZES[words[2]], _PLY_SIZES[words[3]]))
             elif len(words) == 3 and words[1] in _PLY_SIZES:
                 elements[-1].properties.append(_PLY_SIZES[words[1]])
@@ -141,13 +168,18 @@ def _check_ply(data, label: str) -> int:
     if vertex is None:
         raise _corrupt(label, "its header declares no 'element vertex'")
     if fmt == "ascii":
-        before = sum(e.count for e in elements[:elements.index(vertex)])
-        _check_ascii_rows(data, start, before, vertex.count, len(vertex.properties), label, "vertices")
+        before = sum(e.count for e in elements[: elements.index(vertex)])
+        _check_ascii_rows(
+            data, start, before, vertex.count, len(vertex.properties), label, "vertices"
+        )
         return vertex.count
     end = _ply_binary_end(data, start, elements, fmt, label)
     if end > len(data):
-        raise _corrupt(label, f"its header declares {vertex.count} vertices, which need {end - start} bytes "
-                              f"after the header, but only {len(data) - start} bytes follow it")
+        raise _corrupt(
+            label,
+            f"its header declares {vertex.count} vertices, which need {end - start} bytes "
+            f"after the header, but only {len(data) - start} bytes follow it",
+        )
     return vertex.count
 
 
@@ -172,11 +204,19 @@ def _check_pcd(data, label: str) -> int:
     sizes = [_int(s, label, "SIZE") for s in fields["SIZE"]]
     counts = [_int(c, label, "COUNT") for c in fields.get("COUNT", ["1"] * len(names))]
     if not len(names) == len(sizes) == len(counts):
-        raise _corrupt(label, f"its header has {len(names)} FIELDS but {len(sizes)} SIZE and {len(counts)} COUNT")
-    width, height = _int(fields["WIDTH"][0], label, "WIDTH"), _int(fields["HEIGHT"][0], label, "HEIGHT")
+        raise _corrupt(
+            label,
+            f"its header has {len(names)} FIELDS but {len(sizes)} SIZE and {len(counts)} COUNT",
+        )
+    width, height = (
+        _int(fields["WIDTH"][0], label, "WIDTH"),
+        _int(fields["HEIGHT"][0], label, "HEIGHT"),
+    )
     points = _int(fields.get("POINTS", [str(width * height)])[0], label, "POINTS")
     if points != width * height:
-        raise _corrupt(label, f"its header declares POINTS {points} but WIDTH x HEIGHT = {width} x {height}")
+        raise _corrupt(
+            label, f"its header declares POINTS {points} but WIDTH x HEIGHT = {width} x {height}"
+        )
     row = sum(s * c for s, c in zip(sizes, counts))
     kind = fields["DATA"][0].lower()
     body = len(data) - start
@@ -184,24 +224,36 @@ def _check_pcd(data, label: str) -> int:
         _check_ascii_rows(data, start, 0, points, sum(counts), label, "points")
     elif kind == "binary":
         if body < points * row:
-            raise _corrupt(label, f"its header declares {points} points of {row} bytes ({points * row} bytes) "
-                                  f"but only {body} bytes follow it")
+            raise _corrupt(
+                label,
+                f"its header declares {points} points of {row} bytes ({points * row} bytes) "
+                f"but only {body} bytes follow it",
+            )
     elif kind == "binary_compressed":
         if body < 8:
-            raise _corrupt(label, f"its compressed block has no size words ({body} bytes after the header)")
+            raise _corrupt(
+                label, f"its compressed block has no size words ({body} bytes after the header)"
+            )
         compressed, uncompressed = struct.unpack_from("<II", data, start)
         if uncompressed != points * row:
-            raise _corrupt(label, f"its header declares {points} points of {row} bytes ({points * row} bytes) "
-                                  f"but the compressed block holds {uncompressed} bytes")
+            raise _corrupt(
+                label,
+                f"its header declares {points} points of {row} bytes ({points * row} bytes) "
+                f"but the compressed block holds {uncompressed} bytes",
+            )
         if body - 8 < compressed:
-            raise _corrupt(label, f"its compressed block is {compressed} bytes but only {body - 8} follow")
+            raise _corrupt(
+                label, f"its compressed block is {compressed} bytes but only {body - 8} follow"
+            )
     else:
         raise _corrupt(label, f"unknown PCD DATA kind {kind!r}")
     return points
 
 
 # -- ASCII bodies ------------------------------------------------------------------------
-def _check_ascii_rows(data, start: int, skip: int, rows: int, min_values: int, label: str, what: str) -> None:
+def _check_ascii_rows(
+    data, start: int, skip: int, rows: int, min_values: int, label: str, what: str
+) -> None:
     """The body holds ``skip`` rows, then ``rows`` rows of at least ``min_values`` numbers each."""
     pos, seen = start, 0
     end = len(data)
@@ -213,11 +265,16 @@ def _check_ascii_rows(data, start: int, skip: int, rows: int, min_values: int, l
         if not words:
             continue
         if seen >= skip and len(words) < min_values:
-            raise _corrupt(label, f"row {seen - skip + 1} of its {rows} {what} has {len(words)} values; "
-                                  f"the header declares {min_values}")
+            raise _corrupt(
+                label,
+                f"row {seen - skip + 1} of its {rows} {what} has {len(words)} values; "
+                f"the header declares {min_values}",
+            )
         seen += 1
     if seen < skip + rows:
-        raise _corrupt(label, f"its header declares {rows} {what} but the file holds {max(seen - skip, 0)}")
+        raise _corrupt(
+            label, f"its header declares {rows} {what} but the file holds {max(seen - skip, 0)}"
+        )
 
 
 def check_point_file(path, label: str | None = None) -> int | None:

@@ -44,12 +44,21 @@ import numpy as np
 
 from .camera import CameraIntrinsics, depth_to_metres
 from .cloud import SupportPlane, fit_support_plane
-from .errors import EgraspError, GraspEstimationError, PointCloudError
+from .errors import EgraspError, PointCloudError
 from .frames import as_transform, invert_transform, make_transform, transform_points
 
 __all__ = [
-    "FrameError", "RGBDFrame", "DepthGrid", "load_rgbd", "ExtractionParams", "TargetClouds",
-    "extract_clouds", "camera_pose", "table_frame_pose", "eye_in_hand_pose", "FrameGrasp",
+    "FrameError",
+    "RGBDFrame",
+    "DepthGrid",
+    "load_rgbd",
+    "ExtractionParams",
+    "TargetClouds",
+    "extract_clouds",
+    "camera_pose",
+    "table_frame_pose",
+    "eye_in_hand_pose",
+    "FrameGrasp",
     "estimate_from_frame",
 ]
 
@@ -98,17 +107,25 @@ class RGBDFrame:
             rgb = np.zeros((h, w, 3), np.uint8)
         rgb = np.asarray(rgb)
         if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] not in (3, 4):
-            raise FrameError(f"{self.source}: 'rgb' must be uint8 (H, W, 3), got {rgb.dtype} {rgb.shape}")
+            raise FrameError(
+                f"{self.source}: 'rgb' must be uint8 (H, W, 3), got {rgb.dtype} {rgb.shape}"
+            )
         if rgb.shape[:2] != (h, w):
-            raise FrameError(f"{self.source}: 'rgb' is {rgb.shape[1]}x{rgb.shape[0]} but 'depth' is {w}x{h}; "
-                             f"colour must be registered to depth (align it first)")
+            raise FrameError(
+                f"{self.source}: 'rgb' is {rgb.shape[1]}x{rgb.shape[0]} but 'depth' is {w}x{h}; "
+                f"colour must be registered to depth (align it first)"
+            )
         if K is None:
-            raise FrameError(f"{self.source}: no intrinsics 'K'; a frame needs the 3x3 K of its camera "
-                             f"to turn depth into points")
+            raise FrameError(
+                f"{self.source}: no intrinsics 'K'; a frame needs the 3x3 K of its camera "
+                f"to turn depth into points"
+            )
         if isinstance(K, CameraIntrinsics):
             if K.shape != (h, w):
-                raise FrameError(f"{self.source}: the intrinsics are for {K.width}x{K.height} but the "
-                                 f"images are {w}x{h}")
+                raise FrameError(
+                    f"{self.source}: the intrinsics are for {K.width}x{K.height} but the "
+                    f"images are {w}x{h}"
+                )
             intr = K
         else:
             try:
@@ -124,7 +141,9 @@ class RGBDFrame:
         self._planes: dict = {}
 
     @classmethod
-    def from_arrays(cls, rgb, depth, K, depth_scale: float | None = None, source: str = "arrays") -> "RGBDFrame":
+    def from_arrays(
+        cls, rgb, depth, K, depth_scale: float | None = None, source: str = "arrays"
+    ) -> RGBDFrame:
         return cls(rgb, depth, K, depth_scale=depth_scale, source=source)
 
     @property
@@ -180,9 +199,16 @@ class RGBDFrame:
         pts[:, 2] = z
         return pts
 
-    def support_plane(self, threshold: float = 0.01, depth_range=(0.1, 2.0), stride: int = 4,
-                      max_points: int = 2000, iterations: int = 100, seed: int = 0,
-                      min_inlier_fraction: float = 0.15) -> SupportPlane | None:
+    def support_plane(
+        self,
+        threshold: float = 0.01,
+        depth_range=(0.1, 2.0),
+        stride: int = 4,
+        max_points: int = 2000,
+        iterations: int = 100,
+        seed: int = 0,
+        min_inlier_fraction: float = 0.15,
+    ) -> SupportPlane | None:
         """The dominant plane (the table) in C by RANSAC, or None when there is none.
 
         RANSAC runs on at most ``max_points`` points of the ``stride`` grid (an
@@ -193,7 +219,15 @@ class RGBDFrame:
         ``inlier_mask`` is over the sampled points and is not meant for use.
         Cached per argument set.
         """
-        key = (threshold, tuple(depth_range), stride, max_points, iterations, seed, min_inlier_fraction)
+        key = (
+            threshold,
+            tuple(depth_range),
+            stride,
+            max_points,
+            iterations,
+            seed,
+            min_inlier_fraction,
+        )
         if key in self._planes:
             return self._planes[key]
         pts = self.grid(stride, depth_range).points
@@ -201,7 +235,9 @@ class RGBDFrame:
         if pts.shape[0] >= 50:
             sample = pts[:: max(1, -(-pts.shape[0] // max_points))]
             try:
-                plane = fit_support_plane(sample, distance_threshold=threshold, iterations=iterations, seed=seed)
+                plane = fit_support_plane(
+                    sample, distance_threshold=threshold, iterations=iterations, seed=seed
+                )
             except PointCloudError:
                 plane = None
             if plane is not None:
@@ -216,10 +252,15 @@ class RGBDFrame:
 def _stored_depth_scale(value: np.ndarray, p: Path) -> float:
     """A frame file's ``depth_scale`` entry: one real number (its sign and
     finiteness are checked with the depth)."""
-    if value.size != 1 or value.dtype == bool or not (
-            np.issubdtype(value.dtype, np.floating) or np.issubdtype(value.dtype, np.integer)):
-        raise FrameError(f"{p}: 'depth_scale' must be one number (metres per depth unit), got a {value.dtype} "
-                         f"array of shape {value.shape}")
+    if (
+        value.size != 1
+        or value.dtype == bool
+        or not (np.issubdtype(value.dtype, np.floating) or np.issubdtype(value.dtype, np.integer))
+    ):
+        raise FrameError(
+            f"{p}: 'depth_scale' must be one number (metres per depth unit), got a {value.dtype} "
+            f"array of shape {value.shape}"
+        )
     return float(value.reshape(()))
 
 
@@ -235,14 +276,18 @@ def load_rgbd(path, depth_scale: float | None = None) -> RGBDFrame:
         with np.load(p, allow_pickle=False) as f:
             data = {k: f[k] for k in f.files}
     except Exception as exc:  # zip errors, pickled objects, ...
-        raise FrameError(f"{p}: cannot read an RGB-D frame (.npz with depth, rgb, K): {exc}") from None
+        raise FrameError(
+            f"{p}: cannot read an RGB-D frame (.npz with depth, rgb, K): {exc}"
+        ) from None
     if "depth" not in data:
         raise FrameError(f"{p}: no 'depth' array (float32 metres, H x W); it holds {sorted(data)}")
     if "rgb" not in data:
         raise FrameError(f"{p}: no 'rgb' array (uint8 H x W x 3); it holds {sorted(data)}")
     if "K" not in data:
-        raise FrameError(f"{p}: no intrinsics 'K' (3 x 3); it holds {sorted(data)}: a frame without K "
-                         f"cannot be back-projected")
+        raise FrameError(
+            f"{p}: no intrinsics 'K' (3 x 3); it holds {sorted(data)}: a frame without K "
+            f"cannot be back-projected"
+        )
     if depth_scale is None and "depth_scale" in data:
         depth_scale = _stored_depth_scale(data["depth_scale"], p)
     return RGBDFrame(data["rgb"], data["depth"], data["K"], depth_scale=depth_scale, source=str(p))
@@ -276,15 +321,27 @@ def _check_transform(T, name: str) -> np.ndarray:
     except ValueError as exc:
         raise EgraspError(f"{name}: {exc}") from None
     R = T[:3, :3]
-    if not np.isfinite(T).all() or not np.allclose(R.T @ R, np.eye(3), atol=1e-5) or np.linalg.det(R) < 0:
-        raise EgraspError(f"{name} is not a rigid transform (finite, R^T R = I, det R = +1): {T.tolist()}")
+    if (
+        not np.isfinite(T).all()
+        or not np.allclose(R.T @ R, np.eye(3), atol=1e-5)
+        or np.linalg.det(R) < 0
+    ):
+        raise EgraspError(
+            f"{name} is not a rigid transform (finite, R^T R = I, det R = +1): {T.tolist()}"
+        )
     if not np.allclose(T[3], [0, 0, 0, 1]):
         raise EgraspError(f"{name}'s last row must be [0, 0, 0, 1], got {T[3].tolist()}")
     return T
 
 
-def camera_pose(frame: RGBDFrame, T_WC=None, T_BF=None, T_FC=None, plane: SupportPlane | None = None,
-                plane_threshold: float = 0.01) -> tuple[np.ndarray, str]:
+def camera_pose(
+    frame: RGBDFrame,
+    T_WC=None,
+    T_BF=None,
+    T_FC=None,
+    plane: SupportPlane | None = None,
+    plane_threshold: float = 0.01,
+) -> tuple[np.ndarray, str]:
     """``(T_WC, how)``: the camera pose to use and a word on where it came from.
 
     Exactly one of: ``T_WC``; ``T_BF`` with ``T_FC`` (eye-in-hand; W = B); or
@@ -296,9 +353,13 @@ def camera_pose(frame: RGBDFrame, T_WC=None, T_BF=None, T_FC=None, plane: Suppor
     if T_WC is not None:
         return _check_transform(T_WC, "T_WC"), "given"
     if (T_BF is None) != (T_FC is None):
-        raise EgraspError("an eye-in-hand camera pose needs both T_BF (flange in base) and T_FC (hand-eye)")
+        raise EgraspError(
+            "an eye-in-hand camera pose needs both T_BF (flange in base) and T_FC (hand-eye)"
+        )
     if T_BF is not None:
-        return eye_in_hand_pose(_check_transform(T_BF, "T_BF"), _check_transform(T_FC, "T_FC")), "eye-in-hand"
+        return eye_in_hand_pose(
+            _check_transform(T_BF, "T_BF"), _check_transform(T_FC, "T_FC")
+        ), "eye-in-hand"
     if plane is None:
         plane = frame.support_plane(plane_threshold)
     if plane is None:
@@ -381,11 +442,15 @@ def _as_mask(mask, frame: RGBDFrame, name: str = "mask") -> np.ndarray:
     if m.ndim != 2:
         raise PointCloudError(f"{name} has shape {m.shape}; expected a (height, width) image")
     if m.shape != frame.shape:
-        raise PointCloudError(f"{name} is {m.shape[1]}x{m.shape[0]} but the frame is {frame.size[0]}x"
-                              f"{frame.size[1]}; the mask must be on the frame's colour image")
+        raise PointCloudError(
+            f"{name} is {m.shape[1]}x{m.shape[0]} but the frame is {frame.size[0]}x"
+            f"{frame.size[1]}; the mask must be on the frame's colour image"
+        )
     if m.dtype != bool:
         if not (np.issubdtype(m.dtype, np.integer) or np.issubdtype(m.dtype, np.floating)):
-            raise PointCloudError(f"{name} has dtype {m.dtype}; expected bool or numbers (nonzero = target)")
+            raise PointCloudError(
+                f"{name} has dtype {m.dtype}; expected bool or numbers (nonzero = target)"
+            )
         m = np.nan_to_num(m) != 0
     return m
 
@@ -396,8 +461,9 @@ def _block_upsample(small: np.ndarray, s: int, shape) -> np.ndarray:
     return np.repeat(np.repeat(small, s, axis=0), s, axis=1)[: shape[0], : shape[1]]
 
 
-def _joined_parts(pts: np.ndarray, labels: np.ndarray, start: int, uv: np.ndarray, mask: np.ndarray,
-                  gap: float) -> np.ndarray:
+def _joined_parts(
+    pts: np.ndarray, labels: np.ndarray, start: int, uv: np.ndarray, mask: np.ndarray, gap: float
+) -> np.ndarray:
     """Labels of the clusters joined to cluster ``start``: chained, each within ``gap`` (m)
     of one already kept and in the same image-connected part of ``mask`` (8-connected,
     dilated by 2 px to bridge a hole or a thin gap of the mask)."""
@@ -409,7 +475,9 @@ def _joined_parts(pts: np.ndarray, labels: np.ndarray, start: int, uv: np.ndarra
         return ids.astype(np.int64) if ids.size else np.asarray([int(start)], dtype=np.int64)
     v0, u0 = max(0, int(uv[:, 1].min()) - 3), max(0, int(uv[:, 0].min()) - 3)
     v1, u1 = int(uv[:, 1].max()) + 4, int(uv[:, 0].max()) + 4
-    parts, _ = ndimage.label(ndimage.binary_dilation(mask[v0:v1, u0:u1], iterations=2), structure=np.ones((3, 3), bool))
+    parts, _ = ndimage.label(
+        ndimage.binary_dilation(mask[v0:v1, u0:u1], iterations=2), structure=np.ones((3, 3), bool)
+    )
     part = parts[uv[:, 1] - v0, uv[:, 0] - u0]
     in_part = {int(c): set(np.unique(part[labels == c]).tolist()) for c in ids}
     kept, todo = [int(start)], [int(c) for c in ids if c != start]
@@ -429,9 +497,16 @@ def _joined_parts(pts: np.ndarray, labels: np.ndarray, start: int, uv: np.ndarra
     return np.asarray(kept, dtype=np.int64)
 
 
-def extract_clouds(frame: RGBDFrame, mask, T_WC=None, prompt_point_C=None,
-                   params: ExtractionParams | None = None, plane: SupportPlane | None = None,
-                   support=None, claimed=None) -> TargetClouds:
+def extract_clouds(
+    frame: RGBDFrame,
+    mask,
+    T_WC=None,
+    prompt_point_C=None,
+    params: ExtractionParams | None = None,
+    plane: SupportPlane | None = None,
+    support=None,
+    claimed=None,
+) -> TargetClouds:
     """Target and environment clouds in W from a target ``mask`` on ``frame``.
 
     The paper's steps (see the module docstring): the mask on the aligned
@@ -467,7 +542,8 @@ def extract_clouds(frame: RGBDFrame, mask, T_WC=None, prompt_point_C=None,
             f"the target mask covers {n_mask} pixels but only {n_valid} ({100 * frac:.1f} %) have valid depth "
             f"in [{p.depth_range[0]:g}, {p.depth_range[1]:g}] m; at least {p.min_target_points} and "
             f"{100 * p.min_valid_fraction:.0f} % are needed (holes or invalid depth in the mask: a "
-            f"reflective, black or transparent surface, or the object too close or too far)")
+            f"reflective, black or transparent surface, or the object too close or too far)"
+        )
     # a regular pixel grid of the mask, about max_target_points of them
     k = max(1, int(math.ceil(math.sqrt(n_valid / p.max_target_points))))
     sub = mv[::k, ::k]
@@ -483,31 +559,46 @@ def extract_clouds(frame: RGBDFrame, mask, T_WC=None, prompt_point_C=None,
         else:
             if support is None:
                 g = frame.grid(max(1, int(round(frame.size[0] / 320))), p.depth_range)
-                support = support_band(g.points, plane, np.median(pts, axis=0), k=p.band_sigmas,
-                                       threshold=p.plane_threshold)
+                support = support_band(
+                    g.points,
+                    plane,
+                    np.median(pts, axis=0),
+                    k=p.band_sigmas,
+                    threshold=p.plane_threshold,
+                )
             h = support.height(pts)
             band_used = support.band
         keep = h > band_used
         if np.count_nonzero(keep) < p.min_target_points:
             top = float(np.percentile(h, 95)) if h.size else 0.0
-            noise = f"; the support's points scatter by {1e3 * support.noise:.1f} mm" if support is not None else ""
+            noise = (
+                f"; the support's points scatter by {1e3 * support.noise:.1f} mm"
+                if support is not None
+                else ""
+            )
             raise PointCloudError(
                 f"the target mask holds {int(np.count_nonzero(keep))} points higher than {1e3 * band_used:.1f} mm "
                 f"above the support plane ({pts.shape[0]} in all, 95 % of them below {1e3 * top:+.1f} mm{noise}): "
-                f"the mask is on the table, not on an object")
+                f"the mask is on the table, not on an object"
+            )
     cand = np.flatnonzero(keep)
     # Euclidean clustering of the organised points (image neighbours closer than eps, holes of a
     # grid pixel bridged; linear time), clusters smaller than min_cluster_points are noise
     from .segmentation import grid_clusters
 
-    labels = grid_clusters(DepthGrid(k, pts[cand], np.column_stack((u[cand], v[cand])), sub), np.arange(cand.size),
-                           p.cluster_eps)
+    labels = grid_clusters(
+        DepthGrid(k, pts[cand], np.column_stack((u[cand], v[cand])), sub),
+        np.arange(cand.size),
+        p.cluster_eps,
+    )
     counts = np.bincount(labels)
     labels = np.where(counts[labels] >= min(p.min_cluster_points, cand.size), labels, -1)
     member = labels >= 0
     if not member.any():
-        raise PointCloudError(f"no Euclidean cluster of at least {p.min_cluster_points} points in the mask "
-                              f"(eps {p.cluster_eps} m): the masked depth is scattered noise")
+        raise PointCloudError(
+            f"no Euclidean cluster of at least {p.min_cluster_points} points in the mask "
+            f"(eps {p.cluster_eps} m): the masked depth is scattered noise"
+        )
     if prompt_point_C is None:
         target_label = int(np.argmax(np.where(counts > 0, counts, 0)))  # the largest
     else:
@@ -515,36 +606,51 @@ def extract_clouds(frame: RGBDFrame, mask, T_WC=None, prompt_point_C=None,
         idx = np.flatnonzero(member)
         diff = pts[cand[idx]] - q
         target_label = labels[idx[np.argmin(np.einsum("ij,ij->i", diff, diff))]]
-    kept = _joined_parts(pts[cand], labels, target_label, np.column_stack((u[cand], v[cand])), mv, p.join_gap)
+    kept = _joined_parts(
+        pts[cand], labels, target_label, np.column_stack((u[cand], v[cand])), mv, p.join_gap
+    )
     in_target = np.zeros(pts.shape[0], bool)
     in_target[cand[np.isin(labels, kept)]] = True
     target_C = pts[in_target]
     if target_C.shape[0] < p.min_target_points:
-        raise PointCloudError(f"the target cluster has {target_C.shape[0]} points; at least "
-                              f"{p.min_target_points} are needed")
+        raise PointCloudError(
+            f"the target cluster has {target_C.shape[0]} points; at least "
+            f"{p.min_target_points} are needed"
+        )
     # the final target's pixels at full resolution (blocks of the k-grid inside the mask)
     small = np.zeros(sub.shape, bool)
     small[vi[in_target], ui[in_target]] = True
     target_mask = _block_upsample(small, k, frame.shape) & mv
     if band_used is not None and k > 1:
         vv, uu = np.nonzero(target_mask)
-        hh = frame.backproject(uu, vv) @ plane.normal + plane.offset if support is None else \
-            support.height(frame.backproject(uu, vv))
+        hh = (
+            frame.backproject(uu, vv) @ plane.normal + plane.offset
+            if support is None
+            else support.height(frame.backproject(uu, vv))
+        )
         target_mask[vv[hh <= band_used], uu[hh <= band_used]] = False
     height_of = None
     if band_used is not None:
-        height_of = (lambda x: x @ plane.normal + plane.offset) if support is None else support.height
+        height_of = (
+            (lambda x: x @ plane.normal + plane.offset) if support is None else support.height
+        )
     rim = _rim(frame, target_mask, target_C, p, height_of, band_used, claimed)
     n_rim = int(np.count_nonzero(rim))
     env_C = _environment(frame, target_mask | rim, target_C, p)
     target_W = transform_points(T_WC, target_C)
     env_W = transform_points(T_WC, env_C)
-    stats = {"mask_pixels": n_mask, "valid_mask_pixels": n_valid, "target_stride": k,
-             "target_points": int(target_C.shape[0]), "target_parts": int(len(kept)),
-             "support_band_m": band_used, "support_noise_m": None if support is None else support.noise,
-             "rim_points": int(n_rim),
-             "spill_over_points": int(pts.shape[0] - target_C.shape[0]),
-             "environment_points": int(env_W.shape[0])}
+    stats = {
+        "mask_pixels": n_mask,
+        "valid_mask_pixels": n_valid,
+        "target_stride": k,
+        "target_points": int(target_C.shape[0]),
+        "target_parts": int(len(kept)),
+        "support_band_m": band_used,
+        "support_noise_m": None if support is None else support.noise,
+        "rim_points": int(n_rim),
+        "spill_over_points": int(pts.shape[0] - target_C.shape[0]),
+        "environment_points": int(env_W.shape[0]),
+    }
     return TargetClouds(target_W, env_W, target_mask, T_WC, stats, rim)
 
 
@@ -555,12 +661,23 @@ def _window(frame: RGBDFrame, c: np.ndarray, radius: float) -> tuple[int, int, i
     z0 = max(float(c[2]) - radius, 0.05)
     u_c, v_c = k.fx * c[0] / c[2] + k.cx, k.fy * c[1] / c[2] + k.cy
     r_px = radius * max(k.fx, k.fy) / z0
-    return (int(max(0, math.floor(v_c - r_px))), int(min(H, math.ceil(v_c + r_px) + 1)),
-            int(max(0, math.floor(u_c - r_px))), int(min(W, math.ceil(u_c + r_px) + 1)))
+    return (
+        int(max(0, math.floor(v_c - r_px))),
+        int(min(H, math.ceil(v_c + r_px) + 1)),
+        int(max(0, math.floor(u_c - r_px))),
+        int(min(W, math.ceil(u_c + r_px) + 1)),
+    )
 
 
-def _rim(frame: RGBDFrame, target_mask: np.ndarray, target_C: np.ndarray, p: ExtractionParams,
-         height_of=None, band: float | None = None, claimed: np.ndarray | None = None) -> np.ndarray:
+def _rim(
+    frame: RGBDFrame,
+    target_mask: np.ndarray,
+    target_C: np.ndarray,
+    p: ExtractionParams,
+    height_of=None,
+    band: float | None = None,
+    claimed: np.ndarray | None = None,
+) -> np.ndarray:
     """The target's rim, (H, W) bool: valid pixels within ``rim_px`` of the target mask
     whose points lie within ``rim_gap`` of a target point and above the support's band,
     and that are not ``claimed`` ((H, W) bool: another object's pixels, from the
@@ -577,12 +694,16 @@ def _rim(frame: RGBDFrame, target_mask: np.ndarray, target_C: np.ndarray, p: Ext
     v0, v1 = max(0, vs.min() - p.rim_px), min(frame.shape[0], vs.max() + p.rim_px + 1)
     u0, u1 = max(0, us.min() - p.rim_px), min(frame.shape[1], us.max() + p.rim_px + 1)
     sub = target_mask[v0:v1, u0:u1]
-    ring = ndimage.binary_dilation(sub, iterations=p.rim_px) & ~sub & frame.valid(p.depth_range)[v0:v1, u0:u1]
+    ring = (
+        ndimage.binary_dilation(sub, iterations=p.rim_px)
+        & ~sub
+        & frame.valid(p.depth_range)[v0:v1, u0:u1]
+    )
     rv, ru = np.nonzero(ring)
     pts = frame.backproject(ru + u0, rv + v0)
     dist, _ = cKDTree(target_C).query(pts, k=1, distance_upper_bound=p.rim_gap)
     keep = np.isfinite(dist)
-    if claimed is not None:   # (a neighbour's edge beside the target is the neighbour's)
+    if claimed is not None:  # (a neighbour's edge beside the target is the neighbour's)
         keep &= ~claimed[rv + v0, ru + u0]
     if height_of is not None:
         keep &= height_of(pts) > band
@@ -590,13 +711,18 @@ def _rim(frame: RGBDFrame, target_mask: np.ndarray, target_C: np.ndarray, p: Ext
     return out
 
 
-def _environment(frame: RGBDFrame, target_mask: np.ndarray, target_C: np.ndarray, p: ExtractionParams):
+def _environment(
+    frame: RGBDFrame, target_mask: np.ndarray, target_C: np.ndarray, p: ExtractionParams
+):
     """The environment in C: every valid non-target pixel within ``environment_reach`` of
     the target's bounding sphere (full resolution: what the hand test needs, every point),
     and beyond it the ``environment_stride`` grid's."""
     s = max(1, int(p.environment_stride))
     c = 0.5 * (target_C.min(axis=0) + target_C.max(axis=0))
-    radius = float(np.sqrt(np.max(np.einsum("ij,ij->i", target_C - c, target_C - c)))) + p.environment_reach
+    radius = (
+        float(np.sqrt(np.max(np.einsum("ij,ij->i", target_C - c, target_C - c))))
+        + p.environment_reach
+    )
     v0, v1, u0, u1 = _window(frame, c, radius)
     near, far = p.depth_range
     k = frame.intrinsics
@@ -652,8 +778,17 @@ class FrameGrasp:
         return out
 
 
-def estimate_from_frame(frame: RGBDFrame, prompt=None, segmenter=None, method=None, T_WC=None, T_BF=None,
-                        T_FC=None, X_WB=None, params: ExtractionParams | None = None) -> FrameGrasp:
+def estimate_from_frame(
+    frame: RGBDFrame,
+    prompt=None,
+    segmenter=None,
+    method=None,
+    T_WC=None,
+    T_BF=None,
+    T_FC=None,
+    X_WB=None,
+    params: ExtractionParams | None = None,
+) -> FrameGrasp:
     """Frame to grasp: segment, extract clouds, estimate (see the module docstring).
 
     ``prompt``: a :class:`~egrasp_drake.estimation.segmentation.Prompt`, a
@@ -674,11 +809,17 @@ def estimate_from_frame(frame: RGBDFrame, prompt=None, segmenter=None, method=No
     t0 = time.perf_counter()
     seg = segmenter.segment(frame, as_prompt(prompt))
     t1 = time.perf_counter()
-    plane = seg.plane if seg.plane is not None else frame.support_plane(p.plane_threshold, p.depth_range)
-    T, how = camera_pose(frame, T_WC=T_WC, T_BF=T_BF, T_FC=T_FC, plane=plane,
-                         plane_threshold=p.plane_threshold)
-    clouds = extract_clouds(frame, seg.mask, T, seg.prompt_point, p, plane, support=seg.support,
-                            claimed=seg.claimed)
+    plane = (
+        seg.plane
+        if seg.plane is not None
+        else frame.support_plane(p.plane_threshold, p.depth_range)
+    )
+    T, how = camera_pose(
+        frame, T_WC=T_WC, T_BF=T_BF, T_FC=T_FC, plane=plane, plane_threshold=p.plane_threshold
+    )
+    clouds = extract_clouds(
+        frame, seg.mask, T, seg.prompt_point, p, plane, support=seg.support, claimed=seg.claimed
+    )
     t2 = time.perf_counter()
     grasp = method.estimate(clouds.target, clouds.environment, X_WB=X_WB)
     t3 = time.perf_counter()

@@ -36,9 +36,21 @@ from .cloud import SupportPlane
 from .errors import PointCloudError
 from .rgbd import ExtractionParams, RGBDFrame, _as_mask, _block_upsample
 
-__all__ = ["SegmentationError", "Prompt", "as_prompt", "Segmentation", "Segmenter", "PlaneClusterSegmenter",
-           "RegionGrowingSegmenter", "SupportBand", "support_band", "MaskSegmenter", "load_mask_png",
-           "make_segmenter", "SEGMENTERS"]
+__all__ = [
+    "SegmentationError",
+    "Prompt",
+    "as_prompt",
+    "Segmentation",
+    "Segmenter",
+    "PlaneClusterSegmenter",
+    "RegionGrowingSegmenter",
+    "SupportBand",
+    "support_band",
+    "MaskSegmenter",
+    "load_mask_png",
+    "make_segmenter",
+    "SEGMENTERS",
+]
 
 
 class SegmentationError(PointCloudError):
@@ -126,7 +138,7 @@ class Segmentation:
     plane: SupportPlane | None = None
     score: float = 1.0
     backend: str = ""
-    support: "SupportBand | None" = None
+    support: SupportBand | None = None
     claimed: np.ndarray | None = None
 
 
@@ -139,7 +151,9 @@ class Segmenter:
 
     name = "segmenter"
 
-    def segment(self, frame: RGBDFrame, prompt: Prompt) -> Segmentation:  # pragma: no cover - interface
+    def segment(
+        self, frame: RGBDFrame, prompt: Prompt
+    ) -> Segmentation:  # pragma: no cover - interface
         raise NotImplementedError
 
 
@@ -153,26 +167,40 @@ def _prepare(seg, frame: RGBDFrame, prompt, name: str):
     s = seg._stride(frame)
     g = frame.grid(s, seg.depth_range)
     if g.points.shape[0] == 0:
-        raise SegmentationError(f"{frame.source}: no pixel has a valid depth in "
-                                f"[{seg.depth_range[0]:g}, {seg.depth_range[1]:g}] m")
+        raise SegmentationError(
+            f"{frame.source}: no pixel has a valid depth in "
+            f"[{seg.depth_range[0]:g}, {seg.depth_range[1]:g}] m"
+        )
     return prompt, s, g, frame.support_plane(seg.plane_threshold, seg.depth_range, seed=seg.seed)
 
 
-def _checked_object(obj: np.ndarray, q, prompt: Prompt, what: str, s: int, min_points: int, limit: float,
-                    max_size: float) -> np.ndarray:
+def _checked_object(
+    obj: np.ndarray,
+    q,
+    prompt: Prompt,
+    what: str,
+    s: int,
+    min_points: int,
+    limit: float,
+    max_size: float,
+) -> np.ndarray:
     """The prompt's point of a segmented object's points ``obj`` (``q``, or for a box the
     point nearest their centroid), after the checks: at least ``min_points``, and for a point
     prompt no point farther than ``limit`` from it (background, reported as ``max_size``)."""
     if obj.shape[0] < min_points:
-        raise SegmentationError(f"the object under the {what} has {obj.shape[0]} points on a {s}-pixel grid; at "
-                                f"least {min_points} are needed (noise, or a very thin object)")
+        raise SegmentationError(
+            f"the object under the {what} has {obj.shape[0]} points on a {s}-pixel grid; at "
+            f"least {min_points} are needed (noise, or a very thin object)"
+        )
     if q is None:
         c = obj.mean(axis=0)
         q = obj[np.argmin(np.einsum("ij,ij->i", obj - c, obj - c))]
     extent = float(np.sqrt(np.einsum("ij,ij->i", obj - q, obj - q).max()))
     if prompt.kind == "point" and extent > limit:
-        raise SegmentationError(f"the surface under the {what} reaches more than {max_size:g} m from "
-                                f"it: background (a wall, the floor), not an object a gripper can take")
+        raise SegmentationError(
+            f"the surface under the {what} reaches more than {max_size:g} m from "
+            f"it: background (a wall, the floor), not an object a gripper can take"
+        )
     return q
 
 
@@ -183,14 +211,19 @@ def _seed_pixel(frame: RGBDFrame, g, s: int, prompt: Prompt, search_px: int, dep
     u, v = prompt.point
     r = max(0, search_px // s)
     gv, gu = v // s, u // s
-    win = g.index[max(0, gv - r): gv + r + 1, max(0, gu - r): gu + r + 1]
+    win = g.index[max(0, gv - r) : gv + r + 1, max(0, gu - r) : gu + r + 1]
     rows = win[win >= 0]
     if rows.size == 0:
         raw = float(frame.depth[v, u])
-        what = (f"its depth {raw:.3f} m is outside [{near:g}, {far:g}] m (empty space or background)"
-                if raw > 0 else "the sensor gave no return there (a hole, or empty space)")
-        raise SegmentationError(f"prompt pixel ({u}, {v}) has no valid depth within {search_px} px: "
-                                f"{what}; put the prompt on the object")
+        what = (
+            f"its depth {raw:.3f} m is outside [{near:g}, {far:g}] m (empty space or background)"
+            if raw > 0
+            else "the sensor gave no return there (a hole, or empty space)"
+        )
+        raise SegmentationError(
+            f"prompt pixel ({u}, {v}) has no valid depth within {search_px} px: "
+            f"{what}; put the prompt on the object"
+        )
     d2 = (g.uv[rows, 0] - u) ** 2 + (g.uv[rows, 1] - v) ** 2
     seed_row = int(rows[np.argmin(d2)])
     return seed_row, g.points[seed_row]
@@ -216,9 +249,17 @@ class PlaneClusterSegmenter(Segmenter):
 
     name = "plane"
 
-    def __init__(self, cluster_eps: float = 0.01, plane_threshold: float = 0.01, min_cluster_points: int = 20,
-                 max_object_size: float = 0.35, depth_range=(0.1, 2.0), stride: int | None = None,
-                 search_px: int = 4, seed: int = 0):
+    def __init__(
+        self,
+        cluster_eps: float = 0.01,
+        plane_threshold: float = 0.01,
+        min_cluster_points: int = 20,
+        max_object_size: float = 0.35,
+        depth_range=(0.1, 2.0),
+        stride: int | None = None,
+        search_px: int = 4,
+        seed: int = 0,
+    ):
         self.cluster_eps = float(cluster_eps)
         self.plane_threshold = float(plane_threshold)
         self.min_cluster_points = int(min_cluster_points)
@@ -229,9 +270,14 @@ class PlaneClusterSegmenter(Segmenter):
         self.seed = int(seed)
 
     @classmethod
-    def from_params(cls, params: ExtractionParams, **kw) -> "PlaneClusterSegmenter":
-        return cls(cluster_eps=params.cluster_eps, plane_threshold=params.plane_threshold,
-                   min_cluster_points=params.min_cluster_points, depth_range=params.depth_range, **kw)
+    def from_params(cls, params: ExtractionParams, **kw) -> PlaneClusterSegmenter:
+        return cls(
+            cluster_eps=params.cluster_eps,
+            plane_threshold=params.plane_threshold,
+            min_cluster_points=params.min_cluster_points,
+            depth_range=params.depth_range,
+            **kw,
+        )
 
     def _stride(self, frame: RGBDFrame) -> int:
         if self.stride is not None:
@@ -247,9 +293,15 @@ class PlaneClusterSegmenter(Segmenter):
             if plane is not None:
                 h = float(q @ plane.normal + plane.offset)
                 if h <= self.plane_threshold:
-                    where = "lies on the support plane" if h >= -self.plane_threshold else "lies below the support plane"
-                    raise SegmentationError(f"prompt pixel ({u}, {v}) {where} ({1e3 * h:+.1f} mm from it), "
-                                            f"not on an object; put the prompt on the object")
+                    where = (
+                        "lies on the support plane"
+                        if h >= -self.plane_threshold
+                        else "lies below the support plane"
+                    )
+                    raise SegmentationError(
+                        f"prompt pixel ({u}, {v}) {where} ({1e3 * h:+.1f} mm from it), "
+                        f"not on an object; put the prompt on the object"
+                    )
             plane = self._local_plane(g, plane, q)
             pts, rows_sel = self._candidates(g, plane, center=q)
             labels = grid_clusters(g, rows_sel, self.cluster_eps)
@@ -257,7 +309,9 @@ class PlaneClusterSegmenter(Segmenter):
             what = f"prompt pixel ({u}, {v})"
         else:
             u0, v0, u1, v1 = prompt.box
-            inbox = (g.uv[:, 0] >= u0) & (g.uv[:, 0] <= u1) & (g.uv[:, 1] >= v0) & (g.uv[:, 1] <= v1)
+            inbox = (
+                (g.uv[:, 0] >= u0) & (g.uv[:, 0] <= u1) & (g.uv[:, 1] >= v0) & (g.uv[:, 1] <= v1)
+            )
             if plane is not None and inbox.any():
                 plane = self._local_plane(g, plane, np.median(g.points[inbox], axis=0))
                 inbox &= g.points @ plane.normal + plane.offset > self.plane_threshold
@@ -265,16 +319,26 @@ class PlaneClusterSegmenter(Segmenter):
                 inbox &= g.points @ plane.normal + plane.offset > self.plane_threshold
             rows_in = np.flatnonzero(inbox)
             if rows_in.size < self.min_cluster_points:
-                raise SegmentationError(f"prompt box {prompt.box} holds {rows_in.size} valid depth pixels above "
-                                        f"the support plane (on a {s}-pixel grid); it is on the table, on holes or "
-                                        f"on empty space")
+                raise SegmentationError(
+                    f"prompt box {prompt.box} holds {rows_in.size} valid depth pixels above "
+                    f"the support plane (on a {s}-pixel grid); it is on the table, on holes or "
+                    f"on empty space"
+                )
             pts, rows_sel = g.points[rows_in], rows_in
             labels = grid_clusters(g, rows_sel, self.cluster_eps)
             mine = labels == np.argmax(np.bincount(labels))  # the largest cluster inside the box
             q = None
             what = f"prompt box {prompt.box}"
-        q = _checked_object(pts[mine], q, prompt, what, s, self.min_cluster_points,
-                            self.max_object_size - 2 * self.cluster_eps, self.max_object_size)
+        q = _checked_object(
+            pts[mine],
+            q,
+            prompt,
+            what,
+            s,
+            self.min_cluster_points,
+            self.max_object_size - 2 * self.cluster_eps,
+            self.max_object_size,
+        )
         small = np.zeros(g.index.shape, bool)
         uv = g.uv[rows_sel[mine]]
         small[uv[:, 1] // s, uv[:, 0] // s] = True
@@ -292,7 +356,7 @@ class PlaneClusterSegmenter(Segmenter):
         if plane is None:
             return None
         diff = g.points - center
-        near = np.einsum("ij,ij->i", diff, diff) <= self.max_object_size ** 2
+        near = np.einsum("ij,ij->i", diff, diff) <= self.max_object_size**2
         pts = g.points[near]
         on = np.abs(pts @ plane.normal + plane.offset) <= 2.0 * self.plane_threshold
         if np.count_nonzero(on) < 50:
@@ -308,7 +372,7 @@ class PlaneClusterSegmenter(Segmenter):
     def _candidates(self, g, plane, center):
         """Grid points above the plane within max_object_size of ``center``, and their rows."""
         diff = g.points - center
-        near = np.einsum("ij,ij->i", diff, diff) <= self.max_object_size ** 2
+        near = np.einsum("ij,ij->i", diff, diff) <= self.max_object_size**2
         if plane is not None:
             near &= g.points @ plane.normal + plane.offset > self.plane_threshold
         rows = np.flatnonzero(near)
@@ -353,7 +417,7 @@ def grid_clusters(grid, rows: np.ndarray, eps: float, reach: int = 2) -> np.ndar
             if x1 <= x0:
                 continue
             a = node[: h - dy, x0:x1]
-            b = node[dy:, x0 + dx: x1 + dx]
+            b = node[dy:, x0 + dx : x1 + dx]
             both = (a >= 0) & (b >= 0)
             ia, ib = a[both], b[both]
             diff = pts[ia] - pts[ib]
@@ -398,7 +462,11 @@ class MaskSegmenter(Segmenter):
 
     def segment(self, frame: RGBDFrame, prompt: Prompt | None = None) -> Segmentation:
         prompt = as_prompt(prompt)
-        m = _as_mask(self.mask, frame, name=f"mask {self.source!r}" if self.source != "mask array" else "mask")
+        m = _as_mask(
+            self.mask,
+            frame,
+            name=f"mask {self.source!r}" if self.source != "mask array" else "mask",
+        )
         point = None
         if prompt.kind == "point":
             prompt.check(frame)
@@ -412,11 +480,18 @@ def _mobilesam(checkpoint=None, **kw):
     from ..learning.mobilesam import MobileSAMSegmenter
 
     if checkpoint is None:
-        raise SegmentationError("the mobilesam segmenter needs a local checkpoint path (mobile_sam.pt)")
+        raise SegmentationError(
+            "the mobilesam segmenter needs a local checkpoint path (mobile_sam.pt)"
+        )
     return MobileSAMSegmenter(checkpoint, **kw)
 
 
-SEGMENTERS = {"region": None, "plane": PlaneClusterSegmenter, "mask": MaskSegmenter, "mobilesam": _mobilesam}
+SEGMENTERS = {
+    "region": None,
+    "plane": PlaneClusterSegmenter,
+    "mask": MaskSegmenter,
+    "mobilesam": _mobilesam,
+}
 
 
 def make_segmenter(name: str = "region", **kwargs) -> Segmenter:
@@ -444,8 +519,15 @@ class SupportBand:
         return points @ self.plane.normal + self.plane.offset
 
 
-def support_band(points: np.ndarray, plane: SupportPlane | None, center, radius: float = 0.35,
-                 k: float = 4.0, floor: float = 0.002, threshold: float = 0.01) -> SupportBand | None:
+def support_band(
+    points: np.ndarray,
+    plane: SupportPlane | None,
+    center,
+    radius: float = 0.35,
+    k: float = 4.0,
+    floor: float = 0.002,
+    threshold: float = 0.01,
+) -> SupportBand | None:
     """The support plane refitted near ``center`` and its measured noise band.
 
     ``points`` (N, 3) in C (a frame's valid pixels on a grid), ``plane`` the
@@ -465,11 +547,11 @@ def support_band(points: np.ndarray, plane: SupportPlane | None, center, radius:
     if plane is None:
         return None
     diff = points - np.asarray(center, float)
-    near = np.einsum("ij,ij->i", diff, diff) <= radius ** 2
+    near = np.einsum("ij,ij->i", diff, diff) <= radius**2
     pts = points[near]
     h = pts @ plane.normal + plane.offset
     width = threshold
-    for _ in range(3):   # refit to the points within the slab, then narrow it to 3 sigma (>= 2 mm)
+    for _ in range(3):  # refit to the points within the slab, then narrow it to 3 sigma (>= 2 mm)
         on = np.abs(h) <= width
         if np.count_nonzero(on) < 50:
             break
@@ -503,8 +585,8 @@ def _normals(P: np.ndarray, r: int) -> np.ndarray:
     N = np.full(P.shape, np.nan)
     if h <= 2 * r or w <= 2 * r:
         return N
-    du = P[r:-r, 2 * r:] - P[r:-r, : -2 * r]
-    dv = P[2 * r:, r:-r] - P[: -2 * r, r:-r]
+    du = P[r:-r, 2 * r :] - P[r:-r, : -2 * r]
+    dv = P[2 * r :, r:-r] - P[: -2 * r, r:-r]
     n = np.cross(du, dv)
     norm = np.linalg.norm(n, axis=2, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -526,7 +608,7 @@ def _chroma(rgb: np.ndarray, s: int, shape) -> np.ndarray:
     acc = np.zeros((h, w, 3), np.float32)
     for dy in range(3):
         for dx in range(3):
-            acc += pad[dy: dy + H: s, dx: dx + W: s][:h, :w]
+            acc += pad[dy : dy + H : s, dx : dx + W : s][:h, :w]
     img = np.zeros(tuple(shape) + (3,))
     img[:h, :w] = acc / (9.0 * 255.0)
     total = img.sum(axis=2, keepdims=True)
@@ -589,12 +671,27 @@ class RegionGrowingSegmenter(Segmenter):
 
     name = "region"
 
-    def __init__(self, max_object_size: float = 0.35, depth_range=(0.1, 2.0), stride: int | None = None,
-                 search_px: int = 4, min_cluster_points: int = 10, max_slope_deg: float = 75.0,
-                 concave_deg: float = 25.0, colour_edge: float = 0.06, normal_px: int = 2, reach: int = 1,
-                 band_sigmas: float = 3.0, box_inside: float = 0.85, plane_threshold: float = 0.01, dark: float = 0.12,
-                 weak_deg: float = 10.0, weak_step: float = 0.5, lifted_support: float = 0.02,
-                 seed: int = 0):
+    def __init__(
+        self,
+        max_object_size: float = 0.35,
+        depth_range=(0.1, 2.0),
+        stride: int | None = None,
+        search_px: int = 4,
+        min_cluster_points: int = 10,
+        max_slope_deg: float = 75.0,
+        concave_deg: float = 25.0,
+        colour_edge: float = 0.06,
+        normal_px: int = 2,
+        reach: int = 1,
+        band_sigmas: float = 3.0,
+        box_inside: float = 0.85,
+        plane_threshold: float = 0.01,
+        dark: float = 0.12,
+        weak_deg: float = 10.0,
+        weak_step: float = 0.5,
+        lifted_support: float = 0.02,
+        seed: int = 0,
+    ):
         self.dark = float(dark)
         self.lifted_support = float(lifted_support)
         self.weak_deg = float(weak_deg)
@@ -616,9 +713,13 @@ class RegionGrowingSegmenter(Segmenter):
         self.seed = int(seed)
 
     @classmethod
-    def from_params(cls, params: ExtractionParams, **kw) -> "RegionGrowingSegmenter":
-        return cls(depth_range=params.depth_range, band_sigmas=params.band_sigmas,
-                   plane_threshold=params.plane_threshold, **kw)
+    def from_params(cls, params: ExtractionParams, **kw) -> RegionGrowingSegmenter:
+        return cls(
+            depth_range=params.depth_range,
+            band_sigmas=params.band_sigmas,
+            plane_threshold=params.plane_threshold,
+            **kw,
+        )
 
     def _stride(self, frame: RGBDFrame) -> int:
         """The grid: ``stride``, or the one whose pixels are about 5 mm apart at 1 m."""
@@ -640,13 +741,13 @@ class RegionGrowingSegmenter(Segmenter):
         node.reshape(-1)[flat] = np.arange(flat.size)
         Pc, Nc, Cc = P.reshape(-1, 3)[flat], N.reshape(-1, 3)[flat], C.reshape(-1, 4)[flat]
         zc = Pc[:, 2]
-        slack = 3.0 * math.sqrt(2.0) * sigma_at(zc)          # the noise of a difference, 3 sigma
-        lateral = spacing * zc * math.sqrt(1.0 + tan_slope ** 2)
+        slack = 3.0 * math.sqrt(2.0) * sigma_at(zc)  # the noise of a difference, 3 sigma
+        lateral = spacing * zc * math.sqrt(1.0 + tan_slope**2)
         lit = Cc[:, 3] >= self.dark
         like_support = np.zeros(flat.size, bool)
         if support_colour is not None:
             dcs = Cc[:, :3] - support_colour[:3]
-            like_support = lit & (np.einsum("ij,ij->i", dcs, dcs) <= self.colour_edge ** 2)
+            like_support = lit & (np.einsum("ij,ij->i", dcs, dcs) <= self.colour_edge**2)
         A, B, J, S1 = [], [], [], []
         for dy in range(self.reach + 1):
             for dx in range(-self.reach, self.reach + 1):
@@ -654,7 +755,7 @@ class RegionGrowingSegmenter(Segmenter):
                     continue
                 x0, x1 = max(0, -dx), w - max(0, dx)
                 a = node[: h - dy, x0:x1]
-                b = node[dy:, x0 + dx: x1 + dx]
+                b = node[dy:, x0 + dx : x1 + dx]
                 both = (a >= 0) & (b >= 0)
                 ia, ib = a[both], b[both]
                 if ia.size == 0:
@@ -675,11 +776,17 @@ class RegionGrowingSegmenter(Segmenter):
                     # on one body is a colour edge too: a colour edge separates only where the
                     # surface folds inwards or steps a little as well -- not at a can's rim)
                     with np.errstate(invalid="ignore"):
-                        weak = ((cosang < self._cos_weak) & folds_in) | (dist > self.weak_step * allowed)
+                        weak = ((cosang < self._cos_weak) & folds_in) | (
+                            dist > self.weak_step * allowed
+                        )
                     # (a step to the support's colour is the support: a shadow the sensor lifts off
                     # the table beside an object, the table seen between two objects)
                     weak |= like_support[ia] != like_support[ib]
-                    ok &= ~((lit[ia] | lit[ib]) & weak & (np.einsum("ij,ij->i", dc, dc) > self.colour_edge ** 2))
+                    ok &= ~(
+                        (lit[ia] | lit[ib])
+                        & weak
+                        & (np.einsum("ij,ij->i", dc, dc) > self.colour_edge**2)
+                    )
                 A.append(flat[ia])
                 B.append(flat[ib])
                 J.append(ok)
@@ -742,22 +849,28 @@ class RegionGrowingSegmenter(Segmenter):
             plane = frame.support_plane(self.plane_threshold, self.depth_range, seed=self.seed)
         if center is None:
             center = np.median(g.points, axis=0)
-        band = support_band(g.points, plane, center, self.max_object_size, k=self.band_sigmas,
-                            threshold=self.plane_threshold)
+        band = support_band(
+            g.points,
+            plane,
+            center,
+            self.max_object_size,
+            k=self.band_sigmas,
+            threshold=self.plane_threshold,
+        )
         obj = valid.copy()
         if band is not None:
             with np.errstate(invalid="ignore"):
                 obj &= band.height(P) > band.band
         z_ref = float(center[2]) if band is not None else 1.0
-        sigma_ref = band.noise if band is not None and band.noise > 0 else 0.002 * z_ref ** 2
+        sigma_ref = band.noise if band is not None and band.noise > 0 else 0.002 * z_ref**2
 
         def sigma_at(z):
             return sigma_ref * (z / z_ref) ** 2
 
         k = frame.intrinsics
-        spacing = s / math.sqrt(k.fx * k.fy)   # metres between grid neighbours per metre of depth
+        spacing = s / math.sqrt(k.fx * k.fy)  # metres between grid neighbours per metre of depth
         N = _normals(np.where(obj[:, :, None], P, np.nan), max(1, self.normal_px))
-        C = _chroma(frame.rgb[v0 * s: v1 * s + 2, u0 * s: u1 * s + 2], s, obj.shape)
+        C = _chroma(frame.rgb[v0 * s : v1 * s + 2, u0 * s : u1 * s + 2], s, obj.shape)
         support_colour = None
         if band is not None:
             with np.errstate(invalid="ignore"):
@@ -769,14 +882,23 @@ class RegionGrowingSegmenter(Segmenter):
                 # it by the sensor (the shadow beside an object, the table between two)
                 dcs = C[:, :, :3] - support_colour[:3]
                 with np.errstate(invalid="ignore"):
-                    flat = (obj & (H <= self.lifted_support) & (C[:, :, 3] >= self.dark)
-                            & (np.einsum("ijk,ijk->ij", dcs, dcs) <= self.colour_edge ** 2)
-                            & ~(np.abs(np.einsum("ijk,k->ij", N, band.plane.normal)) < math.cos(math.radians(30.0))))
+                    flat = (
+                        obj
+                        & (H <= self.lifted_support)
+                        & (C[:, :, 3] >= self.dark)
+                        & (np.einsum("ijk,ijk->ij", dcs, dcs) <= self.colour_edge**2)
+                        & ~(
+                            np.abs(np.einsum("ijk,k->ij", N, band.plane.normal))
+                            < math.cos(math.radians(30.0))
+                        )
+                    )
                 # (only beside the holes a stereo sensor leaves at an occlusion, where it lifts them: a
                 # low flat part of the support's colour elsewhere, a mallet's handle, is an object's)
                 from scipy import ndimage
 
-                flat &= ndimage.binary_dilation(~valid, structure=np.ones((3, 3), bool), iterations=3)
+                flat &= ndimage.binary_dilation(
+                    ~valid, structure=np.ones((3, 3), bool), iterations=3
+                )
                 obj &= ~flat
         a, b, joined, step1 = self._edges(P, obj, N, C, sigma_at, spacing, support_colour)
         labels = np.full(valid_all.shape, -1, dtype=np.int64)
@@ -799,8 +921,12 @@ class RegionGrowingSegmenter(Segmenter):
             gu, gv = max(u1 - u0, 40), max(v1 - v0, 40)
             box = (u0 - gu, v0 - gv, u1 + gu, v1 + gv)
         hs, ws = -(-H // s), -(-W // s)
-        return (int(max(0, box[1] // s)), int(min(hs, box[3] // s + 2)),
-                int(max(0, box[0] // s)), int(min(ws, box[2] // s + 2)))
+        return (
+            int(max(0, box[1] // s)),
+            int(min(hs, box[3] // s + 2)),
+            int(max(0, box[0] // s)),
+            int(min(ws, box[2] // s + 2)),
+        )
 
     def segment(self, frame: RGBDFrame, prompt: Prompt) -> Segmentation:
         from scipy import ndimage
@@ -811,26 +937,41 @@ class RegionGrowingSegmenter(Segmenter):
             center = q
         else:
             u0, v0, u1, v1 = prompt.box
-            inbox = (g.uv[:, 0] >= u0) & (g.uv[:, 0] <= u1) & (g.uv[:, 1] >= v0) & (g.uv[:, 1] <= v1)
-            center = np.median(g.points[inbox], axis=0) if inbox.any() else np.median(g.points, axis=0)
-        labels, s, P, band = self.components(frame, center, plane,
-                                             self._window(frame, s, prompt, q if prompt.kind == "point" else None))
+            inbox = (
+                (g.uv[:, 0] >= u0) & (g.uv[:, 0] <= u1) & (g.uv[:, 1] >= v0) & (g.uv[:, 1] <= v1)
+            )
+            center = (
+                np.median(g.points[inbox], axis=0) if inbox.any() else np.median(g.points, axis=0)
+            )
+        labels, s, P, band = self.components(
+            frame,
+            center,
+            plane,
+            self._window(frame, s, prompt, q if prompt.kind == "point" else None),
+        )
         what = f"prompt {prompt}"
         if prompt.kind == "point":
             u, v = prompt.point
             if band is not None:
                 hq = float(band.height(q))
                 if hq <= band.band:
-                    where = "lies on the support plane" if hq >= -band.band else "lies below the support plane"
+                    where = (
+                        "lies on the support plane"
+                        if hq >= -band.band
+                        else "lies below the support plane"
+                    )
                     raise SegmentationError(
                         f"prompt pixel ({u}, {v}) {where} ({1e3 * hq:+.1f} mm from it; its points scatter by "
                         f"{1e3 * band.noise:.1f} mm, so heights within {1e3 * band.band:.1f} mm are the support's), "
-                        f"not on an object; put the prompt on the object")
+                        f"not on an object; put the prompt on the object"
+                    )
             gv, gu = g.uv[seed_row, 1] // s, g.uv[seed_row, 0] // s
             target = labels[gv, gu]
             r = max(1, self.search_px // s)
-            win = labels[max(0, gv - r): gv + r + 1, max(0, gu - r): gu + r + 1]
-            counts = np.bincount(labels[labels >= 0]) if (labels >= 0).any() else np.zeros(1, np.int64)
+            win = labels[max(0, gv - r) : gv + r + 1, max(0, gu - r) : gu + r + 1]
+            counts = (
+                np.bincount(labels[labels >= 0]) if (labels >= 0).any() else np.zeros(1, np.int64)
+            )
             if target < 0 or counts[target] < self.min_cluster_points:
                 cand = np.unique(win[win >= 0])
                 if cand.size:
@@ -841,12 +982,14 @@ class RegionGrowingSegmenter(Segmenter):
             u0, v0, u1, v1 = prompt.box
             h, w = labels.shape
             inbox = np.zeros(labels.shape, bool)
-            inbox[-(-v0 // s): v1 // s + 1, -(-u0 // s): u1 // s + 1] = True
+            inbox[-(-v0 // s) : v1 // s + 1, -(-u0 // s) : u1 // s + 1] = True
             lab_in = labels[inbox & (labels >= 0)]
             if lab_in.size < self.min_cluster_points:
-                raise SegmentationError(f"prompt box {prompt.box} holds {lab_in.size} valid depth pixels above "
-                                        f"the support plane (on a {s}-pixel grid); it is on the table, on holes or "
-                                        f"on empty space")
+                raise SegmentationError(
+                    f"prompt box {prompt.box} holds {lab_in.size} valid depth pixels above "
+                    f"the support plane (on a {s}-pixel grid); it is on the table, on holes or "
+                    f"on empty space"
+                )
             n_all = np.bincount(labels[labels >= 0])
             n_in = np.bincount(lab_in, minlength=n_all.size)
             main = int(np.argmax(n_in))
@@ -858,8 +1001,16 @@ class RegionGrowingSegmenter(Segmenter):
             if touching.size:
                 mine |= np.isin(labels, touching)
             q = None
-        q = _checked_object(P[mine], q, prompt, what, s, self.min_cluster_points, self.max_object_size,
-                            self.max_object_size)
+        q = _checked_object(
+            P[mine],
+            q,
+            prompt,
+            what,
+            s,
+            self.min_cluster_points,
+            self.max_object_size,
+            self.max_object_size,
+        )
         # the other objects' grid blocks and the blocks beside them (a block's pixel samples the
         # block: its other pixels may be the neighbour's), which the target's pixels never take
         sizes = np.bincount(labels[labels >= 0])
@@ -869,9 +1020,14 @@ class RegionGrowingSegmenter(Segmenter):
         mask = self._full_resolution(frame, mine, s, P, band, others=others)
         H, W = frame.shape
         claimed = np.repeat(np.repeat(others, s, axis=0), s, axis=1)[:H, :W] & ~mask
-        return Segmentation(mask, prompt_point=np.asarray(q, float).copy(),
-                            plane=band.plane if band is not None else plane, backend=self.name,
-                            support=band, claimed=claimed)
+        return Segmentation(
+            mask,
+            prompt_point=np.asarray(q, float).copy(),
+            plane=band.plane if band is not None else plane,
+            backend=self.name,
+            support=band,
+            claimed=claimed,
+        )
 
     def _full_resolution(self, frame, mine, s, P, band, others=None):
         """The target's pixels at full resolution: every valid pixel of a block
@@ -890,14 +1046,22 @@ class RegionGrowingSegmenter(Segmenter):
         _, (iv, iu) = ndimage.distance_transform_edt(~sub, return_indices=True)
         V0, V1, U0, U1 = g0 * s, min(H, g1 * s), h0 * s, min(W, h1 * s)
         vv, uu = np.mgrid[V0:V1, U0:U1]
-        gv, gu = np.minimum(vv // s - g0, sub.shape[0] - 1), np.minimum(uu // s - h0, sub.shape[1] - 1)
+        gv, gu = (
+            np.minimum(vv // s - g0, sub.shape[0] - 1),
+            np.minimum(uu // s - h0, sub.shape[1] - 1),
+        )
         ref_z = P[iv[gv, gu] + g0, iu[gv, gu] + h0, 2]
         z = frame.depth[V0:V1, U0:U1].astype(np.float64)
         valid = frame.valid(self.depth_range)[V0:V1, U0:U1]
         # the depth tolerance of a block: its diagonal at the steepest slope, plus the noise
         k = frame.intrinsics
-        tol = ref_z * (s * math.sqrt(2.0) / math.sqrt(k.fx * k.fy)) * math.tan(math.radians(self.max_slope_deg)) \
-            + (3.0 * band.noise * (ref_z / max(float(np.nanmedian(P[mine][:, 2])), 1e-3)) ** 2 if band else 0.005)
+        tol = ref_z * (s * math.sqrt(2.0) / math.sqrt(k.fx * k.fy)) * math.tan(
+            math.radians(self.max_slope_deg)
+        ) + (
+            3.0 * band.noise * (ref_z / max(float(np.nanmedian(P[mine][:, 2])), 1e-3)) ** 2
+            if band
+            else 0.005
+        )
         mask_sub = grown[gv, gu] & valid & (np.abs(z - ref_z) <= tol)
         if others is not None:
             mask_sub &= ~others[g0:g1, h0:h1][gv, gu]
@@ -907,7 +1071,9 @@ class RegionGrowingSegmenter(Segmenter):
             low = band.height(pts) <= band.band
             mask_sub[sel_v[low], sel_u[low]] = False
         mask = np.zeros(frame.shape, bool)
-        mask[V0:V1, U0:U1] = ndimage.binary_fill_holes(mask_sub | (ndimage.binary_fill_holes(sub)[gv, gu] & ~valid))
+        mask[V0:V1, U0:U1] = ndimage.binary_fill_holes(
+            mask_sub | (ndimage.binary_fill_holes(sub)[gv, gu] & ~valid)
+        )
         return mask
 
 

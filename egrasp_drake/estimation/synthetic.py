@@ -25,11 +25,13 @@ def random_rotation(seed=None) -> np.ndarray:
     q = _rng(seed).normal(size=4)
     q /= np.linalg.norm(q)
     w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 @dataclass(frozen=True)
@@ -39,10 +41,10 @@ class SurfaceSample:
     points: np.ndarray
     normals: np.ndarray
 
-    def transformed(self, T: np.ndarray) -> "SurfaceSample":
+    def transformed(self, T: np.ndarray) -> SurfaceSample:
         return SurfaceSample(transform_points(T, self.points), self.normals @ T[:3, :3].T)
 
-    def visible_from(self, viewpoint: np.ndarray) -> "SurfaceSample":
+    def visible_from(self, viewpoint: np.ndarray) -> SurfaceSample:
         """The points whose normal faces ``viewpoint`` (a convex body's self-occlusion)."""
         facing = np.sum((np.asarray(viewpoint) - self.points) * self.normals, axis=1) > 0
         return SurfaceSample(self.points[facing], self.normals[facing])
@@ -92,7 +94,9 @@ def box_surface(size, n: int, seed=None) -> SurfaceSample:
     return SurfaceSample(pts, normals)
 
 
-def cylinder_surface(radius: float, length: float, n: int, seed=None, caps: bool = True) -> SurfaceSample:
+def cylinder_surface(
+    radius: float, length: float, n: int, seed=None, caps: bool = True
+) -> SurfaceSample:
     """``n`` points on a cylinder about the z axis (with end caps by default)."""
     rng = _rng(seed)
     side = 2 * np.pi * radius * length
@@ -102,17 +106,23 @@ def cylinder_surface(radius: float, length: float, n: int, seed=None, caps: bool
     pts = np.zeros((n, 3))
     normals = np.zeros((n, 3))
     s = which == 0
-    pts[s] = np.column_stack((radius * np.cos(phi[s]), radius * np.sin(phi[s]), (rng.random(s.sum()) - 0.5) * length))
+    pts[s] = np.column_stack(
+        (radius * np.cos(phi[s]), radius * np.sin(phi[s]), (rng.random(s.sum()) - 0.5) * length)
+    )
     normals[s] = np.column_stack((np.cos(phi[s]), np.sin(phi[s]), np.zeros(s.sum())))
     for k, zsign in ((1, 1.0), (2, -1.0)):
         m = which == k
         r = radius * np.sqrt(rng.random(m.sum()))
-        pts[m] = np.column_stack((r * np.cos(phi[m]), r * np.sin(phi[m]), np.full(m.sum(), zsign * 0.5 * length)))
+        pts[m] = np.column_stack(
+            (r * np.cos(phi[m]), r * np.sin(phi[m]), np.full(m.sum(), zsign * 0.5 * length))
+        )
         normals[m] = np.array([0.0, 0.0, zsign])
     return SurfaceSample(pts, normals)
 
 
-def curved_tube_surface(radius: float, arc_radius: float, arc_angle: float, n: int, seed=None) -> SurfaceSample:
+def curved_tube_surface(
+    radius: float, arc_radius: float, arc_angle: float, n: int, seed=None
+) -> SurfaceSample:
     """``n`` points on a tube of ``radius`` bent along a circular arc (a banana):
     the arc of radius ``arc_radius`` spans ``arc_angle`` radians in the xy plane,
     centred on the +x axis, with hemispherical ends left open."""
@@ -143,7 +153,9 @@ def plane_patch(center, normal, size: float, n: int, seed=None) -> np.ndarray:
     return np.asarray(center, dtype=float) + st[:, :1] * u + st[:, 1:] * v
 
 
-def resting_on_table(sample: SurfaceSample, R: np.ndarray, xy, table_z: float = 0.0) -> tuple[SurfaceSample, np.ndarray]:
+def resting_on_table(
+    sample: SurfaceSample, R: np.ndarray, xy, table_z: float = 0.0
+) -> tuple[SurfaceSample, np.ndarray]:
     """Rotate a body by ``R``, then place it at ``xy`` resting on the plane z = table_z.
 
     Returns the moved sample and its pose X_WO (4x4).
@@ -154,7 +166,9 @@ def resting_on_table(sample: SurfaceSample, R: np.ndarray, xy, table_z: float = 
     return sample.transformed(T), T
 
 
-def drop_hidden_by_support(sample: SurfaceSample, table_z: float = 0.0, tol: float = 1e-4) -> SurfaceSample:
+def drop_hidden_by_support(
+    sample: SurfaceSample, table_z: float = 0.0, tol: float = 1e-4
+) -> SurfaceSample:
     """Remove points at or below the support plane (the face the object stands on)."""
     keep = sample.points[:, 2] > table_z + tol
     return SurfaceSample(sample.points[keep], sample.normals[keep])

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .frames import invert_transform, make_transform, rotation_about_axis, rot_z, transform_points
+from .frames import invert_transform, make_transform, rot_z, rotation_about_axis, transform_points
 from .synthetic import box_surface, cylinder_surface, ellipsoid_surface
 
 __all__ = ["Solid", "TruthScene", "SHAPES", "SETTINGS", "make_scene", "truth_suite", "visible_from"]
@@ -67,7 +67,9 @@ class Solid:
         if self.kind == "box":
             return np.all(np.abs(q) <= 0.5 * s + inflate, axis=1)
         if self.kind == "cylinder":
-            return (np.hypot(q[:, 0], q[:, 1]) <= s[0] + inflate) & (np.abs(q[:, 2]) <= 0.5 * s[1] + inflate)
+            return (np.hypot(q[:, 0], q[:, 1]) <= s[0] + inflate) & (
+                np.abs(q[:, 2]) <= 0.5 * s[1] + inflate
+            )
         return np.sum((q / (s + inflate)) ** 2, axis=1) <= 1.0
 
     def area(self) -> float:
@@ -145,7 +147,9 @@ def _unit_quadric(o: np.ndarray, d: np.ndarray):
     return np.where(miss, np.inf, t0), np.where(miss, -np.inf, t1)
 
 
-def sample_union(solids: list[Solid], rng: np.random.Generator, density: float = DENSITY) -> np.ndarray:
+def sample_union(
+    solids: list[Solid], rng: np.random.Generator, density: float = DENSITY
+) -> np.ndarray:
     """Points on the surface of the union of ``solids`` (points inside another solid dropped)."""
     out = []
     for i, s in enumerate(solids):
@@ -158,7 +162,9 @@ def sample_union(solids: list[Solid], rng: np.random.Generator, density: float =
     return np.concatenate(out)
 
 
-def visible_from(points: np.ndarray, camera: np.ndarray, solids: list[Solid], tol: float = 1e-3) -> np.ndarray:
+def visible_from(
+    points: np.ndarray, camera: np.ndarray, solids: list[Solid], tol: float = 1e-3
+) -> np.ndarray:
     """(N,) bool: the points whose line of sight from ``camera`` enters no solid more than ``tol``
     before reaching them (exact ray casting; the points' own solid included, which hides far sides)."""
     v = points - camera
@@ -216,18 +222,29 @@ class TruthScene:
 # Each maker returns the solids of one object in its own frame O (resting on z = 0 with
 # the support's normal +z) and a short description.
 
+
 def _box(size, p=(0.0, 0.0, 0.0), R=None) -> Solid:
-    return Solid("box", tuple(float(v) for v in size), make_transform(np.eye(3) if R is None else R, np.asarray(p, float)))
+    return Solid(
+        "box",
+        tuple(float(v) for v in size),
+        make_transform(np.eye(3) if R is None else R, np.asarray(p, float)),
+    )
 
 
 def _cyl(radius, length, p=(0.0, 0.0, 0.0), R=None) -> Solid:
-    return Solid("cylinder", (float(radius), float(length)),
-                 make_transform(np.eye(3) if R is None else R, np.asarray(p, float)))
+    return Solid(
+        "cylinder",
+        (float(radius), float(length)),
+        make_transform(np.eye(3) if R is None else R, np.asarray(p, float)),
+    )
 
 
 def _ell(radii, p=(0.0, 0.0, 0.0), R=None) -> Solid:
-    return Solid("ellipsoid", tuple(float(v) for v in radii),
-                 make_transform(np.eye(3) if R is None else R, np.asarray(p, float)))
+    return Solid(
+        "ellipsoid",
+        tuple(float(v) for v in radii),
+        make_transform(np.eye(3) if R is None else R, np.asarray(p, float)),
+    )
 
 
 def _rot_y90() -> np.ndarray:
@@ -236,7 +253,9 @@ def _rot_y90() -> np.ndarray:
 
 def shape_ellipsoid(rng):
     r = np.sort(rng.uniform([0.025, 0.02, 0.015], [0.045, 0.04, 0.035]))[::-1]
-    return [_ell(r, (0, 0, r[2]))], f"ellipsoid {2e3 * r[0]:.0f}x{2e3 * r[1]:.0f}x{2e3 * r[2]:.0f} mm"
+    return [
+        _ell(r, (0, 0, r[2]))
+    ], f"ellipsoid {2e3 * r[0]:.0f}x{2e3 * r[1]:.0f}x{2e3 * r[2]:.0f} mm"
 
 
 def shape_box(rng):
@@ -244,7 +263,9 @@ def shape_box(rng):
     s = s[rng.permutation(3)]
     # keep it holdable: at least one horizontal side within a 2F-85's stroke
     s[0 if s[0] < s[1] else 1] = min(s[0], s[1], 0.07)
-    return [_box(s, (0, 0, 0.5 * s[2]))], f"box {1e3 * s[0]:.0f}x{1e3 * s[1]:.0f}x{1e3 * s[2]:.0f} mm"
+    return [
+        _box(s, (0, 0, 0.5 * s[2]))
+    ], f"box {1e3 * s[0]:.0f}x{1e3 * s[1]:.0f}x{1e3 * s[2]:.0f} mm"
 
 
 def shape_upright_cylinder(rng):
@@ -268,7 +289,9 @@ def shape_mug(rng):
     r, h = rng.uniform(0.047, 0.055), rng.uniform(0.08, 0.11)
     ht, hw, hl = rng.uniform(0.010, 0.014), rng.uniform(0.022, 0.03), rng.uniform(0.05, 0.07)
     body = _cyl(r, h, (0, 0, 0.5 * h))
-    handle = _box((hw + 0.004, ht, hl), (r + 0.5 * hw - 0.002, 0, 0.5 * h + rng.uniform(-0.005, 0.01)))
+    handle = _box(
+        (hw + 0.004, ht, hl), (r + 0.5 * hw - 0.002, 0, 0.5 * h + rng.uniform(-0.005, 0.01))
+    )
     return [body, handle], f"mug r {1e3 * r:.0f} h {1e3 * h:.0f} mm, handle {1e3 * ht:.0f} mm thick"
 
 
@@ -314,7 +337,10 @@ def _posed(solids: list[Solid], T: np.ndarray) -> list[Solid]:
 def _neighbour_boxes(target: list[Solid], T_WS: np.ndarray, rng, count: int) -> list[list[Solid]]:
     """``count`` boxes beside the target on the support, 1-2.5 cm from it, each along a
     horizontal direction of the support frame S (T_WS), at least 100 degrees apart."""
-    height = max(s.extent_along(T_WS[:3, 2]) + s.X[:3, 3] @ T_WS[:3, 2] for s in target) - T_WS[:3, 3] @ T_WS[:3, 2]
+    height = (
+        max(s.extent_along(T_WS[:3, 2]) + s.X[:3, 3] @ T_WS[:3, 2] for s in target)
+        - T_WS[:3, 3] @ T_WS[:3, 2]
+    )
     out = []
     phi0 = rng.uniform(0, 2 * np.pi)
     for k in range(count):
@@ -325,8 +351,13 @@ def _neighbour_boxes(target: list[Solid], T_WS: np.ndarray, rng, count: int) -> 
         centre_S = transform_points(invert_transform(T_WS), centre_W[None])[0]
         reach = max(s.extent_along(d_W) + (s.X[:3, 3] - centre_W) @ d_W for s in target)
         gap = rng.uniform(0.010, 0.025)
-        size = np.array([rng.uniform(0.04, 0.08), rng.uniform(0.05, 0.10),
-                         np.clip(height * rng.uniform(0.6, 1.3), 0.03, 0.15)])
+        size = np.array(
+            [
+                rng.uniform(0.04, 0.08),
+                rng.uniform(0.05, 0.10),
+                np.clip(height * rng.uniform(0.6, 1.3), 0.03, 0.15),
+            ]
+        )
         c_S = np.array([centre_S[0], centre_S[1], 0.0]) + (reach + gap + 0.5 * size[0]) * d_S
         c_S[2] = 0.5 * size[2]
         R_S = rot_z(phi)
@@ -339,7 +370,9 @@ def make_scene(kind: str, view: str, sigma: float, setting: str, seed: int) -> T
     if kind not in SHAPES:
         raise ValueError(f"unknown shape {kind!r}; known: {sorted(SHAPES)}")
     if view not in VIEWS or setting not in SETTINGS:
-        raise ValueError(f"view must be one of {VIEWS} and setting one of {SETTINGS}; got {view!r}, {setting!r}")
+        raise ValueError(
+            f"view must be one of {VIEWS} and setting one of {SETTINGS}; got {view!r}, {setting!r}"
+        )
     key = f"{kind}/{view}/{1e3 * sigma:.0f}mm/{setting}/{seed}"
     rng = np.random.default_rng([seed, sum(map(ord, key))])
     solids_O, description = SHAPES[kind](rng)
@@ -350,7 +383,11 @@ def make_scene(kind: str, view: str, sigma: float, setting: str, seed: int) -> T
     T_WS = make_transform(rotation_about_axis(axis, tilt), np.array([xy[0], xy[1], 0.0]))
     T_SO = make_transform(rot_z(rng.uniform(0, 2 * np.pi)), np.zeros(3))
     target = _posed(solids_O, T_WS @ T_SO)
-    neighbours = _neighbour_boxes(target, T_WS, rng, int(rng.integers(1, 3))) if setting == "neighbours" else []
+    neighbours = (
+        _neighbour_boxes(target, T_WS, rng, int(rng.integers(1, 3)))
+        if setting == "neighbours"
+        else []
+    )
     support = SupportPlane(T_WS[:3, 2].copy(), T_WS[:3, 3].copy())
 
     # the sensor: a camera above the front of the scene, the arm base behind it
@@ -380,16 +417,32 @@ def make_scene(kind: str, view: str, sigma: float, setting: str, seed: int) -> T
     sigma_env = min(sigma, MAX_ENVIRONMENT_NOISE)
     target_cloud = t_pts + rng.normal(scale=sigma, size=t_pts.shape) if sigma > 0 else t_pts
     environment = env + rng.normal(scale=sigma_env, size=env.shape) if sigma_env > 0 else env
-    return TruthScene(key, kind, view, float(sigma), setting, int(seed), target, neighbours, support,
-                      target_cloud, environment, camera if view == "single" else None, X_WB,
-                      {"description": description, "incline_deg": float(np.degrees(tilt)),
-                       "environment_sigma": sigma_env})
+    return TruthScene(
+        key,
+        kind,
+        view,
+        float(sigma),
+        setting,
+        int(seed),
+        target,
+        neighbours,
+        support,
+        target_cloud,
+        environment,
+        camera if view == "single" else None,
+        X_WB,
+        {
+            "description": description,
+            "incline_deg": float(np.degrees(tilt)),
+            "environment_sigma": sigma_env,
+        },
+    )
 
 
 def truth_suite(seeds=(0,), kinds=None, views=VIEWS, sigmas=SIGMAS, settings=SETTINGS):
     """Every scene of the grid kinds x views x sigmas x settings x seeds, as a generator."""
     for seed in seeds:
-        for kind in (kinds or SHAPES):
+        for kind in kinds or SHAPES:
             for view in views:
                 for sigma in sigmas:
                     for setting in settings:

@@ -45,14 +45,10 @@ def as_points(
     n_finite = int(finite.sum())
     if n_finite < arr.shape[0]:
         if not drop_nonfinite:
-            raise error(
-                f"{name} has {arr.shape[0] - n_finite} non-finite rows of {arr.shape[0]}"
-            )
+            raise error(f"{name} has {arr.shape[0] - n_finite} non-finite rows of {arr.shape[0]}")
         if n_finite == 0 and arr.shape[0] > 0:
             raise error(f"{name} is all NaN/inf ({arr.shape[0]} rows, none finite)")
         arr = arr[finite]
     if arr.shape[0] < min_points:
-        raise error(
-            f"{name} has {arr.shape[0]} finite points; at least {min_points} are needed"
-        )
+        raise error(f"{name} has {arr.shape[0]} finite points; at least {min_points} are needed")
     return arr

@@ -34,7 +34,13 @@ from torch import nn
 
 from ..estimation.segmentation import Prompt, Segmentation, SegmentationError, Segmenter, as_prompt
 
-__all__ = ["MobileSAMConfig", "MobileSAM", "build_mobile_sam", "load_mobile_sam", "MobileSAMSegmenter"]
+__all__ = [
+    "MobileSAMConfig",
+    "MobileSAM",
+    "build_mobile_sam",
+    "load_mobile_sam",
+    "MobileSAMSegmenter",
+]
 
 
 @dataclass(frozen=True)
@@ -79,7 +85,9 @@ class PatchEmbed(nn.Module):
         super().__init__()
         self.patches_resolution = (resolution // 4, resolution // 4)
         n = embed_dim
-        self.seq = nn.Sequential(Conv2d_BN(in_chans, n // 2, 3, 2, 1), nn.GELU(), Conv2d_BN(n // 2, n, 3, 2, 1))
+        self.seq = nn.Sequential(
+            Conv2d_BN(in_chans, n // 2, 3, 2, 1), nn.GELU(), Conv2d_BN(n // 2, n, 3, 2, 1)
+        )
 
     def forward(self, x):
         return self.seq(x)
@@ -153,7 +161,7 @@ class TinyAttention(nn.Module):
     def __init__(self, dim, key_dim, num_heads, attn_ratio=1, resolution=(14, 14)):
         super().__init__()
         self.num_heads = num_heads
-        self.scale = key_dim ** -0.5
+        self.scale = key_dim**-0.5
         self.key_dim = key_dim
         self.d = int(attn_ratio * key_dim)
         self.dh = self.d * num_heads
@@ -170,15 +178,20 @@ class TinyAttention(nn.Module):
                     offsets[off] = len(offsets)
                 idxs.append(offsets[off])
         self.attention_biases = nn.Parameter(torch.zeros(num_heads, len(offsets)))
-        self.register_buffer("attention_bias_idxs", torch.LongTensor(idxs).view(len(points), len(points)),
-                             persistent=False)
+        self.register_buffer(
+            "attention_bias_idxs",
+            torch.LongTensor(idxs).view(len(points), len(points)),
+            persistent=False,
+        )
 
     def forward(self, x):
         B, N, _ = x.shape
         qkv = self.qkv(self.norm(x)).view(B, N, self.num_heads, -1)
         q, k, v = qkv.split([self.key_dim, self.key_dim, self.d], dim=3)
         q, k, v = q.permute(0, 2, 1, 3), k.permute(0, 2, 1, 3), v.permute(0, 2, 1, 3)
-        attn = (q @ k.transpose(-2, -1)) * self.scale + self.attention_biases[:, self.attention_bias_idxs]
+        attn = (q @ k.transpose(-2, -1)) * self.scale + self.attention_biases[
+            :, self.attention_bias_idxs
+        ]
         x = (attn.softmax(dim=-1) @ v).transpose(1, 2).reshape(B, N, self.dh)
         return self.proj(x)
 
@@ -188,10 +201,13 @@ class TinyViTBlock(nn.Module):
         super().__init__()
         self.input_resolution = input_resolution
         self.window_size = window_size
-        self.attn = TinyAttention(dim, dim // num_heads, num_heads, attn_ratio=1,
-                                  resolution=(window_size, window_size))
+        self.attn = TinyAttention(
+            dim, dim // num_heads, num_heads, attn_ratio=1, resolution=(window_size, window_size)
+        )
         self.mlp = Mlp(dim, int(dim * mlp_ratio))
-        self.local_conv = Conv2d_BN(dim, dim, ks=local_conv_size, stride=1, pad=local_conv_size // 2, groups=dim)
+        self.local_conv = Conv2d_BN(
+            dim, dim, ks=local_conv_size, stride=1, pad=local_conv_size // 2, groups=dim
+        )
 
     def forward(self, x):
         H, W = self.input_resolution
@@ -218,11 +234,19 @@ class TinyViTBlock(nn.Module):
 
 
 class BasicLayer(nn.Module):
-    def __init__(self, dim, input_resolution, depth, num_heads, window_size, mlp_ratio, out_dim=None):
+    def __init__(
+        self, dim, input_resolution, depth, num_heads, window_size, mlp_ratio, out_dim=None
+    ):
         super().__init__()
-        self.blocks = nn.ModuleList([TinyViTBlock(dim, input_resolution, num_heads, window_size, mlp_ratio)
-                                     for _ in range(depth)])
-        self.downsample = PatchMerging(input_resolution, dim, out_dim) if out_dim is not None else None
+        self.blocks = nn.ModuleList(
+            [
+                TinyViTBlock(dim, input_resolution, num_heads, window_size, mlp_ratio)
+                for _ in range(depth)
+            ]
+        )
+        self.downsample = (
+            PatchMerging(input_resolution, dim, out_dim) if out_dim is not None else None
+        )
 
     def forward(self, x):
         for blk in self.blocks:
@@ -259,14 +283,25 @@ class TinyViT(nn.Module):
             if i == 0:
                 layer = ConvLayer(dims[0], res, cfg.depths[0], out_dim, cfg.mbconv_expand_ratio)
             else:
-                layer = BasicLayer(dims[i], res, cfg.depths[i], cfg.num_heads[i], cfg.window_sizes[i],
-                                   cfg.mlp_ratio, out_dim)
+                layer = BasicLayer(
+                    dims[i],
+                    res,
+                    cfg.depths[i],
+                    cfg.num_heads[i],
+                    cfg.window_sizes[i],
+                    cfg.mlp_ratio,
+                    out_dim,
+                )
             self.layers.append(layer)
         self.norm_head = nn.LayerNorm(dims[-1])
         self.head = nn.Linear(dims[-1], cfg.num_classes) if cfg.num_classes > 0 else nn.Identity()
         e = cfg.prompt_embed_dim
-        self.neck = nn.Sequential(nn.Conv2d(dims[-1], e, 1, bias=False), LayerNorm2d(e),
-                                  nn.Conv2d(e, e, 3, padding=1, bias=False), LayerNorm2d(e))
+        self.neck = nn.Sequential(
+            nn.Conv2d(dims[-1], e, 1, bias=False),
+            LayerNorm2d(e),
+            nn.Conv2d(e, e, 3, padding=1, bias=False),
+            LayerNorm2d(e),
+        )
         self.out_size = cfg.embedding_size
 
     def forward(self, x):
@@ -282,7 +317,9 @@ class TinyViT(nn.Module):
 class PositionEmbeddingRandom(nn.Module):
     def __init__(self, num_pos_feats=64, scale=1.0):
         super().__init__()
-        self.register_buffer("positional_encoding_gaussian_matrix", scale * torch.randn((2, num_pos_feats)))
+        self.register_buffer(
+            "positional_encoding_gaussian_matrix", scale * torch.randn((2, num_pos_feats))
+        )
 
     def _pe_encoding(self, coords):
         coords = (2 * coords - 1) @ self.positional_encoding_gaussian_matrix
@@ -314,9 +351,14 @@ class PromptEncoder(nn.Module):
         self.not_a_point_embed = nn.Embedding(1, embed_dim)
         self.mask_input_size = (4 * image_embedding_size[0], 4 * image_embedding_size[1])
         self.mask_downscaling = nn.Sequential(
-            nn.Conv2d(1, mask_in_chans // 4, kernel_size=2, stride=2), LayerNorm2d(mask_in_chans // 4), nn.GELU(),
-            nn.Conv2d(mask_in_chans // 4, mask_in_chans, kernel_size=2, stride=2), LayerNorm2d(mask_in_chans),
-            nn.GELU(), nn.Conv2d(mask_in_chans, embed_dim, kernel_size=1))
+            nn.Conv2d(1, mask_in_chans // 4, kernel_size=2, stride=2),
+            LayerNorm2d(mask_in_chans // 4),
+            nn.GELU(),
+            nn.Conv2d(mask_in_chans // 4, mask_in_chans, kernel_size=2, stride=2),
+            LayerNorm2d(mask_in_chans),
+            nn.GELU(),
+            nn.Conv2d(mask_in_chans, embed_dim, kernel_size=1),
+        )
         self.no_mask_embed = nn.Embedding(1, embed_dim)
 
     def get_dense_pe(self):
@@ -344,10 +386,14 @@ class PromptEncoder(nn.Module):
     def forward(self, points=None, boxes=None):
         sparse = torch.empty((1, 0, self.embed_dim))
         if points is not None:
-            sparse = torch.cat([sparse, self._embed_points(points[0], points[1], pad=boxes is None)], dim=1)
+            sparse = torch.cat(
+                [sparse, self._embed_points(points[0], points[1], pad=boxes is None)], dim=1
+            )
         if boxes is not None:
             sparse = torch.cat([sparse, self._embed_boxes(boxes)], dim=1)
-        dense = self.no_mask_embed.weight.reshape(1, -1, 1, 1).expand(1, -1, *self.image_embedding_size)
+        dense = self.no_mask_embed.weight.reshape(1, -1, 1, 1).expand(
+            1, -1, *self.image_embedding_size
+        )
         return sparse, dense
 
 
@@ -366,7 +412,11 @@ class SAMAttention(nn.Module):
         return x.reshape(b, n, self.num_heads, c // self.num_heads).transpose(1, 2)
 
     def forward(self, q, k, v):
-        q, k, v = self._split(self.q_proj(q)), self._split(self.k_proj(k)), self._split(self.v_proj(v))
+        q, k, v = (
+            self._split(self.q_proj(q)),
+            self._split(self.k_proj(k)),
+            self._split(self.v_proj(v)),
+        )
         attn = torch.softmax(q @ k.permute(0, 1, 3, 2) / math.sqrt(q.shape[-1]), dim=-1)
         out = (attn @ v).transpose(1, 2)
         b, n, h, c = out.shape
@@ -415,8 +465,9 @@ class TwoWayAttentionBlock(nn.Module):
 class TwoWayTransformer(nn.Module):
     def __init__(self, depth, embedding_dim, num_heads, mlp_dim):
         super().__init__()
-        self.layers = nn.ModuleList([TwoWayAttentionBlock(embedding_dim, num_heads, mlp_dim, i == 0)
-                                     for i in range(depth)])
+        self.layers = nn.ModuleList(
+            [TwoWayAttentionBlock(embedding_dim, num_heads, mlp_dim, i == 0) for i in range(depth)]
+        )
         self.final_attn_token_to_image = SAMAttention(embedding_dim, num_heads, downsample_rate=2)
         self.norm_final_attn = nn.LayerNorm(embedding_dim)
 
@@ -435,7 +486,9 @@ class MLP(nn.Module):
     def __init__(self, input_dim, hidden_dim, output_dim, num_layers):
         super().__init__()
         h = [hidden_dim] * (num_layers - 1)
-        self.layers = nn.ModuleList(nn.Linear(n, k) for n, k in zip([input_dim] + h, h + [output_dim]))
+        self.layers = nn.ModuleList(
+            nn.Linear(n, k) for n, k in zip([input_dim] + h, h + [output_dim])
+        )
 
     def forward(self, x):
         for i, layer in enumerate(self.layers):
@@ -447,28 +500,42 @@ class MaskDecoder(nn.Module):
     def __init__(self, cfg: MobileSAMConfig):
         super().__init__()
         d = cfg.prompt_embed_dim
-        self.transformer = TwoWayTransformer(cfg.decoder_depth, d, cfg.decoder_heads, cfg.decoder_mlp_dim)
+        self.transformer = TwoWayTransformer(
+            cfg.decoder_depth, d, cfg.decoder_heads, cfg.decoder_mlp_dim
+        )
         self.num_mask_tokens = cfg.num_multimask_outputs + 1
         self.iou_token = nn.Embedding(1, d)
         self.mask_tokens = nn.Embedding(self.num_mask_tokens, d)
         self.output_upscaling = nn.Sequential(
-            nn.ConvTranspose2d(d, d // 4, kernel_size=2, stride=2), LayerNorm2d(d // 4), nn.GELU(),
-            nn.ConvTranspose2d(d // 4, d // 8, kernel_size=2, stride=2), nn.GELU())
-        self.output_hypernetworks_mlps = nn.ModuleList([MLP(d, d, d // 8, 3) for _ in range(self.num_mask_tokens)])
-        self.iou_prediction_head = MLP(d, cfg.iou_head_hidden_dim, self.num_mask_tokens, cfg.iou_head_depth)
+            nn.ConvTranspose2d(d, d // 4, kernel_size=2, stride=2),
+            LayerNorm2d(d // 4),
+            nn.GELU(),
+            nn.ConvTranspose2d(d // 4, d // 8, kernel_size=2, stride=2),
+            nn.GELU(),
+        )
+        self.output_hypernetworks_mlps = nn.ModuleList(
+            [MLP(d, d, d // 8, 3) for _ in range(self.num_mask_tokens)]
+        )
+        self.iou_prediction_head = MLP(
+            d, cfg.iou_head_hidden_dim, self.num_mask_tokens, cfg.iou_head_depth
+        )
 
     def forward(self, image_embeddings, image_pe, sparse, dense, multimask_output: bool):
         output_tokens = torch.cat([self.iou_token.weight, self.mask_tokens.weight], dim=0)
-        tokens = torch.cat((output_tokens.unsqueeze(0).expand(sparse.size(0), -1, -1), sparse), dim=1)
+        tokens = torch.cat(
+            (output_tokens.unsqueeze(0).expand(sparse.size(0), -1, -1), sparse), dim=1
+        )
         src = torch.repeat_interleave(image_embeddings, tokens.shape[0], dim=0) + dense
         pos_src = torch.repeat_interleave(image_pe, tokens.shape[0], dim=0)
         b, c, h, w = src.shape
         hs, src = self.transformer(src, pos_src, tokens)
         iou_token_out = hs[:, 0, :]
-        mask_tokens_out = hs[:, 1: 1 + self.num_mask_tokens, :]
+        mask_tokens_out = hs[:, 1 : 1 + self.num_mask_tokens, :]
         upscaled = self.output_upscaling(src.transpose(1, 2).view(b, c, h, w))
-        hyper_in = torch.stack([mlp(mask_tokens_out[:, i, :]) for i, mlp in
-                                enumerate(self.output_hypernetworks_mlps)], dim=1)
+        hyper_in = torch.stack(
+            [mlp(mask_tokens_out[:, i, :]) for i, mlp in enumerate(self.output_hypernetworks_mlps)],
+            dim=1,
+        )
         b, c, h, w = upscaled.shape
         masks = (hyper_in @ upscaled.view(b, c, h * w)).view(b, -1, h, w)
         iou_pred = self.iou_prediction_head(iou_token_out)
@@ -487,10 +554,13 @@ class MobileSAM(nn.Module):
         self.cfg = cfg
         e = cfg.embedding_size
         self.image_encoder = TinyViT(cfg)
-        self.prompt_encoder = PromptEncoder(cfg.prompt_embed_dim, (e, e), (cfg.img_size, cfg.img_size),
-                                            cfg.mask_in_chans)
+        self.prompt_encoder = PromptEncoder(
+            cfg.prompt_embed_dim, (e, e), (cfg.img_size, cfg.img_size), cfg.mask_in_chans
+        )
         self.mask_decoder = MaskDecoder(cfg)
-        self.register_buffer("_mean", torch.tensor(self.pixel_mean).view(-1, 1, 1), persistent=False)
+        self.register_buffer(
+            "_mean", torch.tensor(self.pixel_mean).view(-1, 1, 1), persistent=False
+        )
         self.register_buffer("_std", torch.tensor(self.pixel_std).view(-1, 1, 1), persistent=False)
 
     # -- SamPredictor's transforms --------------------------------------------------------------
@@ -523,7 +593,9 @@ class MobileSAM(nn.Module):
         emb = self.image_encoder(self.preprocess(rgb))
         pts = None
         if point is not None:
-            c = torch.as_tensor(self.transform_coords(np.array([[point]], float), h, w), dtype=torch.float32)
+            c = torch.as_tensor(
+                self.transform_coords(np.array([[point]], float), h, w), dtype=torch.float32
+            )
             pts = (c, torch.ones((1, 1)))
         boxes = None
         if box is not None:
@@ -531,7 +603,9 @@ class MobileSAM(nn.Module):
             boxes = torch.as_tensor(b, dtype=torch.float32)
         sparse, dense = self.prompt_encoder(points=pts, boxes=boxes)
         multimask = (box is None) if multimask is None else multimask
-        low, iou = self.mask_decoder(emb, self.prompt_encoder.get_dense_pe(), sparse, dense, multimask)
+        low, iou = self.mask_decoder(
+            emb, self.prompt_encoder.get_dense_pe(), sparse, dense, multimask
+        )
         s = self.cfg.img_size
         nh, nw = self.resized_size(h, w)
         masks = F.interpolate(low, (s, s), mode="bilinear", align_corners=False)[..., :nh, :nw]
@@ -551,26 +625,36 @@ def load_mobile_sam(checkpoint, cfg: MobileSAMConfig | None = None) -> MobileSAM
     (with the first missing/unexpected/mis-shaped keys)."""
     path = Path(checkpoint)
     if not path.is_file():
-        raise SegmentationError(f"MobileSAM checkpoint {str(path)!r} not found; download mobile_sam.pt "
-                                f"(see docs/real_frames.md) and pass its local path")
+        raise SegmentationError(
+            f"MobileSAM checkpoint {str(path)!r} not found; download mobile_sam.pt "
+            f"(see docs/real_frames.md) and pass its local path"
+        )
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:
-        raise SegmentationError(f"MobileSAM checkpoint {str(path)!r} cannot be read: {exc}") from None
+        raise SegmentationError(
+            f"MobileSAM checkpoint {str(path)!r} cannot be read: {exc}"
+        ) from None
     if isinstance(state, dict) and "model" in state and isinstance(state["model"], dict):
         state = state["model"]
     if not isinstance(state, dict):
-        raise SegmentationError(f"MobileSAM checkpoint {str(path)!r} holds a {type(state).__name__}, not a state dict")
+        raise SegmentationError(
+            f"MobileSAM checkpoint {str(path)!r} holds a {type(state).__name__}, not a state dict"
+        )
     model = build_mobile_sam(cfg)
     own = model.state_dict()
     missing = [k for k in own if k not in state]
     unexpected = [k for k in state if k not in own]
-    shapes = [f"{k} {tuple(state[k].shape)} != {tuple(v.shape)}" for k, v in own.items()
-              if k in state and tuple(state[k].shape) != tuple(v.shape)]
+    shapes = [
+        f"{k} {tuple(state[k].shape)} != {tuple(v.shape)}"
+        for k, v in own.items()
+        if k in state and tuple(state[k].shape) != tuple(v.shape)
+    ]
     if missing or unexpected or shapes:
         raise SegmentationError(
             f"MobileSAM checkpoint {str(path)!r} does not fit the architecture: {len(missing)} missing keys "
-            f"{missing[:3]}, {len(unexpected)} unexpected {unexpected[:3]}, {len(shapes)} mis-shaped {shapes[:3]}")
+            f"{missing[:3]}, {len(unexpected)} unexpected {unexpected[:3]}, {len(shapes)} mis-shaped {shapes[:3]}"
+        )
     model.load_state_dict(state, strict=True)
     return model.eval()
 
@@ -600,8 +684,10 @@ class MobileSAMSegmenter(Segmenter):
         best = int(np.argmax(iou))
         mask = logits[best] > 0.0
         if not mask.any():
-            raise SegmentationError(f"MobileSAM found no target at the {prompt} (empty mask, predicted IoU "
-                                    f"{float(iou[best]):.2f})")
+            raise SegmentationError(
+                f"MobileSAM found no target at the {prompt} (empty mask, predicted IoU "
+                f"{float(iou[best]):.2f})"
+            )
         point = None
         if prompt.point is not None:
             u, v = prompt.point

@@ -54,9 +54,21 @@ from ..estimation.grasp import Grasp
 from ..estimation.gripper import GripperSpec
 
 __all__ = [
-    "CheckpointError", "ModelConfig", "PointNetScorer", "GraspDataset", "region_points", "candidate_features",
-    "train", "evaluate", "save_checkpoint", "load_checkpoint", "default_checkpoint", "PointNetGraspMethod",
-    "make_pointnet", "pairwise_auc", "device",
+    "CheckpointError",
+    "ModelConfig",
+    "PointNetScorer",
+    "GraspDataset",
+    "region_points",
+    "candidate_features",
+    "train",
+    "evaluate",
+    "save_checkpoint",
+    "load_checkpoint",
+    "default_checkpoint",
+    "PointNetGraspMethod",
+    "make_pointnet",
+    "pairwise_auc",
+    "device",
 ]
 
 FORMAT = "egrasp-pointnet/1"
@@ -95,8 +107,14 @@ class ModelConfig:
         return 4 if self.global_features else 0
 
 
-def region_points(T_WG: np.ndarray, gripper: GripperSpec, target: np.ndarray, environment: np.ndarray,
-                  num_points: int, rng: np.random.Generator) -> np.ndarray:
+def region_points(
+    T_WG: np.ndarray,
+    gripper: GripperSpec,
+    target: np.ndarray,
+    environment: np.ndarray,
+    num_points: int,
+    rng: np.random.Generator,
+) -> np.ndarray:
     """(num_points, 4) float32: the points in the candidate's finger column, in G
     (scaled by half the maximum opening), channel 3 = 1 for target points.
     All zeros when the region is empty."""
@@ -110,7 +128,12 @@ def region_points(T_WG: np.ndarray, gripper: GripperSpec, target: np.ndarray, en
         if pts.shape[0] == 0:
             continue
         q = (pts - p) @ R
-        keep = (np.abs(q[:, 0]) <= lim[0]) & (np.abs(q[:, 1]) <= lim[1]) & (q[:, 2] >= z_lo) & (q[:, 2] <= z_hi)
+        keep = (
+            (np.abs(q[:, 0]) <= lim[0])
+            & (np.abs(q[:, 1]) <= lim[1])
+            & (q[:, 2] >= z_lo)
+            & (q[:, 2] <= z_hi)
+        )
         q = q[keep]
         if q.shape[0]:
             parts.append(np.column_stack((q / half, np.full(q.shape[0], flag))))
@@ -179,43 +202,70 @@ class GraspDataset:
     def __len__(self) -> int:
         return int(self.labels.shape[0])
 
-    def labelled(self) -> "GraspDataset":
+    def labelled(self) -> GraspDataset:
         keep = self.labels >= 0
-        return GraspDataset(self.points[keep], self.globals[keep], self.labels[keep],
-                            [m for m, k in zip(self.meta, keep) if k], dict(self.info))
+        return GraspDataset(
+            self.points[keep],
+            self.globals[keep],
+            self.labels[keep],
+            [m for m, k in zip(self.meta, keep) if k],
+            dict(self.info),
+        )
 
-    def subset(self, idx) -> "GraspDataset":
+    def subset(self, idx) -> GraspDataset:
         idx = np.asarray(idx, dtype=int)
-        return GraspDataset(self.points[idx], self.globals[idx], self.labels[idx],
-                            [self.meta[i] for i in idx] if self.meta else [], dict(self.info))
+        return GraspDataset(
+            self.points[idx],
+            self.globals[idx],
+            self.labels[idx],
+            [self.meta[i] for i in idx] if self.meta else [],
+            dict(self.info),
+        )
 
     def save(self, path) -> str:
         """Write ``.npz``; returns its sha256."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez_compressed(tmp, points=self.points, globals=self.globals, labels=self.labels,
-                            meta=json.dumps(self.meta), info=json.dumps(self.info))
+        np.savez_compressed(
+            tmp,
+            points=self.points,
+            globals=self.globals,
+            labels=self.labels,
+            meta=json.dumps(self.meta),
+            info=json.dumps(self.info),
+        )
         tmp.replace(path)
         return sha256(path)
 
     @classmethod
-    def load(cls, path) -> "GraspDataset":
+    def load(cls, path) -> GraspDataset:
         path = Path(path)
         if not path.is_file():
             raise GraspEstimationError(f"dataset {str(path)!r}: file not found")
         try:
             with np.load(path, allow_pickle=False) as z:
-                return cls(z["points"], z["globals"], z["labels"].astype(np.int64),
-                           json.loads(str(z["meta"])), json.loads(str(z["info"])))
+                return cls(
+                    z["points"],
+                    z["globals"],
+                    z["labels"].astype(np.int64),
+                    json.loads(str(z["meta"])),
+                    json.loads(str(z["info"])),
+                )
         except (OSError, ValueError, KeyError) as exc:
-            raise GraspEstimationError(f"dataset {str(path)!r} is not a grasp dataset ({exc})") from None
+            raise GraspEstimationError(
+                f"dataset {str(path)!r} is not a grasp dataset ({exc})"
+            ) from None
 
     @classmethod
-    def concatenate(cls, parts: list["GraspDataset"]) -> "GraspDataset":
-        return cls(np.concatenate([p.points for p in parts]), np.concatenate([p.globals for p in parts]),
-                   np.concatenate([p.labels for p in parts]), sum((p.meta for p in parts), []),
-                   dict(parts[0].info) if parts else {})
+    def concatenate(cls, parts: list[GraspDataset]) -> GraspDataset:
+        return cls(
+            np.concatenate([p.points for p in parts]),
+            np.concatenate([p.globals for p in parts]),
+            np.concatenate([p.labels for p in parts]),
+            sum((p.meta for p in parts), []),
+            dict(parts[0].info) if parts else {},
+        )
 
 
 def sha256(path) -> str:
@@ -261,14 +311,16 @@ def _augment(points: torch.Tensor, glob: torch.Tensor, gen: torch.Generator):
 
 
 @torch.no_grad()
-def predict(model: PointNetScorer, points: np.ndarray, glob: np.ndarray, batch: int = 256) -> np.ndarray:
+def predict(
+    model: PointNetScorer, points: np.ndarray, glob: np.ndarray, batch: int = 256
+) -> np.ndarray:
     """Success probabilities (K,) for feature arrays."""
     model.eval()
     dev = next(model.parameters()).device
     out = []
     for i in range(0, points.shape[0], batch):
-        p = torch.as_tensor(points[i:i + batch], device=dev)
-        g = torch.as_tensor(glob[i:i + batch], device=dev)
+        p = torch.as_tensor(points[i : i + batch], device=dev)
+        g = torch.as_tensor(glob[i : i + batch], device=dev)
         out.append(torch.sigmoid(model(p, g)).cpu().numpy())
     return np.concatenate(out) if out else np.zeros(0, dtype=np.float32)
 
@@ -283,14 +335,27 @@ def evaluate(model: PointNetScorer, data: GraspDataset) -> dict:
     pred = (prob >= 0.5).astype(int)
     tpr = float((pred[y == 1] == 1).mean()) if (y == 1).any() else float("nan")
     tnr = float((pred[y == 0] == 0).mean()) if (y == 0).any() else float("nan")
-    return {"n": int(len(y)), "positives": int((y == 1).sum()), "accuracy": float((pred == y).mean()),
-            "balanced_accuracy": float(np.nanmean([tpr, tnr])), "auc": pairwise_auc(prob, y),
-            "majority_baseline": float(max((y == 1).mean(), (y == 0).mean()))}
+    return {
+        "n": int(len(y)),
+        "positives": int((y == 1).sum()),
+        "accuracy": float((pred == y).mean()),
+        "balanced_accuracy": float(np.nanmean([tpr, tnr])),
+        "auc": pairwise_auc(prob, y),
+        "majority_baseline": float(max((y == 1).mean(), (y == 0).mean())),
+    }
 
 
-def train(data: GraspDataset, config: ModelConfig | None = None, epochs: int = 60, batch_size: int = 32,
-          lr: float = 1e-3, weight_decay: float = 1e-4, held_out: float = 0.25, seed: int = 0,
-          log=None) -> tuple[PointNetScorer, dict]:
+def train(
+    data: GraspDataset,
+    config: ModelConfig | None = None,
+    epochs: int = 60,
+    batch_size: int = 32,
+    lr: float = 1e-3,
+    weight_decay: float = 1e-4,
+    held_out: float = 0.25,
+    seed: int = 0,
+    log=None,
+) -> tuple[PointNetScorer, dict]:
     """Train a scorer on the labelled rows of ``data``; returns (model, metrics).
 
     ``held_out`` of the rows (a seeded random split; each row is a separate
@@ -304,13 +369,18 @@ def train(data: GraspDataset, config: ModelConfig | None = None, epochs: int = 6
     if len(lab) < 4 or len(np.unique(lab.labels)) < 2:
         raise GraspEstimationError(
             f"training needs labelled successes and failures; got {len(lab)} labelled rows "
-            f"({int((lab.labels == 1).sum())} successes)")
+            f"({int((lab.labels == 1).sum())} successes)"
+        )
     if lab.points.shape[1] != config.num_points:
-        raise GraspEstimationError(f"dataset has {lab.points.shape[1]} points per candidate; "
-                                   f"the model expects {config.num_points}")
+        raise GraspEstimationError(
+            f"dataset has {lab.points.shape[1]} points per candidate; "
+            f"the model expects {config.num_points}"
+        )
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
-    tr_idx, te_idx = split_indices(len(lab), held_out, seed) if held_out > 0 else (np.arange(len(lab)), [])
+    tr_idx, te_idx = (
+        split_indices(len(lab), held_out, seed) if held_out > 0 else (np.arange(len(lab)), [])
+    )
     tr = lab.subset(tr_idx)
     dev = device()
     model = PointNetScorer(config).to(dev)
@@ -328,7 +398,7 @@ def train(data: GraspDataset, config: ModelConfig | None = None, epochs: int = 6
         perm = torch.randperm(len(Y), generator=gen)
         total = 0.0
         for i in range(0, len(Y), batch_size):
-            b = perm[i:i + batch_size]
+            b = perm[i : i + batch_size]
             if b.numel() < 2:  # BatchNorm needs two samples
                 continue
             p, g = _augment(P[b], G[b], gen)
@@ -343,8 +413,18 @@ def train(data: GraspDataset, config: ModelConfig | None = None, epochs: int = 6
             log(f"epoch {epoch + 1}/{epochs}: loss {total / len(Y):.4f}")
     metrics = {
         "train": evaluate(model, tr),
-        "split": {"held_out_fraction": held_out, "seed": seed, "train": int(len(tr_idx)), "test": int(len(te_idx))},
-        "settings": {"epochs": epochs, "batch_size": batch_size, "lr": lr, "weight_decay": weight_decay},
+        "split": {
+            "held_out_fraction": held_out,
+            "seed": seed,
+            "train": int(len(tr_idx)),
+            "test": int(len(te_idx)),
+        },
+        "settings": {
+            "epochs": epochs,
+            "batch_size": batch_size,
+            "lr": lr,
+            "weight_decay": weight_decay,
+        },
         "train_seconds": time.perf_counter() - t0,
         "device": str(dev),
     }
@@ -359,18 +439,28 @@ def train(data: GraspDataset, config: ModelConfig | None = None, epochs: int = 6
 
 
 # -- checkpoints ----------------------------------------------------------------------------
-def save_checkpoint(path, model: PointNetScorer, gripper: GripperSpec | str, provenance: dict) -> Path:
+def save_checkpoint(
+    path, model: PointNetScorer, gripper: GripperSpec | str, provenance: dict
+) -> Path:
     """Write the weights, the model configuration and ``provenance`` to ``path``
     (a torch file), and the provenance to ``path`` with suffix ``.json``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     cfg = asdict(model.config)
-    prov = {"format": FORMAT, "gripper": gripper if isinstance(gripper, str) else gripper.name,
-            "model": cfg, "parameters": int(sum(p.numel() for p in model.parameters())),
-            "torch": torch.__version__, **provenance}
+    prov = {
+        "format": FORMAT,
+        "gripper": gripper if isinstance(gripper, str) else gripper.name,
+        "model": cfg,
+        "parameters": int(sum(p.numel() for p in model.parameters())),
+        "torch": torch.__version__,
+        **provenance,
+    }
     state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
     tmp = path.with_name(path.name + ".tmp")
-    torch.save({"format": FORMAT, "config": cfg, "state_dict": state, "provenance_json": json.dumps(prov)}, tmp)
+    torch.save(
+        {"format": FORMAT, "config": cfg, "state_dict": state, "provenance_json": json.dumps(prov)},
+        tmp,
+    )
     tmp.replace(path)
     path.with_suffix(".json").write_text(json.dumps(prov, indent=2, sort_keys=True) + "\n")
     return path
@@ -385,17 +475,24 @@ def load_checkpoint(path, map_location=None) -> tuple[PointNetScorer, dict]:
     if not path.exists():
         raise CheckpointError(
             f"PointNet checkpoint {str(path)!r} not found; train one with "
-            f"`egrasp train-pointnet --out {path}` or pass checkpoint=<path>")
+            f"`egrasp train-pointnet --out {path}` or pass checkpoint=<path>"
+        )
     if not path.is_file():
         raise CheckpointError(f"PointNet checkpoint {str(path)!r} is not a file")
     try:
         blob = torch.load(path, map_location=map_location or device(), weights_only=True)
-    except Exception as exc:  # truncated zip, pickle garbage, wrong format: all the user can do is replace it
-        raise CheckpointError(f"PointNet checkpoint {str(path)!r} cannot be read ({type(exc).__name__}: "
-                              f"{str(exc)[:200]}); retrain it with `egrasp train-pointnet`") from None
+    except (
+        Exception
+    ) as exc:  # truncated zip, pickle garbage, wrong format: all the user can do is replace it
+        raise CheckpointError(
+            f"PointNet checkpoint {str(path)!r} cannot be read ({type(exc).__name__}: "
+            f"{str(exc)[:200]}); retrain it with `egrasp train-pointnet`"
+        ) from None
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         found = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
-        raise CheckpointError(f"PointNet checkpoint {str(path)!r} is not an {FORMAT} checkpoint (found {found!r})")
+        raise CheckpointError(
+            f"PointNet checkpoint {str(path)!r} is not an {FORMAT} checkpoint (found {found!r})"
+        )
     try:
         cfg = dict(blob["config"])
         for key in ("widths", "head"):
@@ -404,8 +501,9 @@ def load_checkpoint(path, map_location=None) -> tuple[PointNetScorer, dict]:
         model.load_state_dict(blob["state_dict"])
         prov = json.loads(blob["provenance_json"])
     except Exception as exc:
-        raise CheckpointError(f"PointNet checkpoint {str(path)!r} is damaged ({type(exc).__name__}: "
-                              f"{str(exc)[:200]})") from None
+        raise CheckpointError(
+            f"PointNet checkpoint {str(path)!r} is damaged ({type(exc).__name__}: {str(exc)[:200]})"
+        ) from None
     model.to(map_location or device()).eval()
     return model, prov
 
@@ -422,8 +520,14 @@ class PointNetGraspMethod:
 
     name = "pointnet"
 
-    def __init__(self, gripper: GripperSpec, checkpoint=None, max_scored: int = 256, model=None,
-                 **sampler_params):
+    def __init__(
+        self,
+        gripper: GripperSpec,
+        checkpoint=None,
+        max_scored: int = 256,
+        model=None,
+        **sampler_params,
+    ):
         self.gripper = gripper
         self.sampler = AntipodalSampler(gripper, **sampler_params)
         self.max_scored = int(max_scored)
@@ -431,19 +535,24 @@ class PointNetGraspMethod:
             self.model, self.provenance = model, {}
             self.checkpoint = None
         else:
-            self.checkpoint = Path(checkpoint) if checkpoint is not None else default_checkpoint(gripper)
+            self.checkpoint = (
+                Path(checkpoint) if checkpoint is not None else default_checkpoint(gripper)
+            )
             if checkpoint is None and not self.checkpoint.exists():
-                shipped = sorted(p.stem[len("pointnet_"):] for p in DATA_DIR.glob("pointnet_*.pt"))
+                shipped = sorted(p.stem[len("pointnet_") :] for p in DATA_DIR.glob("pointnet_*.pt"))
                 raise CheckpointError(
                     f"no shipped PointNet weights for gripper {gripper.name!r} (shipped: "
                     f"{', '.join(shipped) or 'none'}); use one of those grippers (egrasp estimate --gripper ...), "
                     f"pass checkpoint=<path>, or train weights for it with `egrasp train-pointnet --gripper "
-                    f"{gripper.name} --out {self.checkpoint}` (on a scenario with that gripper)")
+                    f"{gripper.name} --out {self.checkpoint}` (on a scenario with that gripper)"
+                )
             self.model, self.provenance = load_checkpoint(self.checkpoint)
             trained_for = self.provenance.get("gripper")
             if trained_for and trained_for != gripper.name:
-                raise CheckpointError(f"PointNet checkpoint {str(self.checkpoint)!r} was trained for gripper "
-                                      f"{trained_for!r}, not {gripper.name!r}")
+                raise CheckpointError(
+                    f"PointNet checkpoint {str(self.checkpoint)!r} was trained for gripper "
+                    f"{trained_for!r}, not {gripper.name!r}"
+                )
         self.model.eval()
 
     def score(self, cs: CandidateSet, idx, X_WB=None) -> np.ndarray:
@@ -460,8 +569,15 @@ class PointNetGraspMethod:
         order = idx[np.argsort(-prob, kind="stable")]
         chosen = self.sampler.select(cs, order)
         p_of = dict(zip(idx.tolist(), prob.tolist()))
-        grasp = self.sampler.grasps(cs, chosen, np.array([1.0 - p_of[int(i)] for i in chosen]), X_WB, mode=self.name)
-        grasp.timings = {**cs.timings, "sampling": t1 - t0, "scoring": t2 - t1, "total": time.perf_counter() - t0}
+        grasp = self.sampler.grasps(
+            cs, chosen, np.array([1.0 - p_of[int(i)] for i in chosen]), X_WB, mode=self.name
+        )
+        grasp.timings = {
+            **cs.timings,
+            "sampling": t1 - t0,
+            "scoring": t2 - t1,
+            "total": time.perf_counter() - t0,
+        }
         return grasp
 
 

@@ -32,8 +32,13 @@ from egrasp_drake.estimation.camera import CameraIntrinsics, depth_to_metres
 from egrasp_drake.estimation.errors import EgraspError
 from egrasp_drake.estimation.rgbd import FrameError, load_rgbd
 
-__all__ = ["CameraSourceError", "RealSenseCameraSource", "ReplayCameraSource", "load_rgbd_frame",
-           "make_camera_source"]
+__all__ = [
+    "CameraSourceError",
+    "RealSenseCameraSource",
+    "ReplayCameraSource",
+    "load_rgbd_frame",
+    "make_camera_source",
+]
 
 
 class CameraSourceError(EgraspError):
@@ -75,7 +80,9 @@ class ReplayCameraSource(LeafSystem):
     start again after the last frame (else hold it); ``X_WC`` the pose given
     on the ``X_WC`` port.  All frames must share the image size and ``K``."""
 
-    def __init__(self, files, fps: float = 30.0, loop: bool = True, X_WC: RigidTransform | None = None):
+    def __init__(
+        self, files, fps: float = 30.0, loop: bool = True, X_WC: RigidTransform | None = None
+    ):
         super().__init__()
         if isinstance(files, (str, Path)):
             files = [files]
@@ -105,13 +112,17 @@ class ReplayCameraSource(LeafSystem):
                 K0, shape0 = K, depth.shape
                 self.intrinsics = CameraIntrinsics.from_K(K, depth.shape[1], depth.shape[0])
             elif depth.shape != shape0 or not np.allclose(K, K0):
-                raise CameraSourceError(f"{p}: size {depth.shape} / K differ from {paths[0]}'s; "
-                                        f"a replay source plays one camera")
+                raise CameraSourceError(
+                    f"{p}: size {depth.shape} / K differ from {paths[0]}'s; "
+                    f"a replay source plays one camera"
+                )
             self._rgb.append(_rgba(rgb))
             self._depth.append(_depth(depth))
         self._X_WC = RigidTransform() if X_WC is None else X_WC
         self.DeclareAbstractOutputPort("rgb_image", lambda: Value(ImageRgba8U()), self._calc_rgb)
-        self.DeclareAbstractOutputPort("depth_image", lambda: Value(ImageDepth32F()), self._calc_depth)
+        self.DeclareAbstractOutputPort(
+            "depth_image", lambda: Value(ImageDepth32F()), self._calc_depth
+        )
         self.DeclareAbstractOutputPort("X_WC", lambda: Value(RigidTransform()), self._calc_pose)
 
     @property
@@ -142,22 +153,32 @@ class RealSenseCameraSource(LeafSystem):
     polled at ``fps`` (simulated time) by a periodic update into the state;
     the outputs give the latest."""
 
-    def __init__(self, serial: str = "", width: int = 848, height: int = 480, fps: float = 30.0,
-                 X_WC: RigidTransform | None = None, timeout_ms: int = 2000):
+    def __init__(
+        self,
+        serial: str = "",
+        width: int = 848,
+        height: int = 480,
+        fps: float = 30.0,
+        X_WC: RigidTransform | None = None,
+        timeout_ms: int = 2000,
+    ):
         super().__init__()
         try:
             import pyrealsense2 as rs
         except ImportError:
             raise CameraSourceError(
                 "RealSenseCameraSource needs the pyrealsense2 package, which is not installed "
-                "(pip install pyrealsense2; or use kind: replay with recorded frames)") from None
+                "(pip install pyrealsense2; or use kind: replay with recorded frames)"
+            ) from None
         self._rs = rs
         devices = list(rs.context().query_devices())
         serials = [d.get_info(rs.camera_info.serial_number) for d in devices]
         if not devices:
             raise CameraSourceError("RealSenseCameraSource: no RealSense device is connected")
         if serial and serial not in serials:
-            raise CameraSourceError(f"RealSenseCameraSource: no device with serial {serial!r}; connected: {serials}")
+            raise CameraSourceError(
+                f"RealSenseCameraSource: no device with serial {serial!r}; connected: {serials}"
+            )
         cfg = rs.config()
         if serial:
             cfg.enable_device(serial)
@@ -167,21 +188,33 @@ class RealSenseCameraSource(LeafSystem):
         try:
             profile = self._pipeline.start(cfg)
         except RuntimeError as e:
-            raise CameraSourceError(f"RealSenseCameraSource: cannot start {width}x{height}@{fps}: {e}") from None
+            raise CameraSourceError(
+                f"RealSenseCameraSource: cannot start {width}x{height}@{fps}: {e}"
+            ) from None
         self._scale = profile.get_device().first_depth_sensor().get_depth_scale()
         self._align = rs.align(rs.stream.depth)
         self._timeout = int(timeout_ms)
         intr = profile.get_stream(rs.stream.depth).as_video_stream_profile().get_intrinsics()
-        self.intrinsics = CameraIntrinsics(intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy)
+        self.intrinsics = CameraIntrinsics(
+            intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy
+        )
         self._X_WC = RigidTransform() if X_WC is None else X_WC
         self._rgb_idx = self.DeclareAbstractState(Value(ImageRgba8U(width, height)))
         self._depth_idx = self.DeclareAbstractState(Value(ImageDepth32F(width, height)))
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / fps, 0.0, self._poll)
-        self.DeclareAbstractOutputPort("rgb_image", lambda: Value(ImageRgba8U()),
-                                       lambda c, o: o.set_value(c.get_abstract_state(self._rgb_idx).get_value()))
-        self.DeclareAbstractOutputPort("depth_image", lambda: Value(ImageDepth32F()),
-                                       lambda c, o: o.set_value(c.get_abstract_state(self._depth_idx).get_value()))
-        self.DeclareAbstractOutputPort("X_WC", lambda: Value(RigidTransform()), lambda c, o: o.set_value(self._X_WC))
+        self.DeclareAbstractOutputPort(
+            "rgb_image",
+            lambda: Value(ImageRgba8U()),
+            lambda c, o: o.set_value(c.get_abstract_state(self._rgb_idx).get_value()),
+        )
+        self.DeclareAbstractOutputPort(
+            "depth_image",
+            lambda: Value(ImageDepth32F()),
+            lambda c, o: o.set_value(c.get_abstract_state(self._depth_idx).get_value()),
+        )
+        self.DeclareAbstractOutputPort(
+            "X_WC", lambda: Value(RigidTransform()), lambda c, o: o.set_value(self._X_WC)
+        )
 
     def _poll(self, context, state):
         frames = self._align.process(self._pipeline.wait_for_frames(self._timeout))
@@ -189,7 +222,8 @@ class RealSenseCameraSource(LeafSystem):
         rgb = np.asanyarray(frames.get_color_frame().get_data())
         state.get_mutable_abstract_state(self._rgb_idx).set_value(_rgba(rgb))
         state.get_mutable_abstract_state(self._depth_idx).set_value(
-            _depth(depth_to_metres(depth, self._scale).astype(np.float32)))
+            _depth(depth_to_metres(depth, self._scale).astype(np.float32))
+        )
 
     def __del__(self):
         try:
@@ -198,7 +232,9 @@ class RealSenseCameraSource(LeafSystem):
             pass
 
 
-def make_camera_source(config, base_dir: str | Path | None = None, X_WC: RigidTransform | None = None):
+def make_camera_source(
+    config, base_dir: str | Path | None = None, X_WC: RigidTransform | None = None
+):
     """A camera source from a scenario's ``CameraSourceConfig`` (replay file
     patterns relative to ``base_dir``, the scenario's folder)."""
     if config.kind == "replay":
@@ -207,4 +243,6 @@ def make_camera_source(config, base_dir: str | Path | None = None, X_WC: RigidTr
         return ReplayCameraSource(files, fps=config.fps, loop=config.loop, X_WC=X_WC)
     if config.kind == "realsense":
         return RealSenseCameraSource(serial=config.serial, fps=config.fps, X_WC=X_WC)
-    raise CameraSourceError(f"unknown camera source kind {config.kind!r}; expected 'replay' or 'realsense'")
+    raise CameraSourceError(
+        f"unknown camera source kind {config.kind!r}; expected 'replay' or 'realsense'"
+    )

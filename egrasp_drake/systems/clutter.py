@@ -28,14 +28,34 @@ from ..estimation.noise import StereoDepthNoise
 from . import models as M
 from .scenario import ObjectConfig, Scenario, load_scenario
 
-__all__ = ["CLUTTER_MODELS", "ClutterFrame", "clutter_scenario", "render_clutter_frame", "REALSENSE_NOISE",
-           "look_at"]
+__all__ = [
+    "CLUTTER_MODELS",
+    "ClutterFrame",
+    "clutter_scenario",
+    "render_clutter_frame",
+    "REALSENSE_NOISE",
+    "look_at",
+]
 
 #: Objects a clutter scene draws from (all the project's objects but the
 #: thinnest, which a depth camera does not separate from the table: the phone,
 #: 7.8 mm, and the scissors, 8 mm, stay in: they are the hard cases).
-CLUTTER_MODELS = ("apple", "banana", "bottle", "can", "gamepad", "glasses_case", "mobile_phone", "box",
-                  "tape", "glue", "cup", "mouse", "scissors", "pen")
+CLUTTER_MODELS = (
+    "apple",
+    "banana",
+    "bottle",
+    "can",
+    "gamepad",
+    "glasses_case",
+    "mobile_phone",
+    "box",
+    "tape",
+    "glue",
+    "cup",
+    "mouse",
+    "scissors",
+    "pen",
+)
 
 #: RealSense-like depth: the D455's axial noise (z^2 law), half the pixels at
 #: depth edges lost (stereo matching fails at occlusion boundaries: RealSense
@@ -84,7 +104,10 @@ def look_at(eye, target) -> RigidTransform:
 def _polygon(model: M.ObjectModel, xy, yaw: float) -> np.ndarray:
     """The object's footprint on the table: a 24-gon for round bodies, its box otherwise."""
     hx, hy = 0.5 * model.size[0], 0.5 * model.size[1]
-    if any(w in model.shape for w in ("cylinder", "ellipsoid", "roll")) and "lying" not in model.shape:
+    if (
+        any(w in model.shape for w in ("cylinder", "ellipsoid", "roll"))
+        and "lying" not in model.shape
+    ):
         a = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
         local = np.column_stack((hx * np.cos(a), hy * np.sin(a)))
     else:
@@ -125,9 +148,14 @@ class ClutterFrame:
     robot_labels: tuple = ()
 
 
-def clutter_scenario(seed: int, n_objects: tuple[int, int] = (5, 10), touch_fraction: float = 0.5,
-                     distance: tuple[float, float] = (0.5, 1.0), size: tuple[int, int] = (848, 480),
-                     fov_deg: tuple[float, float] = (87.0, 58.0)) -> tuple[Scenario, dict]:
+def clutter_scenario(
+    seed: int,
+    n_objects: tuple[int, int] = (5, 10),
+    touch_fraction: float = 0.5,
+    distance: tuple[float, float] = (0.5, 1.0),
+    size: tuple[int, int] = (848, 480),
+    fov_deg: tuple[float, float] = (87.0, 58.0),
+) -> tuple[Scenario, dict]:
     """A :class:`Scenario` of one clutter scene and, per object, who it touches.
 
     ``n_objects`` (inclusive range) objects of :data:`CLUTTER_MODELS` rest on
@@ -139,8 +167,12 @@ def clutter_scenario(seed: int, n_objects: tuple[int, int] = (5, 10), touch_frac
     within 70 degrees of the arm's x axis.
     """
     rng = np.random.default_rng(seed)
-    text = (_BASE_YAML.replace("WIDTH", str(int(size[0]))).replace("HEIGHT", str(int(size[1])))
-            .replace("FOV_X", repr(float(fov_deg[0]))).replace("FOV_Y", repr(float(fov_deg[1]))))
+    text = (
+        _BASE_YAML.replace("WIDTH", str(int(size[0])))
+        .replace("HEIGHT", str(int(size[1])))
+        .replace("FOV_X", repr(float(fov_deg[0])))
+        .replace("FOV_Y", repr(float(fov_deg[1])))
+    )
     scenario = load_scenario(text, source=f"clutter scene {seed}")
     n = int(rng.integers(n_objects[0], n_objects[1] + 1))
     centre = np.array([rng.uniform(0.55, 0.85), rng.uniform(-0.15, 0.15)])
@@ -161,7 +193,7 @@ def clutter_scenario(seed: int, n_objects: tuple[int, int] = (5, 10), touch_frac
             start = feet[anchor].mean(axis=0)
             want = float(rng.uniform(0.0, 0.002))
             lo, hi = 0.0, 0.4
-            for _ in range(30):   # the distance along the direction at which the gap is `want`
+            for _ in range(30):  # the distance along the direction at which the gap is `want`
                 mid = 0.5 * (lo + hi)
                 if _gap(_polygon(model, start + mid * direction, yaw), feet[anchor]) < want:
                     lo = mid
@@ -175,7 +207,11 @@ def clutter_scenario(seed: int, n_objects: tuple[int, int] = (5, 10), touch_frac
         others = [g for i, g in enumerate(gaps) if i != anchor]
         if (others and min(others) < 0.03) or (anchor is None and gaps and min(gaps) < 0.03):
             continue
-        if np.any(np.abs(foot[:, 1]) > 0.55) or np.any(foot[:, 0] < 0.2) or np.any(foot[:, 0] > 1.45):
+        if (
+            np.any(np.abs(foot[:, 1]) > 0.55)
+            or np.any(foot[:, 0] < 0.2)
+            or np.any(foot[:, 0] > 1.45)
+        ):
             continue
         name = f"{name_model}_{len(placed)}"
         X = RigidTransform(RotationMatrix.MakeZRotation(yaw), [xy[0], xy[1], model.rest_height])
@@ -185,20 +221,28 @@ def clutter_scenario(seed: int, n_objects: tuple[int, int] = (5, 10), touch_frac
         if anchor is not None:
             touching[name].add(placed[anchor][0])
             touching[placed[anchor][0]].add(name)
-    scenario.objects = [ObjectConfig(name=nm, model=mdl, pose=Transform(X)) for nm, mdl, X in placed]
+    scenario.objects = [
+        ObjectConfig(name=nm, model=mdl, pose=Transform(X)) for nm, mdl, X in placed
+    ]
     # the camera: from the arm's side, looking at the objects' centre
     mid = np.mean([X.translation() for _, _, X in placed], axis=0)
     d = float(rng.uniform(*distance))
     elev = math.radians(rng.uniform(35.0, 65.0))
     azim = math.pi + math.radians(rng.uniform(-70.0, 70.0))
-    eye = mid + d * np.array([math.cos(elev) * math.cos(azim), math.cos(elev) * math.sin(azim), math.sin(elev)])
+    eye = mid + d * np.array(
+        [math.cos(elev) * math.cos(azim), math.cos(elev) * math.sin(azim), math.sin(elev)]
+    )
     X_WC = look_at(eye, mid)
-    X_CM = RigidTransform([0.0475, 0.0, -0.0244])   # the D455 body's mount frame in its depth optical frame
+    X_CM = RigidTransform(
+        [0.0475, 0.0, -0.0244]
+    )  # the D455 body's mount frame in its depth optical frame
     scenario.cameras[0].pose = Transform(X_WC @ X_CM)
     return scenario, {k: sorted(v) for k, v in touching.items()}
 
 
-def render_clutter_frame(seed: int, noise: StereoDepthNoise | None = REALSENSE_NOISE, **kwargs) -> ClutterFrame:
+def render_clutter_frame(
+    seed: int, noise: StereoDepthNoise | None = REALSENSE_NOISE, **kwargs
+) -> ClutterFrame:
     """Render clutter scene ``seed`` (:func:`clutter_scenario` with ``kwargs``)
     with the simulated station, and add ``noise`` (None: the clean render)."""
     from .drake_values import depth_array, label_array, rgb_array
@@ -209,7 +253,9 @@ def render_clutter_frame(seed: int, noise: StereoDepthNoise | None = REALSENSE_N
     station = make_sim_station(scenario)
     context = station.CreateDefaultContext()
     rgb = rgb_array(station.GetOutputPort("camera.rgb_image").Eval(context))[:, :, :3].copy()
-    depth = depth_array(station.GetOutputPort("camera.depth_image").Eval(context)).astype(np.float32)
+    depth = depth_array(station.GetOutputPort("camera.depth_image").Eval(context)).astype(
+        np.float32
+    )
     depth = np.where(np.isfinite(depth), depth, 0.0).astype(np.float32)
     labels = label_array(station.GetOutputPort("camera.label_image").Eval(context)).astype(np.int32)
     X_WC = station.GetOutputPort("camera.X_WC").Eval(context).GetAsMatrix4()
@@ -219,5 +265,9 @@ def render_clutter_frame(seed: int, noise: StereoDepthNoise | None = REALSENSE_N
     for o in scenario.objects:
         (body,) = plant.GetBodyIndices(plant.GetModelInstanceByName(o.name))
         objects[o.name] = {"model": o.model, "label": int(body), "touching": touching[o.name]}
-    noisy = depth if noise is None else noise.apply(depth, K.fx, seed=np.random.default_rng([seed, 11]))
-    return ClutterFrame(rgb, noisy, depth, labels, K.K, X_WC, objects, seed, robot_labels(plant, scenario))
+    noisy = (
+        depth if noise is None else noise.apply(depth, K.fx, seed=np.random.default_rng([seed, 11]))
+    )
+    return ClutterFrame(
+        rgb, noisy, depth, labels, K.K, X_WC, objects, seed, robot_labels(plant, scenario)
+    )

@@ -47,18 +47,30 @@ class GraspEstimationSystem(LeafSystem):
     def __init__(self, method):
         super().__init__()
         self.estimator = method
-        self._target = self.DeclareAbstractInputPort("target_cloud", AbstractValue.Make(PointCloud(0)))
-        self._env = self.DeclareAbstractInputPort("environment_cloud", AbstractValue.Make(PointCloud(0)))
+        self._target = self.DeclareAbstractInputPort(
+            "target_cloud", AbstractValue.Make(PointCloud(0))
+        )
+        self._env = self.DeclareAbstractInputPort(
+            "environment_cloud", AbstractValue.Make(PointCloud(0))
+        )
         self._X_WB = self.DeclareAbstractInputPort("X_WB", AbstractValue.Make(RigidTransform()))
         self._cache = self.DeclareCacheEntry(
             "grasp_outcome",
             ValueProducer(allocate=AbstractValue.Make(GraspOutcome()).Clone, calc=self._estimate),
             {self.all_input_ports_ticket()},
         )
-        self.DeclareAbstractOutputPort("grasp", lambda: AbstractValue.Make(GraspOutcome()),
-                                       self._calc_grasp, {self._cache.ticket()})
-        self.DeclareAbstractOutputPort("X_WG", lambda: AbstractValue.Make(RigidTransform()),
-                                       self._calc_X_WG, {self._cache.ticket()})
+        self.DeclareAbstractOutputPort(
+            "grasp",
+            lambda: AbstractValue.Make(GraspOutcome()),
+            self._calc_grasp,
+            {self._cache.ticket()},
+        )
+        self.DeclareAbstractOutputPort(
+            "X_WG",
+            lambda: AbstractValue.Make(RigidTransform()),
+            self._calc_X_WG,
+            {self._cache.ticket()},
+        )
 
     def _estimate(self, context, value):
         target = from_point_cloud(self._target.Eval(context))
@@ -102,15 +114,18 @@ class GraspValidatorSystem(LeafSystem):
         self.validator = validator
         n = len(validator.arm_q_index)
         self._grasp = self.DeclareAbstractInputPort("grasp", AbstractValue.Make(GraspOutcome()))
-        self._env = self.DeclareAbstractInputPort("environment_cloud", AbstractValue.Make(PointCloud(0)))
+        self._env = self.DeclareAbstractInputPort(
+            "environment_cloud", AbstractValue.Make(PointCloud(0))
+        )
         self._q = self.DeclareVectorInputPort("arm.position_measured", n)
         self._cache = self.DeclareCacheEntry(
             "validation",
             ValueProducer(allocate=AbstractValue.Make(object()).Clone, calc=self._validate),
             {self.all_input_ports_ticket()},
         )
-        self.DeclareAbstractOutputPort("validation", lambda: AbstractValue.Make(object()),
-                                       self._calc, {self._cache.ticket()})
+        self.DeclareAbstractOutputPort(
+            "validation", lambda: AbstractValue.Make(object()), self._calc, {self._cache.ticket()}
+        )
 
     def _validate(self, context, value):
         outcome = self._grasp.Eval(context)
@@ -118,7 +133,9 @@ class GraspValidatorSystem(LeafSystem):
             value.set_value(None)
             return
         env = from_point_cloud(self._env.Eval(context))
-        value.set_value(self.validator.validate(outcome.grasp, env, q_seed=np.array(self._q.Eval(context))))
+        value.set_value(
+            self.validator.validate(outcome.grasp, env, q_seed=np.array(self._q.Eval(context)))
+        )
 
     def _calc(self, context, output):
         output.set_value(self._cache.Eval(context))
@@ -147,15 +164,21 @@ class LookAtPlanner(LeafSystem):
         self.validator = validator
         self.distance = (float(distance[0]), float(distance[1]))
         n = len(validator.arm_q_index)
-        self._target = self.DeclareAbstractInputPort("target_cloud", AbstractValue.Make(PointCloud(0)))
+        self._target = self.DeclareAbstractInputPort(
+            "target_cloud", AbstractValue.Make(PointCloud(0))
+        )
         self._q = self.DeclareVectorInputPort("arm.position_measured", n)
         self._cache = self.DeclareCacheEntry(
             "look_positions",
             ValueProducer(allocate=AbstractValue.Make(object()).Clone, calc=self._plan),
             {self.all_input_ports_ticket()},
         )
-        self.DeclareAbstractOutputPort("look_positions", lambda: AbstractValue.Make(object()),
-                                       self._calc, {self._cache.ticket()})
+        self.DeclareAbstractOutputPort(
+            "look_positions",
+            lambda: AbstractValue.Make(object()),
+            self._calc,
+            {self._cache.ticket()},
+        )
 
     def _plan(self, context, value):
         target = from_point_cloud(self._target.Eval(context))

@@ -30,18 +30,35 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from drake import (
+    lcmt_iiwa_command,
+    lcmt_iiwa_status,
+    lcmt_schunk_wsg_command,
+    lcmt_schunk_wsg_status,
+)
 from pydrake.common.value import Value
 from pydrake.lcm import DrakeLcmInterface
+from pydrake.manipulation import (
+    IiwaCommandReceiver,
+    IiwaCommandSender,
+    IiwaControlMode,
+    IiwaStatusReceiver,
+    IiwaStatusSender,
+    SchunkWsgCommandReceiver,
+    SchunkWsgCommandSender,
+    SchunkWsgStatusReceiver,
+    SchunkWsgStatusSender,
+)
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.lcm import (
-    ApplyLcmBusConfig, LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem)
+    ApplyLcmBusConfig,
+    LcmInterfaceSystem,
+    LcmPublisherSystem,
+    LcmSubscriberSystem,
+)
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Multiplexer
-from pydrake.manipulation import (
-    IiwaCommandReceiver, IiwaCommandSender, IiwaControlMode, IiwaStatusReceiver, IiwaStatusSender,
-    SchunkWsgCommandReceiver, SchunkWsgCommandSender, SchunkWsgStatusReceiver, SchunkWsgStatusSender)
-from drake import lcmt_iiwa_command, lcmt_iiwa_status, lcmt_schunk_wsg_command, lcmt_schunk_wsg_status
 
 from . import models as M
 from .camera_sources import CameraSourceError, make_camera_source
@@ -59,12 +76,20 @@ class ArmCameraPose(LeafSystem):
     def __init__(self, scenario: Scenario, camera: str):
         super().__init__()
         plant = MultibodyPlant(0.0)
-        one = Scenario(**{**scenario.__dict__, "cameras": [scenario.camera(camera)], "objects": [],
-                          "supports": []})
+        one = Scenario(
+            **{
+                **scenario.__dict__,
+                "cameras": [scenario.camera(camera)],
+                "objects": [],
+                "supports": [],
+            }
+        )
         parts = add_station_models(one, plant)
         plant.Finalize()
         self._plant, self._arm = plant, parts.arm
-        self._frame = plant.GetFrameByName(M.CAMERAS[one.cameras[0].model].depth_frame, parts.cameras[camera])
+        self._frame = plant.GetFrameByName(
+            M.CAMERAS[one.cameras[0].model].depth_frame, parts.cameras[camera]
+        )
         self._ctx = plant.CreateDefaultContext()
         n = plant.num_positions(parts.arm)
         self.DeclareVectorInputPort("position_measured", n)
@@ -95,17 +120,33 @@ def hardware_lcm(scenario: Scenario, builder: DiagramBuilder, lcm: DrakeLcmInter
 
 
 def _sub(builder, name, channel, lcm_type, lcm):
-    return builder.AddNamedSystem(name, LcmSubscriberSystem.Make(
-        channel=channel, lcm_type=lcm_type, lcm=lcm, use_cpp_serializer=True))
+    return builder.AddNamedSystem(
+        name,
+        LcmSubscriberSystem.Make(
+            channel=channel, lcm_type=lcm_type, lcm=lcm, use_cpp_serializer=True
+        ),
+    )
 
 
 def _pub(builder, name, channel, lcm_type, lcm, period):
-    return builder.AddNamedSystem(name, LcmPublisherSystem.Make(
-        channel=channel, lcm_type=lcm_type, lcm=lcm, publish_period=period, use_cpp_serializer=True))
+    return builder.AddNamedSystem(
+        name,
+        LcmPublisherSystem.Make(
+            channel=channel,
+            lcm_type=lcm_type,
+            lcm=lcm,
+            publish_period=period,
+            use_cpp_serializer=True,
+        ),
+    )
 
 
-def make_hardware_station(scenario: Scenario | str, meshcat=None, lcm: DrakeLcmInterface | None = None,
-                          camera_sources: dict | None = None) -> Diagram:
+def make_hardware_station(
+    scenario: Scenario | str,
+    meshcat=None,
+    lcm: DrakeLcmInterface | None = None,
+    camera_sources: dict | None = None,
+) -> Diagram:
     """The hardware station: the arm's and gripper's commands published and
     statuses received over LCM (``lcm``, or the scenario's ``hardware.lcm_bus``),
     the cameras from ``camera_sources`` (name -> a source system, see
@@ -120,15 +161,25 @@ def make_hardware_station(scenario: Scenario | str, meshcat=None, lcm: DrakeLcmI
     lcm = hardware_lcm(scenario, builder, lcm)
 
     # arm
-    cmd = builder.AddNamedSystem(f"{a.name}.command_sender", IiwaCommandSender(n, IiwaControlMode.kPositionOnly))
-    cmd_pub = _pub(builder, f"{a.name}.command_publisher", hw.arm_command_channel, lcmt_iiwa_command, lcm,
-                   hw.command_period)
+    cmd = builder.AddNamedSystem(
+        f"{a.name}.command_sender", IiwaCommandSender(n, IiwaControlMode.kPositionOnly)
+    )
+    cmd_pub = _pub(
+        builder,
+        f"{a.name}.command_publisher",
+        hw.arm_command_channel,
+        lcmt_iiwa_command,
+        lcm,
+        hw.command_period,
+    )
     builder.Connect(cmd.get_output_port(), cmd_pub.get_input_port())
     builder.ExportInput(cmd.GetInputPort("position"), f"{a.name}.position")
     # (a message with utime 0 reads as "no command yet" to the receiver)
     clock = builder.AddNamedSystem("clock", Clock())
     builder.Connect(clock.get_output_port(), cmd.GetInputPort("time"))
-    status_sub = _sub(builder, f"{a.name}.status_subscriber", hw.arm_status_channel, lcmt_iiwa_status, lcm)
+    status_sub = _sub(
+        builder, f"{a.name}.status_subscriber", hw.arm_status_channel, lcmt_iiwa_status, lcm
+    )
     status = builder.AddNamedSystem(f"{a.name}.status_receiver", IiwaStatusReceiver(n))
     builder.Connect(status_sub.get_output_port(), status.get_input_port())
     builder.ExportOutput(status.GetOutputPort("position_measured"), f"{a.name}.position_measured")
@@ -139,13 +190,25 @@ def make_hardware_station(scenario: Scenario | str, meshcat=None, lcm: DrakeLcmI
 
     # gripper
     wsg_cmd = builder.AddNamedSystem(f"{g.name}.command_sender", SchunkWsgCommandSender(g.force()))
-    wsg_pub = _pub(builder, f"{g.name}.command_publisher", hw.gripper_command_channel, lcmt_schunk_wsg_command,
-                   lcm, hw.command_period)
+    wsg_pub = _pub(
+        builder,
+        f"{g.name}.command_publisher",
+        hw.gripper_command_channel,
+        lcmt_schunk_wsg_command,
+        lcm,
+        hw.command_period,
+    )
     builder.Connect(wsg_cmd.get_output_port(), wsg_pub.get_input_port())
     builder.ExportInput(wsg_cmd.GetInputPort("position"), f"{g.name}.position")
     force = builder.AddNamedSystem(f"{g.name}.force_limit", ConstantVectorSource([g.force()]))
     builder.Connect(force.get_output_port(), wsg_cmd.GetInputPort("force_limit"))
-    wsg_sub = _sub(builder, f"{g.name}.status_subscriber", hw.gripper_status_channel, lcmt_schunk_wsg_status, lcm)
+    wsg_sub = _sub(
+        builder,
+        f"{g.name}.status_subscriber",
+        hw.gripper_status_channel,
+        lcmt_schunk_wsg_status,
+        lcm,
+    )
     wsg_status = builder.AddNamedSystem(f"{g.name}.status_receiver", SchunkWsgStatusReceiver())
     builder.Connect(wsg_sub.get_output_port(), wsg_status.get_input_port())
     builder.ExportOutput(wsg_status.GetOutputPort("state"), f"{g.name}.state_measured")
@@ -155,13 +218,18 @@ def make_hardware_station(scenario: Scenario | str, meshcat=None, lcm: DrakeLcmI
     base_dir = Path(scenario.source).parent if Path(scenario.source).is_file() else Path.cwd()
     for cam in scenario.cameras:
         c = cam.name
-        X_fixed = cam.pose.GetDeterministicValue() @ _mount_to_optical(cam.model) if cam.mode == "fixed" else None
+        X_fixed = (
+            cam.pose.GetDeterministicValue() @ _mount_to_optical(cam.model)
+            if cam.mode == "fixed"
+            else None
+        )
         source = camera_sources.pop(c, None)
         if source is None:
             if c not in hw.cameras:
                 raise CameraSourceError(
                     f"{scenario.source}: camera {c!r} has no source: add hardware.cameras.{c} "
-                    f"(kind: replay or realsense) or pass camera_sources={{'{c}': ...}}")
+                    f"(kind: replay or realsense) or pass camera_sources={{'{c}': ...}}"
+                )
             source = make_camera_source(hw.cameras[c], base_dir, X_WC=X_fixed)
         builder.AddNamedSystem(f"{c}.source", source)
         builder.ExportOutput(source.GetOutputPort("rgb_image"), f"{c}.rgb_image")
@@ -173,8 +241,10 @@ def make_hardware_station(scenario: Scenario | str, meshcat=None, lcm: DrakeLcmI
         else:
             builder.ExportOutput(source.GetOutputPort("X_WC"), f"{c}.X_WC")
     if camera_sources:
-        raise CameraSourceError(f"camera_sources for unknown cameras {sorted(camera_sources)}; "
-                                f"the scenario's cameras: {[c.name for c in scenario.cameras]}")
+        raise CameraSourceError(
+            f"camera_sources for unknown cameras {sorted(camera_sources)}; "
+            f"the scenario's cameras: {[c.name for c in scenario.cameras]}"
+        )
     diagram = builder.Build()
     diagram.set_name("hardware_station")
     return diagram
@@ -192,7 +262,9 @@ def _mount_to_optical(model: str) -> RigidTransform:
     return X_BM.inverse() @ X_BD
 
 
-def make_sim_driver(scenario: Scenario | str, lcm: DrakeLcmInterface | None = None, meshcat=None) -> Diagram:
+def make_sim_driver(
+    scenario: Scenario | str, lcm: DrakeLcmInterface | None = None, meshcat=None
+) -> Diagram:
     """The simulated station acting as the robot's driver: arm and gripper
     commands from LCM into the station, statuses from the station onto LCM.
     Exports every output of the simulated station (cameras, ``body_poses``,
@@ -207,10 +279,16 @@ def make_sim_driver(scenario: Scenario | str, lcm: DrakeLcmInterface | None = No
     station = builder.AddNamedSystem("station", make_sim_station(scenario, meshcat))
 
     # arm
-    cmd_sub = _sub(builder, f"{a.name}.command_subscriber", hw.arm_command_channel, lcmt_iiwa_command, lcm)
-    cmd = builder.AddNamedSystem(f"{a.name}.command_receiver", IiwaCommandReceiver(n, IiwaControlMode.kPositionOnly))
+    cmd_sub = _sub(
+        builder, f"{a.name}.command_subscriber", hw.arm_command_channel, lcmt_iiwa_command, lcm
+    )
+    cmd = builder.AddNamedSystem(
+        f"{a.name}.command_receiver", IiwaCommandReceiver(n, IiwaControlMode.kPositionOnly)
+    )
     builder.Connect(cmd_sub.get_output_port(), cmd.GetInputPort("lcmt_iiwa_command"))
-    builder.Connect(station.GetOutputPort(f"{a.name}.position_measured"), cmd.GetInputPort("position_measured"))
+    builder.Connect(
+        station.GetOutputPort(f"{a.name}.position_measured"), cmd.GetInputPort("position_measured")
+    )
     builder.Connect(cmd.GetOutputPort("position"), station.GetInputPort(f"{a.name}.position"))
     status = builder.AddNamedSystem(f"{a.name}.status_sender", IiwaStatusSender(n))
     demux = builder.AddNamedSystem(f"{a.name}.split_state", Demultiplexer([n, n]))
@@ -222,22 +300,41 @@ def make_sim_driver(scenario: Scenario | str, lcm: DrakeLcmInterface | None = No
     builder.Connect(clock.get_output_port(), status.GetInputPort("time_measured"))
     zero = builder.AddNamedSystem(f"{a.name}.zero_torque", ConstantVectorSource(np.zeros(n)))
     builder.Connect(zero.get_output_port(), status.GetInputPort("torque_commanded"))
-    status_pub = _pub(builder, f"{a.name}.status_publisher", hw.arm_status_channel, lcmt_iiwa_status, lcm,
-                      hw.arm_status_period)
+    status_pub = _pub(
+        builder,
+        f"{a.name}.status_publisher",
+        hw.arm_status_channel,
+        lcmt_iiwa_status,
+        lcm,
+        hw.arm_status_period,
+    )
     builder.Connect(status.get_output_port(), status_pub.get_input_port())
 
     # gripper
-    wsg_sub = _sub(builder, f"{g.name}.command_subscriber", hw.gripper_command_channel, lcmt_schunk_wsg_command, lcm)
-    wsg_cmd = builder.AddNamedSystem(f"{g.name}.command_receiver",
-                                     SchunkWsgCommandReceiver(g.opening0(), g.force()))
+    wsg_sub = _sub(
+        builder,
+        f"{g.name}.command_subscriber",
+        hw.gripper_command_channel,
+        lcmt_schunk_wsg_command,
+        lcm,
+    )
+    wsg_cmd = builder.AddNamedSystem(
+        f"{g.name}.command_receiver", SchunkWsgCommandReceiver(g.opening0(), g.force())
+    )
     builder.Connect(wsg_sub.get_output_port(), wsg_cmd.get_input_port())
     builder.Connect(wsg_cmd.GetOutputPort("position"), station.GetInputPort(f"{g.name}.position"))
     wsg_status = builder.AddNamedSystem(f"{g.name}.status_sender", SchunkWsgStatusSender())
     builder.Connect(station.GetOutputPort(f"{g.name}.state_measured"), wsg_status.get_input_port(0))
     zero_f = builder.AddNamedSystem(f"{g.name}.zero_force", ConstantVectorSource([0.0]))
     builder.Connect(zero_f.get_output_port(), wsg_status.get_input_port(1))
-    wsg_pub = _pub(builder, f"{g.name}.status_publisher", hw.gripper_status_channel, lcmt_schunk_wsg_status, lcm,
-                   hw.gripper_status_period)
+    wsg_pub = _pub(
+        builder,
+        f"{g.name}.status_publisher",
+        hw.gripper_status_channel,
+        lcmt_schunk_wsg_status,
+        lcm,
+        hw.gripper_status_period,
+    )
     builder.Connect(wsg_status.get_output_port(), wsg_pub.get_input_port())
 
     for i in range(station.num_output_ports()):

@@ -24,8 +24,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.geometry import (Box, Cylinder, Ellipsoid, FramePoseVector, GeometryFrame, GeometryInstance,
-                              ProximityProperties, SceneGraph)
+from pydrake.geometry import (
+    Box,
+    Cylinder,
+    Ellipsoid,
+    FramePoseVector,
+    GeometryFrame,
+    GeometryInstance,
+    ProximityProperties,
+    SceneGraph,
+)
 from pydrake.math import RigidTransform, RotationMatrix
 
 from ..estimation.frames import make_transform
@@ -64,11 +72,22 @@ def _rigid(T: np.ndarray) -> RigidTransform:
 class GraspJudge:
     """The exact geometry of one scene in a SceneGraph, and a hand to test in it."""
 
-    def __init__(self, scene: TruthScene, gripper: GripperSpec, min_finger_thickness: float = 0.008,
-                 min_pad_width: float = 0.024, tolerance: float = 2.5e-4):
+    def __init__(
+        self,
+        scene: TruthScene,
+        gripper: GripperSpec,
+        min_finger_thickness: float = 0.008,
+        min_pad_width: float = 0.024,
+        tolerance: float = 2.5e-4,
+    ):
         self.scene, self.gripper, self.tolerance = scene, gripper, tolerance
-        self.finger = np.array([max(gripper.finger_thickness, min_finger_thickness),
-                                max(gripper.pad_width, min_pad_width), gripper.finger_length])
+        self.finger = np.array(
+            [
+                max(gripper.finger_thickness, min_finger_thickness),
+                max(gripper.pad_width, min_pad_width),
+                gripper.finger_length,
+            ]
+        )
         sg = SceneGraph()
         self._sg = sg
         src = sg.RegisterSource("judge")
@@ -97,8 +116,11 @@ class GraspJudge:
             f = sg.RegisterFrame(src, GeometryFrame(part))
             self._frames[part] = f
         g = gripper
-        self._part_size = {"finger_left": self.finger, "finger_right": self.finger,
-                           "housing": np.array(g.housing, dtype=float)}
+        self._part_size = {
+            "finger_left": self.finger,
+            "finger_right": self.finger,
+            "housing": np.array(g.housing, dtype=float),
+        }
         self._part_of = {}
         for part, f in self._frames.items():
             inst = GeometryInstance(RigidTransform(), Box(*self._part_size[part]), part)
@@ -114,7 +136,11 @@ class GraspJudge:
         fx = 0.5 * opening + 0.5 * self.finger[0]
         fz = tip - 0.5 * g.finger_length
         hz = tip - g.finger_length - 0.5 * g.housing[2]
-        local = {"finger_left": (-fx, 0.0, fz), "finger_right": (fx, 0.0, fz), "housing": (0.0, 0.0, hz)}
+        local = {
+            "finger_left": (-fx, 0.0, fz),
+            "finger_right": (fx, 0.0, fz),
+            "housing": (0.0, 0.0, hz),
+        }
         return {k: T_WG @ make_transform(np.eye(3), np.array(v)) for k, v in local.items()}
 
     def penetrations(self, T_WG: np.ndarray, opening: float) -> dict:
@@ -166,7 +192,10 @@ class GraspJudge:
     def _dense_target(self) -> np.ndarray:
         if not hasattr(self, "_dense"):
             from ..estimation.truth import sample_union
-            self._dense = sample_union(self.scene.target, np.random.default_rng(0), density=400_000.0)
+
+            self._dense = sample_union(
+                self.scene.target, np.random.default_rng(0), density=400_000.0
+            )
         return self._dense
 
     def witness(self, max_tilt_deg: float = 50.0):
@@ -180,7 +209,9 @@ class GraspJudge:
         approaches = [-n]
         for tilt in np.radians([25.0, max_tilt_deg]):
             for psi in np.radians(np.arange(0, 360, 45)):
-                approaches.append(-np.cos(tilt) * n + np.sin(tilt) * (np.cos(psi) * e1 + np.sin(psi) * e2))
+                approaches.append(
+                    -np.cos(tilt) * n + np.sin(tilt) * (np.cos(psi) * e1 + np.sin(psi) * e2)
+                )
         dense = self._dense_target()
         centres = []
         for s in self.scene.target:
@@ -202,7 +233,9 @@ class GraspJudge:
                     rel = (dense - c) @ R
                     # deepest first: the hand's origin from 3 cm beyond c back to 10 cm before it
                     for s in np.arange(0.03, -0.10, -0.003):
-                        band = (np.abs(rel[:, 1]) <= 0.5 * self.finger[1]) & (np.abs(rel[:, 2] - s) <= tip)
+                        band = (np.abs(rel[:, 1]) <= 0.5 * self.finger[1]) & (
+                            np.abs(rel[:, 2] - s) <= tip
+                        )
                         if not band.any():
                             continue
                         opening = 2 * np.abs(rel[band, 0]).max() + margin
@@ -233,7 +266,9 @@ class TruthRecord:
     grasp: object = None
 
 
-def evaluate(method, scenes, gripper: GripperSpec, feasibility: bool = True, progress=None) -> list[TruthRecord]:
+def evaluate(
+    method, scenes, gripper: GripperSpec, feasibility: bool = True, progress=None
+) -> list[TruthRecord]:
     """Run ``method`` (anything with ``estimate(target, environment, X_WB)``) on each scene and
     judge its grasp on the truth.  A method that raises ``EgraspError`` returns no grasp (its
     message is the reason).  ``feasibility``: also search each scene for a witness."""
@@ -256,15 +291,35 @@ def evaluate(method, scenes, gripper: GripperSpec, feasibility: bool = True, pro
             verdict = Verdict(False, f"no grasp: {error}")
         else:
             verdict = judge.judge(grasp.T_WG, grasp.width)
-        out.append(TruthRecord(scene.key, scene.kind, scene.view, scene.sigma, scene.setting, scene.seed,
-                               feasible, verdict.ok, verdict.reason, verdict.support_hit, dt, grasp))
+        out.append(
+            TruthRecord(
+                scene.key,
+                scene.kind,
+                scene.view,
+                scene.sigma,
+                scene.setting,
+                scene.seed,
+                feasible,
+                verdict.ok,
+                verdict.reason,
+                verdict.support_hit,
+                dt,
+                grasp,
+            )
+        )
         if progress is not None:
             progress(i + 1, out[-1])
     return out
 
 
-def plot_verdict(scene: TruthScene, grasp, gripper: GripperSpec, path, title: str | None = None,
-                 verdict: Verdict | None = None):
+def plot_verdict(
+    scene: TruthScene,
+    grasp,
+    gripper: GripperSpec,
+    path,
+    title: str | None = None,
+    verdict: Verdict | None = None,
+):
     """A picture of one scene and one grasp: the exact solids (sampled, grey; neighbours
     brown), the target cloud the method saw (blue), the environment near it (light), and
     the hand's boxes at the returned opening (red where they penetrate, green where not),
@@ -297,7 +352,17 @@ def plot_verdict(scene: TruthScene, grasp, gripper: GripperSpec, path, title: st
             hit = {part for part, _ in verdict.depths} if verdict is not None else set()
             for part, X in judge.part_poses(T, grasp.width).items():
                 size = judge._part_size[part]
-                corners = np.array([[sx, sy, sz] for sx in (-.5, .5) for sy in (-.5, .5) for sz in (-.5, .5)]) * size
+                corners = (
+                    np.array(
+                        [
+                            [sx, sy, sz]
+                            for sx in (-0.5, 0.5)
+                            for sy in (-0.5, 0.5)
+                            for sz in (-0.5, 0.5)
+                        ]
+                    )
+                    * size
+                )
                 Cw = corners @ X[:3, :3].T + X[:3, 3]
                 colour = "tab:red" if part in hit else "tab:green"
                 for a in range(8):
@@ -314,8 +379,10 @@ def plot_verdict(scene: TruthScene, grasp, gripper: GripperSpec, path, title: st
         ax.set_xlabel("x")
         ax.set_ylabel("y")
     reason = "no grasp" if grasp is None else (verdict.reason or "acceptable")
-    fig.suptitle("\n".join(filter(None, [title or scene.key, scene.info.get("description", ""), reason])),
-                 fontsize=9)
+    fig.suptitle(
+        "\n".join(filter(None, [title or scene.key, scene.info.get("description", ""), reason])),
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

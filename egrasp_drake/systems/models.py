@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..estimation.gripper import AG95 as AG95_SPEC
@@ -67,8 +67,8 @@ class ArmModel:
     velocity_limit: tuple[float, ...]
     effort_limit: tuple[float, ...]
     link_masses: tuple[float, ...]
-    reach: float               # base origin to flange, fully stretched (m)
-    home: tuple[float, ...]    # a collision-free, elbow-up home pose (rad)
+    reach: float  # base origin to flange, fully stretched (m)
+    home: tuple[float, ...]  # a collision-free, elbow-up home pose (rad)
     base_frame: str = "base"
     flange_frame: str = "flange"
 
@@ -105,7 +105,7 @@ UR10_CLASS = ArmModel(
     velocity_limit=(2.09, 2.09, 3.14, 3.14, 3.14, 3.14),
     effort_limit=(330.0, 330.0, 150.0, 56.0, 56.0, 56.0),
     link_masses=(7.778, 12.93, 3.87, 1.96, 1.96, 0.202),
-    reach=0.612 + 0.5723 + 0.1157,   # shoulder to flange in the stretched pose (see README)
+    reach=0.612 + 0.5723 + 0.1157,  # shoulder to flange in the stretched pose (see README)
     home=(0.0, -1.2, 1.6, -1.97, -1.5708, 0.0),
 )
 
@@ -160,10 +160,14 @@ class GripperModel:
     finger_mass: float
     force_range: tuple[float, float]
     default_force: float
-    finger_speed: float = 0.075  # closing speed of each finger (m/s): the opening changes at twice this
-    kp: float = 0.0              # N/m: the drives are velocity servos (the position loop is the controller's)
-    kd: float = 4000.0           # N s/m per finger: kd * finger_speed >= force_range[1] (a stalled finger pushes its limit)
-    position_gain: float = 20.0  # 1/s: the controller's position loop (speed = gain * distance, up to finger_speed)
+    finger_speed: float = (
+        0.075  # closing speed of each finger (m/s): the opening changes at twice this
+    )
+    kp: float = 0.0  # N/m: the drives are velocity servos (the position loop is the controller's)
+    kd: float = 4000.0  # N s/m per finger: kd * finger_speed >= force_range[1] (a stalled finger pushes its limit)
+    position_gain: float = (
+        20.0  # 1/s: the controller's position loop (speed = gain * distance, up to finger_speed)
+    )
     pad_modulus: float = 1.0e6
     mount_frame: str = "mount"
     grasp_frame: str = "grasp_frame"
@@ -173,17 +177,25 @@ class GripperModel:
     max_opening = property(lambda self: self.spec.max_opening)
     pad_length = property(lambda self: self.spec.pad_length, doc="along z_G")
     pad_width = property(lambda self: self.spec.pad_width, doc="along y_G")
-    pad_thickness = property(lambda self: self.spec.finger_thickness, doc="along x_G (pads = the finger tips)")
-    finger_length = property(lambda self: self.spec.finger_length, doc="housing face to tip, along z")
+    pad_thickness = property(
+        lambda self: self.spec.finger_thickness, doc="along x_G (pads = the finger tips)"
+    )
+    finger_length = property(
+        lambda self: self.spec.finger_length, doc="housing face to tip, along z"
+    )
     housing = property(lambda self: self.spec.housing)
 
     def __post_init__(self):
         lo, hi = self.force_range
         if not (0 < lo <= self.default_force <= hi):
-            raise ValueError(f"GripperModel {self.spec.name!r}: default force {self.default_force} N outside {lo}..{hi} N")
+            raise ValueError(
+                f"GripperModel {self.spec.name!r}: default force {self.default_force} N outside {lo}..{hi} N"
+            )
         if self.kd * self.finger_speed < hi:
-            raise ValueError(f"GripperModel {self.spec.name!r}: kd * finger_speed = {self.kd * self.finger_speed:g} N "
-                             f"< the top of the force range {hi} N: a stalled finger could not push its limit")
+            raise ValueError(
+                f"GripperModel {self.spec.name!r}: kd * finger_speed = {self.kd * self.finger_speed:g} N "
+                f"< the top of the force range {hi} N: a stalled finger could not push its limit"
+            )
 
     @property
     def url(self) -> str:
@@ -306,17 +318,29 @@ class EnvironmentModel:
 
 
 TABLE = EnvironmentModel(
-    "table", "env/table.sdf", (1.6, 1.2, 0.75), "table_top",
+    "table",
+    "env/table.sdf",
+    (1.6, 1.2, 0.75),
+    "table_top",
     "1.6 x 1.2 m table, top surface at z = 0 of its model frame (legs below, 0.75 m high); "
-    "stiff compliant-hydroelastic top (E = 1e8 Pa).")
+    "stiff compliant-hydroelastic top (E = 1e8 Pa).",
+)
 INCLINED_BOARD = EnvironmentModel(
-    "inclined_board", "env/inclined_board.sdf", (0.4, 0.4, 0.2), "surface",
+    "inclined_board",
+    "env/inclined_board.sdf",
+    (0.4, 0.4, 0.2),
+    "surface",
     "0.4 x 0.4 m board inclined 30 degrees (rising along +x) with a 2 cm lip at its lower edge, "
-    "standing on z = 0; frame 'surface' on the inclined top face, z its normal, x uphill.")
+    "standing on z = 0; frame 'surface' on the inclined top face, z its normal, x uphill.",
+)
 BIN = EnvironmentModel(
-    "bin", "env/bin.sdf", (0.40, 0.30, 0.12), "floor",
+    "bin",
+    "env/bin.sdf",
+    (0.40, 0.30, 0.12),
+    "floor",
     "open bin 0.40 x 0.30 x 0.12 m, 1 cm walls, standing on z = 0; frame 'floor' on the inner "
-    "floor centre.")
+    "floor centre.",
+)
 
 ENVIRONMENT: dict[str, EnvironmentModel] = {e.name: e for e in (TABLE, INCLINED_BOARD, BIN)}
 
@@ -363,27 +387,65 @@ class ObjectModel:
 
 _OBJECT_LIST = (
     # the paper's simulated objects
-    ObjectModel("pen", (0.145, 0.011, 0.011), 0.020, "cylinder d 11 mm, lying along x (fine hint: rolls < 1 mm)",
-                resolution_hint=0.002),
-    ObjectModel("banana", (0.193688, 0.056754, 0.036), 0.120,
-                "mesh (swept capsule) visual; chain of 6 capsules collision"),
+    ObjectModel(
+        "pen",
+        (0.145, 0.011, 0.011),
+        0.020,
+        "cylinder d 11 mm, lying along x (fine hint: rolls < 1 mm)",
+        resolution_hint=0.002,
+    ),
+    ObjectModel(
+        "banana",
+        (0.193688, 0.056754, 0.036),
+        0.120,
+        "mesh (swept capsule) visual; chain of 6 capsules collision",
+    ),
     ObjectModel("apple", (0.075, 0.075, 0.069), 0.180, "ellipsoid 75 x 75 x 69 mm"),
-    ObjectModel("bottle", (0.065, 0.065, 0.215), 0.500, "500 ml bottle: body cylinder + neck cylinder, standing"),
+    ObjectModel(
+        "bottle",
+        (0.065, 0.065, 0.215),
+        0.500,
+        "500 ml bottle: body cylinder + neck cylinder, standing",
+    ),
     ObjectModel("can", (0.066, 0.066, 0.122), 0.350, "330 ml can: cylinder, standing"),
-    ObjectModel("gamepad", (0.156734, 0.095716, 0.038912), 0.250,
-                "mesh visual; 3 convex pieces (body, two grips) collision"),
-    ObjectModel("scissors", (0.195, 0.08, 0.008), 0.060,
-                "mesh visual; boxes (blades, arms) + cylinders (rings) collision", resolution_hint=0.005),
+    ObjectModel(
+        "gamepad",
+        (0.156734, 0.095716, 0.038912),
+        0.250,
+        "mesh visual; 3 convex pieces (body, two grips) collision",
+    ),
+    ObjectModel(
+        "scissors",
+        (0.195, 0.08, 0.008),
+        0.060,
+        "mesh visual; boxes (blades, arms) + cylinders (rings) collision",
+        resolution_hint=0.005,
+    ),
     ObjectModel("glasses_case", (0.158, 0.062, 0.038), 0.090, "box"),
     ObjectModel("mobile_phone", (0.147, 0.0715, 0.0078), 0.170, "box", mu=0.6),
     # the real tests' extra objects
     ObjectModel("box", (0.120, 0.080, 0.050), 0.150, "box", real_test_only=True),
-    ObjectModel("tape", (0.100, 0.100, 0.025), 0.100, "roll: ring of 16 boxes, outer d 100, inner d 76 mm",
-                real_test_only=True, resolution_hint=0.005),
-    ObjectModel("glue", (0.028, 0.028, 0.110), 0.045, "glue stick: cylinder, standing", real_test_only=True),
-    ObjectModel("cup", (0.108, 0.082, 0.095), 0.300,
-                "mug: floor cylinder, ring of 16 wall boxes, 3-box handle on +x", real_test_only=True),
-    ObjectModel("mouse", (0.115, 0.062, 0.038), 0.090, "ellipsoid 115 x 62 x 38 mm", real_test_only=True),
+    ObjectModel(
+        "tape",
+        (0.100, 0.100, 0.025),
+        0.100,
+        "roll: ring of 16 boxes, outer d 100, inner d 76 mm",
+        real_test_only=True,
+        resolution_hint=0.005,
+    ),
+    ObjectModel(
+        "glue", (0.028, 0.028, 0.110), 0.045, "glue stick: cylinder, standing", real_test_only=True
+    ),
+    ObjectModel(
+        "cup",
+        (0.108, 0.082, 0.095),
+        0.300,
+        "mug: floor cylinder, ring of 16 wall boxes, 3-box handle on +x",
+        real_test_only=True,
+    ),
+    ObjectModel(
+        "mouse", (0.115, 0.062, 0.038), 0.090, "ellipsoid 115 x 62 x 38 mm", real_test_only=True
+    ),
 )
 
 #: name -> ObjectModel (url, size, mass, ...).
@@ -398,10 +460,10 @@ PAPER_SIM_OBJECTS = tuple(o.name for o in _OBJECT_LIST if not o.real_test_only)
 
 #: Contact parameters used by every model (see models/README.md).
 CONTACT = dict(
-    object_modulus=1.0e7,          # Pa, compliant hydroelastic objects
-    pad_modulus=1.0e6,             # Pa, compliant hydroelastic finger pads
+    object_modulus=1.0e7,  # Pa, compliant hydroelastic objects
+    pad_modulus=1.0e6,  # Pa, compliant hydroelastic finger pads
     hunt_crossley_dissipation=5.0,  # s/m
-    support_modulus=1.0e8,         # Pa, table / board / bin tops (effectively rigid, see README)
+    support_modulus=1.0e8,  # Pa, table / board / bin tops (effectively rigid, see README)
     pad_mu=1.0,
     table_mu=0.6,
     time_step=0.005,
@@ -473,11 +535,13 @@ def add_egrasp_models_package(package_map_or_parser):
     if not xml.is_file():
         raise FileNotFoundError(
             f"{xml} not found: MODELS_DIR must be the repository's models/ folder "
-            f"(set EGRASP_MODELS_DIR to override)")
+            f"(set EGRASP_MODELS_DIR to override)"
+        )
     if package_map.Contains(PACKAGE_NAME):
         if Path(package_map.GetPath(PACKAGE_NAME)).resolve() != MODELS_DIR.resolve():
             raise ValueError(
-                f"package {PACKAGE_NAME!r} already maps to {package_map.GetPath(PACKAGE_NAME)}, not {MODELS_DIR}")
+                f"package {PACKAGE_NAME!r} already maps to {package_map.GetPath(PACKAGE_NAME)}, not {MODELS_DIR}"
+            )
         return package_map
     package_map.AddPackageXml(str(xml))
     return package_map

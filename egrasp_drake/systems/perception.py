@@ -3,7 +3,7 @@ environment clouds in W (paper Section 2.2, steps 2-5 of docs/paper_notes.md).""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -68,10 +68,13 @@ class TargetExtractionParams:
 
     def extraction_params(self) -> ExtractionParams:
         """The layer-1 mask-to-clouds parameters of the prompt modes."""
-        return ExtractionParams(depth_range=tuple(self.depth_range), cluster_eps=self.cluster_eps,
-                                min_cluster_points=self.min_cluster_points,
-                                min_target_points=min(30, self.min_cluster_points),
-                                environment_stride=max(1, int(self.environment_stride)))
+        return ExtractionParams(
+            depth_range=tuple(self.depth_range),
+            cluster_eps=self.cluster_eps,
+            min_cluster_points=self.min_cluster_points,
+            min_target_points=min(30, self.min_cluster_points),
+            environment_stride=max(1, int(self.environment_stride)),
+        )
 
     def make_segmenter(self) -> Segmenter:
         if self.segmenter is not None:
@@ -102,38 +105,67 @@ class TargetExtractionSystem(LeafSystem):
 
     def __init__(self, params: TargetExtractionParams):
         super().__init__()
-        if params.target_label is None and params.prompt_pixel is None and params.prompt_box is None:
-            raise ValueError("TargetExtractionParams needs target_label (with a label image) or prompt_pixel "
-                             "(or prompt_box)")
+        if (
+            params.target_label is None
+            and params.prompt_pixel is None
+            and params.prompt_box is None
+        ):
+            raise ValueError(
+                "TargetExtractionParams needs target_label (with a label image) or prompt_pixel "
+                "(or prompt_box)"
+            )
         self.params = params
         self.segmenter = params.make_segmenter() if params.target_label is None else None
         w, h = params.intrinsics.width, params.intrinsics.height
-        self._depth = self.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F(w, h)))
-        self._label = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I(w, h)))
+        self._depth = self.DeclareAbstractInputPort(
+            "depth_image", AbstractValue.Make(ImageDepth32F(w, h))
+        )
+        self._label = self.DeclareAbstractInputPort(
+            "label_image", AbstractValue.Make(ImageLabel16I(w, h))
+        )
         self._X_WC = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
-        self._rgb = self.DeclareAbstractInputPort("rgb_image", AbstractValue.Make(ImageRgba8U(w, h)))
+        self._rgb = self.DeclareAbstractInputPort(
+            "rgb_image", AbstractValue.Make(ImageRgba8U(w, h))
+        )
         self._cache = self.DeclareCacheEntry(
             "extracted",
-            ValueProducer(allocate=AbstractValue.Make(ExtractedClouds(np.zeros((0, 3)), np.zeros((0, 3)))).Clone,
-                          calc=self._extract),
+            ValueProducer(
+                allocate=AbstractValue.Make(
+                    ExtractedClouds(np.zeros((0, 3)), np.zeros((0, 3)))
+                ).Clone,
+                calc=self._extract,
+            ),
             {self.all_input_ports_ticket()},
         )
-        self.DeclareAbstractOutputPort("target_cloud", lambda: AbstractValue.Make(PointCloud(0)),
-                                       self._calc_target, {self._cache.ticket()})
-        self.DeclareAbstractOutputPort("environment_cloud", lambda: AbstractValue.Make(PointCloud(0)),
-                                       self._calc_environment, {self._cache.ticket()})
-        self.DeclareAbstractOutputPort("status", lambda: AbstractValue.Make(""), self._calc_status,
-                                       {self._cache.ticket()})
+        self.DeclareAbstractOutputPort(
+            "target_cloud",
+            lambda: AbstractValue.Make(PointCloud(0)),
+            self._calc_target,
+            {self._cache.ticket()},
+        )
+        self.DeclareAbstractOutputPort(
+            "environment_cloud",
+            lambda: AbstractValue.Make(PointCloud(0)),
+            self._calc_environment,
+            {self._cache.ticket()},
+        )
+        self.DeclareAbstractOutputPort(
+            "status", lambda: AbstractValue.Make(""), self._calc_status, {self._cache.ticket()}
+        )
 
     # -- computation --------------------------------------------------------------
-    def extract(self, depth: np.ndarray, labels: np.ndarray | None, X_WC, rgb: np.ndarray | None = None) -> ExtractedClouds:
+    def extract(
+        self, depth: np.ndarray, labels: np.ndarray | None, X_WC, rgb: np.ndarray | None = None
+    ) -> ExtractedClouds:
         """The system's computation on plain arrays (also handy outside a diagram)."""
         p = self.params
         rng = np.random.default_rng(p.seed)
         depth = np.asarray(depth, dtype=np.float32)
         if depth.shape != p.intrinsics.shape:
-            raise PointCloudError(f"depth image is {depth.shape[1]}x{depth.shape[0]}; the camera is "
-                                  f"{p.intrinsics.width}x{p.intrinsics.height}")
+            raise PointCloudError(
+                f"depth image is {depth.shape[1]}x{depth.shape[0]}; the camera is "
+                f"{p.intrinsics.width}x{p.intrinsics.height}"
+            )
         if p.stereo_noise is not None:
             depth = p.stereo_noise.apply(depth, p.intrinsics.fx, seed=rng)
         valid = np.isfinite(depth) & (depth > 0)
@@ -141,22 +173,33 @@ class TargetExtractionSystem(LeafSystem):
             valid &= ~np.isin(labels, p.ignore_labels)
         T_WC = to_matrix(X_WC)
         if not valid.any():
-            return ExtractedClouds(np.zeros((0, 3)), np.zeros((0, 3)), "empty view: no valid depth pixels")
+            return ExtractedClouds(
+                np.zeros((0, 3)), np.zeros((0, 3)), "empty view: no valid depth pixels"
+            )
         if p.target_label is not None:
             if labels is None:
                 raise PointCloudError("target_label is set but no label image is connected")
             in_mask = valid & (labels == p.target_label)
-            target_C = backproject_depth(depth, p.intrinsics, mask=in_mask, depth_range=p.depth_range) \
-                if in_mask.any() else np.zeros((0, 3))
+            target_C = (
+                backproject_depth(depth, p.intrinsics, mask=in_mask, depth_range=p.depth_range)
+                if in_mask.any()
+                else np.zeros((0, 3))
+            )
             env_mask = valid & ~in_mask & self._stride_mask(depth.shape)
-            env_C = backproject_depth(depth, p.intrinsics, mask=env_mask, depth_range=p.depth_range) \
-                if env_mask.any() else np.zeros((0, 3))
+            env_C = (
+                backproject_depth(depth, p.intrinsics, mask=env_mask, depth_range=p.depth_range)
+                if env_mask.any()
+                else np.zeros((0, 3))
+            )
             target_W = transform_points(T_WC, target_C)
             env_W = transform_points(T_WC, env_C)
             if target_W.shape[0] < p.min_cluster_points:
-                return ExtractedClouds(np.zeros((0, 3)), env_W,
-                                       f"target label {p.target_label} covers {target_W.shape[0]} valid pixels; "
-                                       f"at least {p.min_cluster_points} are needed")
+                return ExtractedClouds(
+                    np.zeros((0, 3)),
+                    env_W,
+                    f"target label {p.target_label} covers {target_W.shape[0]} valid pixels; "
+                    f"at least {p.min_cluster_points} are needed",
+                )
             # drop mask spill-over onto the background (the paper's reason for clustering)
             labels_c = euclidean_clusters(target_W, p.cluster_eps, min_points=p.min_cluster_points)
             if (labels_c >= 0).any():
@@ -166,12 +209,28 @@ class TargetExtractionSystem(LeafSystem):
         else:
             # real frames: the layer-1 segmenter and mask -> clouds pipeline (as `egrasp estimate --rgbd`)
             frame = RGBDFrame(rgb, np.where(valid, depth, 0.0), p.intrinsics, source="depth_image")
-            prompt = Prompt(point=p.prompt_pixel) if p.prompt_pixel is not None else Prompt(box=p.prompt_box)
+            prompt = (
+                Prompt(point=p.prompt_pixel)
+                if p.prompt_pixel is not None
+                else Prompt(box=p.prompt_box)
+            )
             seg = self.segmenter.segment(frame, prompt)
             ep = p.extraction_params()
-            plane = seg.plane if seg.plane is not None else frame.support_plane(ep.plane_threshold, ep.depth_range)
-            clouds = extract_clouds(frame, seg.mask, T_WC, seg.prompt_point, ep, plane, support=seg.support,
-                                    claimed=seg.claimed)
+            plane = (
+                seg.plane
+                if seg.plane is not None
+                else frame.support_plane(ep.plane_threshold, ep.depth_range)
+            )
+            clouds = extract_clouds(
+                frame,
+                seg.mask,
+                T_WC,
+                seg.prompt_point,
+                ep,
+                plane,
+                support=seg.support,
+                claimed=seg.claimed,
+            )
             target_W, env_W = clouds.target, clouds.environment
         if p.gaussian_sigma > 0 and target_W.shape[0]:
             target_W = add_gaussian_noise(target_W, p.gaussian_sigma, seed=rng)

@@ -24,17 +24,19 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
-from pydrake.perception import PointCloud
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource
 from pydrake.trajectories import PiecewisePolynomial
 
 from ..estimation.grasp import Grasp, GraspEstimatorParams
-from .drake_values import from_point_cloud
 from ..estimation.methods import make_method
-from .grasp_systems import (EllipsoidGraspSystem, GraspEstimationSystem, GraspOutcome, GraspValidatorSystem,
-                            LookAtPlanner)
+from .grasp_systems import (
+    EllipsoidGraspSystem,
+    GraspEstimationSystem,
+    GraspOutcome,
+    GraspValidatorSystem,
+    LookAtPlanner,
+)
 from .perception import TargetExtractionParams, TargetExtractionSystem
 from .scenario import Scenario, load_scenario
 from .station import camera_intrinsics, make_station
@@ -98,12 +100,12 @@ class PickStatus:
     q_hold: np.ndarray | None = None
     arm_trajectory: PiecewisePolynomial | None = None
     opening_open: float = 0.0
-    times: dict = field(default_factory=dict)      # stage -> simulated start time
-    timings: dict = field(default_factory=dict)    # wall-clock seconds per computation
+    times: dict = field(default_factory=dict)  # stage -> simulated start time
+    timings: dict = field(default_factory=dict)  # wall-clock seconds per computation
     grasp: Grasp | None = None
     validation: ValidationResult | None = None
     target_points: int = 0
-    looks: int = 0                                  # observations made
+    looks: int = 0  # observations made
 
     def __deepcopy__(self, memo):
         # Drake copies abstract state on every update; a PickStatus is never
@@ -122,7 +124,9 @@ class PickStatus:
 
 def _segment(t0: float, t1: float, q0: np.ndarray, q1: np.ndarray) -> PiecewisePolynomial:
     """A cubic from q0 to q1 with zero speed at both ends."""
-    return PiecewisePolynomial.CubicHermite([t0, t1], np.column_stack((q0, q1)), np.zeros((len(q0), 2)))
+    return PiecewisePolynomial.CubicHermite(
+        [t0, t1], np.column_stack((q0, q1)), np.zeros((len(q0), 2))
+    )
 
 
 class PickController(LeafSystem):
@@ -146,19 +150,28 @@ class PickController(LeafSystem):
     for a test double, not a real gripper.
     """
 
-    def __init__(self, num_joints: int = 6, params: PickParams | None = None, max_opening: float = 0.085,
-                 finger_speed: float | None = None):
+    def __init__(
+        self,
+        num_joints: int = 6,
+        params: PickParams | None = None,
+        max_opening: float = 0.085,
+        finger_speed: float | None = None,
+    ):
         super().__init__()
         self.params = params or PickParams()
         self.max_opening = float(max_opening)
         if finger_speed is not None and not (np.isfinite(finger_speed) and finger_speed > 0):
-            raise ValueError(f"finger_speed must be a positive speed in m/s (or None: instant), got {finger_speed!r}")
+            raise ValueError(
+                f"finger_speed must be a positive speed in m/s (or None: instant), got {finger_speed!r}"
+            )
         # each finger's closing speed (m/s): the close stage waits for the fingers to travel
         self.finger_speed = None if finger_speed is None else float(finger_speed)
         n = int(num_joints)
         self._q = self.DeclareVectorInputPort("arm.position_measured", n)
         self._gripper = self.DeclareVectorInputPort("gripper.state_measured", 2)
-        self._perception = self.DeclareAbstractInputPort("perception_status", AbstractValue.Make(""))
+        self._perception = self.DeclareAbstractInputPort(
+            "perception_status", AbstractValue.Make("")
+        )
         self._grasp = self.DeclareAbstractInputPort("grasp", AbstractValue.Make(GraspOutcome()))
         self._validation = self.DeclareAbstractInputPort("validation", AbstractValue.Make(object()))
         self._look = self.DeclareAbstractInputPort("look_positions", AbstractValue.Make(object()))
@@ -168,13 +181,20 @@ class PickController(LeafSystem):
         deps = {self.abstract_state_ticket(self._state), self.time_ticket()}
         self.DeclareVectorOutputPort("arm.position", n, self._calc_arm, deps)
         self.DeclareVectorOutputPort("gripper.position", 1, self._calc_gripper, deps)
-        self.DeclareAbstractOutputPort("status", lambda: AbstractValue.Make(PickStatus()),
-                                       self._calc_status, {self.abstract_state_ticket(self._state)})
+        self.DeclareAbstractOutputPort(
+            "status",
+            lambda: AbstractValue.Make(PickStatus()),
+            self._calc_status,
+            {self.abstract_state_ticket(self._state)},
+        )
 
     # -- events ----------------------------------------------------------------------
     def _initialise(self, context, state):
-        status = PickStatus(q_hold=np.array(self._q.Eval(context)), opening_open=self.max_opening,
-                            times={"wait": context.get_time()})
+        status = PickStatus(
+            q_hold=np.array(self._q.Eval(context)),
+            opening_open=self.max_opening,
+            times={"wait": context.get_time()},
+        )
         state.get_mutable_abstract_state(self._state).set_value(status)
 
     def _update(self, context, state):
@@ -193,18 +213,30 @@ class PickController(LeafSystem):
             state.get_mutable_abstract_state(self._state).set_value(new)
 
     def _fail(self, s: PickStatus, t: float, stage: str, reason: str, **kw) -> PickStatus:
-        return replace(s, stage="failed", failed_stage=stage, reason=reason,
-                       times={**s.times, "failed": t, "end": t}, **kw)
+        return replace(
+            s,
+            stage="failed",
+            failed_stage=stage,
+            reason=reason,
+            times={**s.times, "failed": t, "end": t},
+            **kw,
+        )
 
     def _observe(self, context, s: PickStatus, t: float) -> PickStatus:
         p = self.params
         q_now = np.array(self._q.Eval(context))
         timings = dict(s.timings)
         t0 = time.perf_counter()
-        problem = self._perception.Eval(context)           # renders, extracts the target
+        problem = self._perception.Eval(context)  # renders, extracts the target
         timings["perception"] = timings.get("perception", 0.0) + time.perf_counter() - t0
-        s = replace(s, stage="observe", times={**s.times, "observe": t}, timings=timings, q_hold=q_now,
-                    looks=s.looks + 1)
+        s = replace(
+            s,
+            stage="observe",
+            times={**s.times, "observe": t},
+            timings=timings,
+            q_hold=q_now,
+            looks=s.looks + 1,
+        )
         if problem:
             return self._fail(s, t, "perception", problem)
         if p.second_look and s.looks == 1 and self._look.HasValue(context):
@@ -213,9 +245,13 @@ class PickController(LeafSystem):
             timings["look"] = time.perf_counter() - t3
             if q_look is not None and np.max(np.abs(q_look - q_now)) > 1e-3:
                 t_l = t + max(p.min_look_time, np.max(np.abs(q_look - q_now)) / p.max_joint_speed)
-                return replace(s, stage="look", arm_trajectory=_segment(t, t_l, q_now, np.asarray(q_look)),
-                               times={**s.times, "look": t, "relook": t_l + p.look_settle_time},
-                               timings=timings)
+                return replace(
+                    s,
+                    stage="look",
+                    arm_trajectory=_segment(t, t_l, q_now, np.asarray(q_look)),
+                    times={**s.times, "look": t, "relook": t_l + p.look_settle_time},
+                    timings=timings,
+                )
         t1 = time.perf_counter()
         outcome: GraspOutcome = self._grasp.Eval(context)
         timings["estimation"] = time.perf_counter() - t1
@@ -229,7 +265,9 @@ class PickController(LeafSystem):
         if not result.ok:
             return self._fail(s, t, "no_valid_candidate", result.summary())
         # plan: approach, descend, (close), lift, hold
-        t_a = t + max(p.min_approach_time, np.max(np.abs(result.q_pregrasp - q_now)) / p.max_joint_speed)
+        t_a = t + max(
+            p.min_approach_time, np.max(np.abs(result.q_pregrasp - q_now)) / p.max_joint_speed
+        )
         t_d = t_a + p.descend_time
         opening = float(min(self.max_opening, result.grasp.width))
         # the fingers travel the pre-grasp opening (each half of it), then squeeze
@@ -242,10 +280,24 @@ class PickController(LeafSystem):
         traj.ConcatenateInTime(_segment(t_d, t_c, result.q_grasp, result.q_grasp))
         traj.ConcatenateInTime(_segment(t_c, t_l, result.q_grasp, result.q_lift))
         traj.ConcatenateInTime(_segment(t_l, t_h, result.q_lift, result.q_lift))
-        times = {**s.times, "approach": t, "descend": t_a, "close": t_d, "lift": t_c, "hold": t_l,
-                 "done": t_h, "end": t_h}
-        return replace(s, stage="approach", arm_trajectory=traj, opening_open=opening, times=times,
-                       grasp=result.grasp)
+        times = {
+            **s.times,
+            "approach": t,
+            "descend": t_a,
+            "close": t_d,
+            "lift": t_c,
+            "hold": t_l,
+            "done": t_h,
+            "end": t_h,
+        }
+        return replace(
+            s,
+            stage="approach",
+            arm_trajectory=traj,
+            opening_open=opening,
+            times=times,
+            grasp=result.grasp,
+        )
 
     def _advance(self, context, s: PickStatus, t: float) -> PickStatus | None:
         order = ("approach", "descend", "close", "lift", "hold", "done")
@@ -258,7 +310,12 @@ class PickController(LeafSystem):
         if s.stage == "close" and stage != "close":
             opening = float(self._gripper.Eval(context)[0])
             if opening < self.params.missed_opening:
-                return self._fail(s, t, "execution", f"the fingers closed on nothing (opening {1e3 * opening:.1f} mm)")
+                return self._fail(
+                    s,
+                    t,
+                    "execution",
+                    f"the fingers closed on nothing (opening {1e3 * opening:.1f} mm)",
+                )
         return replace(s, stage=stage)
 
     # -- outputs ------------------------------------------------------------------------
@@ -276,7 +333,9 @@ class PickController(LeafSystem):
 
     def _calc_gripper(self, context, output):
         s: PickStatus = context.get_abstract_state(self._state).get_value()
-        closing = "close" in s.times and context.get_time() >= s.times["close"] and s.stage != "failed"
+        closing = (
+            "close" in s.times and context.get_time() >= s.times["close"] and s.stage != "failed"
+        )
         output.SetFromVector([0.0 if closing else s.opening_open])
 
     def _calc_status(self, context, output):
@@ -310,11 +369,19 @@ def robot_labels(plant, scenario: Scenario) -> tuple[int, ...]:
     return tuple(labels)
 
 
-def make_pick_diagram(scenario: Scenario | str, *, target: str | None = None, method: str = "adaptive",
-                      noise: float = 0.0, seed: int = 0, camera: str | None = None, meshcat=None,
-                      estimator_params: GraspEstimatorParams | None = None,
-                      validator_params: GraspValidatorParams | None = None,
-                      pick_params: PickParams | None = None) -> PickDiagram:
+def make_pick_diagram(
+    scenario: Scenario | str,
+    *,
+    target: str | None = None,
+    method: str = "adaptive",
+    noise: float = 0.0,
+    seed: int = 0,
+    camera: str | None = None,
+    meshcat=None,
+    estimator_params: GraspEstimatorParams | None = None,
+    validator_params: GraspValidatorParams | None = None,
+    pick_params: PickParams | None = None,
+) -> PickDiagram:
     """Station + target extraction + ellipsoid grasp estimation + validator + controller.
 
     ``target`` names the object to pick (default the scenario's first);
@@ -335,9 +402,18 @@ def make_pick_diagram(scenario: Scenario | str, *, target: str | None = None, me
     target_instance = plant.GetModelInstanceByName(target)
     (target_body,) = plant.GetBodyIndices(target_instance)
     K = camera_intrinsics(scenario, cam.name)
-    extraction = builder.AddNamedSystem("target_extraction", TargetExtractionSystem(TargetExtractionParams(
-        K, target_label=int(target_body), ignore_labels=robot_labels(plant, scenario),
-        gaussian_sigma=noise, seed=seed)))
+    extraction = builder.AddNamedSystem(
+        "target_extraction",
+        TargetExtractionSystem(
+            TargetExtractionParams(
+                K,
+                target_label=int(target_body),
+                ignore_labels=robot_labels(plant, scenario),
+                gaussian_sigma=noise,
+                seed=seed,
+            )
+        ),
+    )
     gripper_spec = scenario.gripper.spec.spec
     if estimator_params is not None:
         estimator = EllipsoidGraspSystem(estimator_params)
@@ -347,40 +423,102 @@ def make_pick_diagram(scenario: Scenario | str, *, target: str | None = None, me
     a = scenario.arm
     X_WB = a.base_pose.GetDeterministicValue()
     wrist = cam.pose.GetDeterministicValue() if cam.mode == "wrist" else None
-    validator = builder.AddNamedSystem("grasp_validator", GraspValidatorSystem(GraspValidator(
-        a.model, scenario.gripper.model, X_WB=X_WB, wrist_camera=wrist, params=validator_params)))
-    looker = builder.AddNamedSystem("look_planner", LookAtPlanner(validator.validator)) if wrist is not None else None
-    controller = builder.AddNamedSystem("pick_controller", PickController(
-        len(a.spec.joint_names), pick_params, max_opening=gripper_spec.max_opening,
-        finger_speed=scenario.gripper.spec.finger_speed))
+    validator = builder.AddNamedSystem(
+        "grasp_validator",
+        GraspValidatorSystem(
+            GraspValidator(
+                a.model,
+                scenario.gripper.model,
+                X_WB=X_WB,
+                wrist_camera=wrist,
+                params=validator_params,
+            )
+        ),
+    )
+    looker = (
+        builder.AddNamedSystem("look_planner", LookAtPlanner(validator.validator))
+        if wrist is not None
+        else None
+    )
+    controller = builder.AddNamedSystem(
+        "pick_controller",
+        PickController(
+            len(a.spec.joint_names),
+            pick_params,
+            max_opening=gripper_spec.max_opening,
+            finger_speed=scenario.gripper.spec.finger_speed,
+        ),
+    )
     base = builder.AddNamedSystem("arm_base_pose", ConstantValueSource(AbstractValue.Make(X_WB)))
 
     c, g = cam.name, scenario.gripper.name
-    builder.Connect(station.GetOutputPort(f"{c}.depth_image"), extraction.GetInputPort("depth_image"))
-    builder.Connect(station.GetOutputPort(f"{c}.label_image"), extraction.GetInputPort("label_image"))
+    builder.Connect(
+        station.GetOutputPort(f"{c}.depth_image"), extraction.GetInputPort("depth_image")
+    )
+    builder.Connect(
+        station.GetOutputPort(f"{c}.label_image"), extraction.GetInputPort("label_image")
+    )
     builder.Connect(station.GetOutputPort(f"{c}.X_WC"), extraction.GetInputPort("X_WC"))
-    builder.Connect(extraction.GetOutputPort("target_cloud"), estimator.GetInputPort("target_cloud"))
-    builder.Connect(extraction.GetOutputPort("environment_cloud"), estimator.GetInputPort("environment_cloud"))
+    builder.Connect(
+        extraction.GetOutputPort("target_cloud"), estimator.GetInputPort("target_cloud")
+    )
+    builder.Connect(
+        extraction.GetOutputPort("environment_cloud"), estimator.GetInputPort("environment_cloud")
+    )
     builder.Connect(base.get_output_port(), estimator.GetInputPort("X_WB"))
     builder.Connect(estimator.GetOutputPort("grasp"), validator.GetInputPort("grasp"))
-    builder.Connect(extraction.GetOutputPort("environment_cloud"), validator.GetInputPort("environment_cloud"))
-    builder.Connect(station.GetOutputPort(f"{a.name}.position_measured"), validator.GetInputPort("arm.position_measured"))
+    builder.Connect(
+        extraction.GetOutputPort("environment_cloud"), validator.GetInputPort("environment_cloud")
+    )
+    builder.Connect(
+        station.GetOutputPort(f"{a.name}.position_measured"),
+        validator.GetInputPort("arm.position_measured"),
+    )
     builder.Connect(estimator.GetOutputPort("grasp"), controller.GetInputPort("grasp"))
     builder.Connect(validator.GetOutputPort("validation"), controller.GetInputPort("validation"))
-    builder.Connect(extraction.GetOutputPort("status"), controller.GetInputPort("perception_status"))
+    builder.Connect(
+        extraction.GetOutputPort("status"), controller.GetInputPort("perception_status")
+    )
     if looker is not None:  # a second, closer look needs the camera on the wrist
-        builder.Connect(extraction.GetOutputPort("target_cloud"), looker.GetInputPort("target_cloud"))
-        builder.Connect(station.GetOutputPort(f"{a.name}.position_measured"),
-                        looker.GetInputPort("arm.position_measured"))
-        builder.Connect(looker.GetOutputPort("look_positions"), controller.GetInputPort("look_positions"))
-    builder.Connect(station.GetOutputPort(f"{a.name}.position_measured"), controller.GetInputPort("arm.position_measured"))
-    builder.Connect(station.GetOutputPort(f"{g}.state_measured"), controller.GetInputPort("gripper.state_measured"))
-    builder.Connect(controller.GetOutputPort("arm.position"), station.GetInputPort(f"{a.name}.position"))
-    builder.Connect(controller.GetOutputPort("gripper.position"), station.GetInputPort(f"{g}.position"))
+        builder.Connect(
+            extraction.GetOutputPort("target_cloud"), looker.GetInputPort("target_cloud")
+        )
+        builder.Connect(
+            station.GetOutputPort(f"{a.name}.position_measured"),
+            looker.GetInputPort("arm.position_measured"),
+        )
+        builder.Connect(
+            looker.GetOutputPort("look_positions"), controller.GetInputPort("look_positions")
+        )
+    builder.Connect(
+        station.GetOutputPort(f"{a.name}.position_measured"),
+        controller.GetInputPort("arm.position_measured"),
+    )
+    builder.Connect(
+        station.GetOutputPort(f"{g}.state_measured"),
+        controller.GetInputPort("gripper.state_measured"),
+    )
+    builder.Connect(
+        controller.GetOutputPort("arm.position"), station.GetInputPort(f"{a.name}.position")
+    )
+    builder.Connect(
+        controller.GetOutputPort("gripper.position"), station.GetInputPort(f"{g}.position")
+    )
     builder.ExportOutput(controller.GetOutputPort("status"), "status")
     builder.ExportOutput(station.GetOutputPort("body_poses"), "body_poses")
     builder.ExportOutput(station.GetOutputPort(f"{c}.rgb_image"), "rgb_image")
     diagram = builder.Build()
     diagram.set_name("pick")
-    return PickDiagram(diagram, station, plant, controller, extraction, estimator, validator, scenario, target,
-                       cam.name, looker)
+    return PickDiagram(
+        diagram,
+        station,
+        plant,
+        controller,
+        extraction,
+        estimator,
+        validator,
+        scenario,
+        target,
+        cam.name,
+        looker,
+    )

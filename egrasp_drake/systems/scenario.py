@@ -41,14 +41,28 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.sensors import CameraConfig
 
 from egrasp_drake.estimation.errors import EgraspError
-from egrasp_drake.estimation.validation import MAX_COORDINATE   # m: any pose's translation, any distance
+from egrasp_drake.estimation.validation import (
+    MAX_COORDINATE,
+)  # m: any pose's translation, any distance
 from egrasp_drake.yaml_io import YamlError, brief, compose_yaml
+
 from . import models as M
 
 __all__ = [
-    "ArmConfig", "CameraMountConfig", "CameraSourceConfig", "GripperConfig", "HardwareConfig",
-    "ObjectConfig", "RandomPlacement", "Scenario", "ScenarioError", "SupportConfig",
-    "default_camera_config", "load_scenario", "sample_placements", "support_surface_pose",
+    "ArmConfig",
+    "CameraMountConfig",
+    "CameraSourceConfig",
+    "GripperConfig",
+    "HardwareConfig",
+    "ObjectConfig",
+    "RandomPlacement",
+    "Scenario",
+    "ScenarioError",
+    "SupportConfig",
+    "default_camera_config",
+    "load_scenario",
+    "sample_placements",
+    "support_surface_pose",
     "SIM_DIR",
 ]
 
@@ -96,9 +110,9 @@ class ArmConfig:
     name: str = "arm"
     model: str = "ur10_class"
     base_pose: Transform = field(default_factory=Transform)
-    initial_positions: typing.Optional[list[float]] = None
-    kp: typing.Optional[list[float]] = None
-    kd: typing.Optional[list[float]] = None
+    initial_positions: list[float] | None = None
+    kp: list[float] | None = None
+    kd: list[float] | None = None
     gravity_compensation: bool = True
 
     @property
@@ -106,7 +120,9 @@ class ArmConfig:
         return M.ARMS[self.model]
 
     def q0(self) -> np.ndarray:
-        return np.array(self.initial_positions if self.initial_positions is not None else self.spec.home)
+        return np.array(
+            self.initial_positions if self.initial_positions is not None else self.spec.home
+        )
 
     def gains(self) -> tuple[np.ndarray, np.ndarray]:
         effort = np.array(self.spec.effort_limit)
@@ -124,8 +140,8 @@ class GripperConfig:
 
     name: str = "gripper"
     model: str = "robotiq_2f85"
-    grip_force: typing.Optional[float] = None
-    initial_opening: typing.Optional[float] = None
+    grip_force: float | None = None
+    initial_opening: float | None = None
 
     @property
     def spec(self) -> M.GripperModel:
@@ -135,7 +151,9 @@ class GripperConfig:
         return float(self.grip_force if self.grip_force is not None else self.spec.default_force)
 
     def opening0(self) -> float:
-        return float(self.initial_opening if self.initial_opening is not None else self.spec.max_opening)
+        return float(
+            self.initial_opening if self.initial_opening is not None else self.spec.max_opening
+        )
 
 
 @dataclass
@@ -200,8 +218,8 @@ class ObjectConfig:
 
     name: str = ""
     model: str = ""
-    pose: typing.Optional[Transform] = None
-    placement: typing.Optional[RandomPlacement] = None
+    pose: Transform | None = None
+    placement: RandomPlacement | None = None
 
     @property
     def spec(self) -> M.ObjectModel:
@@ -255,7 +273,8 @@ class Scenario:
     objects: list[ObjectConfig] = field(default_factory=list)
     random_seed: int = 0
     lcm_buses: dict[str, DrakeLcmParams] = field(
-        default_factory=lambda: {"default": DrakeLcmParams(lcm_url="memq://")})
+        default_factory=lambda: {"default": DrakeLcmParams(lcm_url="memq://")}
+    )
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
     #: Where the scenario came from (set by load_scenario; not a YAML key).
     source: str = "<scenario>"
@@ -268,14 +287,17 @@ class Scenario:
         for s in self.supports:
             if s.name == name:
                 return s
-        raise ScenarioError(f"{self.source}: no support named {name!r}; supports: "
-                            f"{[s.name for s in self.supports]}")
+        raise ScenarioError(
+            f"{self.source}: no support named {name!r}; supports: {[s.name for s in self.supports]}"
+        )
 
     def camera(self, name: str) -> CameraMountConfig:
         for c in self.cameras:
             if c.name == name:
                 return c
-        raise ScenarioError(f"{self.source}: no camera named {name!r}; cameras: {[c.name for c in self.cameras]}")
+        raise ScenarioError(
+            f"{self.source}: no camera named {name!r}; cameras: {[c.name for c in self.cameras]}"
+        )
 
 
 # ---------------------------------------------------------------------------
@@ -297,9 +319,9 @@ def _type_name(t) -> str:
     if origin in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(t) if a is not type(None)]
         return " or ".join(_type_name(a) for a in args)
-    if origin in (list, typing.List):
+    if origin in (list, list):
         return f"a list of {_type_name(typing.get_args(t)[0])}"
-    if origin in (dict, typing.Dict, typing.Mapping):
+    if origin in (dict, dict, typing.Mapping):
         return f"a mapping of names to {_type_name(typing.get_args(t)[1])}"
     if t is float:
         return "a number"
@@ -320,7 +342,11 @@ class _Problem(Exception):
 
 def _check_scalar(path, node, t):
     if not isinstance(node, yaml.ScalarNode):
-        raise _Problem(path, node, f"expected {_type_name(t)}, got a {'list' if isinstance(node, yaml.SequenceNode) else 'mapping'}")
+        raise _Problem(
+            path,
+            node,
+            f"expected {_type_name(t)}, got a {'list' if isinstance(node, yaml.SequenceNode) else 'mapping'}",
+        )
     v = node.value
     try:
         if t is bool:
@@ -338,7 +364,11 @@ def _check(path: str, node, t):
     origin = typing.get_origin(t)
     if origin in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(t) if a is not type(None)]
-        if isinstance(node, yaml.ScalarNode) and node.value in ("", "null", "~") and type(None) in typing.get_args(t):
+        if (
+            isinstance(node, yaml.ScalarNode)
+            and node.value in ("", "null", "~")
+            and type(None) in typing.get_args(t)
+        ):
             return
         if len(args) == 1:
             return _check(path, node, args[0])
@@ -347,17 +377,21 @@ def _check(path: str, node, t):
             for a in args:
                 if getattr(a, "__name__", "") == tag:
                     return _check(path, node, a)
-            raise _Problem(path, node, f"unknown tag !{tag}; expected one of "
-                                       f"{['!' + getattr(a, '__name__', str(a)) for a in args]}")
+            raise _Problem(
+                path,
+                node,
+                f"unknown tag !{tag}; expected one of "
+                f"{['!' + getattr(a, '__name__', str(a)) for a in args]}",
+            )
         return _check(path, node, args[0])
-    if origin in (list, typing.List):
+    if origin in (list, list):
         if not isinstance(node, yaml.SequenceNode):
             raise _Problem(path, node, f"expected {_type_name(t)}")
         (item,) = typing.get_args(t)
         for i, sub in enumerate(node.value):
             _check(f"{path}[{i}]", sub, item)
         return
-    if origin in (dict, typing.Dict, typing.Mapping):
+    if origin in (dict, dict, typing.Mapping):
         if not isinstance(node, yaml.MappingNode):
             raise _Problem(path, node, f"expected {_type_name(t)}")
         _, value_t = typing.get_args(t)
@@ -381,7 +415,9 @@ def _check(path: str, node, t):
         key = k.value
         sub_path = f"{path}.{key}" if path else key
         if key not in fields:
-            raise _Problem(sub_path, k, f"unknown key {brief(key)}; expected one of {sorted(fields)}")
+            raise _Problem(
+                sub_path, k, f"unknown key {brief(key)}; expected one of {sorted(fields)}"
+            )
         _check(sub_path, sub, fields[key])
 
 
@@ -449,7 +485,11 @@ def _node_at(root, path: str):
             return None
         if part.startswith("["):
             i = int(part[1:-1])
-            node = node.value[i] if isinstance(node, yaml.SequenceNode) and i < len(node.value) else None
+            node = (
+                node.value[i]
+                if isinstance(node, yaml.SequenceNode) and i < len(node.value)
+                else None
+            )
         elif isinstance(node, yaml.MappingNode):
             node = next((v for k, v in node.value if k.value == part), None)
         else:
@@ -463,8 +503,10 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
     src = scenario.source
 
     def fail(key, message):
-        raise ScenarioError(f"{_where(src, _node_at(root, key) if root is not None else None)}: "
-                            f"key '{key}': {message}")
+        raise ScenarioError(
+            f"{_where(src, _node_at(root, key) if root is not None else None)}: "
+            f"key '{key}': {message}"
+        )
 
     def one_of(key, value, known):
         if value not in known:
@@ -474,11 +516,16 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
     if not pc.time_step > 0:
         fail("plant_config.time_step", f"must be > 0 (a discrete plant), got {pc.time_step}")
     if pc.discrete_contact_approximation != "sap":
-        fail("plant_config.discrete_contact_approximation",
-             f"must be 'sap' (TAMSI and lagged ignore the PD-controlled actuators), got "
-             f"{brief(pc.discrete_contact_approximation)}")
-    one_of("plant_config.contact_model", pc.contact_model,
-           ("point", "hydroelastic", "hydroelastic_with_fallback"))
+        fail(
+            "plant_config.discrete_contact_approximation",
+            f"must be 'sap' (TAMSI and lagged ignore the PD-controlled actuators), got "
+            f"{brief(pc.discrete_contact_approximation)}",
+        )
+    one_of(
+        "plant_config.contact_model",
+        pc.contact_model,
+        ("point", "hydroelastic", "hydroelastic_with_fallback"),
+    )
     arm = scenario.arm
     one_of("arm.model", arm.model, M.ARMS)
     n = len(arm.spec.joint_names)
@@ -491,12 +538,17 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
     q0 = arm.q0()
     lo, hi = np.array(arm.spec.joint_lower), np.array(arm.spec.joint_upper)
     if np.any(q0 < lo) or np.any(q0 > hi):
-        fail("arm.initial_positions", f"{q0.tolist()} outside the joint limits {lo.tolist()} .. {hi.tolist()}")
+        fail(
+            "arm.initial_positions",
+            f"{q0.tolist()} outside the joint limits {lo.tolist()} .. {hi.tolist()}",
+        )
     g = scenario.gripper
     one_of("gripper.model", g.model, M.GRIPPERS)
     f_lo, f_hi = g.spec.force_range
     if not f_lo <= g.force() <= f_hi:
-        fail("gripper.grip_force", f"{g.force()} N outside the {g.model}'s range {f_lo} .. {f_hi} N")
+        fail(
+            "gripper.grip_force", f"{g.force()} N outside the {g.model}'s range {f_lo} .. {f_hi} N"
+        )
     if not 0.0 <= g.opening0() <= g.spec.max_opening:
         fail("gripper.initial_opening", f"{g.opening0()} m outside 0 .. {g.spec.max_opening} m")
     if arm.name == g.name:
@@ -510,7 +562,10 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
         one_of(f"{key}.model", cam.model, M.CAMERAS)
         c = cam.config
         if not c.name or c.name in names:
-            fail(f"{key}.config.name", f"camera names must be non-empty and unique, got {brief(c.name)}")
+            fail(
+                f"{key}.config.name",
+                f"camera names must be non-empty and unique, got {brief(c.name)}",
+            )
         names.add(c.name)
         if c.width <= 0 or c.height <= 0:
             fail(f"{key}.config", f"image size must be positive, got {c.width} x {c.height}")
@@ -537,7 +592,10 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
         if (o.pose is None) == (o.placement is None):
             fail(key, "give exactly one of 'pose' (fixed) or 'placement' (random)")
         if o.pose is not None and o.pose.base_frame and o.pose.base_frame not in support_names:
-            fail(f"{key}.pose.base_frame", f"expected a support name {sorted(support_names)} or nothing (world)")
+            fail(
+                f"{key}.pose.base_frame",
+                f"expected a support name {sorted(support_names)} or nothing (world)",
+            )
         p = o.placement
         if p is not None:
             k = f"{key}.placement"
@@ -546,7 +604,10 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
             if p.max_distance < 0:
                 fail(f"{k}.max_distance", f"must be >= 0, got {p.max_distance}")
             if p.min_distance > p.max_distance:
-                fail(f"{k}.min_distance", f"min_distance {p.min_distance} > max_distance {p.max_distance}")
+                fail(
+                    f"{k}.min_distance",
+                    f"min_distance {p.min_distance} > max_distance {p.max_distance}",
+                )
             if p.clearance < 0:
                 fail(f"{k}.clearance", f"must be >= 0, got {p.clearance}")
             for r in ("bearing_deg", "yaw_deg"):
@@ -554,16 +615,25 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
                 if len(v) != 2 or v[0] > v[1]:
                     fail(f"{k}.{r}", f"expected [low, high] with low <= high, got {brief(v)}")
             if p.support and p.support not in support_names:
-                fail(f"{k}.support", f"no support named {brief(p.support)}; supports: {sorted(support_names)}")
+                fail(
+                    f"{k}.support",
+                    f"no support named {brief(p.support)}; supports: {sorted(support_names)}",
+                )
             if not scenario.supports:
                 fail(f"{k}", "a random placement needs a support")
     if scenario.hardware.lcm_bus not in scenario.lcm_buses:
-        fail("hardware.lcm_bus", f"{brief(scenario.hardware.lcm_bus)} is not in lcm_buses {sorted(scenario.lcm_buses)}")
+        fail(
+            "hardware.lcm_bus",
+            f"{brief(scenario.hardware.lcm_bus)} is not in lcm_buses {sorted(scenario.lcm_buses)}",
+        )
     for name, params in scenario.lcm_buses.items():
         # (an empty URL would be LCM's default, the LAN multicast bus: never by accident)
         if params is not None and not params.lcm_url.startswith(("memq://", "udpm://")):
-            fail(f"lcm_buses.{name}.lcm_url", f"expected memq:// (in-process) or udpm://ADDRESS:PORT (a real "
-                                             f"bus, named explicitly), got {brief(params.lcm_url)}")
+            fail(
+                f"lcm_buses.{name}.lcm_url",
+                f"expected memq:// (in-process) or udpm://ADDRESS:PORT (a real "
+                f"bus, named explicitly), got {brief(params.lcm_url)}",
+            )
     camera_names = {c.name for c in scenario.cameras}
     for name, cs in scenario.hardware.cameras.items():
         k = f"hardware.cameras.{name}"
@@ -580,11 +650,14 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
 
 #: Bounds on a scenario's numbers: outside them a pick runs for hours (a
 #: 1e-9 s step, a 10^5-pixel-wide image) or goes wrong without a word (NaN).
-TIME_STEP_RANGE = (1e-3, 0.02)       # s: the models were checked at 0.005 s; the controller runs at 0.02 s
-MAX_IMAGE_SIZE = 4096                # pixels, each side
-MAX_FPS = 240.0                      # camera frames per second
-PERIOD_RANGE = (1e-4, 1.0)           # s: LCM publish periods
-MAX_ANGLE_DEG = 360.0                # placement bearings and yaws
+TIME_STEP_RANGE = (
+    1e-3,
+    0.02,
+)  # s: the models were checked at 0.005 s; the controller runs at 0.02 s
+MAX_IMAGE_SIZE = 4096  # pixels, each side
+MAX_FPS = 240.0  # camera frames per second
+PERIOD_RANGE = (1e-4, 1.0)  # s: LCM publish periods
+MAX_ANGLE_DEG = 360.0  # placement bearings and yaws
 MAX_COUNTS = {"cameras": 8, "supports": 16, "objects": 64}
 
 
@@ -596,21 +669,30 @@ def _check_limits(scenario: Scenario, fail) -> None:
         if not (isinstance(value, (int, float)) and lo <= value <= hi):
             fail(key, f"must be within [{lo:g}, {hi:g}]{unit}, got {brief(value)}")
 
-    within("plant_config.time_step", scenario.plant_config.time_step, *TIME_STEP_RANGE,
-           " s (a smaller step runs proportionally longer; the models were checked at 0.005 s)")
+    within(
+        "plant_config.time_step",
+        scenario.plant_config.time_step,
+        *TIME_STEP_RANGE,
+        " s (a smaller step runs proportionally longer; the models were checked at 0.005 s)",
+    )
     for key, most in MAX_COUNTS.items():
         if len(getattr(scenario, key)) > most:
             fail(key, f"at most {most} {key}, got {len(getattr(scenario, key))}")
     poses = {"arm.base_pose": scenario.arm.base_pose}
     poses.update({f"cameras[{i}].pose": c.pose for i, c in enumerate(scenario.cameras)})
     poses.update({f"supports[{i}].pose": s.pose for i, s in enumerate(scenario.supports)})
-    poses.update({f"objects[{i}].pose": o.pose for i, o in enumerate(scenario.objects) if o.pose is not None})
+    poses.update(
+        {f"objects[{i}].pose": o.pose for i, o in enumerate(scenario.objects) if o.pose is not None}
+    )
     for key, pose in poses.items():
         if pose.IsDeterministic():
             X = pose.GetDeterministicValue().GetAsMatrix4()
             if not (np.isfinite(X).all() and np.abs(X[:3, 3]).max() <= MAX_COORDINATE):
-                fail(key, f"must be finite with a translation within {MAX_COORDINATE:g} m, got "
-                          f"{brief(X[:3, 3].tolist())}")
+                fail(
+                    key,
+                    f"must be finite with a translation within {MAX_COORDINATE:g} m, got "
+                    f"{brief(X[:3, 3].tolist())}",
+                )
     for key in ("initial_positions", "kp", "kd"):
         v = getattr(scenario.arm, key)
         if v is not None and not np.isfinite(v).all():
@@ -646,7 +728,7 @@ def _X(t: Transform) -> RigidTransform:
     return t.GetDeterministicValue()
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _surface_in_model(model: str) -> RigidTransform:
     """X_(model frame)(surface frame) of a support model, from its SDF."""
     from pydrake.multibody.parsing import Parser
@@ -704,11 +786,13 @@ def _place_random(scenario, rng, p_WB, base_yaw, poses, placed, max_tries):
         X_WS = X_WM @ _surface_in_model(sup.model)
         n_W = X_WS.rotation().col(2)
         if n_W[2] < 0.2:
-            raise ScenarioError(f"{scenario.source}: key 'objects[{i}].placement.support': support "
-                                f"{sup.name!r} is too steep to rest on")
+            raise ScenarioError(
+                f"{scenario.source}: key 'objects[{i}].placement.support': support "
+                f"{sup.name!r} is too steep to rest on"
+            )
         hx, hy = _HALF_EXTENTS[sup.model]
         for _ in range(max_tries):
-            r = math.sqrt(rng.uniform(p.min_distance ** 2, p.max_distance ** 2))
+            r = math.sqrt(rng.uniform(p.min_distance**2, p.max_distance**2))
             b = base_yaw + math.radians(rng.uniform(*p.bearing_deg))
             yaw = math.radians(rng.uniform(*p.yaw_deg))
             xy = p_WB[:2] + r * np.array([math.cos(b), math.sin(b)])
@@ -717,12 +801,18 @@ def _place_random(scenario, rng, p_WB, base_yaw, poses, placed, max_tries):
             z = p_WS[2] - (n_W[0] * (xy[0] - p_WS[0]) + n_W[1] * (xy[1] - p_WS[1])) / n_W[2]
             p_W = np.array([xy[0], xy[1], z])
             p_S = X_WS.inverse() @ p_W
-            X_WO = X_WS @ RigidTransform(RotationMatrix.MakeZRotation(yaw), [p_S[0], p_S[1], o.spec.rest_height])
+            X_WO = X_WS @ RigidTransform(
+                RotationMatrix.MakeZRotation(yaw), [p_S[0], p_S[1], o.spec.rest_height]
+            )
             R_WO = X_WO.rotation().matrix()
             foot = _footprint(o.spec, xy, math.atan2(R_WO[1, 0], R_WO[0, 0]))
             # corners in the support's model frame (horizontal projection) inside its area
-            corners_M = (X_WM.inverse().rotation().matrix()[:2, :2] @ (foot - X_WM.translation()[:2]).T).T
-            if np.any(np.abs(corners_M[:, 0]) > hx - p.clearance) or np.any(np.abs(corners_M[:, 1]) > hy - p.clearance):
+            corners_M = (
+                X_WM.inverse().rotation().matrix()[:2, :2] @ (foot - X_WM.translation()[:2]).T
+            ).T
+            if np.any(np.abs(corners_M[:, 0]) > hx - p.clearance) or np.any(
+                np.abs(corners_M[:, 1]) > hy - p.clearance
+            ):
                 continue
             if any(_overlap(foot, q, p.clearance) for q in placed):
                 continue
@@ -733,12 +823,14 @@ def _place_random(scenario, rng, p_WB, base_yaw, poses, placed, max_tries):
             return (
                 f"{scenario.source}: key 'objects[{i}].placement': no place found for {o.name!r} "
                 f"on {sup.name!r} at {p.min_distance}-{p.max_distance} m, bearing {p.bearing_deg} deg "
-                f"after {max_tries} tries (support too small or too crowded)")
+                f"after {max_tries} tries (support too small or too crowded)"
+            )
     return None
 
 
-def sample_placements(scenario: Scenario, seed: int | None = None,
-                      max_tries: int = 300, rounds: int = 30) -> dict[str, RigidTransform]:
+def sample_placements(
+    scenario: Scenario, seed: int | None = None, max_tries: int = 300, rounds: int = 30
+) -> dict[str, RigidTransform]:
     """Poses X_WO of every object: fixed ones as given, random ones drawn
     (seeded; ``seed`` defaults to ``scenario.random_seed``) resting on their
     support with the body origin ``rest_height`` (from models.py) above the
@@ -750,7 +842,7 @@ def sample_placements(scenario: Scenario, seed: int | None = None,
     p_WB = X_WB.translation()
     base_yaw = math.atan2(X_WB.rotation().matrix()[1, 0], X_WB.rotation().matrix()[0, 0])
     poses: dict[str, RigidTransform] = {}
-    placed: list[np.ndarray] = []   # footprints (4, 2) in world xy
+    placed: list[np.ndarray] = []  # footprints (4, 2) in world xy
     for o in scenario.objects:
         if o.pose is not None:
             X = _X(o.pose)
@@ -761,7 +853,7 @@ def sample_placements(scenario: Scenario, seed: int | None = None,
             placed.append(_footprint(o.spec, X.translation()[:2], math.atan2(R[1, 0], R[0, 0])))
     fixed_poses, fixed_feet = dict(poses), list(placed)
     failure = None
-    for _ in range(rounds):   # a crowded scene may need a fresh start
+    for _ in range(rounds):  # a crowded scene may need a fresh start
         poses, placed = dict(fixed_poses), list(fixed_feet)
         failure = _place_random(scenario, rng, p_WB, base_yaw, poses, placed, max_tries)
         if failure is None:

@@ -38,24 +38,34 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.schema import Transform
+from pydrake.common.value import Value
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.lcm import ApplyLcmBusConfig
 from pydrake.systems.primitives import MatrixGain, StateInterpolatorWithDiscreteDerivative
 from pydrake.systems.sensors import ApplyCameraConfig, CameraConfig, ImageDepth32F, RgbdSensor
-from pydrake.common.value import Value
 
 from egrasp_drake.estimation.camera import CameraIntrinsics
+
 from . import models as M
 from .scenario import CameraMountConfig, Scenario, load_scenario, sample_placements
 
 __all__ = [
-    "ArmGravityCompensation", "DepthNoise", "FramePoseInWorld", "GripperOpeningCommand",
-    "StationParts", "add_station_models", "camera_intrinsics", "make_sim_station", "make_station",
-    "set_object_poses", "station_port_sizes", "SIM_ONLY_PORTS",
+    "ArmGravityCompensation",
+    "DepthNoise",
+    "FramePoseInWorld",
+    "GripperOpeningCommand",
+    "StationParts",
+    "add_station_models",
+    "camera_intrinsics",
+    "make_sim_station",
+    "make_station",
+    "set_object_poses",
+    "station_port_sizes",
+    "SIM_ONLY_PORTS",
 ]
 
 #: Port name suffixes that only the simulated station has.
@@ -81,10 +91,14 @@ class GripperOpeningCommand(LeafSystem):
     desired positions are the measured ones (the drives have no position
     gain)."""
 
-    def __init__(self, max_opening: float, finger_speed: float = 0.075, position_gain: float = 20.0):
+    def __init__(
+        self, max_opening: float, finger_speed: float = 0.075, position_gain: float = 20.0
+    ):
         super().__init__()
         if not (finger_speed > 0 and position_gain > 0):
-            raise ValueError(f"finger_speed {finger_speed} and position_gain {position_gain} must be > 0")
+            raise ValueError(
+                f"finger_speed {finger_speed} and position_gain {position_gain} must be > 0"
+            )
         self._max = float(max_opening)
         self._v, self._k = float(finger_speed), float(position_gain)
         self.DeclareVectorInputPort("position", 1)
@@ -99,7 +113,13 @@ class GripperOpeningCommand(LeafSystem):
     def _calc(self, context, output):
         x = self.get_input_port(1).Eval(context)
         q = 0.5 * (x[0] + x[1])
-        v = float(np.clip(self._k * (self.target(self.get_input_port(0).Eval(context)[0]) - q), -self._v, self._v))
+        v = float(
+            np.clip(
+                self._k * (self.target(self.get_input_port(0).Eval(context)[0]) - q),
+                -self._v,
+                self._v,
+            )
+        )
         output.SetFromVector([x[0], x[1], v, v])
 
 
@@ -195,8 +215,14 @@ def _X(t: Transform) -> RigidTransform:
     return t.GetDeterministicValue()
 
 
-def add_station_models(scenario: Scenario, plant: MultibodyPlant, *, objects: bool = True,
-                       cameras: bool = True, supports: bool = True) -> StationParts:
+def add_station_models(
+    scenario: Scenario,
+    plant: MultibodyPlant,
+    *,
+    objects: bool = True,
+    cameras: bool = True,
+    supports: bool = True,
+) -> StationParts:
     """Parses and welds the scenario's models into ``plant`` (not finalized):
     the arm at its base pose with the PD gains, the gripper on the flange with
     its grip force, the camera bodies, the supports, and the objects at
@@ -205,11 +231,17 @@ def add_station_models(scenario: Scenario, plant: MultibodyPlant, *, objects: bo
     M.add_egrasp_models_package(parser)
     a, g = scenario.arm, scenario.gripper
     arm = M.add_model(parser, a.model, model_name=a.name)
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(a.spec.base_frame, arm), _X(a.base_pose))
+    plant.WeldFrames(
+        plant.world_frame(), plant.GetFrameByName(a.spec.base_frame, arm), _X(a.base_pose)
+    )
     kp, kd = a.gains()
-    for k, joint in enumerate(a.spec.joint_names):   # (actuator indices are not listed before Finalize)
+    for k, joint in enumerate(
+        a.spec.joint_names
+    ):  # (actuator indices are not listed before Finalize)
         index = plant.GetJointActuatorByName(joint, arm).index()
-        plant.get_mutable_joint_actuator(index).set_controller_gains(PdControllerGains(p=float(kp[k]), d=float(kd[k])))
+        plant.get_mutable_joint_actuator(index).set_controller_gains(
+            PdControllerGains(p=float(kp[k]), d=float(kd[k]))
+        )
     flange = plant.GetFrameByName(a.spec.flange_frame, arm)
     gripper = M.add_model(parser, g.model, model_name=g.name)
     plant.WeldFrames(flange, plant.GetFrameByName(g.spec.mount_frame, gripper))
@@ -220,12 +252,16 @@ def add_station_models(scenario: Scenario, plant: MultibodyPlant, *, objects: bo
     for cam in scenario.cameras if cameras else ():
         inst = M.add_model(parser, cam.model, model_name=cam.name)
         parent = flange if cam.mode == "wrist" else plant.world_frame()
-        plant.WeldFrames(parent, plant.GetFrameByName(M.CAMERAS[cam.model].mount_frame, inst), _X(cam.pose))
+        plant.WeldFrames(
+            parent, plant.GetFrameByName(M.CAMERAS[cam.model].mount_frame, inst), _X(cam.pose)
+        )
         cams[cam.name] = inst
     sups = {}
     for s in scenario.supports if supports else ():
         inst = M.add_model(parser, s.model, model_name=s.name)
-        plant.WeldFrames(plant.world_frame(), plant.GetBodyByName(s.model, inst).body_frame(), _X(s.pose))
+        plant.WeldFrames(
+            plant.world_frame(), plant.GetBodyByName(s.model, inst).body_frame(), _X(s.pose)
+        )
         sups[s.name] = inst
     objs, poses = {}, {}
     if objects and scenario.objects:
@@ -234,8 +270,16 @@ def add_station_models(scenario: Scenario, plant: MultibodyPlant, *, objects: bo
             inst = M.add_model(parser, o.model, model_name=o.name)
             objs[o.name] = inst
             plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName(o.model, inst), poses[o.name])
-    return StationParts(plant=plant, arm=arm, gripper=gripper, cameras=cams, supports=sups,
-                        objects=objs, object_poses=poses, scenario=scenario)
+    return StationParts(
+        plant=plant,
+        arm=arm,
+        gripper=gripper,
+        cameras=cams,
+        supports=sups,
+        objects=objs,
+        object_poses=poses,
+        scenario=scenario,
+    )
 
 
 def _set_defaults(parts: StationParts):
@@ -256,8 +300,14 @@ def camera_intrinsics(scenario: Scenario, camera: str) -> CameraIntrinsics:
     as layer 1's :class:`CameraIntrinsics`."""
     color, _ = scenario.camera(camera).config.MakeCameras()
     info = color.core().intrinsics()
-    return CameraIntrinsics(info.width(), info.height(), info.focal_x(), info.focal_y(),
-                            info.center_x(), info.center_y())
+    return CameraIntrinsics(
+        info.width(),
+        info.height(),
+        info.focal_x(),
+        info.focal_y(),
+        info.center_x(),
+        info.center_y(),
+    )
 
 
 def make_sim_station(scenario: Scenario | str, meshcat=None) -> Diagram:
@@ -274,39 +324,50 @@ def make_sim_station(scenario: Scenario | str, meshcat=None) -> Diagram:
     dt = scenario.plant_config.time_step
 
     # arm: position command -> desired state of the PD actuators, plus gravity feed-forward
-    interp = builder.AddNamedSystem(f"{a.name}.desired_state_from_position",
-                                    StateInterpolatorWithDiscreteDerivative(n, dt, suppress_initial_transient=True))
+    interp = builder.AddNamedSystem(
+        f"{a.name}.desired_state_from_position",
+        StateInterpolatorWithDiscreteDerivative(n, dt, suppress_initial_transient=True),
+    )
     builder.Connect(interp.get_output_port(), plant.get_desired_state_input_port(parts.arm))
     builder.ExportInput(interp.get_input_port(), f"{a.name}.position")
     if a.gravity_compensation:
-        grav = builder.AddNamedSystem(f"{a.name}.gravity_compensation",
-                                      ArmGravityCompensation(plant, parts.arm, parts.gripper))
+        grav = builder.AddNamedSystem(
+            f"{a.name}.gravity_compensation",
+            ArmGravityCompensation(plant, parts.arm, parts.gripper),
+        )
         builder.Connect(plant.get_state_output_port(parts.arm), grav.get_input_port(0))
         builder.Connect(plant.get_state_output_port(parts.gripper), grav.get_input_port(1))
         builder.Connect(grav.get_output_port(), plant.get_actuation_input_port(parts.arm))
-    q_of_x = builder.AddNamedSystem(f"{a.name}.position_from_state",
-                                    MatrixGain(np.hstack([np.eye(n), np.zeros((n, n))])))
+    q_of_x = builder.AddNamedSystem(
+        f"{a.name}.position_from_state", MatrixGain(np.hstack([np.eye(n), np.zeros((n, n))]))
+    )
     builder.Connect(plant.get_state_output_port(parts.arm), q_of_x.get_input_port())
     builder.ExportOutput(q_of_x.get_output_port(), f"{a.name}.position_measured")
     builder.ExportOutput(plant.get_state_output_port(parts.arm), f"{a.name}.state_estimated")
 
     # gripper: opening command -> finger desired state; finger state -> opening state
-    cmd = builder.AddNamedSystem(f"{g.name}.finger_command", GripperOpeningCommand(
-        g.spec.max_opening, g.spec.finger_speed, g.spec.position_gain))
+    cmd = builder.AddNamedSystem(
+        f"{g.name}.finger_command",
+        GripperOpeningCommand(g.spec.max_opening, g.spec.finger_speed, g.spec.position_gain),
+    )
     builder.Connect(cmd.get_output_port(), plant.get_desired_state_input_port(parts.gripper))
     builder.Connect(plant.get_state_output_port(parts.gripper), cmd.get_input_port(1))
     builder.ExportInput(cmd.get_input_port(0), f"{g.name}.position")
-    opening = builder.AddNamedSystem(f"{g.name}.opening_from_state",
-                                     MatrixGain(np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0]])))
+    opening = builder.AddNamedSystem(
+        f"{g.name}.opening_from_state",
+        MatrixGain(np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0]])),
+    )
     builder.Connect(plant.get_state_output_port(parts.gripper), opening.get_input_port())
     builder.ExportOutput(opening.get_output_port(), f"{g.name}.state_measured")
 
     # cameras: RgbdSensor through ApplyCameraConfig (images are not published over LCM)
     if scenario.cameras or meshcat is not None:
-        buses = ApplyLcmBusConfig({"station_null_lcm": None}, builder)   # (in-process, memq://null)
+        buses = ApplyLcmBusConfig({"station_null_lcm": None}, builder)  # (in-process, memq://null)
     for cam in scenario.cameras:
         cfg = _sensor_config(cam)
-        ApplyCameraConfig(config=cfg, builder=builder, lcm_buses=buses, plant=plant, scene_graph=scene_graph)
+        ApplyCameraConfig(
+            config=cfg, builder=builder, lcm_buses=buses, plant=plant, scene_graph=scene_graph
+        )
         sensor: RgbdSensor = builder.GetMutableSubsystemByName(f"rgbd_sensor_{cam.name}")
         c = cam.name
         if cfg.rgb:
@@ -315,8 +376,10 @@ def make_sim_station(scenario: Scenario | str, meshcat=None) -> Diagram:
             depth_port = sensor.depth_image_32F_output_port()
             if cam.depth_noise:
                 color, _ = cfg.MakeCameras()
-                noise = builder.AddNamedSystem(f"{c}.depth_noise",
-                                               DepthNoise(color.core().intrinsics().focal_x(), cam.noise_seed))
+                noise = builder.AddNamedSystem(
+                    f"{c}.depth_noise",
+                    DepthNoise(color.core().intrinsics().focal_x(), cam.noise_seed),
+                )
                 builder.Connect(depth_port, noise.get_input_port())
                 depth_port = noise.get_output_port()
             builder.ExportOutput(depth_port, f"{c}.depth_image")
@@ -335,14 +398,20 @@ def make_sim_station(scenario: Scenario | str, meshcat=None) -> Diagram:
         # contact forces are drawn at 10 N per metre: a 60 N grip would cross the room.  The LCM
         # visualizer messages go to the in-process null bus: without lcm_buses Drake would make a
         # default DrakeLcm, which multicasts on the LAN (LCM_DEFAULT_URL: on a robot, its own bus)
-        ApplyVisualizationConfig(VisualizationConfig(lcm_bus="station_null_lcm", publish_contacts=False),
-                                 builder=builder, lcm_buses=buses, meshcat=meshcat)
+        ApplyVisualizationConfig(
+            VisualizationConfig(lcm_bus="station_null_lcm", publish_contacts=False),
+            builder=builder,
+            lcm_buses=buses,
+            meshcat=meshcat,
+        )
     diagram = builder.Build()
     diagram.set_name("station")
     return diagram
 
 
-def make_station(scenario: Scenario | str, meshcat=None, hardware: bool = False, **kwargs) -> Diagram:
+def make_station(
+    scenario: Scenario | str, meshcat=None, hardware: bool = False, **kwargs
+) -> Diagram:
     """The simulated station, or with ``hardware=True`` the LCM hardware
     station of :func:`.hardware.make_hardware_station` (``kwargs``: ``lcm``,
     a DrakeLcmInterface to use instead of the scenario's bus; ``camera_sources``)."""
@@ -373,9 +442,14 @@ def station_port_sizes(station: Diagram) -> dict[str, tuple[str, int | str]]:
     from pydrake.systems.framework import PortDataType
 
     out = {}
-    for kind, n, get in (("in", station.num_input_ports(), station.get_input_port),
-                         ("out", station.num_output_ports(), station.get_output_port)):
+    for kind, n, get in (
+        ("in", station.num_input_ports(), station.get_input_port),
+        ("out", station.num_output_ports(), station.get_output_port),
+    ):
         for i in range(n):
             p = get(i)
-            out[p.get_name()] = (kind, p.size() if p.get_data_type() == PortDataType.kVectorValued else "abstract")
+            out[p.get_name()] = (
+                kind,
+                p.size() if p.get_data_type() == PortDataType.kVectorValued else "abstract",
+            )
     return out

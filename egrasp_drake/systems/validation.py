@@ -30,8 +30,13 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.geometry import (Box, CollisionFilterDeclaration, GeometryInstance, GeometrySet,
-                              ProximityProperties, Role)
+from pydrake.geometry import (
+    Box,
+    CollisionFilterDeclaration,
+    GeometryInstance,
+    GeometrySet,
+    ProximityProperties,
+)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.parsing import Parser
@@ -44,7 +49,6 @@ from ..estimation.errors import PointCloudError
 from ..estimation.grasp import Grasp
 from ..estimation.hand import HandModel, Surroundings
 from . import models as M
-
 
 #: How far (m) :meth:`GraspValidator.look_at` puts the wrist camera from what it looks at.
 LOOK_DISTANCE = (0.45, 0.60)
@@ -138,15 +142,25 @@ class GraspValidator:
         params: :class:`GraspValidatorParams`.
     """
 
-    def __init__(self, arm: str = "ur10_class", gripper: str = "robotiq_2f85", X_WB=None,
-                 wrist_camera: RigidTransform | None = None, params: GraspValidatorParams | None = None):
+    def __init__(
+        self,
+        arm: str = "ur10_class",
+        gripper: str = "robotiq_2f85",
+        X_WB=None,
+        wrist_camera: RigidTransform | None = None,
+        params: GraspValidatorParams | None = None,
+    ):
         if arm not in M.ARMS:
             raise ValueError(f"unknown arm {arm!r}; known: {sorted(M.ARMS)}")
         if gripper not in M.GRIPPERS:
             raise ValueError(f"unknown gripper {gripper!r}; known: {sorted(M.GRIPPERS)}")
         self.params = params or GraspValidatorParams()
         self.arm_model, self.gripper_model = M.ARMS[arm], M.GRIPPERS[gripper]
-        X_WB = X_WB if isinstance(X_WB, RigidTransform) else RigidTransform(np.eye(4) if X_WB is None else np.asarray(X_WB))
+        X_WB = (
+            X_WB
+            if isinstance(X_WB, RigidTransform)
+            else RigidTransform(np.eye(4) if X_WB is None else np.asarray(X_WB))
+        )
         self.X_WB = X_WB
 
         builder = DiagramBuilder()
@@ -154,13 +168,17 @@ class GraspValidator:
         parser = Parser(plant)
         self.arm = M.add_model(parser, arm)
         self.hand = M.add_model(parser, gripper)
-        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(self.arm_model.base_frame, self.arm), X_WB)
+        plant.WeldFrames(
+            plant.world_frame(), plant.GetFrameByName(self.arm_model.base_frame, self.arm), X_WB
+        )
         flange = plant.GetFrameByName(self.arm_model.flange_frame, self.arm)
         plant.WeldFrames(flange, plant.GetFrameByName(self.gripper_model.mount_frame, self.hand))
         self.camera = None
         if wrist_camera is not None:
             self.camera = M.add_model(parser, "d455")
-            plant.WeldFrames(flange, plant.GetFrameByName(M.D455.mount_frame, self.camera), wrist_camera)
+            plant.WeldFrames(
+                flange, plant.GetFrameByName(M.D455.mount_frame, self.camera), wrist_camera
+            )
         plant.Finalize()
         self.plant, self.scene_graph = plant, scene_graph
         self.diagram = builder.Build()
@@ -169,13 +187,23 @@ class GraspValidator:
         self.G = plant.GetFrameByName(self.gripper_model.grasp_frame, self.hand)
         self.arm_joints = [plant.GetJointByName(j, self.arm) for j in self.arm_model.joint_names]
         self.arm_q_index = np.array([j.position_start() for j in self.arm_joints])
-        self.finger_q_index = np.array([plant.GetJointByName(j, self.hand).position_start()
-                                        for j in self.gripper_model.finger_joints])
-        self.finger_geometries = [g for body in ("left_finger", "right_finger")
-                                  for g in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(body, self.hand))]
-        self._robot_geometries = {g for i in [self.arm, self.hand] + ([self.camera] if self.camera else [])
-                                  for b in plant.GetBodyIndices(i)
-                                  for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))}
+        self.finger_q_index = np.array(
+            [
+                plant.GetJointByName(j, self.hand).position_start()
+                for j in self.gripper_model.finger_joints
+            ]
+        )
+        self.finger_geometries = [
+            g
+            for body in ("left_finger", "right_finger")
+            for g in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(body, self.hand))
+        ]
+        self._robot_geometries = {
+            g
+            for i in [self.arm, self.hand] + ([self.camera] if self.camera else [])
+            for b in plant.GetBodyIndices(i)
+            for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))
+        }
 
     @property
     def home(self) -> np.ndarray:
@@ -203,7 +231,9 @@ class GraspValidator:
             return boxes
         rest = env
         try:
-            plane = fit_support_plane(env, distance_threshold=0.5 * p.voxel_size, seed=0, max_score_points=4000)
+            plane = fit_support_plane(
+                env, distance_threshold=0.5 * p.voxel_size, seed=0, max_score_points=4000
+            )
         except PointCloudError:
             plane = None
         if plane is not None and plane.inlier_mask.mean() >= 0.3:
@@ -239,9 +269,15 @@ class GraspValidator:
         spec = self.gripper_model.spec
         env = np.asarray(environment, dtype=float)
         centre = np.mean([c.position for c in candidates], axis=0)
-        reach = spec.bounding_radius + max(np.linalg.norm(c.position - centre) for c in candidates) + 0.05
+        reach = (
+            spec.bounding_radius
+            + max(np.linalg.norm(c.position - centre) for c in candidates)
+            + 0.05
+        )
         near = env[np.sum((env - centre) ** 2, axis=1) <= reach**2]
-        surroundings = Surroundings.from_cloud(near, up=self.X_WB.rotation().col(2), clearance=self.params.hand_clearance)
+        surroundings = Surroundings.from_cloud(
+            near, up=self.X_WB.rotation().col(2), clearance=self.params.hand_clearance
+        )
         R = np.stack([c.T_WG[:3, :3] for c in candidates])
         origins = np.stack([c.position for c in candidates])
         openings = np.array([min(spec.max_opening, c.width) for c in candidates])
@@ -259,23 +295,39 @@ class GraspValidator:
             ids.append(self.scene_graph.RegisterGeometry(sg_context, self.source_id, world, inst))
         if ids:
             cfm = self.scene_graph.collision_filter_manager(sg_context)
-            cfm.Apply(CollisionFilterDeclaration().ExcludeBetween(GeometrySet(self.finger_geometries),
-                                                                  GeometrySet(ids)))
+            cfm.Apply(
+                CollisionFilterDeclaration().ExcludeBetween(
+                    GeometrySet(self.finger_geometries), GeometrySet(ids)
+                )
+            )
         return context, set(ids)
 
     # -- IK ------------------------------------------------------------------------------
-    def _solve_ik(self, context, X_WG: RigidTransform, q_seed: np.ndarray, finger_q: np.ndarray,
-                  position_tolerance: float, with_collision: bool):
+    def _solve_ik(
+        self,
+        context,
+        X_WG: RigidTransform,
+        q_seed: np.ndarray,
+        finger_q: np.ndarray,
+        position_tolerance: float,
+        with_collision: bool,
+    ):
         p = self.params
         plant = self.plant
         plant_context = plant.GetMyMutableContextFromRoot(context)
         ik = InverseKinematics(plant, plant_context, with_joint_limits=True)
         q = ik.q()
         tol = np.full(3, position_tolerance)
-        ik.AddPositionConstraint(self.G, np.zeros(3), plant.world_frame(),
-                                 X_WG.translation() - tol, X_WG.translation() + tol)
-        ik.AddOrientationConstraint(plant.world_frame(), X_WG.rotation(), self.G, RotationMatrix(),
-                                    p.orientation_tolerance)
+        ik.AddPositionConstraint(
+            self.G,
+            np.zeros(3),
+            plant.world_frame(),
+            X_WG.translation() - tol,
+            X_WG.translation() + tol,
+        )
+        ik.AddOrientationConstraint(
+            plant.world_frame(), X_WG.rotation(), self.G, RotationMatrix(), p.orientation_tolerance
+        )
         if with_collision:
             ik.AddMinimumDistanceLowerBoundConstraint(p.min_distance, 0.02)
         prog = ik.prog()
@@ -298,8 +350,10 @@ class GraspValidator:
         if q_free is None:
             return f"no IK solution for the {name} pose (out of reach or joint limits)"
         d, body = self._clearance(context, q_free, finger_q, env_ids)
-        return (f"the {name} pose is reachable only in collision: {body} "
-                f"{1e3 * d:.1f} mm from the environment")
+        return (
+            f"the {name} pose is reachable only in collision: {body} "
+            f"{1e3 * d:.1f} mm from the environment"
+        )
 
     def _clearance(self, context, q_arm: np.ndarray, finger_q: np.ndarray, env_ids: set):
         """(smallest robot-environment signed distance, the robot body) at q (inf when none within 5 cm)."""
@@ -318,7 +372,10 @@ class GraspValidator:
                 continue  # robot-robot pairs are the model's own business
             if pair.distance < best:
                 robot = b if a in env_ids else a
-                best, who = pair.distance, plant.GetBodyFromFrameId(inspector.GetFrameId(robot)).name()
+                best, who = (
+                    pair.distance,
+                    plant.GetBodyFromFrameId(inspector.GetFrameId(robot)).name(),
+                )
         return best, who
 
     def camera_pose(self, q: np.ndarray) -> RigidTransform | None:
@@ -332,8 +389,13 @@ class GraspValidator:
         plant.SetPositions(context, full)
         return plant.GetFrameByName(M.D455.depth_frame, self.camera).CalcPoseInWorld(context)
 
-    def look_at(self, p_WT: np.ndarray, distance: tuple[float, float] = LOOK_DISTANCE,
-                q_seed: np.ndarray | None = None, clearance: float = 0.15) -> np.ndarray | None:
+    def look_at(
+        self,
+        p_WT: np.ndarray,
+        distance: tuple[float, float] = LOOK_DISTANCE,
+        q_seed: np.ndarray | None = None,
+        clearance: float = 0.15,
+    ) -> np.ndarray | None:
         """Arm joint positions that point the wrist camera's optical axis at the
         point ``p_WT`` from ``distance`` (m) away, with the camera and the
         fingertips at least ``clearance`` above it, close to ``q_seed``; None
@@ -346,13 +408,21 @@ class GraspValidator:
         q = ik.q()
         C = plant.GetFrameByName(M.D455.depth_frame, self.camera)
         p = np.asarray(p_WT, dtype=float)
-        ik.AddGazeTargetConstraint(C, np.zeros(3), np.array([0.0, 0.0, 1.0]), plant.world_frame(), p,
-                                   np.radians(3.0))
-        ik.AddPointToPointDistanceConstraint(C, np.zeros(3), plant.world_frame(), p, distance[0], distance[1])
+        ik.AddGazeTargetConstraint(
+            C, np.zeros(3), np.array([0.0, 0.0, 1.0]), plant.world_frame(), p, np.radians(3.0)
+        )
+        ik.AddPointToPointDistanceConstraint(
+            C, np.zeros(3), plant.world_frame(), p, distance[0], distance[1]
+        )
         up = np.array([np.inf, np.inf, np.inf])
         for frame in (C, self.G):
-            ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(),
-                                     np.array([-np.inf, -np.inf, p[2] + clearance]), up)
+            ik.AddPositionConstraint(
+                frame,
+                np.zeros(3),
+                plant.world_frame(),
+                np.array([-np.inf, -np.inf, p[2] + clearance]),
+                up,
+            )
         q_seed = self.home if q_seed is None else np.asarray(q_seed, dtype=float)
         prog = ik.prog()
         full_seed = np.zeros(plant.num_positions())
@@ -363,12 +433,15 @@ class GraspValidator:
         prog.AddQuadraticErrorCost(np.eye(len(self.arm_q_index)), q_seed, q[self.arm_q_index])
         opts = SolverOptions()
         solver = SnoptSolver()
-        opts.SetOption(solver.solver_id(), "Major iterations limit", self.params.snopt_major_iterations)
+        opts.SetOption(
+            solver.solver_id(), "Major iterations limit", self.params.snopt_major_iterations
+        )
         result = solver.Solve(prog, full_seed, opts)
         return result.GetSolution(q)[self.arm_q_index] if result.is_success() else None
 
-    def validate(self, grasp: Grasp, environment: np.ndarray | None = None,
-                 q_seed: np.ndarray | None = None) -> ValidationResult:
+    def validate(
+        self, grasp: Grasp, environment: np.ndarray | None = None, q_seed: np.ndarray | None = None
+    ) -> ValidationResult:
         """Try ``grasp.candidates`` (or the grasp itself) in order; see the module docstring."""
         p = self.params
         t0 = time.perf_counter()
@@ -385,7 +458,11 @@ class GraspValidator:
         for i, cand in enumerate(candidates):
             ti = time.perf_counter()
             if not hand_ok[i]:
-                reports.append(CandidateReport(i, False, f"hand model: {hand_why[i]}", time.perf_counter() - ti))
+                reports.append(
+                    CandidateReport(
+                        i, False, f"hand model: {hand_why[i]}", time.perf_counter() - ti
+                    )
+                )
                 continue
             opening = min(self.gripper_model.max_opening, cand.width)
             finger_q = np.full(2, 0.5 * opening)
@@ -395,9 +472,11 @@ class GraspValidator:
                 X_pre = X_WG @ RigidTransform([0.0, 0.0, -p.pregrasp_distance])
                 X_lift = RigidTransform([0.0, 0.0, p.lift_height]) @ X_WG
                 q = {}
-                for name, X, seed, tol in (("grasp", X_WG, q_seed, p.position_tolerance),
-                                           ("pregrasp", X_pre, None, 5 * p.position_tolerance),
-                                           ("lift", X_lift, None, p.position_tolerance)):
+                for name, X, seed, tol in (
+                    ("grasp", X_WG, q_seed, p.position_tolerance),
+                    ("pregrasp", X_pre, None, 5 * p.position_tolerance),
+                    ("lift", X_lift, None, p.position_tolerance),
+                ):
                     seed = q.get("grasp", q_seed) if seed is None else seed
                     q[name] = self._solve_ik(context, X, seed, finger_q, tol, True)
                     if q[name] is None:
@@ -422,11 +501,21 @@ class GraspValidator:
                 cost = np.linalg.norm(q_pre - q_seed)
                 if best is None or cost < best[0]:
                     best = (cost, X_WG, q_pre, q_g, q_lift)
-            reports.append(CandidateReport(i, best is not None, "" if best else why, time.perf_counter() - ti))
+            reports.append(
+                CandidateReport(i, best is not None, "" if best else why, time.perf_counter() - ti)
+            )
             if best is not None:
                 _, X_WG, q_pre, q_g, q_lift = best
                 chosen = Grasp(**{**cand.__dict__, "T_WG": X_WG.GetAsMatrix4(), "candidates": []})
-                return ValidationResult(chosen, i, q_pre, q_g, q_lift, reports,
-                                        {"model": t1 - t0, "ik": time.perf_counter() - t1})
-        return ValidationResult(None, -1, None, None, None, reports,
-                                {"model": t1 - t0, "ik": time.perf_counter() - t1})
+                return ValidationResult(
+                    chosen,
+                    i,
+                    q_pre,
+                    q_g,
+                    q_lift,
+                    reports,
+                    {"model": t1 - t0, "ik": time.perf_counter() - t1},
+                )
+        return ValidationResult(
+            None, -1, None, None, None, reports, {"model": t1 - t0, "ik": time.perf_counter() - t1}
+        )

@@ -19,7 +19,14 @@ import pytest
 
 from egrasp_drake import AG95, ROBOTIQ_2F85
 from egrasp_drake.apps.cli import GRASPNET_COLUMNS, main, parse_base_pose
-from egrasp_drake.data import DATA_DIR, example_info, example_names, examples_info, load_environment, load_example
+from egrasp_drake.data import (
+    DATA_DIR,
+    example_info,
+    example_names,
+    examples_info,
+    load_environment,
+    load_example,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "scripts" / "make_example_clouds.py"
@@ -66,7 +73,9 @@ def true_extent(info: dict, direction: np.ndarray) -> float:
 
 def smallest_dimension(info: dict) -> float:
     size = np.asarray(info["size"])
-    return {"box": size.min(), "ellipsoid": 2 * size.min(), "cylinder": min(2 * size[0], size[1])}[info["shape"]]
+    return {"box": size.min(), "ellipsoid": 2 * size.min(), "cylinder": min(2 * size[0], size[1])}[
+        info["shape"]
+    ]
 
 
 def segment_distance(p, a, b) -> float:
@@ -95,7 +104,9 @@ def test_bundled_examples_are_described_and_small():
         assert np.percentile(pts[:, 2], 5) > -0.01
     env = load_environment()
     assert env.shape == (info["environment"]["num_points"], 3) and 2000 <= env.shape[0] <= 20000
-    total += (DATA_DIR / info["environment"]["file"]).stat().st_size + (DATA_DIR / "examples.json").stat().st_size
+    total += (DATA_DIR / info["environment"]["file"]).stat().st_size + (
+        DATA_DIR / "examples.json"
+    ).stat().st_size
     assert total < 500_000
     assert np.median(np.abs(env[:, 2])) < 0.01  # mostly table at z = 0
     assert example_info("can")["size"] == [0.0335, 0.101]
@@ -115,12 +126,16 @@ def test_example_clouds_regenerate_byte_identically(tmp_path):
     index = json.loads((DATA_DIR / "examples.json").read_text())
     # the example set: its index, its environment and each example's target (other
     # data, such as trained weights, may sit beside it)
-    listed = {"examples.json", index["environment"]["file"]} | {e["file"] for e in index["examples"].values()}
+    listed = {"examples.json", index["environment"]["file"]} | {
+        e["file"] for e in index["examples"].values()
+    }
     made = sorted(p.name for p in tmp_path.iterdir())
     assert made == sorted(listed)
     assert all((DATA_DIR / name).is_file() for name in listed)
     for name in made:
-        assert (tmp_path / name).read_bytes() == (DATA_DIR / name).read_bytes(), f"{name} differs from the bundled file"
+        assert (tmp_path / name).read_bytes() == (DATA_DIR / name).read_bytes(), (
+            f"{name} differs from the bundled file"
+        )
 
 
 # -- estimate on the examples ------------------------------------------------------------------------
@@ -130,7 +145,9 @@ def test_example_clouds_regenerate_byte_identically(tmp_path):
 def test_estimate_example_geometry(capsys, name, mode, gripper):
     info = example_info(name)
     g = GRIPPERS[gripper]
-    d = estimate_json(capsys, "--example", name, "--environment-example", "--gripper", gripper, "--mode", mode)
+    d = estimate_json(
+        capsys, "--example", name, "--environment-example", "--gripper", gripper, "--mode", mode
+    )
     assert d["mode"] == mode and d["gripper"] == gripper
     T = np.asarray(d["T_WG"])
     R, p = T[:3, :3], T[:3, 3]
@@ -173,16 +190,31 @@ def test_a_tight_cone_from_above_gets_its_axis(capsys):
 
 
 def test_json_has_grasp_dict_and_graspnet_row(capsys):
-    d = estimate_json(capsys, "--example", "can", "--environment-example", "--gripper", "robotiq_2f85")
-    for key in ("T_WG", "width", "pitch", "yaw", "cost", "closing_axis", "depth_shift", "mode", "ellipsoid",
-                "timings", "num_candidates"):
+    d = estimate_json(
+        capsys, "--example", "can", "--environment-example", "--gripper", "robotiq_2f85"
+    )
+    for key in (
+        "T_WG",
+        "width",
+        "pitch",
+        "yaw",
+        "cost",
+        "closing_axis",
+        "depth_shift",
+        "mode",
+        "ellipsoid",
+        "timings",
+        "num_candidates",
+    ):
         assert key in d
     row = np.asarray(d["graspnet"])
     assert row.shape == (17,) and len(d["graspnet_columns"]) == 17 == len(GRASPNET_COLUMNS)
     assert all(len(r) == 17 for r in d["graspnet_candidates"])
     T = np.asarray(d["T_WG"])
     assert np.isclose(row[1], d["width"])
-    assert np.isclose(row[2], ROBOTIQ_2F85.pad_width) and np.isclose(row[3], ROBOTIQ_2F85.tip_offset)
+    assert np.isclose(row[2], ROBOTIQ_2F85.pad_width) and np.isclose(
+        row[3], ROBOTIQ_2F85.tip_offset
+    )
     assert np.allclose(row[4:13].reshape(3, 3), T[:3, [2, 0, 1]])
     assert np.allclose(row[13:16], T[:3, 3])
     assert 0 < row[0] <= 1
@@ -193,8 +225,24 @@ def test_json_has_grasp_dict_and_graspnet_row(capsys):
 def test_human_summary(capsys):
     status, out, err = run(capsys, "estimate", "--example", "box", "--environment-example")
     assert status == 0, err
-    for word in ("gripper", "ag95", "method", "adaptive", "ellipsoid", "radii", "position", "approach",
-                 "closing", "width", "pitch", "yaw", "deg", "candidates", "timings", "ms"):
+    for word in (
+        "gripper",
+        "ag95",
+        "method",
+        "adaptive",
+        "ellipsoid",
+        "radii",
+        "position",
+        "approach",
+        "closing",
+        "width",
+        "pitch",
+        "yaw",
+        "deg",
+        "candidates",
+        "timings",
+        "ms",
+    ):
         assert word in out, word
     assert err == ""
     assert len(out.splitlines()) <= 20
@@ -235,7 +283,12 @@ def test_ply_pcd_and_text_give_the_same_grasp_as_npy(capsys, tmp_path):
     bundled = estimate_json(capsys, "--example", "pen", "--environment-example")
     assert np.allclose(ref["T_WG"], bundled["T_WG"], atol=1e-12)
     np.savetxt(tmp_path / "t.csv", target, delimiter=",", fmt="%.17g")  # exact round trip
-    for t_name, e_name in (("t.ply", "e.ply"), ("t.pcd", "e.pcd"), ("t.pcd", "e.npy"), ("t.csv", "e.npy")):
+    for t_name, e_name in (
+        ("t.ply", "e.ply"),
+        ("t.pcd", "e.pcd"),
+        ("t.pcd", "e.npy"),
+        ("t.csv", "e.npy"),
+    ):
         if t_name.endswith((".ply", ".pcd")):
             _write_o3d(tmp_path / t_name, target)
         if e_name.endswith((".ply", ".pcd")):
@@ -250,28 +303,42 @@ def test_ply_pcd_and_text_give_the_same_grasp_as_npy(capsys, tmp_path):
 def test_missing_file(capsys, tmp_path):
     missing = tmp_path / "nope.npy"
     assert_usage_error(capsys, ["estimate", "--target", missing], str(missing), "not found")
-    assert_usage_error(capsys, ["estimate", "--example", "can", "--environment", tmp_path / "env.pcd"],
-                       "environment cloud", "env.pcd", "not found")
+    assert_usage_error(
+        capsys,
+        ["estimate", "--example", "can", "--environment", tmp_path / "env.pcd"],
+        "environment cloud",
+        "env.pcd",
+        "not found",
+    )
 
 
-@pytest.mark.parametrize("array, fragments", [
-    (np.zeros((50, 2)), ("shape (50, 2)", "expected (N, 3)")),
-    (np.zeros((0, 3)), ("empty", "(0, 3)")),
-    (np.full((40, 3), np.nan), ("all NaN", "40 rows")),
-    (np.zeros((4, 3, 3)), ("shape (4, 3, 3)",)),
-    (np.array(["a", "b", "c"]), ("dtype",)),
-])
+@pytest.mark.parametrize(
+    "array, fragments",
+    [
+        (np.zeros((50, 2)), ("shape (50, 2)", "expected (N, 3)")),
+        (np.zeros((0, 3)), ("empty", "(0, 3)")),
+        (np.full((40, 3), np.nan), ("all NaN", "40 rows")),
+        (np.zeros((4, 3, 3)), ("shape (4, 3, 3)",)),
+        (np.array(["a", "b", "c"]), ("dtype",)),
+    ],
+)
 def test_bad_target_arrays(capsys, tmp_path, array, fragments):
     path = tmp_path / "bad.npy"
     np.save(path, array)
-    assert_usage_error(capsys, ["estimate", "--target", path], "target cloud", str(path), *fragments)
+    assert_usage_error(
+        capsys, ["estimate", "--target", path], "target cloud", str(path), *fragments
+    )
 
 
 def test_bad_environment_array(capsys, tmp_path):
     path = tmp_path / "env.npy"
     np.save(path, np.ones((30, 4)))
-    assert_usage_error(capsys, ["estimate", "--example", "can", "--environment", path],
-                       "environment cloud", "shape (30, 4)")
+    assert_usage_error(
+        capsys,
+        ["estimate", "--example", "can", "--environment", path],
+        "environment cloud",
+        "shape (30, 4)",
+    )
 
 
 def test_too_few_points_is_an_estimation_error(capsys, tmp_path):
@@ -281,14 +348,23 @@ def test_too_few_points_is_an_estimation_error(capsys, tmp_path):
 
 
 def test_unreadable_files(capsys, tmp_path):
-    for name, payload in (("junk.npy", b"not a numpy file"), ("junk.ply", b"ply\nformat nonsense\n"),
-                          ("junk.pcd", b"\x00\x01garbage")):
+    for name, payload in (
+        ("junk.npy", b"not a numpy file"),
+        ("junk.ply", b"ply\nformat nonsense\n"),
+        ("junk.pcd", b"\x00\x01garbage"),
+    ):
         (tmp_path / name).write_bytes(payload)
-        assert_usage_error(capsys, ["estimate", "--target", tmp_path / name], name, "cannot be read")
+        assert_usage_error(
+            capsys, ["estimate", "--target", tmp_path / name], name, "cannot be read"
+        )
     np.save(tmp_path / "obj.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
-    assert_usage_error(capsys, ["estimate", "--target", tmp_path / "obj.npy"], "obj.npy", "cannot be read")
+    assert_usage_error(
+        capsys, ["estimate", "--target", tmp_path / "obj.npy"], "obj.npy", "cannot be read"
+    )
     (tmp_path / "cloud.obj").write_text("v 0 0 0\n")
-    assert_usage_error(capsys, ["estimate", "--target", tmp_path / "cloud.obj"], "unsupported file type", ".obj")
+    assert_usage_error(
+        capsys, ["estimate", "--target", tmp_path / "cloud.obj"], "unsupported file type", ".obj"
+    )
     assert_usage_error(capsys, ["estimate", "--target", tmp_path], "is a directory")
 
 
@@ -300,19 +376,22 @@ def test_object_too_wide_for_the_gripper(capsys, tmp_path):
     assert_usage_error(capsys, ["estimate", "--target", path], "too wide", "ag95")
 
 
-@pytest.mark.parametrize("argv, fragments", [
-    (["estimate", "--example", "can", "--gripper", "xx"], ("--gripper", "'xx'", "ag95")),
-    (["estimate", "--example", "teapot"], ("'teapot'", "can")),
-    (["estimate", "--example", "can", "--mode", "fast"], ("--mode", "'fast'")),
-    (["estimate", "--example", "can", "--from-above", "200"], ("--from-above", "'200'")),
-    (["estimate", "--example", "can", "--base-pose", "1,2"], ("base pose", "'1,2'")),
-    (["estimate", "--example", "can", "--base-pose", "a,b,c"], ("base pose", "'a,b,c'")),
-    (["estimate", "--example", "can", "--num-candidates", "0"], ("--num-candidates", "'0'")),
-    (["estimate"], ("--target", "--example")),
-    (["estimate", "--example", "can", "--target", "x.npy"], ("not allowed with",)),
-    (["frobnicate"], ("'frobnicate'",)),
-    ([], ("COMMAND",)),
-])
+@pytest.mark.parametrize(
+    "argv, fragments",
+    [
+        (["estimate", "--example", "can", "--gripper", "xx"], ("--gripper", "'xx'", "ag95")),
+        (["estimate", "--example", "teapot"], ("'teapot'", "can")),
+        (["estimate", "--example", "can", "--mode", "fast"], ("--mode", "'fast'")),
+        (["estimate", "--example", "can", "--from-above", "200"], ("--from-above", "'200'")),
+        (["estimate", "--example", "can", "--base-pose", "1,2"], ("base pose", "'1,2'")),
+        (["estimate", "--example", "can", "--base-pose", "a,b,c"], ("base pose", "'a,b,c'")),
+        (["estimate", "--example", "can", "--num-candidates", "0"], ("--num-candidates", "'0'")),
+        (["estimate"], ("--target", "--example")),
+        (["estimate", "--example", "can", "--target", "x.npy"], ("not allowed with",)),
+        (["frobnicate"], ("'frobnicate'",)),
+        ([], ("COMMAND",)),
+    ],
+)
 def test_usage_errors(capsys, argv, fragments):
     assert_usage_error(capsys, argv, *fragments)
 
@@ -325,15 +404,24 @@ def test_help_returns_zero(capsys):
 # -- as a program --------------------------------------------------------------------------------------
 def _env():
     # run the tree under test, whatever the installed copy resolves to
-    return {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
+    return {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])),
+    }
 
 
 def test_console_script(tmp_path):
     exe = Path(sys.executable).parent / "egrasp"
     if not exe.exists():
         pytest.skip(f"console script not installed next to {sys.executable}")
-    ok = subprocess.run([str(exe), "estimate", "--example", "can", "--environment-example", "--json"],
-                        capture_output=True, text=True, cwd=tmp_path, env=_env(), timeout=60)
+    ok = subprocess.run(
+        [str(exe), "estimate", "--example", "can", "--environment-example", "--json"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=_env(),
+        timeout=60,
+    )
     assert ok.returncode == 0, ok.stderr
     d = json.loads(ok.stdout)
     assert len(d["graspnet"]) == 17
@@ -343,8 +431,14 @@ def test_console_script(tmp_path):
     centre = np.asarray(example_info("can")["center"])
     assert np.linalg.norm(p_WG[:2] - centre[:2]) < 0.02
     assert 0.0 < p_WG[2] < 2 * centre[2]
-    bad = subprocess.run([str(exe), "estimate", "--target", "missing.ply"],
-                         capture_output=True, text=True, cwd=tmp_path, env=_env(), timeout=60)
+    bad = subprocess.run(
+        [str(exe), "estimate", "--target", "missing.ply"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=_env(),
+        timeout=60,
+    )
     assert bad.returncode == 2
     assert "error: " in bad.stderr and "missing.ply" in bad.stderr and "Traceback" not in bad.stderr
     assert bad.stdout == ""
@@ -359,9 +453,21 @@ def test_module_entry_point_does_not_import_pydrake(tmp_path):
         "assert 'pydrake' not in sys.modules, 'egrasp estimate pulled in pydrake'\n"
         "assert 'open3d' not in sys.modules, 'egrasp estimate on .npy pulled in open3d'\n"
     )
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=tmp_path, env=_env(), timeout=60,
-                   capture_output=True)
-    run_m = subprocess.run([sys.executable, "-m", "egrasp_drake.apps.cli", "estimate", "--example", "pen"],
-                           capture_output=True, text=True, cwd=tmp_path, env=_env(), timeout=60)
+    subprocess.run(
+        [sys.executable, "-c", code],
+        check=True,
+        cwd=tmp_path,
+        env=_env(),
+        timeout=60,
+        capture_output=True,
+    )
+    run_m = subprocess.run(
+        [sys.executable, "-m", "egrasp_drake.apps.cli", "estimate", "--example", "pen"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=_env(),
+        timeout=60,
+    )
     assert run_m.returncode == 0, run_m.stderr
     assert "width" in run_m.stdout

@@ -33,8 +33,14 @@ print(json.dumps({"status": status, "loaded": loaded}))
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo") / "out"
-    done = subprocess.run([sys.executable, "-c", DEMO_SCRIPT, str(out)], capture_output=True, text=True, env=_env(),
-                          stdin=subprocess.DEVNULL, timeout=600)
+    done = subprocess.run(
+        [sys.executable, "-c", DEMO_SCRIPT, str(out)],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        stdin=subprocess.DEVNULL,
+        timeout=600,
+    )
     return out, done
 
 
@@ -74,24 +80,36 @@ def test_the_demo_picture_has_the_view_and_the_target_enlarged(demo_run):
 
 # -- one success criterion -----------------------------------------------------------------
 def test_one_success_criterion_for_the_demo_the_tests_and_the_grids():
-    from egrasp_drake.apps.pick import SUCCESS_HEIGHT, default_pick_params, run_pick
     from egrasp_drake.apps.demo import run_demo
+    from egrasp_drake.apps.pick import SUCCESS_HEIGHT, default_pick_params, run_pick
 
-    assert success.SUCCESS_HEIGHT == 0.20 and success.LIFT_HEIGHT == 0.22   # the paper's "lifted over 20 cm"
+    assert (
+        success.SUCCESS_HEIGHT == 0.20 and success.LIFT_HEIGHT == 0.22
+    )  # the paper's "lifted over 20 cm"
     assert SUCCESS_HEIGHT == success.SUCCESS_HEIGHT
     for f in (run_pick, run_demo):
         assert inspect.signature(f).parameters["success_height"].default == success.SUCCESS_HEIGHT
     p = default_pick_params()
     assert (p.lift_height, p.lift_peak_acceleration, p.hold_time) == (
-        success.LIFT_HEIGHT, success.LIFT_PEAK_ACCELERATION, success.HOLD_TIME)
+        success.LIFT_HEIGHT,
+        success.LIFT_PEAK_ACCELERATION,
+        success.HOLD_TIME,
+    )
     for name in ("quick", "paper_table1", "paper_table1_clutter"):
         g = load_grid(name)
         assert (g.success_height, g.lift_height, g.lift_peak_acceleration, g.hold_time) == (
-            success.SUCCESS_HEIGHT, success.LIFT_HEIGHT, success.LIFT_PEAK_ACCELERATION, success.HOLD_TIME), name
+            success.SUCCESS_HEIGHT,
+            success.LIFT_HEIGHT,
+            success.LIFT_PEAK_ACCELERATION,
+            success.HOLD_TIME,
+        ), name
     assert inspect.signature(Grid).parameters["success_height"].default == success.SUCCESS_HEIGHT
     # ... and it is the one the README and the demo's help state
     readme = (REPO / "README.md").read_text()
-    assert "at least\n0.20 m up after the 0.22 m lift" in readme or "at least 0.20 m up after the 0.22 m lift" in readme
+    assert (
+        "at least\n0.20 m up after the 0.22 m lift" in readme
+        or "at least 0.20 m up after the 0.22 m lift" in readme
+    )
     assert success.describe() in " ".join(_demo_help().split())
 
 
@@ -117,10 +135,24 @@ def test_the_pick_lifts_far_enough_for_the_criterion_and_judges_by_it():
 
 # -- trial keys -----------------------------------------------------------------------------------
 ROWS = [
-    {"grid": "quick", "method": "adaptive", "cell": "can/d2/5mm", "idx": 0, "outcome": "success",
-     "lifted_height": 0.216, "reason": ""},
-    {"grid": "quick", "method": "paper", "cell": "apple/d2/15mm", "idx": 1, "outcome": "no_valid_candidate",
-     "lifted_height": None, "reason": "no valid candidate: #0: ..."},
+    {
+        "grid": "quick",
+        "method": "adaptive",
+        "cell": "can/d2/5mm",
+        "idx": 0,
+        "outcome": "success",
+        "lifted_height": 0.216,
+        "reason": "",
+    },
+    {
+        "grid": "quick",
+        "method": "paper",
+        "cell": "apple/d2/15mm",
+        "idx": 1,
+        "outcome": "no_valid_candidate",
+        "lifted_height": None,
+        "reason": "no valid candidate: #0: ...",
+    },
 ]
 
 
@@ -130,7 +162,9 @@ def test_trial_lines_give_the_keys_replay_takes():
     assert lines[1].split() == ["adaptive/can/d2/5mm/0", "success", "0.216"]
     assert lines[2].split()[:3] == ["paper/apple/d2/15mm/1", "no_valid_candidate", "-"]
     two_grids = trial_lines(ROWS + [{**ROWS[0], "grid": "paper_table1"}])
-    assert two_grids[1].startswith("quick:adaptive/can/d2/5mm/0") and two_grids[3].startswith("paper_table1:")
+    assert two_grids[1].startswith("quick:adaptive/can/d2/5mm/0") and two_grids[3].startswith(
+        "paper_table1:"
+    )
     assert trial_key(ROWS[0]) == "adaptive/can/d2/5mm/0"
 
 
@@ -138,8 +172,27 @@ def test_report_trials_lists_a_database_by_keys_that_name_its_rows(tmp_path, cap
     from egrasp_drake.apps.bench.store import ResultStore
 
     db = tmp_path / "r.sqlite"
-    assert main(["bench", "--grid", "quick", "--methods", "adaptive", "--trials", "1", "--max-new", "1",
-                 "--workers", "1", "--db", str(db), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "--grid",
+                "quick",
+                "--methods",
+                "adaptive",
+                "--trials",
+                "1",
+                "--max-new",
+                "1",
+                "--workers",
+                "1",
+                "--db",
+                str(db),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert main(["report", str(db), "--trials"]) == 0
     lines = capsys.readouterr().out.splitlines()

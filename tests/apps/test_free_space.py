@@ -19,10 +19,18 @@ def _trial(grid_name: str, cell: int, index: int = 0):
     settings = runner.TrialSettings.from_grid(grid)
     trial = grid.trial("adaptive", *grid.cells()[cell], index)
     pp, vp = runner.pick_params(settings)
-    return settings, dict(scenario=runner.trial_scenario(settings, trial), obj=None, noise=trial.noise,
-                          seed=trial.noise_seed, method="adaptive", placement_seed=trial.placement_seed,
-                          pick_params=pp, validator_params=vp, success_height=settings.success_height,
-                          look_at=True)
+    return settings, dict(
+        scenario=runner.trial_scenario(settings, trial),
+        obj=None,
+        noise=trial.noise,
+        seed=trial.noise_seed,
+        method="adaptive",
+        placement_seed=trial.placement_seed,
+        pick_params=pp,
+        validator_params=vp,
+        success_height=settings.success_height,
+        look_at=True,
+    )
 
 
 class _Steps:
@@ -37,11 +45,13 @@ class _Steps:
         self.steps[stage] = self.steps.get(stage, 0) + 1
         if stage == "descend" and self.q_descend is None:
             pc = pick.plant.GetMyContextFromRoot(context)
-            self.q_descend = pick.plant.GetPositions(pc, pick.plant.GetModelInstanceByName(pick.scenario.arm.name))
+            self.q_descend = pick.plant.GetPositions(
+                pc, pick.plant.GetModelInstanceByName(pick.scenario.arm.name)
+            )
 
 
 def test_a_kinematic_approach_skips_the_free_space_and_picks_alike():
-    _, kw = _trial("paper_table1", cell=9 * 4)          # can, 0.6-0.8 m, 5 mm
+    _, kw = _trial("paper_table1", cell=9 * 4)  # can, 0.6-0.8 m, 5 mm
     cache: dict = {}
     ref_steps, kin_steps = _Steps(), _Steps()
     ref = run_pick(**kw, cache=cache, monitor=ref_steps)
@@ -50,7 +60,7 @@ def test_a_kinematic_approach_skips_the_free_space_and_picks_alike():
     assert abs(ref.lifted_height - kin.lifted_height) < 0.005
     # (kinematic: the steps to the next controller update on either side of the jump, 0.03 + 0.02 s at most)
     assert ref_steps.steps["approach"] > 100 and kin_steps.steps.get("approach", 0) <= 11
-    for stage in ("descend", "close", "lift", "hold"):   # simulated alike
+    for stage in ("descend", "close", "lift", "hold"):  # simulated alike
         assert abs(ref_steps.steps[stage] - kin_steps.steps[stage]) <= 1, stage
     # the descent starts from the validated pregrasp, at rest, in both (the reference within its tracking error)
     assert np.max(np.abs(kin_steps.q_descend - ref_steps.q_descend)) < 0.01
@@ -59,7 +69,9 @@ def test_a_kinematic_approach_skips_the_free_space_and_picks_alike():
 
 def test_free_space_is_checked_and_kept_out_of_the_reference_fingerprint(tmp_path):
     _, kw = _trial("quick", cell=0)
-    with pytest.raises(ValueError, match="free_space must be one of simulated, kinematic, got 'teleport'"):
+    with pytest.raises(
+        ValueError, match="free_space must be one of simulated, kinematic, got 'teleport'"
+    ):
         run_pick(**kw, free_space="teleport")
     ref = load_grid("paper_table1")
     kin = load_grid("paper_table1_kinematic")
@@ -67,7 +79,9 @@ def test_free_space_is_checked_and_kept_out_of_the_reference_fingerprint(tmp_pat
     assert "free_space" not in ref.spec() and kin.spec()["free_space"] == "kinematic"
     assert runner.TrialSettings.from_grid(kin).free_space == "kinematic"
     bad = tmp_path / "bad.yaml"
-    text = (ref.source and open(ref.source).read()).replace("seed: 0", "seed: 0\nfree_space: teleport")
+    text = (ref.source and open(ref.source).read()).replace(
+        "seed: 0", "seed: 0\nfree_space: teleport"
+    )
     bad.write_text(text.replace("scenario: ../tabletop.yaml", f"scenario: {ref.scenario}"))
     with pytest.raises(GridError, match="key 'free_space': must be one of simulated, kinematic"):
         load_grid(str(bad))

@@ -22,8 +22,13 @@ def usage_error(capsys, *argv) -> str:
 def frame_file(tmp_path, **extra):
     h, w = 48, 64
     p = tmp_path / "frame.npz"
-    np.savez(p, depth=np.full((h, w), 500, np.uint16), rgb=np.zeros((h, w, 3), np.uint8),
-             K=np.array([[50.0, 0, 31.5], [0, 50.0, 23.5], [0, 0, 1]]), **extra)
+    np.savez(
+        p,
+        depth=np.full((h, w), 500, np.uint16),
+        rgb=np.zeros((h, w, 3), np.uint8),
+        K=np.array([[50.0, 0, 31.5], [0, 50.0, 23.5], [0, 0, 1]]),
+        **extra,
+    )
     return p
 
 

@@ -47,16 +47,27 @@ LOOPBACK = ("0100007F:", "00000000000000000000000001000000:", "0000000000000000F
 
 
 def test_a_default_demo_opens_only_a_loopback_meshcat(tmp_path):
-    env = {k: v for k, v in os.environ.items() if k != "LCM_DEFAULT_URL"}   # (LCM's own default: multicast)
-    r = subprocess.run([sys.executable, "-c", DEMO_SOCKETS, str(tmp_path / "out")], cwd=ROOT, env=env,
-                       capture_output=True, text=True, timeout=300)
+    env = {
+        k: v for k, v in os.environ.items() if k != "LCM_DEFAULT_URL"
+    }  # (LCM's own default: multicast)
+    r = subprocess.run(
+        [sys.executable, "-c", DEMO_SOCKETS, str(tmp_path / "out")],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     (line,) = [ln for ln in r.stdout.splitlines() if ln.startswith("SOCKETS ")]
-    sockets = json.loads(line[len("SOCKETS "):])
-    assert [s for s in sockets if s["proto"].startswith("tcp")], "no Meshcat socket found: the check is blind"
+    sockets = json.loads(line[len("SOCKETS ") :])
+    assert [s for s in sockets if s["proto"].startswith("tcp")], (
+        "no Meshcat socket found: the check is blind"
+    )
     assert not [s for s in sockets if s["proto"].startswith("udp")], f"UDP (LCM) sockets: {sockets}"
     assert all(s["local"].startswith(LOOPBACK) for s in sockets), sockets
     listening = [s for s in sockets if s["state"] == "0A"]
-    assert all(int(s["local"].split(":")[1], 16) not in range(7000, 8000) for s in listening), \
+    assert all(int(s["local"].split(":")[1], 16) not in range(7000, 8000) for s in listening), (
         "a headless demo took a live-view port (7000+)"
+    )
     assert (tmp_path / "out" / "recording.html").stat().st_size > 0

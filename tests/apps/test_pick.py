@@ -50,9 +50,13 @@ def test_four_of_five_seeds_succeed(obj):
 def _far_table_scenario():
     text = (REPO / "sim" / "tabletop.yaml").read_text()
     text = text.replace("      support: table\n", "      support: far_table\n")
-    text = text.replace("      min_distance: 0.8\n      max_distance: 1.0\n      bearing_deg: [-25, 25]",
-                        "      min_distance: 1.95\n      max_distance: 2.05\n      bearing_deg: [-5, 5]")
-    text = text.replace("supports:\n", """  - mode: fixed
+    text = text.replace(
+        "      min_distance: 0.8\n      max_distance: 1.0\n      bearing_deg: [-25, 25]",
+        "      min_distance: 1.95\n      max_distance: 2.05\n      bearing_deg: [-5, 5]",
+    )
+    text = text.replace(
+        "supports:\n",
+        """  - mode: fixed
     model: d455
     pose: {translation: [2.0, 0.0, 0.7], rotation: !Rpy {deg: [180, 0, -90]}}
     config: {name: overview, width: 424, height: 240, focal: !FovDegrees {x: 87, y: 58}, z_near: 0.1,
@@ -62,7 +66,9 @@ supports:
   - name: far_table
     model: table
     pose: {translation: [2.3, 0, 0]}
-""", 1)
+""",
+        1,
+    )
     return load_scenario(text, source="<far table>")
 
 
@@ -81,14 +87,14 @@ def test_target_wider_than_the_gripper_is_held_by_a_part():
     assert r.outcome == "success", (r.outcome, r.reason)
     axis = r.X_WO_start[:2, 3]
     radial = np.linalg.norm(r.X_WG[:2, 3] - axis)
-    assert 0.038 - 0.006 <= radial <= 0.050 + 0.006, radial      # over the wall (inner 38, outer 50 mm)
+    assert 0.038 - 0.006 <= radial <= 0.050 + 0.006, radial  # over the wall (inner 38, outer 50 mm)
 
 
 def test_empty_view():
     s = load_scenario("tabletop")
     cam = s.cameras[0]
     config = dataclasses.replace(cam.config) if dataclasses.is_dataclass(cam.config) else cam.config
-    config.z_far = 0.2          # nothing within 20 cm: every depth pixel is out of range
+    config.z_far = 0.2  # nothing within 20 cm: every depth pixel is out of range
     config.clipping_far = 0.25
     s = dataclasses.replace(s, cameras=[dataclasses.replace(cam, config=config)])
     r = run_pick(s, "can", seed=0)
@@ -112,7 +118,9 @@ def test_demo_command_writes_its_files(tmp_path, capsys):
     assert "<html" in html.lower()
     # Meshcat embeds its scene as base64 msgpack: the perceived cloud, the ellipsoid
     # and the grasp frame must be in it
-    blobs = b"".join(base64.b64decode(c) for c in re.findall(r"base64,([A-Za-z0-9+/=]{100,})", html))
+    blobs = b"".join(
+        base64.b64decode(c) for c in re.findall(r"base64,([A-Za-z0-9+/=]{100,})", html)
+    )
     for path in (b"perception/target_cloud", b"perception/ellipsoid", b"perception/grasp_frame"):
         assert path in blobs, path
 
@@ -131,10 +139,18 @@ def test_look_at_observes_a_farther_bin_then_looks_again_at_the_target():
     # (the table-1 grid's d3 cans failed so), and a second look centres it
     s = load_scenario("tabletop")
     o = s.objects[0]
-    far = dataclasses.replace(s, objects=[dataclasses.replace(
-        o, placement=dataclasses.replace(o.placement, min_distance=1.0, max_distance=1.2))])
+    far = dataclasses.replace(
+        s,
+        objects=[
+            dataclasses.replace(
+                o, placement=dataclasses.replace(o.placement, min_distance=1.0, max_distance=1.2)
+            )
+        ],
+    )
     first: dict = {}
-    run_pick(far, "can", seed=1, look_at=True, keep=first, pick_params=PickParams(second_look=False))
+    run_pick(
+        far, "can", seed=1, look_at=True, keep=first, pick_params=PickParams(second_look=False)
+    )
     # the first look: the optical axis passes near the middle of the bin (1.1 m, bearing 0, table top)
     assert _axis_miss(first["X_WC"], [1.1, 0.0, 0.0]) < 0.06
     keep: dict = {}
@@ -146,5 +162,5 @@ def test_look_at_observes_a_farther_bin_then_looks_again_at_the_target():
     assert _axis_miss(keep["X_WC"], p_WO) < 0.04
     d1 = np.linalg.norm(p_WO - first["X_WC"].translation())
     d2 = np.linalg.norm(p_WO - keep["X_WC"].translation())
-    assert d1 > LOOK_DISTANCE[1]          # why it looked again: the first view was too far
+    assert d1 > LOOK_DISTANCE[1]  # why it looked again: the first view was too far
     assert d2 < d1 and d2 <= LOOK_DISTANCE[1] + 0.05

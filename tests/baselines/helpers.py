@@ -5,11 +5,18 @@ from __future__ import annotations
 import numpy as np
 
 from egrasp_drake.estimation.frames import rot_z
-from egrasp_drake.estimation.synthetic import (box_surface, cylinder_surface, drop_hidden_by_support,
-                                               plane_patch, resting_on_table)
+from egrasp_drake.estimation.synthetic import (
+    box_surface,
+    cylinder_surface,
+    drop_hidden_by_support,
+    plane_patch,
+    resting_on_table,
+)
 
 
-def complete_scene(shape: str, yaw: float = 0.3, seed: int = 0, xy=(0.8, 0.1), n_table: int = 12000):
+def complete_scene(
+    shape: str, yaw: float = 0.3, seed: int = 0, xy=(0.8, 0.1), n_table: int = 12000
+):
     """A clean (noise-free) cloud of every face a support does not hide, of a box
     (0.12 x 0.06 x 0.05 m) or a standing can (d 67 mm, 101 mm), on a table.
     Returns (target points, their true outward normals, environment)."""
@@ -36,8 +43,11 @@ def contact_normals(grasp, points: np.ndarray, normals: np.ndarray, band: float 
     g = grasp.gripper
     q = (points - T[:3, 3]) @ T[:3, :3]
     nq = normals @ T[:3, :3]
-    pad = (np.abs(q[:, 1]) <= 0.5 * g.pad_width) & (np.abs(q[:, 2]) <= 0.5 * g.pad_length) \
+    pad = (
+        (np.abs(q[:, 1]) <= 0.5 * g.pad_width)
+        & (np.abs(q[:, 2]) <= 0.5 * g.pad_length)
         & (np.abs(q[:, 0]) <= 0.5 * grasp.width)
+    )
     if pad.sum() < 2:
         return None
     x = q[pad, 0]
@@ -57,8 +67,12 @@ def hand_hits(grasp, environment: np.ndarray, opening: float | None = None) -> d
     return {b.name: int(b.contains(P_G).sum()) for b in boxes}
 
 
-def tiny_dataset(scenes=(("can", 0), ("box", 1), ("apple", 2), ("can", 3), ("box", 4), ("apple", 5)),
-                 per_scene: int = 12, num_points: int = 64, seed: int = 0):
+def tiny_dataset(
+    scenes=(("can", 0), ("box", 1), ("apple", 2), ("can", 3), ("box", 4), ("apple", 5)),
+    per_scene: int = 12,
+    num_points: int = 64,
+    seed: int = 0,
+):
     """A small labelled set from synthetic scenes: antipodal candidates, labelled
     1 when the target between the pads is centred on the hand (|mean x_G| < 8 mm):
     a rule the points alone decide, so a working train loop must learn it."""
@@ -79,10 +93,24 @@ def tiny_dataset(scenes=(("can", 0), ("box", 1), ("apple", 2), ("can", 3), ("box
         for k, i in enumerate(idx):
             T = cs.T_WG[i]
             q = (cs.target - T[:3, 3]) @ T[:3, :3]
-            pad = (np.abs(q[:, 1]) <= 0.5 * ROBOTIQ_2F85.pad_width) & (np.abs(q[:, 2]) <= 0.5 * ROBOTIQ_2F85.pad_length) \
+            pad = (
+                (np.abs(q[:, 1]) <= 0.5 * ROBOTIQ_2F85.pad_width)
+                & (np.abs(q[:, 2]) <= 0.5 * ROBOTIQ_2F85.pad_length)
                 & (np.abs(q[:, 0]) <= 0.5 * cs.width[i])
+            )
             centred = pad.any() and abs(q[pad, 0].mean()) < 0.008
-            P.append(pts[k]); G.append(glob[k]); Y.append(int(centred))
-            meta.append({"object": name, "seed": s, "noise": 0.002, "outcome": "synthetic",
-                         "heuristic_score": float(cs.score[i])})
-    return GraspDataset(np.stack(P), np.stack(G), np.array(Y, dtype=np.int64), meta, {"synthetic": True})
+            P.append(pts[k])
+            G.append(glob[k])
+            Y.append(int(centred))
+            meta.append(
+                {
+                    "object": name,
+                    "seed": s,
+                    "noise": 0.002,
+                    "outcome": "synthetic",
+                    "heuristic_score": float(cs.score[i]),
+                }
+            )
+    return GraspDataset(
+        np.stack(P), np.stack(G), np.array(Y, dtype=np.int64), meta, {"synthetic": True}
+    )

@@ -29,7 +29,9 @@ def test_best_grasp_closes_across_opposite_faces(shape, yaw):
     # the surface under each pad faces that pad: outward normals -x_G and +x_G, within the friction cone
     assert -n_left[0] >= COS_FRICTION, n_left
     assert n_right[0] >= COS_FRICTION, n_right
-    assert n_left @ n_right <= -np.cos(np.radians(40.0))  # opposed: both within the cone of one line
+    assert n_left @ n_right <= -np.cos(
+        np.radians(40.0)
+    )  # opposed: both within the cone of one line
     # the opening spans the object without exceeding the stroke
     assert grasp.width <= ROBOTIQ_2F85.max_opening + 1e-12
     if shape == "can":  # across the diameter, not the height
@@ -86,13 +88,16 @@ def test_normals_point_outwards_on_a_box():
     assert np.median(np.einsum("ij,ij->i", n[interior], surf.normals[interior])) > 0.99
 
 
-@pytest.mark.parametrize("bad, match", [
-    (None, "target cloud is None"),
-    (np.zeros((5, 3)), "target cloud"),
-    (np.zeros((20, 2)), "target cloud"),
-    (np.full((50, 3), np.nan), "target cloud"),
-    ("not a cloud", "target cloud"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (None, "target cloud is None"),
+        (np.zeros((5, 3)), "target cloud"),
+        (np.zeros((20, 2)), "target cloud"),
+        (np.full((50, 3), np.nan), "target cloud"),
+        ("not a cloud", "target cloud"),
+    ],
+)
 def test_bad_input_is_a_grasp_estimation_error(bad, match):
     with pytest.raises(GraspEstimationError, match=match):
         AntipodalSampler(AG95).estimate(bad)
@@ -113,7 +118,9 @@ def test_no_feasible_hand_is_explained():
     # a sheet of paper flat on the table: every hand would put its fingers into the table
     sheet = plane_patch((0.8, 0.0, 0.001), (0, 0, 1), 0.2, 3000, 1)
     table = plane_patch((0.8, 0.0, 0.0), (0, 0, 1), 0.8, 20000, 0)
-    with pytest.raises(GraspEstimationError, match="no collision-free hand.*environment in the fingers"):
+    with pytest.raises(
+        GraspEstimationError, match="no collision-free hand.*environment in the fingers"
+    ):
         AntipodalSampler(ROBOTIQ_2F85).estimate(sheet, table)
 
 
@@ -122,6 +129,8 @@ def test_registered_by_name_and_layer_1_only():
     m = make_method("antipodal", ROBOTIQ_2F85, num_samples=10)
     assert m.name == "antipodal" and m.params.num_samples == 10
     assert m.estimate(scene.target, scene.environment).gripper is ROBOTIQ_2F85
-    code = ("import sys\nimport egrasp_drake.estimation.antipodal\n"
-            "assert 'pydrake' not in sys.modules and 'torch' not in sys.modules\n")
+    code = (
+        "import sys\nimport egrasp_drake.estimation.antipodal\n"
+        "assert 'pydrake' not in sys.modules and 'torch' not in sys.modules\n"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)

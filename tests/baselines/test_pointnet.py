@@ -12,9 +12,19 @@ torch = pytest.importorskip("torch")
 from egrasp_drake import GraspEstimationError  # noqa: E402
 from egrasp_drake.estimation.gripper import AG95, ROBOTIQ_2F85  # noqa: E402
 from egrasp_drake.estimation.methods import make_method  # noqa: E402
-from egrasp_drake.learning.pointnet import (CheckpointError, GraspDataset, ModelConfig,  # noqa: E402
-                                            PointNetGraspMethod, default_checkpoint, evaluate,
-                                            load_checkpoint, pairwise_auc, predict, save_checkpoint, train)
+from egrasp_drake.learning.pointnet import (
+    CheckpointError,
+    GraspDataset,
+    ModelConfig,  # noqa: E402
+    PointNetGraspMethod,
+    default_checkpoint,
+    evaluate,
+    load_checkpoint,
+    pairwise_auc,
+    predict,
+    save_checkpoint,
+    train,
+)
 
 from ..estimation.scenes import tabletop  # noqa: E402
 from .helpers import hand_hits, tiny_dataset  # noqa: E402
@@ -29,7 +39,9 @@ def tiny():
 
 @pytest.fixture(scope="module")
 def tiny_model(tiny):
-    return train(tiny, ModelConfig(num_points=64, global_features=False), epochs=40, held_out=0.3, seed=0)
+    return train(
+        tiny, ModelConfig(num_points=64, global_features=False), epochs=40, held_out=0.3, seed=0
+    )
 
 
 def test_train_loop_learns_a_rule_from_the_points(tiny, tiny_model):
@@ -42,8 +54,12 @@ def test_train_loop_learns_a_rule_from_the_points(tiny, tiny_model):
 
 def test_checkpoint_round_trip_keeps_weights_and_provenance(tmp_path, tiny, tiny_model):
     model, metrics = tiny_model
-    path = save_checkpoint(tmp_path / "tiny.pt", model, ROBOTIQ_2F85,
-                           {"dataset": {"trials": len(tiny)}, "metrics": metrics})
+    path = save_checkpoint(
+        tmp_path / "tiny.pt",
+        model,
+        ROBOTIQ_2F85,
+        {"dataset": {"trials": len(tiny)}, "metrics": metrics},
+    )
     loaded, prov = load_checkpoint(path, map_location="cpu")
     assert prov["gripper"] == "robotiq_2f85" and prov["dataset"]["trials"] == len(tiny)
     assert prov["format"] == "egrasp-pointnet/1" and prov["parameters"] > 0
@@ -72,7 +88,9 @@ def test_missing_corrupt_and_foreign_checkpoints_are_clear_errors(tmp_path):
 
 
 def test_a_gripper_without_shipped_weights_is_told_what_exists():
-    with pytest.raises(CheckpointError, match="no shipped PointNet weights for gripper 'ag95'.*robotiq_2f85"):
+    with pytest.raises(
+        CheckpointError, match="no shipped PointNet weights for gripper 'ag95'.*robotiq_2f85"
+    ):
         make_method("pointnet", AG95)
 
 
@@ -127,19 +145,44 @@ def test_cli_trains_from_a_dataset_and_writes_a_checkpoint(tmp_path, tiny):
 
     tiny.save(tmp_path / "tiny.npz")
     out = tmp_path / "cli.pt"
-    rc = main(["train-pointnet", "--from-dataset", str(tmp_path / "tiny.npz"), "--epochs", "2",
-               "--gripper", "robotiq_2f85", "--out", str(out), "--quiet"])
+    rc = main(
+        [
+            "train-pointnet",
+            "--from-dataset",
+            str(tmp_path / "tiny.npz"),
+            "--epochs",
+            "2",
+            "--gripper",
+            "robotiq_2f85",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert rc == 0
     model, prov = load_checkpoint(out)
     assert model.config.num_points == 64
     assert prov["dataset"]["trials"] == len(tiny) and len(prov["dataset"]["sha256"]) == 64
     assert "held_out" in prov["metrics"]
-    assert main(["train-pointnet", "--from-dataset", str(tmp_path / "missing.npz"), "--out", str(out),
-                 "--quiet"]) == 2
+    assert (
+        main(
+            [
+                "train-pointnet",
+                "--from-dataset",
+                str(tmp_path / "missing.npz"),
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 2
+    )
 
 
 # -- the shipped weights ---------------------------------------------------------------------
-shipped = pytest.mark.skipif(not default_checkpoint("robotiq_2f85").exists(), reason="no shipped weights")
+shipped = pytest.mark.skipif(
+    not default_checkpoint("robotiq_2f85").exists(), reason="no shipped weights"
+)
 
 
 @shipped
@@ -149,7 +192,9 @@ def test_shipped_weights_rank_held_out_simulated_picks_better_than_chance():
     with probability well above 1/2."""
     model, prov = load_checkpoint(default_checkpoint("robotiq_2f85"), map_location="cpu")
     data = GraspDataset.load(HELD_OUT).labelled()
-    assert data.info.get("dataset_sha256") == prov["dataset"]["sha256"], "held-out rows from another set"
+    assert data.info.get("dataset_sha256") == prov["dataset"]["sha256"], (
+        "held-out rows from another set"
+    )
     m = evaluate(model, data)
     assert m["n"] >= 50 and 0 < m["positives"] < m["n"]
     assert m["auc"] > 0.6, m
@@ -181,10 +226,16 @@ def test_one_labelling_trial_and_picks_with_both_baselines():
     from egrasp_drake.apps.cmd_train_pointnet import label_trial
     from egrasp_drake.apps.pick import run_pick
 
-    res = label_trial({"object": "apple", "seed": 1001, "noise": 0.005, "scenario": "tabletop", "num_points": 32})
+    res = label_trial(
+        {"object": "apple", "seed": 1001, "noise": 0.005, "scenario": "tabletop", "num_points": 32}
+    )
     assert res["points"].shape == (32, 4) and res["globals"].shape == (4,)
     assert res["label"] in (-1, 0, 1) and res["meta"]["outcome"] != "error", res["meta"]
     assert (res["label"] == 1) == (res["meta"]["outcome"] == "success")
     for method in ("antipodal", "pointnet"):
         r = run_pick("tabletop", "can", seed=0, method=method)
-        assert r.method == method and r.outcome not in ("estimation", "error"), (method, r.outcome, r.reason)
+        assert r.method == method and r.outcome not in ("estimation", "error"), (
+            method,
+            r.outcome,
+            r.reason,
+        )

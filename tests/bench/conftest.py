@@ -3,7 +3,6 @@ methods: 8 trials) reused by the end-to-end, Ray and replay tests."""
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -16,8 +15,14 @@ QUICK = ROOT / "sim" / "benchmarks" / "quick.yaml"
 
 def egrasp(*args, timeout=300, **kw) -> subprocess.CompletedProcess:
     """``egrasp ARGS`` in a subprocess (the real command line)."""
-    return subprocess.run([sys.executable, "-m", "egrasp_drake.apps.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=timeout, cwd=ROOT, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "egrasp_drake.apps.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+        **kw,
+    )
 
 
 def db_rows(path) -> list[dict]:

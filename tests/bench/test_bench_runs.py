@@ -21,8 +21,13 @@ def _report_totals(out) -> dict:
     import csv
 
     with open(out / "tgsr.csv") as f:
-        return {(r["method"], r["noise_mm"], r["object"], r["bin"]): (int(r["successes"]), int(r["trials"]))
-                for r in csv.DictReader(f)}
+        return {
+            (r["method"], r["noise_mm"], r["object"], r["bin"]): (
+                int(r["successes"]),
+                int(r["trials"]),
+            )
+            for r in csv.DictReader(f)
+        }
 
 
 def _check_report_matches(db, out):
@@ -44,8 +49,14 @@ def test_quick_grid_end_to_end(quick_pool_db, tmp_path):
     rows = _check_report_matches(quick_pool_db, tmp_path / "rep")
     assert len(rows) == 8 and {r["method"] for r in rows} == {"adaptive", "paper"}
     assert all(r["code_version"] and r["code_version"].startswith("0.") for r in rows)
-    assert {r["outcome"] for r in rows} <= {"success", "perception", "estimation", "no_valid_candidate",
-                                            "execution", "slip"}
+    assert {r["outcome"] for r in rows} <= {
+        "success",
+        "perception",
+        "estimation",
+        "no_valid_candidate",
+        "execution",
+        "slip",
+    }
     for r in rows:
         assert r["t_total"] > 0 and r["t_simulation"] is not None
         assert r["success"] == (r["outcome"] == "success")
@@ -86,9 +97,26 @@ def _wait_rows(db, n, proc, timeout=120):
 
 
 def _start(db, *extra):
-    return subprocess.Popen([sys.executable, "-m", "egrasp_drake.apps.cli", "bench", "--grid", str(QUICK),
-                             "--workers", "2", "--db", str(db), "--quiet", *extra], cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "egrasp_drake.apps.cli",
+            "bench",
+            "--grid",
+            str(QUICK),
+            "--workers",
+            "2",
+            "--db",
+            str(db),
+            "--quiet",
+            *extra,
+        ],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _assert_complete(db, expected):
@@ -107,9 +135,12 @@ def test_resume_after_kill_9_of_the_driver(tmp_path):
     proc.wait()
     n_killed = len(db_rows(db))
     assert 3 <= n_killed < 16
-    time.sleep(1.5)   # orphaned workers notice the driver is gone and exit
-    assert not [w for w in workers if os.path.exists(f"/proc/{w}") and
-                open(f"/proc/{w}/stat").read().split()[2] != "Z"], "pool workers outlived the driver"
+    time.sleep(1.5)  # orphaned workers notice the driver is gone and exit
+    assert not [
+        w
+        for w in workers
+        if os.path.exists(f"/proc/{w}") and open(f"/proc/{w}/stat").read().split()[2] != "Z"
+    ], "pool workers outlived the driver"
     again = egrasp("bench", "--grid", QUICK, "--workers", 2, "--db", db, "--quiet")
     assert again.returncode == 0, again.stderr
     assert f"{16 - n_killed} trials to run ({n_killed} of 16 already stored)" in again.stderr
@@ -121,8 +152,7 @@ def test_kill_9_of_a_worker_loses_and_duplicates_nothing(tmp_path):
     db = tmp_path / "worker.sqlite"
     proc = _start(db, "--trials", "1")
     _wait_rows(db, 2, proc)
-    kids = [c for c in _children(proc.pid)
-            if "spawn_main" in open(f"/proc/{c}/cmdline").read()]
+    kids = [c for c in _children(proc.pid) if "spawn_main" in open(f"/proc/{c}/cmdline").read()]
     assert kids, "no pool worker found"
     os.kill(kids[0], signal.SIGKILL)
     _, err = proc.communicate(timeout=240)
@@ -135,9 +165,29 @@ def test_kill_9_of_a_worker_loses_and_duplicates_nothing(tmp_path):
 def ray_db(tmp_path_factory):
     pytest.importorskip("ray")
     db = tmp_path_factory.mktemp("ray") / "quick_ray.sqlite"
-    proc = subprocess.Popen([sys.executable, "-m", "egrasp_drake.apps.cli", "bench", "--grid", str(QUICK),
-                             "--trials", "1", "--ray", "auto", "--workers", "2", "--db", str(db), "--quiet"],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "egrasp_drake.apps.cli",
+            "bench",
+            "--grid",
+            str(QUICK),
+            "--trials",
+            "1",
+            "--ray",
+            "auto",
+            "--workers",
+            "2",
+            "--db",
+            str(db),
+            "--quiet",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     # while it runs: every socket Ray's processes listen on is on the loopback interface
     listening = set()
     while proc.poll() is None:
@@ -182,13 +232,19 @@ def test_ray_local_matches_the_pool_and_binds_loopback_only(ray_db, quick_pool_d
     db, listening, err = ray_db
     assert "started a local Ray on 127.0.0.1" in err
     assert listening, "found no listening socket of the Ray processes"
-    assert all(a.startswith(("127.0.0.1:", "[::ffff:127.0.0.1]:", "[::1]:")) for a in listening), listening
+    assert all(a.startswith(("127.0.0.1:", "[::ffff:127.0.0.1]:", "[::1]:")) for a in listening), (
+        listening
+    )
     ray_rows = {(r["method"], r["cell"], r["idx"]): r for r in db_rows(db)}
     pool_rows = {(r["method"], r["cell"], r["idx"]): r for r in db_rows(quick_pool_db)}
     assert ray_rows.keys() == pool_rows.keys() and len(ray_rows) == 8
     for k, a in pool_rows.items():
         b = ray_rows[k]
-        assert (a["outcome"], a["placement_seed"], a["noise_seed"]) == (b["outcome"], b["placement_seed"], b["noise_seed"])
+        assert (a["outcome"], a["placement_seed"], a["noise_seed"]) == (
+            b["outcome"],
+            b["placement_seed"],
+            b["noise_seed"],
+        )
         if a["lifted_height"] is None:
             assert b["lifted_height"] is None
         else:
@@ -208,7 +264,9 @@ def test_replay_reproduces_a_stored_trial(quick_pool_db, tmp_path):
     assert summary["outcome"] == r0["outcome"] and summary["replay"]["row_id"] == r0["id"]
     assert abs(summary["lifted_height"] - r0["lifted_height"]) < 1e-9
     assert (tmp_path / "replay" / "recording.html").exists()
-    bad = egrasp("demo", "--replay", quick_pool_db, "adaptive/can/d9/5mm/0", "--out", tmp_path / "x")
+    bad = egrasp(
+        "demo", "--replay", quick_pool_db, "adaptive/can/d9/5mm/0", "--out", tmp_path / "x"
+    )
     assert bad.returncode == 2 and "has no trial" in bad.stderr
 
 
@@ -221,7 +279,11 @@ def test_cli_errors_are_clear_and_keep_finished_trials(quick_pool_db, tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(QUICK.read_text().replace("objects: [can, apple]", "objects: [can, unicorn]"))
     r = egrasp("bench", "--grid", bad, "--db", quick_pool_db)
-    assert r.returncode == 2 and "key 'objects[1]': unknown object 'unicorn'" in r.stderr and str(bad) in r.stderr
+    assert (
+        r.returncode == 2
+        and "key 'objects[1]': unknown object 'unicorn'" in r.stderr
+        and str(bad) in r.stderr
+    )
     bad.write_text("name: x\ntrials: [1\n")
     r = egrasp("bench", "--grid", bad, "--db", quick_pool_db)
     assert r.returncode == 2 and "not valid YAML" in r.stderr
@@ -236,7 +298,9 @@ def test_cli_errors_are_clear_and_keep_finished_trials(quick_pool_db, tmp_path):
     other = sqlite3.connect(quick_pool_db, isolation_level=None)
     other.execute("BEGIN EXCLUSIVE")
     try:
-        r = egrasp("bench", "--grid", QUICK, "--trials", 2, "--db", quick_pool_db, "--busy-timeout", "0.5")
+        r = egrasp(
+            "bench", "--grid", QUICK, "--trials", 2, "--db", quick_pool_db, "--busy-timeout", "0.5"
+        )
     finally:
         other.execute("ROLLBACK")
         other.close()

@@ -15,8 +15,13 @@ from .test_store_report import row
 
 
 def _script(name, *args) -> str:
-    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / name), *map(str, args)], capture_output=True,
-                       text=True, timeout=120, cwd=ROOT)
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / name), *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
     assert r.returncode == 0, r.stderr
     return r.stdout
 
@@ -24,7 +29,9 @@ def _script(name, *args) -> str:
 def _store(path, outcomes, cpu, grid="g"):
     with ResultStore(path) as s:
         for i, (o, c) in enumerate(zip(outcomes, cpu)):
-            s.add({**row(idx=i, outcome=o), "grid": grid, "t_cpu": c, "finished_at": 100.0 + 6.0 * i})
+            s.add(
+                {**row(idx=i, outcome=o), "grid": grid, "t_cpu": c, "finished_at": 100.0 + 6.0 * i}
+            )
     return path
 
 
@@ -32,7 +39,7 @@ def test_paired_validation_counts_the_flips(tmp_path):
     ref = ["success"] * 8 + ["execution"] * 2 + ["success"]
     new = ["success"] * 7 + ["slip"] + ["success", "execution"] + ["success"]
     a = _store(tmp_path / "a.sqlite", ref, [1.0] * 11, grid="g")
-    b = _store(tmp_path / "b.sqlite", new[:10], [0.5] * 10, grid="h")   # (one trial run only in A)
+    b = _store(tmp_path / "b.sqlite", new[:10], [0.5] * 10, grid="h")  # (one trial run only in A)
     out = _script("paired_validation.py", a, b)
     d, lo, hi = paired_difference(7, 1, 1, 1)
     k_lo, k_hi = wilson(2, 10)
@@ -50,4 +57,7 @@ def test_grid_time_projects_from_the_mean_cpu(tmp_path):
     assert "4 trials of adaptive" in out and "mean 1.500 s" in out and "median 1.500 s" in out
     assert "40.0 trials per minute per core of CPU" in out
     assert "3 trials finished in 0.3 min after the first: 10.0 trials/min" in out
-    assert "7200 trials: 3.0 CPU hours; on 2 cores 1.5 h; 3 cores 1.0 h" in out and "3 h needs 1 cores" in out
+    assert (
+        "7200 trials: 3.0 CPU hours; on 2 cores 1.5 h; 3 cores 1.0 h" in out
+        and "3 h needs 1 cores" in out
+    )

@@ -13,11 +13,21 @@ def test_reused_diagram_aims_the_camera_at_the_trials_own_bin():
     # d1 first, then d3: the second trial reuses the first one's diagram, whose
     # scenario holds the d1 annulus; the camera must look at d3's (a regression:
     # it looked at d1's, the can was out of view and the trial failed "perception")
-    grid = grid_from_dict({
-        "name": "reuse", "scenario": "../tabletop.yaml", "trials": 1, "objects": ["can"],
-        "distances": [{"name": "d1", "min": 0.6, "max": 0.8}, {"name": "d3", "min": 1.0, "max": 1.2}],
-        "noise_mm": [5], "seed": 0,
-    }, base_dir=GRID_DIR)
+    grid = grid_from_dict(
+        {
+            "name": "reuse",
+            "scenario": "../tabletop.yaml",
+            "trials": 1,
+            "objects": ["can"],
+            "distances": [
+                {"name": "d1", "min": 0.6, "max": 0.8},
+                {"name": "d3", "min": 1.0, "max": 1.2},
+            ],
+            "noise_mm": [5],
+            "seed": 0,
+        },
+        base_dir=GRID_DIR,
+    )
     settings = runner.TrialSettings.from_grid(grid)
     trials = grid.all_trials(["adaptive"])
     assert [t.bin.name for t in trials] == ["d1", "d3"]

@@ -33,7 +33,9 @@ def good(tmp_path, **subs):
     return write(tmp_path, text)
 
 
-@pytest.mark.parametrize("name", ["quick", "paper_table1", "paper_table1_clutter", "paper_table1_kinematic"])
+@pytest.mark.parametrize(
+    "name", ["quick", "paper_table1", "paper_table1_clutter", "paper_table1_kinematic"]
+)
 def test_shipped_grids_load(name):
     g = load_grid(name)
     assert g.name == name
@@ -43,16 +45,37 @@ def test_shipped_grids_load(name):
 def test_the_kinematic_table1_pairs_with_table1():
     ref, kin = load_grid("paper_table1"), load_grid("paper_table1_kinematic")
     assert kin.free_space == "kinematic" and ref.free_space == "simulated"
-    assert {**kin.spec(), "name": ref.name, "free_space": None} == {**ref.spec(), "free_space": None}
+    assert {**kin.spec(), "name": ref.name, "free_space": None} == {
+        **ref.spec(),
+        "free_space": None,
+    }
     assert kin.trials == ref.trials and kin.methods == ref.methods
     for a, b in zip(ref.iter_trials(["adaptive"], 2), kin.iter_trials(["adaptive"], 2)):
-        assert (a.cell, a.index, a.placement_seed, a.noise_seed) == (b.cell, b.index, b.placement_seed, b.noise_seed)
+        assert (a.cell, a.index, a.placement_seed, a.noise_seed) == (
+            b.cell,
+            b.index,
+            b.placement_seed,
+            b.noise_seed,
+        )
 
 
 def test_paper_table1_is_the_papers_grid():
     g = load_grid(GRID_DIR / "paper_table1.yaml")
-    assert g.objects == ["pen", "banana", "apple", "bottle", "can", "gamepad", "scissors", "glasses_case"]
-    assert [(b.name, b.min, b.max) for b in g.distances] == [("d1", 0.6, 0.8), ("d2", 0.8, 1.0), ("d3", 1.0, 1.2)]
+    assert g.objects == [
+        "pen",
+        "banana",
+        "apple",
+        "bottle",
+        "can",
+        "gamepad",
+        "scissors",
+        "glasses_case",
+    ]
+    assert [(b.name, b.min, b.max) for b in g.distances] == [
+        ("d1", 0.6, 0.8),
+        ("d2", 0.8, 1.0),
+        ("d3", 1.0, 1.2),
+    ]
     assert g.noise == [0.005, 0.010, 0.015]
     assert g.trials == 1000
     assert len(g.all_trials(["adaptive"])) == 72_000
@@ -77,20 +100,39 @@ def test_seeds_do_not_depend_on_the_method(tmp_path):
     a = g.trial("adaptive", "can", g.distances[0], 0.005, 1)
     b = g.trial("adaptive", "can", g.distances[0], 0.010, 1)
     assert a.placement_seed == b.placement_seed and a.noise_seed != b.noise_seed
-    assert derive_seed(0, "x", 1) == derive_seed(0, "x", 1) < 2 ** 31
+    assert derive_seed(0, "x", 1) == derive_seed(0, "x", 1) < 2**31
 
 
-@pytest.mark.parametrize("old,new,message", [
-    ("trials: 3", "trials: three", "key 'trials': expected int"),
-    ("trials: 3", "trials: 0", "key 'trials': must be >= 1"),
-    ("objects: [can, pen]", "objects: [can, teapot]", "key 'objects[1]': unknown object 'teapot'"),
-    ("methods: [adaptive, paper]", "methods: [adaptive, gpd9000]", "unknown grasp method 'gpd9000'"),
-    ("{name: d2, min: 0.8, max: 1.0}", "{name: d2, min: 1.0, max: 0.8}", "key 'distances[1]': needs 0 < min < max"),
-    ("{name: d2, min: 0.8, max: 1.0}", "{name: d2, min: 0.8}", "key 'distances[1].max': missing"),
-    ("noise_mm: [5, 10]", "noise_mm: [5, -1]", "key 'noise_mm[1]'"),
-    ("noise_mm: [5, 10]", "noise: [5, 10]", "key 'noise': unknown key"),
-    ("name: t", "", "key 'name': missing"),
-])
+@pytest.mark.parametrize(
+    "old,new,message",
+    [
+        ("trials: 3", "trials: three", "key 'trials': expected int"),
+        ("trials: 3", "trials: 0", "key 'trials': must be >= 1"),
+        (
+            "objects: [can, pen]",
+            "objects: [can, teapot]",
+            "key 'objects[1]': unknown object 'teapot'",
+        ),
+        (
+            "methods: [adaptive, paper]",
+            "methods: [adaptive, gpd9000]",
+            "unknown grasp method 'gpd9000'",
+        ),
+        (
+            "{name: d2, min: 0.8, max: 1.0}",
+            "{name: d2, min: 1.0, max: 0.8}",
+            "key 'distances[1]': needs 0 < min < max",
+        ),
+        (
+            "{name: d2, min: 0.8, max: 1.0}",
+            "{name: d2, min: 0.8}",
+            "key 'distances[1].max': missing",
+        ),
+        ("noise_mm: [5, 10]", "noise_mm: [5, -1]", "key 'noise_mm[1]'"),
+        ("noise_mm: [5, 10]", "noise: [5, 10]", "key 'noise': unknown key"),
+        ("name: t", "", "key 'name': missing"),
+    ],
+)
 def test_malformed_grid_errors_name_file_and_key(tmp_path, old, new, message):
     p = good(tmp_path, **{old: new})
     with pytest.raises(GridError) as e:

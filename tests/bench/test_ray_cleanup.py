@@ -43,19 +43,24 @@ def _alive(pid: int) -> bool:
 
 
 def _start(how: str):
-    proc = subprocess.Popen([sys.executable, "-c", DRIVER, how], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", DRIVER, how],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     line = proc.stdout.readline()
     assert line.startswith("READY "), proc.stderr.read() if proc.poll() is not None else line
     private = Path(line.split()[1])
     assert stat.S_IMODE(private.stat().st_mode) == 0o700
     assert list((private / "ray").glob("session_*")), "Ray's session is not in the private dir"
     ray_pids = _descendants(proc.pid)
-    assert len(ray_pids) >= 4, ray_pids   # GCS, raylet, agents, ... (and the watchdog)
+    assert len(ray_pids) >= 4, ray_pids  # GCS, raylet, agents, ... (and the watchdog)
     return proc, private, ray_pids
 
 
-def _wait_gone(pids, private: Path, timeout=20.0):   # (Ray alone: agents linger ~60 s)
+def _wait_gone(pids, private: Path, timeout=20.0):  # (Ray alone: agents linger ~60 s)
     t0 = time.time()
     while time.time() - t0 < timeout and ([p for p in pids if _alive(p)] or private.exists()):
         time.sleep(0.2)
@@ -65,7 +70,9 @@ def _wait_gone(pids, private: Path, timeout=20.0):   # (Ray alone: agents linger
 
 def test_kill_9_of_the_driver_leaves_no_ray_process_nor_folder():
     proc, private, pids = _start("sleep")
-    assert _listening_of_descendants(proc.pid), "found no listening socket of Ray: the check is blind"
+    assert _listening_of_descendants(proc.pid), (
+        "found no listening socket of Ray: the check is blind"
+    )
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     _wait_gone(pids, private)

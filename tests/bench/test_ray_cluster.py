@@ -36,8 +36,14 @@ LOOPBACK = ("127.0.0.1:", "[::ffff:127.0.0.1]:", "[::1]:")
 
 @pytest.fixture(scope="module")
 def cluster():
-    proc = subprocess.Popen([sys.executable, str(Path(__file__).with_name("two_node_cluster.py"))], cwd=ROOT,
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(Path(__file__).with_name("two_node_cluster.py"))],
+        cwd=ROOT,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     line = proc.stdout.readline()
     if not line:
         proc.kill()
@@ -52,7 +58,7 @@ def cluster():
     yield info
     # torn down by kill -9: the watchdog must leave nothing of Ray behind
     pids = _descendants(proc.pid)
-    assert len(pids) >= 6, pids   # two raylets, GCS, agents, workers, the watchdog
+    assert len(pids) >= 6, pids  # two raylets, GCS, agents, workers, the watchdog
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     _wait_gone(pids, private)
@@ -60,9 +66,29 @@ def cluster():
 
 def _driver(cluster, db, *extra) -> subprocess.Popen:
     env = dict(os.environ, RAY_AUTH_TOKEN_PATH=cluster["token_path"], RAY_AUTH_MODE="token")
-    return subprocess.Popen([sys.executable, "-m", "egrasp_drake.apps.cli", "bench", "--grid", str(QUICK),
-                             "--trials", "1", "--ray", cluster["address"], "--db", str(db), "--quiet", *extra],
-                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "egrasp_drake.apps.cli",
+            "bench",
+            "--grid",
+            str(QUICK),
+            "--trials",
+            "1",
+            "--ray",
+            cluster["address"],
+            "--db",
+            str(db),
+            "--quiet",
+            *extra,
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _ray_workers(cluster) -> set[int]:
@@ -73,7 +99,7 @@ def _ray_workers(cluster) -> set[int]:
 def _count(db) -> int:
     try:
         return len(db_rows(db))
-    except Exception:   # (not created yet)
+    except Exception:  # (not created yet)
         return 0
 
 
@@ -83,8 +109,11 @@ def _same_results(rows, pool_rows):
     assert got.keys() == want.keys() and len(got) == 8
     for k, a in want.items():
         b = got[k]
-        assert (a["outcome"], a["placement_seed"], a["noise_seed"]) == (b["outcome"], b["placement_seed"],
-                                                                         b["noise_seed"]), k
+        assert (a["outcome"], a["placement_seed"], a["noise_seed"]) == (
+            b["outcome"],
+            b["placement_seed"],
+            b["noise_seed"],
+        ), k
         for f in ("lifted_height", "width"):
             assert (a[f] is None) == (b[f] is None), (k, f)
             if a[f] is not None:
@@ -95,17 +124,25 @@ def test_a_grid_runs_on_both_nodes_and_matches_the_pool(cluster, quick_pool_db, 
     db = tmp_path / "cluster.sqlite"
     proc = _driver(cluster, db)
     listening = set()
-    while proc.poll() is None:   # while it runs: every socket of the cluster and the driver is on loopback
-        listening |= _listening_of_descendants(cluster["proc"].pid) | _listening_of_descendants(proc.pid)
+    while (
+        proc.poll() is None
+    ):  # while it runs: every socket of the cluster and the driver is on loopback
+        listening |= _listening_of_descendants(cluster["proc"].pid) | _listening_of_descendants(
+            proc.pid
+        )
         time.sleep(0.5)
     out, err = proc.communicate()
     assert proc.returncode == 0, err[-3000:]
     assert f"connected to the Ray cluster at {cluster['address']}: 2 nodes, 2 CPUs" in err
-    assert "checked 2 Ray nodes" in err and "warning" not in err   # (the nodes' files are in the 0700 dir)
+    assert (
+        "checked 2 Ray nodes" in err and "warning" not in err
+    )  # (the nodes' files are in the 0700 dir)
     assert listening and all(a.startswith(LOOPBACK) for a in listening), listening
     rows = db_rows(db)
     per_node = Counter(r["node"] for r in rows)
-    assert set(per_node) == set(cluster["nodes"]), per_node   # both nodes ran trials, every row names its node
+    assert set(per_node) == set(cluster["nodes"]), (
+        per_node
+    )  # both nodes ran trials, every row names its node
     _same_results(rows, db_rows(quick_pool_db))
 
 
@@ -117,7 +154,9 @@ def test_a_killed_driver_leaves_no_worker_and_resumes(cluster, quick_pool_db, tm
     while _count(db) < 2 and proc.poll() is None and time.time() - t0 < 120:
         time.sleep(0.2)
     assert proc.poll() is None and _count(db) >= 2, "the run ended before it could be killed"
-    assert not _descendants(proc.pid), "the driver of an existing cluster started processes of its own"
+    assert not _descendants(proc.pid), (
+        "the driver of an existing cluster started processes of its own"
+    )
     workers = _ray_workers(cluster) - before
     assert workers, "found no Ray worker of the run"
     proc.send_signal(signal.SIGKILL)
@@ -126,7 +165,7 @@ def test_a_killed_driver_leaves_no_worker_and_resumes(cluster, quick_pool_db, tm
     while [p for p in workers if _alive(p)] and time.time() - t0 < 30:
         time.sleep(0.2)
     assert not [p for p in workers if _alive(p)], "the killed driver's Ray workers outlived it"
-    assert cluster["proc"].poll() is None   # the cluster itself stays up
+    assert cluster["proc"].poll() is None  # the cluster itself stays up
     again = _driver(cluster, db)
     out, err = again.communicate(timeout=300)
     assert again.returncode == 0, err[-3000:]
@@ -165,7 +204,13 @@ def test_a_folder_others_can_reach_is_told_apart(tmp_path):
 def test_loopback_addresses_are_told_apart():
     from egrasp_drake.apps.bench.runner import is_loopback_address
 
-    for a in ("127.0.0.1:6379", "localhost:6379", "127.0.1.1", "[::1]:6379", "ray://127.0.0.1:10001"):
+    for a in (
+        "127.0.0.1:6379",
+        "localhost:6379",
+        "127.0.1.1",
+        "[::1]:6379",
+        "ray://127.0.0.1:10001",
+    ):
         assert is_loopback_address(a), a
     for a in ("10.0.0.5:6379", "192.0.2.2", "[2001:db8::1]:6379", "head.cluster:6379", "auto"):
         assert not is_loopback_address(a), a

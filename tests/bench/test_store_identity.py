@@ -16,7 +16,13 @@ import pytest
 
 from egrasp_drake.apps.bench import runner
 from egrasp_drake.apps.bench.grid import load_grid
-from egrasp_drake.apps.bench.store import APPLICATION_ID, COLUMNS, SCHEMA_VERSION, DatabaseError, ResultStore
+from egrasp_drake.apps.bench.store import (
+    APPLICATION_ID,
+    COLUMNS,
+    SCHEMA_VERSION,
+    DatabaseError,
+    ResultStore,
+)
 from egrasp_drake.apps.cli import main
 
 from .test_store_report import row
@@ -25,7 +31,7 @@ from .test_store_report import row
 LEGACY_SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS trials (
   id INTEGER PRIMARY KEY AUTOINCREMENT,
-  {', '.join(f'{k} {t}' for k, t in COLUMNS.items() if k not in ("t_cpu", "node"))},
+  {", ".join(f"{k} {t}" for k, t in COLUMNS.items() if k not in ("t_cpu", "node"))},
   UNIQUE (grid, method, cell, idx)
 );
 CREATE TABLE IF NOT EXISTS grids (
@@ -38,7 +44,10 @@ def digest(path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def foreign_db(path, script="CREATE TABLE trials (name TEXT, score REAL); INSERT INTO trials VALUES ('x', 1.0);"):
+def foreign_db(
+    path,
+    script="CREATE TABLE trials (name TEXT, score REAL); INSERT INTO trials VALUES ('x', 1.0);",
+):
     conn = sqlite3.connect(path)
     conn.executescript(script)
     conn.commit()
@@ -46,12 +55,17 @@ def foreign_db(path, script="CREATE TABLE trials (name TEXT, score REAL); INSERT
     return path
 
 
-@pytest.mark.parametrize("script", [
-    "CREATE TABLE trials (name TEXT, score REAL); INSERT INTO trials VALUES ('x', 1.0);",
-    LEGACY_SCHEMA + "CREATE TABLE notes (t TEXT);",            # our tables beside someone else's
-    LEGACY_SCHEMA.replace("UNIQUE (grid, method, cell, idx)", "finished INTEGER"),   # no unique key
-    "PRAGMA application_id = 1234; CREATE TABLE t (x);",
-])
+@pytest.mark.parametrize(
+    "script",
+    [
+        "CREATE TABLE trials (name TEXT, score REAL); INSERT INTO trials VALUES ('x', 1.0);",
+        LEGACY_SCHEMA + "CREATE TABLE notes (t TEXT);",  # our tables beside someone else's
+        LEGACY_SCHEMA.replace(
+            "UNIQUE (grid, method, cell, idx)", "finished INTEGER"
+        ),  # no unique key
+        "PRAGMA application_id = 1234; CREATE TABLE t (x);",
+    ],
+)
 def test_a_foreign_database_is_refused_untouched(tmp_path, capsys, script):
     db = foreign_db(tmp_path / "theirs.sqlite", script)
     before = digest(db)
@@ -72,21 +86,28 @@ def test_a_new_database_carries_the_marker(tmp_path):
     assert conn.execute("PRAGMA application_id").fetchone()[0] == APPLICATION_ID
     assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
     conn.close()
-    with ResultStore(db) as s:   # and opens again
+    with ResultStore(db) as s:  # and opens again
         assert s.count() == 1
 
 
 @pytest.mark.parametrize("with_t_cpu", [True, False])
 def test_an_egrasp_store_of_before_the_marker_is_migrated(tmp_path, with_t_cpu):
     db = tmp_path / "old.sqlite"
-    schema = LEGACY_SCHEMA if not with_t_cpu else LEGACY_SCHEMA.replace("trial_json TEXT", "trial_json TEXT, t_cpu REAL")
+    schema = (
+        LEGACY_SCHEMA
+        if not with_t_cpu
+        else LEGACY_SCHEMA.replace("trial_json TEXT", "trial_json TEXT, t_cpu REAL")
+    )
     conn = sqlite3.connect(db)
     conn.executescript(schema)
     old = {k: v for k, v in row(idx=4).items() if k != "t_cpu"}
-    conn.execute(f"INSERT INTO trials ({', '.join(old)}) VALUES ({', '.join('?' * len(old))})", tuple(old.values()))
+    conn.execute(
+        f"INSERT INTO trials ({', '.join(old)}) VALUES ({', '.join('?' * len(old))})",
+        tuple(old.values()),
+    )
     conn.commit()
     conn.close()
-    with ResultStore(db, readonly=True) as s:      # a report reads it as it is
+    with ResultStore(db, readonly=True) as s:  # a report reads it as it is
         assert s.count() == 1
     with ResultStore(db) as s:
         assert s.done_keys("g") == {("adaptive", "can/d1/5mm", 4)}
@@ -111,7 +132,10 @@ def test_a_schema_2_store_gains_the_node_column(tmp_path):
     conn = sqlite3.connect(db)
     conn.executescript(LEGACY_SCHEMA.replace("trial_json TEXT", "trial_json TEXT, t_cpu REAL"))
     old = row(idx=1)
-    conn.execute(f"INSERT INTO trials ({', '.join(old)}) VALUES ({', '.join('?' * len(old))})", tuple(old.values()))
+    conn.execute(
+        f"INSERT INTO trials ({', '.join(old)}) VALUES ({', '.join('?' * len(old))})",
+        tuple(old.values()),
+    )
     conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
     conn.execute("PRAGMA user_version = 2")
     conn.commit()
@@ -128,7 +152,7 @@ def corrupt_db(path):
         for i in range(300):
             s.add({**row(idx=i), "result_json": "x" * 500})
     assert path.stat().st_size > 8 * 4096 and not path.with_name(path.name + "-wal").exists()
-    with open(path, "r+b") as f:   # three pages of the trials table
+    with open(path, "r+b") as f:  # three pages of the trials table
         f.seek(5 * 4096)
         f.write(bytes(range(256)) * 48)
     return path
@@ -136,7 +160,10 @@ def corrupt_db(path):
 
 def test_a_corrupt_page_is_reported_naming_the_file(tmp_path, capsys):
     db = corrupt_db(tmp_path / "damaged.sqlite")
-    for argv in (["report", str(db), "--out", str(tmp_path / "rep")], ["bench", "--grid", "quick", "--db", str(db)]):
+    for argv in (
+        ["report", str(db), "--out", str(tmp_path / "rep")],
+        ["bench", "--grid", "quick", "--db", str(db)],
+    ):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert "Traceback" not in err and "corrupt" in err and str(db) in err, err
@@ -153,6 +180,7 @@ def fake_pool(seen: list, delay: float):
             seen.append(t.key)
             time.sleep(delay)
             on_result(runner.error_row(t, settings, "fake"))
+
     return run
 
 
@@ -169,12 +197,13 @@ def test_two_runs_on_one_database_share_the_trials(tmp_path, monkeypatch):
 
     def run(name):
         with ResultStore(db) as store:
-            summaries[name] = runner.run_grid(grid, store, methods=["adaptive"], trials=6, workers=1,
-                                              log=logs[name].append)
+            summaries[name] = runner.run_grid(
+                grid, store, methods=["adaptive"], trials=6, workers=1, log=logs[name].append
+            )
 
     a = threading.Thread(target=run, args=("a",), name="a")
     a.start()
-    while not seen["a"]:     # a is running
+    while not seen["a"]:  # a is running
         time.sleep(0.01)
     b = threading.Thread(target=run, args=("b",), name="b")
     b.start()
@@ -187,26 +216,34 @@ def test_two_runs_on_one_database_share_the_trials(tmp_path, monkeypatch):
     assert summaries["a"].taken + summaries["b"].taken > 0
     with ResultStore(db) as s:
         assert s.count() == 24
-        assert s.conn.execute("SELECT count(*) FROM claims").fetchone()[0] == 0   # both ended
+        assert s.conn.execute("SELECT count(*) FROM claims").fetchone()[0] == 0  # both ended
 
 
 def test_the_claims_of_a_killed_run_lapse(tmp_path, monkeypatch):
     grid = load_grid("quick")
     db = tmp_path / "killed.sqlite"
-    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    gone = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    )
     dead_pid = int(gone.stdout)
-    with ResultStore(db) as s:   # a run that was kill -9'd holding every trial of one cell
+    with ResultStore(db) as s:  # a run that was kill -9'd holding every trial of one cell
         import socket
 
-        s.conn.execute("INSERT INTO runs VALUES ('dead', ?, ?, ?, ?)", (socket.gethostname(), dead_pid,
-                                                                      time.time(), time.time()))
+        s.conn.execute(
+            "INSERT INTO runs VALUES ('dead', ?, ?, ?, ?)",
+            (socket.gethostname(), dead_pid, time.time(), time.time()),
+        )
         for t in itertools.islice(grid.iter_trials(["adaptive"], 2), 3):
-            s.conn.execute("INSERT INTO claims VALUES (?, ?, ?, ?, 'dead', ?)", (*t.key, time.time()))
+            s.conn.execute(
+                "INSERT INTO claims VALUES (?, ?, ?, ?, 'dead', ?)", (*t.key, time.time())
+            )
     seen = []
     monkeypatch.setattr(runner, "_run_pool", fake_pool(seen, 0.0))
     logs = []
     with ResultStore(db) as s:
-        summary = runner.run_grid(grid, s, methods=["adaptive"], trials=2, workers=1, log=logs.append)
+        summary = runner.run_grid(
+            grid, s, methods=["adaptive"], trials=2, workers=1, log=logs.append
+        )
     assert summary.ran == len(seen) == 8 and summary.taken == 0
     assert not any("another egrasp bench run" in line for line in logs)
 
@@ -219,11 +256,15 @@ def test_trials_are_planned_lazily(tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "_run_pool", fake_pool(seen, 0.0))
     with ResultStore(tmp_path / "lazy.sqlite") as s:
         tracemalloc.start()
-        summary = runner.run_grid(grid, s, trials=10 ** 5, max_trials=1, workers=1, log=lambda _: None)
+        summary = runner.run_grid(
+            grid, s, trials=10**5, max_trials=1, workers=1, log=lambda _: None
+        )
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-        assert summary.ran == 1 and summary.total == 8 * 10 ** 5
+        assert summary.ran == 1 and summary.total == 8 * 10**5
         assert peak < 20e6, f"{peak / 1e6:.0f} MB for one trial of 800000"
-        summary = runner.run_grid(grid, s, trials=10 ** 9, max_trials=2, workers=1, log=lambda _: None)
-        assert summary.ran == 2 and summary.already == 1 and summary.total == 8 * 10 ** 9
+        summary = runner.run_grid(
+            grid, s, trials=10**9, max_trials=2, workers=1, log=lambda _: None
+        )
+        assert summary.ran == 2 and summary.already == 1 and summary.total == 8 * 10**9
     assert len(seen) == 3

@@ -14,11 +14,28 @@ from egrasp_drake.apps.bench.store import DatabaseError, ResultStore
 
 
 def row(method="adaptive", obj="can", b="d1", noise=0.005, idx=0, outcome="success"):
-    return {"grid": "g", "method": method, "cell": f"{obj}/{b}/{1e3 * noise:g}mm", "idx": idx, "object": obj,
-            "bin": b, "bin_min": 0.6, "bin_max": 0.8, "noise": noise, "placement_seed": 1, "noise_seed": 2,
-            "outcome": outcome, "success": int(outcome == "success"),
-            "failure_stage": "" if outcome == "success" else outcome, "reason": "", "lifted_height": 0.21,
-            "t_estimation": 0.004, "code_version": "test", "finished_at": 0.0, "trial_json": "{}"}
+    return {
+        "grid": "g",
+        "method": method,
+        "cell": f"{obj}/{b}/{1e3 * noise:g}mm",
+        "idx": idx,
+        "object": obj,
+        "bin": b,
+        "bin_min": 0.6,
+        "bin_max": 0.8,
+        "noise": noise,
+        "placement_seed": 1,
+        "noise_seed": 2,
+        "outcome": outcome,
+        "success": int(outcome == "success"),
+        "failure_stage": "" if outcome == "success" else outcome,
+        "reason": "",
+        "lifted_height": 0.21,
+        "t_estimation": 0.004,
+        "code_version": "test",
+        "finished_at": 0.0,
+        "trial_json": "{}",
+    }
 
 
 def test_wilson_known_values():
@@ -30,21 +47,23 @@ def test_wilson_known_values():
 def test_paired_difference_agrees_with_the_large_sample_interval_and_is_symmetric():
     from egrasp_drake.apps.bench.report import paired_difference
 
-    d, lo, hi = paired_difference(1000, 300, 350, 8350)     # n = 10,000: as the Wald interval of (c - b) / n
-    se = math.sqrt((300 + 350) - 50 ** 2 / 10_000) / 10_000
+    d, lo, hi = paired_difference(
+        1000, 300, 350, 8350
+    )  # n = 10,000: as the Wald interval of (c - b) / n
+    se = math.sqrt((300 + 350) - 50**2 / 10_000) / 10_000
     assert d == pytest.approx(0.005) and lo == pytest.approx(d - 1.96 * se, abs=2e-5)
     assert hi == pytest.approx(d + 1.96 * se, abs=2e-5)
     assert paired_difference(1000, 350, 300, 8350) == pytest.approx((-d, -hi, -lo))
-    d0, lo0, hi0 = paired_difference(400, 0, 0, 100)         # no flip: 0, within a narrow interval
+    d0, lo0, hi0 = paired_difference(400, 0, 0, 100)  # no flip: 0, within a narrow interval
     assert d0 == 0 and -0.01 < lo0 < 0 < hi0 < 0.01 and lo0 == pytest.approx(-hi0)
-    d1, lo1, hi1 = paired_difference(12, 5, 2, 21)           # a small sample: wide, and it holds d
+    d1, lo1, hi1 = paired_difference(12, 5, 2, 21)  # a small sample: wide, and it holds d
     assert d1 == pytest.approx(-3 / 40) and lo1 < d1 < hi1 and hi1 - lo1 > 0.2
 
 
 def test_unique_key_ignores_duplicates(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as s:
         assert s.add(row(idx=0)) is True
-        assert s.add(row(idx=0, outcome="slip")) is False   # same (grid, method, cell, index)
+        assert s.add(row(idx=0, outcome="slip")) is False  # same (grid, method, cell, index)
         assert s.add(row(idx=1)) is True
         assert s.done_keys("g") == {("adaptive", "can/d1/5mm", 0), ("adaptive", "can/d1/5mm", 1)}
         assert s.conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
@@ -91,7 +110,7 @@ def test_locked_database_is_refused_then_pending_rows_are_kept(tmp_path):
     other.execute("ROLLBACK")
     other.close()
     assert (tmp_path / "r.sqlite.pending.jsonl").exists()
-    with ResultStore(db) as s:          # the next run takes them first
+    with ResultStore(db) as s:  # the next run takes them first
         assert s.count() == 3
     assert not (tmp_path / "r.sqlite.pending.jsonl").exists()
 
@@ -105,18 +124,33 @@ def test_report_counts_match_rows(tmp_path):
             s.add(row(method="paper", idx=i, outcome="success" if i % 3 else "error"))
         rows = s.rows()
     t = tgsr_table(rows)
-    assert (t[("g", "adaptive", None, None, None)].k, t[("g", "adaptive", None, None, None)].n) == (3, 6)
+    assert (t[("g", "adaptive", None, None, None)].k, t[("g", "adaptive", None, None, None)].n) == (
+        3,
+        6,
+    )
     assert t[("g", "paper", 0.005, "can", "d1")].k == 4
     files = write_report(db, tmp_path / "rep")
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "3/6" in md and "4/6" in md and "paper's Gazebo results" in md and "85.6" in md
-    assert {f.name for f in files} >= {"report.md", "tgsr.csv", "failures.csv", "tgsr_by_object.png",
-                                       "estimation_time.png"}
+    assert {f.name for f in files} >= {
+        "report.md",
+        "tgsr.csv",
+        "failures.csv",
+        "tgsr_by_object.png",
+        "estimation_time.png",
+    }
     import csv
 
     with open(tmp_path / "rep" / "tgsr.csv") as f:
-        all_rows = [r for r in csv.DictReader(f) if r["object"] == "all" and r["bin"] == "all" and r["noise_mm"] == "all"]
-    assert {(r["method"], r["successes"], r["trials"]) for r in all_rows} == {("adaptive", "3", "6"), ("paper", "4", "6")}
+        all_rows = [
+            r
+            for r in csv.DictReader(f)
+            if r["object"] == "all" and r["bin"] == "all" and r["noise_mm"] == "all"
+        ]
+    assert {(r["method"], r["successes"], r["trials"]) for r in all_rows} == {
+        ("adaptive", "3", "6"),
+        ("paper", "4", "6"),
+    }
     with open(tmp_path / "rep" / "failures.csv") as f:
         fails = list(csv.DictReader(f))
     assert sum(int(r["trials"]) for r in fails) == 12
@@ -135,14 +169,16 @@ def test_database_locked_mid_run_keeps_every_finished_trial(tmp_path, monkeypatc
     seen = []
 
     def fake_pool(todo, settings, workers, on_result, reuse, ray, log):
-        for i, t in enumerate(list(itertools.islice(todo, 5))):   # (taking a trial claims it: before the lock)
+        for i, t in enumerate(
+            list(itertools.islice(todo, 5))
+        ):  # (taking a trial claims it: before the lock)
             if i == 2:
-                other.execute("BEGIN EXCLUSIVE")   # another program takes the lock
+                other.execute("BEGIN EXCLUSIVE")  # another program takes the lock
             seen.append(t.key)
             try:
                 on_result(runner.error_row(t, settings, "fake"))
             except DatabaseError:
-                pass   # (the real runners stop here; keep going to check later rows are kept too)
+                pass  # (the real runners stop here; keep going to check later rows are kept too)
 
     monkeypatch.setattr(runner, "_run_pool", fake_pool)
     store = ResultStore(db, busy_timeout=0.2)
@@ -170,5 +206,7 @@ def test_table2_grids_are_reported_in_the_papers_table2_layout(tmp_path):
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "Beside the paper's Table 2" in md and "Beside the paper's Table 1" not in md
     line = next(x for x in md.splitlines() if x.startswith("| ours: `adaptive`"))
-    assert line.split(" | ")[4].startswith("75.0") and "3/4" in line   # our scissors (4th column): 3 of 4
+    assert (
+        line.split(" | ")[4].startswith("75.0") and "3/4" in line
+    )  # our scissors (4th column): 3 of 4
     assert "| paper (real): GPD | 50 % | 45 % | 45 % | 50 % | 30 % | 55 % | 45.8 % |" in md

@@ -26,27 +26,42 @@ def main() -> None:
     os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
     from egrasp_drake.apps.bench import runner
 
-    ray_dir = runner._start_watchdog()            # <private 0700 dir>/ray
+    ray_dir = runner._start_watchdog()  # <private 0700 dir>/ray
     private = os.path.dirname(ray_dir)
-    os.environ["RAY_TMPDIR"] = private            # (Ray's default temp dir, e.g. for its address file: not /tmp/ray)
+    os.environ["RAY_TMPDIR"] = (
+        private  # (Ray's default temp dir, e.g. for its address file: not /tmp/ray)
+    )
     token = os.path.join(private, "auth_token")
     fd = os.open(token, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     os.write(fd, secrets.token_hex(32).encode())
     os.close(fd)
-    os.environ["RAY_AUTH_TOKEN_PATH"] = token     # (not ~/.ray/auth_token)
+    os.environ["RAY_AUTH_TOKEN_PATH"] = token  # (not ~/.ray/auth_token)
     os.environ["RAY_AUTH_MODE"] = "token"
 
     from ray.cluster_utils import Cluster
 
     common = dict(num_cpus=1, node_ip_address="127.0.0.1")
-    cluster = Cluster(initialize_head=True, enable_token_auth=True,
-                      head_node_args=dict(common, include_dashboard=False, temp_dir=ray_dir))
+    cluster = Cluster(
+        initialize_head=True,
+        enable_token_auth=True,
+        head_node_args=dict(common, include_dashboard=False, temp_dir=ray_dir),
+    )
     try:
         worker = cluster.add_node(**common)
         cluster.wait_for_nodes()
-        print(json.dumps({"address": cluster.address, "nodes": [cluster.head_node.node_id, worker.node_id],
-                          "temp_dir": private, "token_path": token, "pid": os.getpid()}), flush=True)
-        sys.stdin.read()                          # until the test closes it (or dies)
+        print(
+            json.dumps(
+                {
+                    "address": cluster.address,
+                    "nodes": [cluster.head_node.node_id, worker.node_id],
+                    "temp_dir": private,
+                    "token_path": token,
+                    "pid": os.getpid(),
+                }
+            ),
+            flush=True,
+        )
+        sys.stdin.read()  # until the test closes it (or dies)
     finally:
         cluster.shutdown()
         runner.ray_shutdown(_NoRay())

@@ -12,11 +12,11 @@ from hypothesis import strategies as st
 
 from egrasp_drake.estimation.camera import (
     D455_BASELINE,
+    CameraIntrinsics,
     D455_COLOR_1280x720,
     D455_COLOR_1280x800,
     D455_DEPTH_848x480,
     D455_DEPTH_1280x720,
-    CameraIntrinsics,
     align_depth_to_color,
     backproject_depth,
     depth_to_metres,
@@ -34,9 +34,7 @@ SMALL = CameraIntrinsics(width=64, height=48, fx=50.0, fy=52.0, cx=31.5, cy=23.5
 def rays(intr: CameraIntrinsics) -> np.ndarray:
     """(H, W, 3) rays with unit z through each pixel centre, in C."""
     v, u = np.mgrid[0 : intr.height, 0 : intr.width].astype(float)
-    return np.stack(
-        [(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1
-    )
+    return np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1)
 
 
 def plane_depth(intr: CameraIntrinsics, n, c) -> np.ndarray:
@@ -91,7 +89,9 @@ def test_from_fov_matches_drake_camera_info_convention():
 )
 def test_d455_presets_follow_fov_formula(intr, fov_x, fov_y):
     assert intr.fx == pytest.approx(intr.width / (2 * math.tan(math.radians(fov_x) / 2)), rel=1e-12)
-    assert intr.fy == pytest.approx(intr.height / (2 * math.tan(math.radians(fov_y) / 2)), rel=1e-12)
+    assert intr.fy == pytest.approx(
+        intr.height / (2 * math.tan(math.radians(fov_y) / 2)), rel=1e-12
+    )
     assert intr.cx == intr.width / 2 - 0.5
     assert intr.cy == intr.height / 2 - 0.5
 
@@ -313,7 +313,9 @@ def test_align_identity_returns_same_image(splat):
 def test_align_translation_shifts_by_analytic_pixels():
     depth = np.ones(ALIGN.shape, np.float32)
     # X_C = X_D + T with T = +1 cm along x: points move right by fx T_x / Z = 5 px.
-    out = align_depth_to_color(depth, ALIGN.K, ALIGN.K, np.eye(3), [0.01, 0.0, 0.0], color_size=(80, 40))
+    out = align_depth_to_color(
+        depth, ALIGN.K, ALIGN.K, np.eye(3), [0.01, 0.0, 0.0], color_size=(80, 40)
+    )
     np.testing.assert_array_equal(out[:, 5:], 1.0)
     np.testing.assert_array_equal(out[:, :5], 0.0)
     # Along -y by 2 cm: up by 10 px.
@@ -389,7 +391,12 @@ def test_align_with_d455_presets_lands_on_the_plane():
     # the colour camera 59 mm to its side: the colour depth is still 1.5 m.
     depth = np.full(D455_DEPTH_848x480.shape, 1.5, np.float32)
     out = align_depth_to_color(
-        depth, D455_DEPTH_848x480, D455_COLOR_1280x800, np.eye(3), [-0.059, 0.0, 0.0], splat="footprint"
+        depth,
+        D455_DEPTH_848x480,
+        D455_COLOR_1280x800,
+        np.eye(3),
+        [-0.059, 0.0, 0.0],
+        splat="footprint",
     )
     hit = out > 0
     assert hit.mean() > 0.8

@@ -17,8 +17,13 @@ from egrasp_drake.data import frame_info, frame_path
 from egrasp_drake.estimation.errors import PointCloudError
 from egrasp_drake.estimation.gripper import GRIPPERS
 from egrasp_drake.estimation.rgbd import ExtractionParams, RGBDFrame, extract_clouds, load_rgbd
-from egrasp_drake.estimation.segmentation import (MaskSegmenter, Prompt, RegionGrowingSegmenter,
-                                                  SegmentationError, make_segmenter)
+from egrasp_drake.estimation.segmentation import (
+    MaskSegmenter,
+    Prompt,
+    RegionGrowingSegmenter,
+    SegmentationError,
+    make_segmenter,
+)
 
 FOCAL = 600.0
 
@@ -48,12 +53,14 @@ def test_touching_objects_come_apart(clutter, name):
     assert iou(mask, truth) >= 0.85, f"{name}: IoU {iou(mask, truth):.2f}"
     for other in o["touching"]:
         theirs = labels == objects[other]["label"]
-        assert np.count_nonzero(mask & theirs) <= 0.03 * np.count_nonzero(theirs), f"{name} took {other}"
+        assert np.count_nonzero(mask & theirs) <= 0.03 * np.count_nonzero(theirs), (
+            f"{name} took {other}"
+        )
 
 
 def test_a_box_prompt_takes_the_object_in_the_box(clutter):
     frame, labels, objects = clutter
-    o = objects["cup_2"]   # the cup's centre pixel is inside its mouth: the box gives the whole cup
+    o = objects["cup_2"]  # the cup's centre pixel is inside its mouth: the box gives the whole cup
     mask = make_segmenter().segment(frame, Prompt(box=o["box"])).mask
     assert iou(mask, labels == o["label"]) >= 0.85
     assert np.count_nonzero(mask & (labels == objects["can_3"]["label"])) <= 30
@@ -73,25 +80,38 @@ def table_frame(heights, size=(240, 320), z_table=0.6, sigma=0.0005, seed=0, rgb
 
 def test_a_low_part_is_kept_and_a_prompt_on_the_table_refused_with_its_height():
     heights = np.zeros((240, 320))
-    heights[100:140, 60:260] = 0.007   # a 7 mm bar (a mallet's handle), 1 cm of it was dropped before
+    heights[100:140, 60:260] = (
+        0.007  # a 7 mm bar (a mallet's handle), 1 cm of it was dropped before
+    )
     frame = table_frame(heights)
     seg = RegionGrowingSegmenter().segment(frame, Prompt(point=(160, 120)))
-    assert seg.support is not None and seg.support.band < 0.004   # 3 sigma of 0.5 mm noise, not 10 mm
+    assert (
+        seg.support is not None and seg.support.band < 0.004
+    )  # 3 sigma of 0.5 mm noise, not 10 mm
     assert 0.0003 < seg.support.noise < 0.0008
     truth = heights > 0
     assert iou(seg.mask, truth) >= 0.9
-    clouds = extract_clouds(frame, seg.mask, prompt_point_C=seg.prompt_point, plane=seg.plane,
-                            support=seg.support)
-    assert iou(clouds.target_mask, truth) >= 0.9   # the extraction keeps it too (its band is the same)
-    with pytest.raises(SegmentationError, match=r"prompt pixel \(20, 20\) lies on the support plane "
-                                                r"\([+-]\d+\.\d mm from it; its points scatter by 0\.\d mm, so "
-                                                r"heights within \d\.\d mm are the support's\)"):
+    clouds = extract_clouds(
+        frame, seg.mask, prompt_point_C=seg.prompt_point, plane=seg.plane, support=seg.support
+    )
+    assert (
+        iou(clouds.target_mask, truth) >= 0.9
+    )  # the extraction keeps it too (its band is the same)
+    with pytest.raises(
+        SegmentationError,
+        match=r"prompt pixel \(20, 20\) lies on the support plane "
+        r"\([+-]\d+\.\d mm from it; its points scatter by 0\.\d mm, so "
+        r"heights within \d\.\d mm are the support's\)",
+    ):
         RegionGrowingSegmenter().segment(frame, Prompt(point=(20, 20)))
     # a mask on the table only is refused with the heights measured
     table = np.zeros((240, 320), bool)
     table[180:230, 20:120] = True
-    with pytest.raises(PointCloudError, match=r"points higher than \d\.\d mm above the support plane .* 95 % "
-                                              r"of them below [+-]\d\.\d mm; the support's points scatter by"):
+    with pytest.raises(
+        PointCloudError,
+        match=r"points higher than \d\.\d mm above the support plane .* 95 % "
+        r"of them below [+-]\d\.\d mm; the support's points scatter by",
+    ):
         extract_clouds(frame, table, plane=seg.plane, support=seg.support)
 
 
@@ -99,34 +119,40 @@ def test_every_part_joined_through_the_mask_is_kept_and_spill_over_dropped():
     """A mallet: a head and a handle lying 15 mm apart in depth where they meet (more than the
     clustering's 1 cm, within the mask's 2 cm join), and a mask spilling onto a box 10 cm behind."""
     heights = np.zeros((240, 320))
-    heights[80:160, 60:110] = 0.08          # the head
-    heights[110:130, 110:260] = 0.065       # the handle, 15 mm lower where it meets the head
-    heights[20:60, 200:300] = 0.18          # a taller box elsewhere...
+    heights[80:160, 60:110] = 0.08  # the head
+    heights[110:130, 110:260] = 0.065  # the handle, 15 mm lower where it meets the head
+    heights[20:60, 200:300] = 0.18  # a taller box elsewhere...
     frame = table_frame(heights)
     mask = heights > 0.06
     mask[20:60, 200:300] = False
-    mask[60:80, 60:110] = True              # ...and spill-over onto the table next to the head
+    mask[60:80, 60:110] = True  # ...and spill-over onto the table next to the head
     spill = np.zeros_like(mask)
-    spill[40:60, 240:260] = True            # and onto the box (10 cm above the handle)
+    spill[40:60, 240:260] = True  # and onto the box (10 cm above the handle)
     seg = MaskSegmenter(mask | spill).segment(frame, Prompt(point=(80, 120)))
     plane = frame.support_plane()
     clouds = extract_clouds(frame, seg.mask, prompt_point_C=seg.prompt_point, plane=plane)
     t = clouds.target_mask
     assert clouds.stats["target_parts"] >= 2
-    assert np.count_nonzero(t[110:130, 120:250]) > 0.9 * 20 * 130   # the handle is there
-    assert np.count_nonzero(t[80:160, 60:110]) > 0.9 * 80 * 50      # and the head
-    assert not t[spill].any() and not t[60:80, 60:110].any()        # the box and the table are not
+    assert np.count_nonzero(t[110:130, 120:250]) > 0.9 * 20 * 130  # the handle is there
+    assert np.count_nonzero(t[80:160, 60:110]) > 0.9 * 80 * 50  # and the head
+    assert not t[spill].any() and not t[60:80, 60:110].any()  # the box and the table are not
 
 
 def test_the_environment_is_every_pixel_within_the_hand_s_reach():
     heights = np.zeros((240, 320))
     heights[100:140, 140:180] = 0.05
-    heights[100:140, 182:200] = 0.05        # a neighbour 2 px away
+    heights[100:140, 182:200] = 0.05  # a neighbour 2 px away
     frame = table_frame(heights)
     seg = RegionGrowingSegmenter().segment(frame, Prompt(point=(160, 120)))
     p = ExtractionParams()
-    clouds = extract_clouds(frame, seg.mask, prompt_point_C=seg.prompt_point, plane=seg.plane,
-                            support=seg.support, params=p)
+    clouds = extract_clouds(
+        frame,
+        seg.mask,
+        prompt_point_C=seg.prompt_point,
+        plane=seg.plane,
+        support=seg.support,
+        params=p,
+    )
     # every valid non-target pixel within the reach sphere is in the environment (here: all of them)
     target_C = clouds.target
     c = 0.5 * (target_C.min(axis=0) + target_C.max(axis=0))
@@ -134,7 +160,7 @@ def test_the_environment_is_every_pixel_within_the_hand_s_reach():
     vv, uu = np.nonzero(frame.valid() & ~clouds.target_mask)
     pts = frame.backproject(uu, vv)
     within = np.linalg.norm(pts - c, axis=1) <= radius
-    assert within.all()   # the whole synthetic view lies within reach
+    assert within.all()  # the whole synthetic view lies within reach
     assert clouds.environment.shape[0] == np.count_nonzero(within)
     # the neighbour's every pixel is an obstacle point, none of it is target
     assert not clouds.target_mask[100:140, 183:200].any()
@@ -148,8 +174,23 @@ def test_bundled_frame_through_the_cli(tmp_path, capsys):
 
     out = tmp_path / "can.png"
     can = frame_info("clutter")["objects"]["can_3"]
-    assert main(["estimate", "--rgbd", "--example", "clutter", "--prompt", ",".join(map(str, can["centre_pixel"])),
-                 "--gripper", "robotiq_2f85", "--overlay", str(out)]) == 0
+    assert (
+        main(
+            [
+                "estimate",
+                "--rgbd",
+                "--example",
+                "clutter",
+                "--prompt",
+                ",".join(map(str, can["centre_pixel"])),
+                "--gripper",
+                "robotiq_2f85",
+                "--overlay",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert "region segmenter" in capsys.readouterr().out and out.is_file()
     assert main(["estimate", "--rgbd", "--prompt", "1,2"]) == 2
     assert "--rgbd --example NAME" in capsys.readouterr().err

@@ -7,8 +7,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from egrasp_drake import (AG95, ROBOTIQ_2F85, ApproachCone, GraspEstimationError, GraspEstimator,
-                          GraspEstimatorParams, GripperSpec)
+from egrasp_drake import (
+    AG95,
+    ROBOTIQ_2F85,
+    ApproachCone,
+    GraspEstimationError,
+    GraspEstimator,
+    GraspEstimatorParams,
+    GripperSpec,
+)
 from egrasp_drake.estimation.frames import make_transform, transform_points
 from egrasp_drake.estimation.synthetic import ellipsoid_surface, random_rotation
 
@@ -16,7 +23,9 @@ from .scenes import BOTTLE, OBJECTS, hand_clearance_above, hand_hits, tabletop, 
 
 
 def angle_deg(a, b) -> float:
-    return float(np.degrees(np.arccos(np.clip(np.dot(a, b) / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
+    return float(
+        np.degrees(np.arccos(np.clip(np.dot(a, b) / np.linalg.norm(a) / np.linalg.norm(b), -1, 1)))
+    )
 
 
 def estimate(scene, **kw):
@@ -57,7 +66,11 @@ def test_on_a_30_degree_incline_the_approach_follows_its_normal(name):
     for seed in range(3):
         scene = tabletop(name, seed=seed, incline_deg=30.0)
         g = estimate(scene)
-        assert angle_deg(g.approach, -scene.support_normal) < 20.0, (seed, g.approach, scene.support_normal)
+        assert angle_deg(g.approach, -scene.support_normal) < 20.0, (
+            seed,
+            g.approach,
+            scene.support_normal,
+        )
         # the incline really moved it: closer to the incline's normal than to the vertical
         assert angle_deg(g.approach, -scene.support_normal) < angle_deg(g.approach, [0, 0, -1])
 
@@ -82,11 +95,15 @@ def test_paper_mode_closes_across_the_short_axis_and_minimises_J():
     # the approach until the hand clears the table (the paper checks nothing for collision)
     np.testing.assert_allclose(g.position, ell.center - g.depth_shift * g.approach, atol=1e-12)
     assert 0.0 <= g.depth_shift <= ROBOTIQ_2F85.finger_length
-    assert hand_clearance_above(g, scene.support_normal, 0.0) >= est.params.collision_clearance - 1e-9
+    assert (
+        hand_clearance_above(g, scene.support_normal, 0.0) >= est.params.collision_clearance - 1e-9
+    )
     # closing stays perpendicular to the long (tilt) axis
     assert abs(np.dot(g.closing, ell.R[:, 0])) < 1e-9
     # J(alpha) at the returned approach is the minimum over the yaw circle about the closing axis
-    nbr = scene.environment[ell.contains(scene.environment, inflate=est.params.neighbourhood_radius)]
+    nbr = scene.environment[
+        ell.contains(scene.environment, inflate=est.params.neighbourhood_radius)
+    ]
     u = g.approach
     v = np.cross(g.closing, u)
     alphas = np.linspace(0, 2 * np.pi, 361)
@@ -113,13 +130,19 @@ def test_approach_cone_is_honoured(half_angle):
 def test_unsatisfiable_cone_says_how_far_the_closest_was():
     scene = tabletop("box", seed=0)
     cone = ApproachCone(np.array([0.3, -0.2, 0.93]), np.radians(0.1))
-    with pytest.raises(GraspEstimationError, match=r"no candidate within the approach cone \(0\.1 deg.*closest feasible approach is [0-9.]+ deg away"):
+    with pytest.raises(
+        GraspEstimationError,
+        match=r"no candidate within the approach cone \(0\.1 deg.*closest feasible approach is [0-9.]+ deg away",
+    ):
         estimate(scene, approach_cone=cone)
 
 
 def test_object_wider_than_the_gripper():
     big = ellipsoid_surface([0.06, 0.06, 0.06], 2000, 0).points + [0.8, 0, 0.06]
-    with pytest.raises(GraspEstimationError, match=r"smallest width 0\.1[12]\d* m \+ margin 0\.01 m > opening 0\.085 m"):
+    with pytest.raises(
+        GraspEstimationError,
+        match=r"smallest width 0\.1[12]\d* m \+ margin 0\.01 m > opening 0\.085 m",
+    ):
         GraspEstimator(GraspEstimatorParams(gripper=ROBOTIQ_2F85)).estimate(big)
     # the AG-95 opens to 95 mm: still too narrow
     with pytest.raises(GraspEstimationError, match="opening 0.095 m of ag95"):
@@ -165,19 +188,24 @@ def test_tilted_hand_over_a_bottle_closes_across_its_neck(seed, sigma):
     g = estimate(scene)
     T = g.T_WG
     p, closing = T[:3, 3], T[:3, 0]
-    assert p[2] > BOTTLE["body_height"] + 0.01            # the pads are at the neck
+    assert p[2] > BOTTLE["body_height"] + 0.01  # the pads are at the neck
     n = np.cross(closing, [0.0, 0.0, 1.0])
     miss = abs((scene.X_WO[:3, 3] - p) @ n) / np.linalg.norm(n)  # closing line to the neck's axis
-    assert miss < BOTTLE["neck_radius"], miss     # the closing line passes through the neck
+    assert miss < BOTTLE["neck_radius"], miss  # the closing line passes through the neck
     assert not any(hand_hits(g, scene.environment).values())
 
 
 def test_a_bare_gripper_spec_is_accepted_as_params():
     scene = tabletop("can", seed=0)
-    a = GraspEstimator(ROBOTIQ_2F85, mode="paper").estimate(scene.target, scene.environment, X_WB=np.eye(4))
+    a = GraspEstimator(ROBOTIQ_2F85, mode="paper").estimate(
+        scene.target, scene.environment, X_WB=np.eye(4)
+    )
     b = estimate(scene, mode="paper")
     np.testing.assert_array_equal(a.T_WG, b.T_WG)
-    with pytest.raises(GraspEstimationError, match="params = 'robotiq' must be a GraspEstimatorParams or a GripperSpec"):
+    with pytest.raises(
+        GraspEstimationError,
+        match="params = 'robotiq' must be a GraspEstimatorParams or a GripperSpec",
+    ):
         GraspEstimator("robotiq")
 
 
@@ -228,7 +256,9 @@ def test_moving_the_scene_moves_the_grasp(seed, shift):
     est = GraspEstimator(GraspEstimatorParams(gripper=ROBOTIQ_2F85))
     g1 = est.estimate(scene.target, scene.environment, X_WB=np.eye(4))
     T = make_transform(random_rotation(seed), np.array(shift))
-    g2 = est.estimate(transform_points(T, scene.target), transform_points(T, scene.environment), X_WB=T)
+    g2 = est.estimate(
+        transform_points(T, scene.target), transform_points(T, scene.environment), X_WB=T
+    )
     # g2 must be T * (one of g1's best candidates); ties in cost may swap equals
     tied = [c for c in g1.candidates if abs(c.cost - g2.cost) < 1e-7]
     assert tied, (g1.cost, g2.cost)

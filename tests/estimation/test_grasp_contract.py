@@ -8,9 +8,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from egrasp_drake import AG95, ROBOTIQ_2F85, ApproachCone, GraspEstimationError, GraspEstimator, GraspEstimatorParams
+from egrasp_drake import (
+    AG95,
+    ROBOTIQ_2F85,
+    ApproachCone,
+    GraspEstimationError,
+    GraspEstimator,
+    GraspEstimatorParams,
+)
 from egrasp_drake.estimation.grasp import _same_grasp
-from egrasp_drake.estimation.synthetic import box_surface, drop_hidden_by_support, ellipsoid_surface, plane_patch
+from egrasp_drake.estimation.synthetic import (
+    box_surface,
+    drop_hidden_by_support,
+    ellipsoid_surface,
+    plane_patch,
+)
 from egrasp_drake.estimation.truth import make_scene
 
 from .scenes import CAMERA, OBJECTS, hand_clearance_above, tabletop
@@ -19,7 +31,9 @@ CLEARANCE = GraspEstimatorParams().collision_clearance
 
 
 def estimate(target, environment, gripper=ROBOTIQ_2F85, **kw):
-    return GraspEstimator(GraspEstimatorParams(gripper=gripper, **kw)).estimate(target, environment, np.eye(4))
+    return GraspEstimator(GraspEstimatorParams(gripper=gripper, **kw)).estimate(
+        target, environment, np.eye(4)
+    )
 
 
 def finger_volume_points(grasp, step=0.001):
@@ -51,13 +65,23 @@ def test_no_grasp_enters_the_true_support(name, sigma, incline):
 def test_a_cone_always_holds_its_axis(gripper):
     # an upright can, a cone of 1 degree about -z: the axis itself is a candidate
     scene = tabletop("can", seed=0)
-    g = estimate(scene.target, scene.environment, gripper=gripper, approach_cone=ApproachCone.from_above(1.0))
+    g = estimate(
+        scene.target, scene.environment, gripper=gripper, approach_cone=ApproachCone.from_above(1.0)
+    )
     for c in g.candidates:
         assert np.degrees(np.arccos(np.clip(-c.approach[2], -1, 1))) <= 1.0 + 1e-9
     # and a tilted cone's axis too
     axis = np.array([0.3, 0.0, -1.0])
-    g = estimate(scene.target, scene.environment, gripper=gripper, approach_cone=ApproachCone(axis, np.radians(1.0)))
-    assert np.degrees(np.arccos(np.clip(g.approach @ (axis / np.linalg.norm(axis)), -1, 1))) <= 1.0 + 1e-9
+    g = estimate(
+        scene.target,
+        scene.environment,
+        gripper=gripper,
+        approach_cone=ApproachCone(axis, np.radians(1.0)),
+    )
+    assert (
+        np.degrees(np.arccos(np.clip(g.approach @ (axis / np.linalg.norm(axis)), -1, 1)))
+        <= 1.0 + 1e-9
+    )
 
 
 @pytest.mark.parametrize("name", sorted(OBJECTS))
@@ -72,7 +96,9 @@ def test_ranked_candidates_are_distinct(name):
                 far = np.linalg.norm(a[:3, 3] - b[:3, 3]) >= 0.005
                 Rr = a[:3, :3].T @ b[:3, :3]
                 angle = np.degrees(np.arccos(np.clip(0.5 * (np.trace(Rr) - 1), -1, 1)))
-                flip = np.degrees(np.arccos(np.clip(0.5 * (-Rr[0, 0] - Rr[1, 1] + Rr[2, 2] - 1), -1, 1)))
+                flip = np.degrees(
+                    np.arccos(np.clip(0.5 * (-Rr[0, 0] - Rr[1, 1] + Rr[2, 2] - 1), -1, 1))
+                )
                 assert far or min(angle, flip) >= 5.0, (name, seed, i, j)
                 assert not _same_grasp(a, b)
 
@@ -87,7 +113,8 @@ def test_a_flat_plate_is_held_with_the_fingertips_just_above_the_table(seed, vie
     c, s = np.cos(yaw), np.sin(yaw)
     R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
     surf = box_surface([0.18, 0.05, 0.008], 4000, rng).transformed(
-        np.block([[R, np.array([[0.8], [0.1], [0.004]])], [np.zeros((1, 3)), np.ones((1, 1))]]))
+        np.block([[R, np.array([[0.8], [0.1], [0.004]])], [np.zeros((1, 3)), np.ones((1, 1))]])
+    )
     surf = drop_hidden_by_support(surf)
     if view == "single":
         surf = surf.visible_from(CAMERA)
@@ -95,9 +122,9 @@ def test_a_flat_plate_is_held_with_the_fingertips_just_above_the_table(seed, vie
     table = table[~((np.abs((table[:, :2] - [0.8, 0.1]) @ R[:2, :2]) <= [0.09, 0.025]).all(axis=1))]
     g = estimate(surf.points, table)
     low = hand_clearance_above(g, [0, 0, 1.0])
-    assert CLEARANCE - 1e-6 <= low <= CLEARANCE + 0.003, low         # the fingertips just above the table
+    assert CLEARANCE - 1e-6 <= low <= CLEARANCE + 0.003, low  # the fingertips just above the table
     tips = g.position + g.gripper.tip_offset * g.approach
-    assert tips[2] < 0.008                                           # the pads reach across its thickness
+    assert tips[2] < 0.008  # the pads reach across its thickness
     assert abs(g.closing @ (R @ [0, 1.0, 0])) > np.cos(np.radians(20))  # closing across its 50 mm
     assert g.width <= ROBOTIQ_2F85.max_opening
 
@@ -113,7 +140,9 @@ def test_a_pan_too_wide_for_the_stroke_is_held_by_its_handle(seed):
     x = np.arange(-0.5 * g.width, 0.5 * g.width, 5e-4)
     z = np.arange(-g.gripper.tip_offset, g.gripper.tip_offset, 1e-3)
     X, Z = np.meshgrid(x, z)
-    closing = np.column_stack((X.ravel(), np.zeros(X.size), Z.ravel())) @ g.T_WG[:3, :3].T + g.T_WG[:3, 3]
+    closing = (
+        np.column_stack((X.ravel(), np.zeros(X.size), Z.ravel())) @ g.T_WG[:3, :3].T + g.T_WG[:3, 3]
+    )
     assert handle.contains(closing).any() and not body.contains(closing).any()
 
 
@@ -123,47 +152,64 @@ def test_a_body_too_wide_with_no_part_to_hold_says_so():
     ball = ball[ball[:, 2] > 1e-3]
     table = plane_patch((0.8, 0.1, 0.0), (0, 0, 1), 0.6, 15000, rng)
     table = table[np.linalg.norm(table[:, :2] - [0.8, 0.1], axis=1) > 0.01]
-    with pytest.raises(GraspEstimationError, match=r"too wide for the gripper.*no collision-free grasp of any of its \d+ parts"):
+    with pytest.raises(
+        GraspEstimationError,
+        match=r"too wide for the gripper.*no collision-free grasp of any of its \d+ parts",
+    ):
         estimate(ball, table)
 
 
-@pytest.mark.parametrize("X_WB, needle", [
-    (np.full((4, 4), np.nan), "non-finite"),
-    (np.zeros((4, 4)), "last row"),
-    (np.diag([2.0, 2.0, 2.0, 1.0]), "not a rotation"),
-    (np.array([[1, 0.3, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]]), "not a rotation"),
-    (np.diag([1.0, 1.0, -1.0, 1.0]), "reflection"),
-    (np.block([[np.eye(3), np.array([[1e308], [0], [0]])], [np.zeros((1, 3)), np.ones((1, 1))]]), "translation"),
-])
+@pytest.mark.parametrize(
+    "X_WB, needle",
+    [
+        (np.full((4, 4), np.nan), "non-finite"),
+        (np.zeros((4, 4)), "last row"),
+        (np.diag([2.0, 2.0, 2.0, 1.0]), "not a rotation"),
+        (np.array([[1, 0.3, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]]), "not a rotation"),
+        (np.diag([1.0, 1.0, -1.0, 1.0]), "reflection"),
+        (
+            np.block(
+                [[np.eye(3), np.array([[1e308], [0], [0]])], [np.zeros((1, 3)), np.ones((1, 1))]]
+            ),
+            "translation",
+        ),
+    ],
+)
 def test_a_base_pose_that_is_not_a_rigid_transform_is_refused(X_WB, needle):
     scene = tabletop("can", seed=0)
     with pytest.raises(GraspEstimationError, match=needle):
         GraspEstimator(ROBOTIQ_2F85).estimate(scene.target, scene.environment, X_WB=X_WB)
 
 
-@pytest.mark.parametrize("changes, needle", [
-    (dict(housing=(np.nan, 0.07, 0.1)), "housing"),
-    (dict(housing=(0.09, 0.07)), "housing"),
-    (dict(min_opening=-0.001), "min_opening"),
-    (dict(min_opening=0.2), "min_opening"),
-    (dict(pad_width=np.nan), "pad_width"),
-])
+@pytest.mark.parametrize(
+    "changes, needle",
+    [
+        (dict(housing=(np.nan, 0.07, 0.1)), "housing"),
+        (dict(housing=(0.09, 0.07)), "housing"),
+        (dict(min_opening=-0.001), "min_opening"),
+        (dict(min_opening=0.2), "min_opening"),
+        (dict(pad_width=np.nan), "pad_width"),
+    ],
+)
 def test_a_gripper_spec_with_impossible_sizes_is_refused(changes, needle):
     with pytest.raises(ValueError, match=needle):
         ROBOTIQ_2F85.with_(**changes)
 
 
-@pytest.mark.parametrize("changes, needle", [
-    (dict(closing_step=0.0), "closing_step"),
-    (dict(closing_step=1e-6), "closing_step"),
-    (dict(num_candidates=2.5), "num_candidates"),
-    (dict(num_candidates=True), "num_candidates"),
-    (dict(theta0=np.nan), "theta0"),
-    (dict(sigma_d=-1.0), "sigma_d"),
-    (dict(yaw_samples=10_000), "yaw_samples"),
-    (dict(collision_clearance=np.inf), "collision_clearance"),
-    (dict(fit_method="magic"), "fit_method"),
-])
+@pytest.mark.parametrize(
+    "changes, needle",
+    [
+        (dict(closing_step=0.0), "closing_step"),
+        (dict(closing_step=1e-6), "closing_step"),
+        (dict(num_candidates=2.5), "num_candidates"),
+        (dict(num_candidates=True), "num_candidates"),
+        (dict(theta0=np.nan), "theta0"),
+        (dict(sigma_d=-1.0), "sigma_d"),
+        (dict(yaw_samples=10_000), "yaw_samples"),
+        (dict(collision_clearance=np.inf), "collision_clearance"),
+        (dict(fit_method="magic"), "fit_method"),
+    ],
+)
 def test_estimator_parameters_out_of_range_are_refused(changes, needle):
     with pytest.raises(GraspEstimationError, match=needle):
         GraspEstimator(ROBOTIQ_2F85, **changes)

@@ -23,14 +23,24 @@ def points_in_column(spec, R, origin, opening, points, inflate):
     space for the target too)."""
     local = (points - origin) @ R
     tip = spec.tip_offset
-    return int(np.sum((np.abs(local[:, 0]) <= 0.5 * opening + inflate) & (np.abs(local[:, 1]) <= 0.5 * spec.pad_width + inflate)
-                      & (local[:, 2] <= tip + inflate) & (local[:, 2] >= tip - spec.finger_length - inflate)))
+    return int(
+        np.sum(
+            (np.abs(local[:, 0]) <= 0.5 * opening + inflate)
+            & (np.abs(local[:, 1]) <= 0.5 * spec.pad_width + inflate)
+            & (local[:, 2] <= tip + inflate)
+            & (local[:, 2] >= tip - spec.finger_length - inflate)
+        )
+    )
 
 
 def lowest_corner(spec, R, origin, opening, normal, offset):
     centres, half = spec.hand_boxes([opening])
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
-    corners = (centres[0][:, None, :] + signs[None] * half[0][:, None, :]).reshape(-1, 3) @ R.T + origin
+    signs = np.array(
+        [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float
+    )
+    corners = (centres[0][:, None, :] + signs[None] * half[0][:, None, :]).reshape(
+        -1, 3
+    ) @ R.T + origin
     return float((corners @ normal + offset).min())
 
 
@@ -49,7 +59,7 @@ def test_a_hand_that_passes_holds_no_point_and_stays_above_the_plane(spec):
     hand = HandModel(spec, CLEARANCE)
     R, origins, openings = random_hands(rng, 400, spec)
     ok, why = hand.test(R, origins, openings, surroundings)
-    assert 20 < ok.sum() < 380, ok.sum()          # both verdicts occur: the test decides something
+    assert 20 < ok.sum() < 380, ok.sum()  # both verdicts occur: the test decides something
     for k in range(len(R)):
         inside = points_in_hand(spec, R[k], origins[k], openings[k], clutter, CLEARANCE)
         low = lowest_corner(spec, R[k], origins[k], openings[k], np.array([0, 0, 1.0]), 0.0)
@@ -69,7 +79,7 @@ def test_columns_make_what_rests_on_the_support_solid():
     hand = HandModel(ROBOTIQ_2F85, CLEARANCE)
     # a hand from the side, closing downwards (its housing clear of the table): both fingers
     # pass through the column, the upper one at 7.3 cm, just below the point
-    x, z = np.array([0.0, 0.0, -1.0]), np.array([1.0, 0.0, 0.0])          # closing down, approach along +x
+    x, z = np.array([0.0, 0.0, -1.0]), np.array([1.0, 0.0, 0.0])  # closing down, approach along +x
     R = np.column_stack((x, np.cross(z, x), z))
     opening = 0.04
     # the left finger sits at x_G = -(o/2 + t/2): in W, +z by that much above the origin
@@ -99,18 +109,22 @@ def test_free_shift_is_the_deepest_passing_depth():
     assert ok[found].all()
     # 0.5 mm deeper (when below s_hi) the hand no longer passes: s is the deepest free depth
     deeper = found & (s < s_hi - 5e-4)
-    ok2, _ = hand.test(R[deeper], moved[deeper] + 5e-4 * R[deeper][:, :, 2], openings[deeper], surroundings)
+    ok2, _ = hand.test(
+        R[deeper], moved[deeper] + 5e-4 * R[deeper][:, :, 2], openings[deeper], surroundings
+    )
     assert not ok2.any()
     # and none is free where free_shift says so: at every 2 mm on [s_lo, s_hi]
     for k in np.flatnonzero(~found)[:40]:
         for d in np.arange(s_lo[k], s_hi[k] + 1e-9, 0.002):
-            assert not hand.test(R[k][None], (origins[k] + d * R[k][:, 2])[None], [openings[k]], surroundings)[0][0]
+            assert not hand.test(
+                R[k][None], (origins[k] + d * R[k][:, 2])[None], [openings[k]], surroundings
+            )[0][0]
 
 
 def test_an_approach_from_the_far_side_of_the_support_is_refused():
     hand = HandModel(ROBOTIQ_2F85, CLEARANCE)
     surroundings = Surroundings(np.zeros((0, 3)), np.zeros(0), np.array([0.0, 0.0, 1.0]), 0.0)
-    up = np.column_stack(([1.0, 0, 0], [0, -1.0, 0], [0, 0, 1.0]))          # approach +z: from below
+    up = np.column_stack(([1.0, 0, 0], [0, -1.0, 0], [0, 0, 1.0]))  # approach +z: from below
     ok, why = hand.test(up[None], np.array([[0.0, 0.0, 0.5]]), [0.05], surroundings)
     assert not ok[0] and "far side" in why[0]
 
@@ -121,14 +135,20 @@ def test_noise_of_the_support_is_explained_but_a_low_obstacle_is_not():
     table = plane_patch((0, 0, 0), (0, 0, 1), 0.4, 40000, rng)
     table[:, 2] += rng.normal(scale=sigma, size=len(table))
     # an 8 mm high plate (below 4 sigma = 12 mm, the band) 5 cm away, seen with the same noise
-    plate = np.column_stack((rng.uniform(0.04, 0.09, 800), rng.uniform(-0.03, 0.03, 800), np.full(800, 0.008)))
+    plate = np.column_stack(
+        (rng.uniform(0.04, 0.09, 800), rng.uniform(-0.03, 0.03, 800), np.full(800, 0.008))
+    )
     plate[:, 2] += rng.normal(scale=sigma, size=len(plate))
-    target = np.column_stack((rng.uniform(-0.02, 0.02, 500), rng.uniform(-0.02, 0.02, 500), rng.uniform(0, 0.05, 500)))
+    target = np.column_stack(
+        (rng.uniform(-0.02, 0.02, 500), rng.uniform(-0.02, 0.02, 500), rng.uniform(0, 0.05, 500))
+    )
     s = Surroundings.from_cloud(np.concatenate((table, plate)), target=target, clearance=CLEARANCE)
     assert s.has_plane and abs(s.noise - sigma) < 0.001 and s.band >= 4 * 0.002
-    near_plate = (s.points[:, 0] > 0.035) & (s.points[:, 0] < 0.095) & (np.abs(s.points[:, 1]) < 0.035)
-    assert near_plate.sum() > 50                 # the plate is kept, as columns
-    assert (~near_plate).sum() < 20              # the table's own noise is not
+    near_plate = (
+        (s.points[:, 0] > 0.035) & (s.points[:, 0] < 0.095) & (np.abs(s.points[:, 1]) < 0.035)
+    )
+    assert near_plate.sum() > 50  # the plate is kept, as columns
+    assert (~near_plate).sum() < 20  # the table's own noise is not
     # a hand whose fingertips would go down beside the target onto the plate cannot
     hand = HandModel(ROBOTIQ_2F85, CLEARANCE)
     down = np.column_stack(([0.0, 1.0, 0], [1.0, 0, 0], [0, 0, -1.0]))
@@ -152,7 +172,7 @@ def test_many_points_without_a_support_keep_every_occupied_cell():
 def test_support_fit_ignores_a_taller_neighbour_and_refits_to_the_table():
     rng = np.random.default_rng(4)
     table = plane_patch((0, 0, 0.7), (0, 0, 1), 0.4, 3000, rng)
-    box_top = plane_patch((0.1, 0, 0.82), (0, 0, 1), 0.12, 6000, rng)     # more points than the table
+    box_top = plane_patch((0.1, 0, 0.82), (0, 0, 1), 0.12, 6000, rng)  # more points than the table
     target = rng.uniform([-0.03, -0.03, 0.7], [0.03, 0.03, 0.76], size=(400, 3))
     fit = fit_support(np.concatenate((table, box_top)), (0, 0, 1), target)
     assert fit is not None

@@ -18,7 +18,9 @@ def test_builtin_modes_are_the_ellipsoid_estimator():
 
 
 def test_unknown_method_names_the_known_ones():
-    with pytest.raises(GraspEstimationError, match="unknown grasp method 'gpd'; known: adaptive, paper"):
+    with pytest.raises(
+        GraspEstimationError, match="unknown grasp method 'gpd'; known: adaptive, paper"
+    ):
         make_method("gpd", AG95)
 
 

@@ -45,7 +45,9 @@ def test_gaussian_noise_reproducible_and_pure(cloud):
     assert a is not cloud and a.dtype == np.float64
     # A Generator is used as is (so one can be threaded through a trial).
     g1, g2 = np.random.default_rng(9), np.random.default_rng(9)
-    np.testing.assert_array_equal(add_gaussian_noise(cloud, 0.01, g1), add_gaussian_noise(cloud, 0.01, g2))
+    np.testing.assert_array_equal(
+        add_gaussian_noise(cloud, 0.01, g1), add_gaussian_noise(cloud, 0.01, g2)
+    )
     zero = add_gaussian_noise(cloud, 0.0, seed=1)
     np.testing.assert_array_equal(zero, cloud)
     assert zero is not cloud
@@ -71,7 +73,9 @@ def test_stereo_sigma_formula():
     assert s1 == pytest.approx(0.08 / (f * 0.095))
     assert stereo_depth_sigma(2.0, f) == pytest.approx(4 * s1)
     z = np.array([[0.5, 1.0], [1.5, 2.0]])
-    np.testing.assert_allclose(stereo_depth_sigma(z, f, baseline=0.05, subpixel=0.1), z**2 * 0.1 / (f * 0.05))
+    np.testing.assert_allclose(
+        stereo_depth_sigma(z, f, baseline=0.05, subpixel=0.1), z**2 * 0.1 / (f * 0.05)
+    )
     with pytest.raises(EgraspError, match="focal_px"):
         stereo_depth_sigma(1.0, 0.0)
 

@@ -17,8 +17,11 @@ o3d = pytest.importorskip("open3d")
 
 #: (suffix, write_point_cloud keyword arguments)
 FORMATS = {
-    "binary.ply": {}, "ascii.ply": {"write_ascii": True},
-    "binary.pcd": {}, "ascii.pcd": {"write_ascii": True}, "compressed.pcd": {"compressed": True},
+    "binary.ply": {},
+    "ascii.ply": {"write_ascii": True},
+    "binary.pcd": {},
+    "ascii.pcd": {"write_ascii": True},
+    "compressed.pcd": {"compressed": True},
 }
 
 
@@ -78,7 +81,11 @@ def test_the_command_line_says_truncated_and_exits_2(tmp_path, capsys):
 def _ply(fmt: str, body: bytes, vertices: int, faces_first: bool) -> bytes:
     vertex = f"element vertex {vertices}\nproperty float x\nproperty float y\nproperty float z\n"
     face = "element face 2\nproperty list uchar int vertex_indices\n"
-    header = f"ply\nformat {fmt} 1.0\n" + (face + vertex if faces_first else vertex + face) + "end_header\n"
+    header = (
+        f"ply\nformat {fmt} 1.0\n"
+        + (face + vertex if faces_first else vertex + face)
+        + "end_header\n"
+    )
     return header.encode() + body
 
 
@@ -91,7 +98,9 @@ def test_variable_rows_before_the_vertices_are_walked(tmp_path, order):
     p.write_bytes(_ply(fmt, faces + verts, 3, faces_first=True))
     assert check_point_file(p) == 3
     p.write_bytes(_ply(fmt, faces + verts[:-4], 3, faces_first=True))
-    with pytest.raises(PointCloudError, match="declares 3 vertices, which need 62 bytes .* only 58"):
+    with pytest.raises(
+        PointCloudError, match="declares 3 vertices, which need 62 bytes .* only 58"
+    ):
         check_point_file(p)
 
 
@@ -103,6 +112,8 @@ def test_other_suffixes_and_garbage(tmp_path):
     (tmp_path / "h.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\n")
     with pytest.raises(PointCloudError, match="no complete header"):
         check_point_file(tmp_path / "h.ply")
-    (tmp_path / "r.pcd").write_bytes(b"FIELDS x y z\nSIZE 4 4 4\nWIDTH 2\nHEIGHT 1\nPOINTS 2\nDATA ascii\n1 2 3\n4 5\n")
+    (tmp_path / "r.pcd").write_bytes(
+        b"FIELDS x y z\nSIZE 4 4 4\nWIDTH 2\nHEIGHT 1\nPOINTS 2\nDATA ascii\n1 2 3\n4 5\n"
+    )
     with pytest.raises(PointCloudError, match="row 2 of its 2 points has 2 values"):
         check_point_file(tmp_path / "r.pcd")

@@ -13,7 +13,12 @@ from egrasp_drake import ROBOTIQ_2F85, GraspEstimator, GraspEstimatorParams
 from egrasp_drake.estimation.camera import CameraIntrinsics, backproject_depth
 from egrasp_drake.estimation.frames import transform_points
 from egrasp_drake.estimation.synthetic import ellipsoid_surface
-from egrasp_drake.systems.drake_values import (depth_image, from_point_cloud, label_image, to_point_cloud)
+from egrasp_drake.systems.drake_values import (
+    depth_image,
+    from_point_cloud,
+    label_image,
+    to_point_cloud,
+)
 from egrasp_drake.systems.grasp_systems import EllipsoidGraspSystem, GraspOutcome
 from egrasp_drake.systems.perception import TargetExtractionParams, TargetExtractionSystem
 
@@ -52,7 +57,11 @@ def extraction_context(system, depth, labels=None):
 
 def test_label_extraction_matches_layer_one_and_geometry():
     depth, labels, top = box_on_table_images()
-    system = TargetExtractionSystem(TargetExtractionParams(K, target_label=BOX_LABEL, environment_voxel=0.0, environment_stride=1))
+    system = TargetExtractionSystem(
+        TargetExtractionParams(
+            K, target_label=BOX_LABEL, environment_voxel=0.0, environment_stride=1
+        )
+    )
     ctx = extraction_context(system, depth, labels)
     target = from_point_cloud(system.GetOutputPort("target_cloud").Eval(ctx))
     env = from_point_cloud(system.GetOutputPort("environment_cloud").Eval(ctx))
@@ -71,7 +80,11 @@ def test_label_extraction_matches_layer_one_and_geometry():
 def test_prompt_pixel_extraction_and_its_errors():
     depth, _, top = box_on_table_images()
     v, u = np.argwhere(top)[len(np.argwhere(top)) // 2]
-    system = TargetExtractionSystem(TargetExtractionParams(K, prompt_pixel=(int(u), int(v)), environment_voxel=0.0, environment_stride=1))
+    system = TargetExtractionSystem(
+        TargetExtractionParams(
+            K, prompt_pixel=(int(u), int(v)), environment_voxel=0.0, environment_stride=1
+        )
+    )
     ctx = extraction_context(system, depth)
     target = from_point_cloud(system.GetOutputPort("target_cloud").Eval(ctx))
     assert target.shape[0] == top.sum()
@@ -81,12 +94,16 @@ def test_prompt_pixel_extraction_and_its_errors():
     assert "support plane" in on_table.GetOutputPort("status").Eval(ctx)
     assert from_point_cloud(on_table.GetOutputPort("target_cloud").Eval(ctx)).shape[0] == 0
     outside = TargetExtractionSystem(TargetExtractionParams(K, prompt_pixel=(500, 2)))
-    assert "outside the 160x120 image" in outside.GetOutputPort("status").Eval(extraction_context(outside, depth))
+    assert "outside the 160x120 image" in outside.GetOutputPort("status").Eval(
+        extraction_context(outside, depth)
+    )
 
 
 def test_empty_view_and_missing_label_are_reported():
     system = TargetExtractionSystem(TargetExtractionParams(K, target_label=BOX_LABEL))
-    ctx = extraction_context(system, np.zeros((K.height, K.width), np.float32), np.zeros((K.height, K.width)))
+    ctx = extraction_context(
+        system, np.zeros((K.height, K.width), np.float32), np.zeros((K.height, K.width))
+    )
     assert system.GetOutputPort("status").Eval(ctx).startswith("empty view")
     depth, _, _ = box_on_table_images()
     ctx = extraction_context(system, depth)  # no label image connected
@@ -100,8 +117,12 @@ def test_gaussian_noise_on_target_points_is_seeded():
     params = dict(target_label=BOX_LABEL, gaussian_sigma=0.01, environment_voxel=0.0)
     a = TargetExtractionSystem(TargetExtractionParams(K, seed=3, **params))
     b = TargetExtractionSystem(TargetExtractionParams(K, seed=3, **params))
-    ta = from_point_cloud(a.GetOutputPort("target_cloud").Eval(extraction_context(a, depth, labels)))
-    tb = from_point_cloud(b.GetOutputPort("target_cloud").Eval(extraction_context(b, depth, labels)))
+    ta = from_point_cloud(
+        a.GetOutputPort("target_cloud").Eval(extraction_context(a, depth, labels))
+    )
+    tb = from_point_cloud(
+        b.GetOutputPort("target_cloud").Eval(extraction_context(b, depth, labels))
+    )
     np.testing.assert_array_equal(ta, tb)
     # sigma within 15 % (about 1000 points per axis)
     assert 0.0085 < np.std(ta[:, 2]) < 0.0115
@@ -128,7 +149,9 @@ def test_grasp_system_matches_the_estimator():
     ctx = grasp_context(system, scene.target, scene.environment, X_WB)
     outcome = system.GetOutputPort("grasp").Eval(ctx)
     assert isinstance(outcome, GraspOutcome) and outcome.error == ""
-    expect = GraspEstimator(params).estimate(f32(scene.target), f32(scene.environment), X_WB=X_WB.GetAsMatrix4())
+    expect = GraspEstimator(params).estimate(
+        f32(scene.target), f32(scene.environment), X_WB=X_WB.GetAsMatrix4()
+    )
     np.testing.assert_allclose(outcome.grasp.T_WG, expect.T_WG, atol=1e-12)
     X_WG = system.GetOutputPort("X_WG").Eval(ctx)
     np.testing.assert_allclose(X_WG.GetAsMatrix4(), expect.T_WG, atol=1e-12)
@@ -152,7 +175,9 @@ def test_diagram_from_images_to_grasp():
     d = builder.AddSystem(ConstantValueSource(AbstractValue.Make(depth_image(depth))))
     lab = builder.AddSystem(ConstantValueSource(AbstractValue.Make(label_image(labels))))
     pose = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_WC)))
-    ext = builder.AddSystem(TargetExtractionSystem(TargetExtractionParams(K, target_label=BOX_LABEL)))
+    ext = builder.AddSystem(
+        TargetExtractionSystem(TargetExtractionParams(K, target_label=BOX_LABEL))
+    )
     est = builder.AddSystem(EllipsoidGraspSystem(GraspEstimatorParams(gripper=ROBOTIQ_2F85)))
     builder.Connect(d.get_output_port(), ext.GetInputPort("depth_image"))
     builder.Connect(lab.get_output_port(), ext.GetInputPort("label_image"))

@@ -12,7 +12,13 @@ from egrasp_drake.systems.pick import PickController, PickParams
 from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.validation import LOOK_DISTANCE, GraspValidator
 
-from .test_pick_controller import HOME, Runner, make, scene_and_grasp, validator  # noqa: F401 (fixtures)
+from .test_pick_controller import (  # noqa: F401 (fixtures)
+    HOME,
+    Runner,
+    make,
+    scene_and_grasp,
+    validator,
+)
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +29,9 @@ def planner():
 
 def look(planner, points, q=HOME):
     ctx = planner.CreateDefaultContext()
-    planner.GetInputPort("target_cloud").FixValue(ctx, to_point_cloud(points) if len(points) else PointCloud(0))
+    planner.GetInputPort("target_cloud").FixValue(
+        ctx, to_point_cloud(points) if len(points) else PointCloud(0)
+    )
     planner.GetInputPort("arm.position_measured").FixValue(ctx, q)
     return planner.GetOutputPort("look_positions").Eval(ctx)
 
@@ -44,8 +52,11 @@ def test_a_far_target_gets_a_look_that_centres_it_from_close_by(planner):
     dist = np.linalg.norm(to_target)
     assert LOOK_DISTANCE[0] - 1e-3 <= dist <= LOOK_DISTANCE[1] + 1e-3
     angle = np.degrees(np.arccos(to_target @ X_WC.rotation().matrix()[:, 2] / dist))
-    assert angle < 3.5   # the gaze constraint's tolerance is 3 deg
-    q_lo, q_hi = v.plant.GetPositionLowerLimits()[v.arm_q_index], v.plant.GetPositionUpperLimits()[v.arm_q_index]
+    assert angle < 3.5  # the gaze constraint's tolerance is 3 deg
+    q_lo, q_hi = (
+        v.plant.GetPositionLowerLimits()[v.arm_q_index],
+        v.plant.GetPositionUpperLimits()[v.arm_q_index],
+    )
     assert np.all(q >= q_lo - 1e-6) and np.all(q <= q_hi + 1e-6)
 
 

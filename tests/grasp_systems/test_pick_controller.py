@@ -13,7 +13,9 @@ from egrasp_drake.systems.validation import GraspValidator
 
 from ..estimation.scenes import tabletop
 
-HOME = np.array([-0.2873, -1.7599, 1.8843, -2.1156, -1.4507, 2.879])  # sim/tabletop.yaml's observation pose
+HOME = np.array(
+    [-0.2873, -1.7599, 1.8843, -2.1156, -1.4507, 2.879]
+)  # sim/tabletop.yaml's observation pose
 
 
 @pytest.fixture(scope="module")
@@ -24,12 +26,19 @@ def validator():
 @pytest.fixture(scope="module")
 def scene_and_grasp(validator):
     scene = tabletop("box", seed=3, xy=(0.85, 0.05))
-    grasp = GraspEstimator(GraspEstimatorParams(gripper=ROBOTIQ_2F85)).estimate(scene.target, scene.environment)
+    grasp = GraspEstimator(GraspEstimatorParams(gripper=ROBOTIQ_2F85)).estimate(
+        scene.target, scene.environment
+    )
     return scene, grasp, validator.validate(grasp, scene.environment, q_seed=HOME)
 
 
-def make(controller: PickController, outcome: GraspOutcome, validation, perception: str = "",
-         opening: float = 0.085):
+def make(
+    controller: PickController,
+    outcome: GraspOutcome,
+    validation,
+    perception: str = "",
+    opening: float = 0.085,
+):
     ctx = controller.CreateDefaultContext()
     controller.GetInputPort("arm.position_measured").FixValue(ctx, HOME)
     controller.GetInputPort("gripper.state_measured").FixValue(ctx, [opening, 0.0])
@@ -57,8 +66,10 @@ class Runner:
 def test_failures_before_motion_are_reported_and_the_arm_holds(validator, scene_and_grasp):
     scene, grasp, validation = scene_and_grasp
     c = PickController(6)
-    for outcome, perception, stage in ((GraspOutcome(None, "object too wide"), "", "estimation"),
-                                       (GraspOutcome(grasp), "empty view: no valid depth pixels", "perception")):
+    for outcome, perception, stage in (
+        (GraspOutcome(None, "object too wide"), "", "estimation"),
+        (GraspOutcome(grasp), "empty view: no valid depth pixels", "perception"),
+    ):
         ctx = make(c, outcome, validation, perception)
         status = Runner(c, ctx).to(0.2)
         assert status.stage == "failed" and status.failed_stage == stage
@@ -100,7 +111,9 @@ def test_plan_realises_the_validated_joint_targets_and_the_lift_profile(validato
     assert z[-1, 2] - z[0, 2] == pytest.approx(p.lift_height, abs=0.005)
     # the gripper opens to the planned width, then closes at the close stage
     run.to(T["descend"] + 0.05)
-    assert c.GetOutputPort("gripper.position").Eval(ctx)[0] == pytest.approx(min(0.085, status.grasp.width))
+    assert c.GetOutputPort("gripper.position").Eval(ctx)[0] == pytest.approx(
+        min(0.085, status.grasp.width)
+    )
     run.to(T["close"] + 0.05)
     assert c.GetOutputPort("gripper.position").Eval(ctx)[0] == 0.0
 

@@ -63,6 +63,8 @@ def test_a_very_noisy_plate_is_not_grasped_through_its_table(mode):
     # below the table; with two refits the plane stayed 2.4-2.9 mm low and the paper mode's
     # fingers went 1 mm into the true table (seed 101, found by bench_truth.py on seeds 100-102)
     scene = make_scene("plate", "full", 0.015, "table", 101)
-    grasp = GraspEstimator(ROBOTIQ_2F85, mode=mode).estimate(scene.target_cloud, scene.environment, scene.X_WB)
+    grasp = GraspEstimator(ROBOTIQ_2F85, mode=mode).estimate(
+        scene.target_cloud, scene.environment, scene.X_WB
+    )
     verdict = GraspJudge(scene, ROBOTIQ_2F85).judge(grasp.T_WG, grasp.width)
     assert not verdict.support_hit, verdict.reason

@@ -19,7 +19,9 @@ def validator():
 
 
 def estimate(scene):
-    return GraspEstimator(GraspEstimatorParams(gripper=ROBOTIQ_2F85)).estimate(scene.target, scene.environment)
+    return GraspEstimator(GraspEstimatorParams(gripper=ROBOTIQ_2F85)).estimate(
+        scene.target, scene.environment
+    )
 
 
 def grasp_frame_pose(v: GraspValidator, q_arm) -> RigidTransform:
@@ -43,17 +45,28 @@ def test_reachable_grasp_passes_and_the_joint_solutions_realise_it(validator, na
     p = validator.params
     # forward kinematics of the three solutions: grasp, 10 cm back along the approach, 20 cm up
     Xg = grasp_frame_pose(validator, result.q_grasp)
-    assert np.linalg.norm(Xg.translation() - X.translation()) <= p.position_tolerance * np.sqrt(3) + 1e-6
-    assert angle(Xg.rotation().matrix(), X.rotation().matrix()) <= np.degrees(p.orientation_tolerance) + 1e-3
+    assert (
+        np.linalg.norm(Xg.translation() - X.translation())
+        <= p.position_tolerance * np.sqrt(3) + 1e-6
+    )
+    assert (
+        angle(Xg.rotation().matrix(), X.rotation().matrix())
+        <= np.degrees(p.orientation_tolerance) + 1e-3
+    )
     Xp = grasp_frame_pose(validator, result.q_pregrasp)
     expect_pre = X.translation() - p.pregrasp_distance * X.rotation().matrix()[:, 2]
     # pregrasp and lift are held to 5x the grasp's position tolerance, per axis
     assert np.all(np.abs(Xp.translation() - expect_pre) <= 5 * p.position_tolerance + 1e-6)
     Xl = grasp_frame_pose(validator, result.q_lift)
-    assert np.all(np.abs(Xl.translation() - (X.translation() + [0, 0, p.lift_height])) <= 5 * p.position_tolerance + 1e-6)
+    assert np.all(
+        np.abs(Xl.translation() - (X.translation() + [0, 0, p.lift_height]))
+        <= 5 * p.position_tolerance + 1e-6
+    )
     # the chosen pose is the candidate's, or the candidate turned half a turn about its approach
     cand = result.grasp
-    np.testing.assert_allclose(cand.approach, estimate(scene).candidates[result.index].approach, atol=1e-9)
+    np.testing.assert_allclose(
+        cand.approach, estimate(scene).candidates[result.index].approach, atol=1e-9
+    )
     lo = validator.plant.GetPositionLowerLimits()[validator.arm_q_index]
     hi = validator.plant.GetPositionUpperLimits()[validator.arm_q_index]
     for q in (result.q_pregrasp, result.q_grasp, result.q_lift):
@@ -64,7 +77,9 @@ def test_unreachable_target_is_rejected_with_a_reason(validator):
     scene = tabletop("can", seed=0, xy=(2.0, 0.0))
     result = validator.validate(estimate(scene), scene.environment)
     assert not result.ok and result.grasp is None
-    assert result.reports and all("out of reach" in r.reason for r in result.reports), result.summary()
+    assert result.reports and all("out of reach" in r.reason for r in result.reports), (
+        result.summary()
+    )
 
 
 def test_a_low_ceiling_over_the_target_blocks_the_lift(validator):
@@ -76,7 +91,10 @@ def test_a_low_ceiling_over_the_target_blocks_the_lift(validator):
     blocked = validator.validate(grasp, env)
     assert free.ok
     assert not blocked.ok, blocked.summary()
-    assert all("only in collision" in r.reason or "from the environment" in r.reason for r in blocked.reports), blocked.summary()
+    assert all(
+        "only in collision" in r.reason or "from the environment" in r.reason
+        for r in blocked.reports
+    ), blocked.summary()
 
 
 def test_the_table_becomes_one_box_with_its_top_on_the_plane(validator):
@@ -103,7 +121,11 @@ def test_validator_system_matches_the_validator(validator):
     env32 = from_point_cloud(to_point_cloud(scene.environment))
     expect = validator.validate(grasp, env32, q_seed=validator.home)
     assert out.ok and expect.ok and out.index == expect.index
-    for a, b in ((out.q_pregrasp, expect.q_pregrasp), (out.q_grasp, expect.q_grasp), (out.q_lift, expect.q_lift)):
+    for a, b in (
+        (out.q_pregrasp, expect.q_pregrasp),
+        (out.q_grasp, expect.q_grasp),
+        (out.q_lift, expect.q_lift),
+    ):
         np.testing.assert_allclose(a, b, atol=1e-6)
     system.GetInputPort("grasp").FixValue(ctx, GraspOutcome(None, "nothing"))
     assert system.GetOutputPort("validation").Eval(ctx) is None

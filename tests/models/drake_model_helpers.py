@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.multibody.tree import PdControllerGains, PrismaticJoint, SpatialInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -44,7 +44,9 @@ def connect_gripper_controller(builder, plant, hand, gripper: M.GripperModel, op
     port, m) and the fingers' drives of ``hand``."""
     from egrasp_drake.systems.station import GripperOpeningCommand
 
-    cmd = builder.AddSystem(GripperOpeningCommand(gripper.max_opening, gripper.finger_speed, gripper.position_gain))
+    cmd = builder.AddSystem(
+        GripperOpeningCommand(gripper.max_opening, gripper.finger_speed, gripper.position_gain)
+    )
     builder.Connect(opening_port, cmd.get_input_port(0))
     builder.Connect(plant.get_state_output_port(hand), cmd.get_input_port(1))
     builder.Connect(cmd.get_output_port(), plant.get_desired_state_input_port(hand))
@@ -67,7 +69,9 @@ def shape_points(shape, n=48) -> np.ndarray:
         ring = np.stack([r * np.cos(phi), r * np.sin(phi), 0 * phi], axis=1)
         return np.concatenate([ring + [0, 0, L / 2], ring - [0, 0, L / 2]])
     u, v = np.meshgrid(np.linspace(0, np.pi, n // 2 + 1), phi)
-    sph = np.stack([np.sin(u) * np.cos(v), np.sin(u) * np.sin(v), np.cos(u)], axis=-1).reshape(-1, 3)
+    sph = np.stack([np.sin(u) * np.cos(v), np.sin(u) * np.sin(v), np.cos(u)], axis=-1).reshape(
+        -1, 3
+    )
     if isinstance(shape, Sphere):
         return shape.radius() * sph
     if isinstance(shape, Ellipsoid):
@@ -77,6 +81,7 @@ def shape_points(shape, n=48) -> np.ndarray:
         return np.concatenate([r * sph + [0, 0, L / 2], r * sph - [0, 0, L / 2]])
     if isinstance(shape, (Mesh, Convex)):
         import sys
+
         sys.path.insert(0, str(REPO / "models"))
         import generate_meshes
 
@@ -95,7 +100,9 @@ def body_bbox(plant, scene_graph, context, body, role="proximity"):
     pts = []
     for gid in inspector.GetGeometries(plant.GetBodyFrameIdOrThrow(body.index()), r):
         X_BG = inspector.GetPoseInFrame(gid)
-        pts.append(shape_points(inspector.GetShape(gid)) @ X_BG.rotation().matrix().T + X_BG.translation())
+        pts.append(
+            shape_points(inspector.GetShape(gid)) @ X_BG.rotation().matrix().T + X_BG.translation()
+        )
     pts = np.concatenate(pts)
     return pts.min(axis=0), pts.max(axis=0)
 
@@ -129,7 +136,11 @@ def gripper_opening(gripper: M.GripperModel, target_opening: float, seconds=1.0)
     centres, inner = {}, {}
     for side, sign in (("left", 1.0), ("right", -1.0)):
         body = plant.GetBodyByName(f"{side}_finger", hand)
-        (gid,) = [g for g in plant.GetCollisionGeometriesForBody(body) if inspector.GetName(g).endswith("pad")]
+        (gid,) = [
+            g
+            for g in plant.GetCollisionGeometriesForBody(body)
+            if inspector.GetName(g).endswith("pad")
+        ]
         X_WP = query.GetPoseInWorld(gid)
         t = inspector.GetShape(gid).width()
         centres[side] = X_WP.translation()
@@ -139,8 +150,9 @@ def gripper_opening(gripper: M.GripperModel, target_opening: float, seconds=1.0)
     return opening, mid_G, X_WG, X_WM, centres
 
 
-def rest_on_support(obj: M.ObjectModel, support="table", seconds=2.0, drop=0.001,
-                    time_step=M.CONTACT["time_step"]):
+def rest_on_support(
+    obj: M.ObjectModel, support="table", seconds=2.0, drop=0.001, time_step=M.CONTACT["time_step"]
+):
     """Drops ``obj`` from ``drop`` above its resting pose on the table top (or
     the inclined board's surface) and simulates.  Returns (X_W_start,
     X_W_end, end speed, wall time)."""
@@ -178,9 +190,15 @@ def _add_lifter(plant):
     """A 0.5 kg carrier on a PD-driven vertical prismatic joint from the world
     (weld a gripper to it); returns (its model instance, its body)."""
     lifter = plant.AddModelInstance("lifter")
-    carrier = plant.AddRigidBody("carrier", lifter, SpatialInertia.SolidBoxWithMass(0.5, 0.05, 0.05, 0.05))
-    joint = plant.AddJoint(PrismaticJoint("lift", plant.world_frame(), carrier.body_frame(), [0, 0, 1]))
-    plant.AddJointActuator("lift", joint, 2000.0).set_controller_gains(PdControllerGains(p=2e5, d=2e3))
+    carrier = plant.AddRigidBody(
+        "carrier", lifter, SpatialInertia.SolidBoxWithMass(0.5, 0.05, 0.05, 0.05)
+    )
+    joint = plant.AddJoint(
+        PrismaticJoint("lift", plant.world_frame(), carrier.body_frame(), [0, 0, 1])
+    )
+    plant.AddJointActuator("lift", joint, 2000.0).set_controller_gains(
+        PdControllerGains(p=2e5, d=2e3)
+    )
     return lifter, carrier
 
 
@@ -192,14 +210,22 @@ def _connect_lift(builder, plant, lifter, t_grasp, t_end, height, accel):
     pos = np.where(ts < t1, 0.5 * accel * ts**2, height - 0.5 * accel * (2 * t1 - ts) ** 2)
     vel = np.where(ts < t1, accel * ts, accel * (2 * t1 - ts))
     times = np.concatenate([[0.0], t_grasp + ts, [t_end + 1.0]])
-    lift = PiecewisePolynomial.CubicHermite(times, np.concatenate([[0], pos, [height]]).reshape(1, -1),
-                                            np.concatenate([[0], vel, [0]]).reshape(1, -1))
+    lift = PiecewisePolynomial.CubicHermite(
+        times,
+        np.concatenate([[0], pos, [height]]).reshape(1, -1),
+        np.concatenate([[0], vel, [0]]).reshape(1, -1),
+    )
     src = builder.AddSystem(TrajectorySource(lift, output_derivative_order=1))
     builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(lifter))
 
 
-def lift_with_floating_gripper(gripper: M.GripperModel, obj: M.ObjectModel, time_step=M.CONTACT["time_step"],
-                               accel=4.0, height=0.2):
+def lift_with_floating_gripper(
+    gripper: M.GripperModel,
+    obj: M.ObjectModel,
+    time_step=M.CONTACT["time_step"],
+    accel=4.0,
+    height=0.2,
+):
     """The gripper, pointing down and moved by a PD-driven vertical prismatic
     joint, closes on ``obj`` resting on the table (pads just below the top,
     housing clear of it), then lifts ``height`` with a bang-bang profile of
@@ -214,14 +240,19 @@ def lift_with_floating_gripper(gripper: M.GripperModel, obj: M.ObjectModel, time
     z_obj = obj.rest_height
     # G as low as the object allows with the housing 1 cm above its top.
     z_G = max(z_obj, obj.size[2] - (gripper.grasp_depth - gripper.housing[2]) + 0.01)
-    plant.WeldFrames(carrier.body_frame(), plant.GetFrameByName(gripper.mount_frame, hand),
-                     RigidTransform(RollPitchYaw(np.pi, 0, 0), [0, 0, z_G + gripper.grasp_depth]))
+    plant.WeldFrames(
+        carrier.body_frame(),
+        plant.GetFrameByName(gripper.mount_frame, hand),
+        RigidTransform(RollPitchYaw(np.pi, 0, 0), [0, 0, z_G + gripper.grasp_depth]),
+    )
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table))
     plant.Finalize()
     t_grasp, t_end = 1.0, 2.0
     _connect_lift(builder, plant, lifter, t_grasp, t_end, height, accel)
     q_open = 0.5 * gripper.max_opening
-    fingers = PiecewisePolynomial.ZeroOrderHold([0.0, 0.3, t_end + 1.0], np.array([[2 * q_open, 0.0, 0.0]]))
+    fingers = PiecewisePolynomial.ZeroOrderHold(
+        [0.0, 0.3, t_end + 1.0], np.array([[2 * q_open, 0.0, 0.0]])
+    )
     fsrc = builder.AddSystem(TrajectorySource(fingers))
     connect_gripper_controller(builder, plant, hand, gripper, fsrc.get_output_port())
     diagram = builder.Build()
@@ -245,8 +276,13 @@ def lift_with_floating_gripper(gripper: M.GripperModel, obj: M.ObjectModel, time
         sim.AdvanceTo(t)
         slip_max = max(slip_max, float(np.linalg.norm(p_GO() - r0)))
     wall = time.perf_counter() - t0
-    return dict(width=width, slip_end=float(np.linalg.norm(p_GO() - r0)), slip_max=slip_max,
-                lifted=float(body.EvalPoseInWorld(pc).translation()[2] - z_obj), wall=wall)
+    return dict(
+        width=width,
+        slip_end=float(np.linalg.norm(p_GO() - r0)),
+        slip_max=slip_max,
+        lifted=float(body.EvalPoseInWorld(pc).translation()[2] - z_obj),
+        wall=wall,
+    )
 
 
 def combined_mu(mu_a: float, mu_b: float) -> float:
@@ -255,8 +291,19 @@ def combined_mu(mu_a: float, mu_b: float) -> float:
     return 2.0 * mu_a * mu_b / (mu_a + mu_b)
 
 
-def hold_box(gripper: M.GripperModel, size=(0.05, 0.03, 0.03), mass=0.2, mu=0.8, grip_force=None,
-             tilt_deg=0.0, accel=4.0, height=0.2, hold=0.5, gravity=True, time_step=M.CONTACT["time_step"]):
+def hold_box(
+    gripper: M.GripperModel,
+    size=(0.05, 0.03, 0.03),
+    mass=0.2,
+    mu=0.8,
+    grip_force=None,
+    tilt_deg=0.0,
+    accel=4.0,
+    height=0.2,
+    hold=0.5,
+    gravity=True,
+    time_step=M.CONTACT["time_step"],
+):
     """The gripper, pointing down (its approach turned ``tilt_deg`` about
     y_G, so the closing axis is tilted as much from horizontal), on a carrier
     moved by a PD-driven vertical prismatic joint, closes on a box (size along
@@ -268,16 +315,26 @@ def hold_box(gripper: M.GripperModel, size=(0.05, 0.03, 0.03), mass=0.2, mu=0.8,
     the end of the squeeze to the end, m), ``slide_max``, ``normal`` (the
     mean normal force of the two pads on the box at the end of the squeeze,
     N), ``opening`` (m), ``load`` (m (g + accel), N)."""
-    from pydrake.geometry import AddCompliantHydroelasticProperties, AddContactMaterial, Box, ProximityProperties
+    from pydrake.geometry import (
+        AddCompliantHydroelasticProperties,
+        AddContactMaterial,
+        Box,
+        ProximityProperties,
+    )
     from pydrake.multibody.plant import CoulombFriction
 
     builder, plant, sg, parser = build(time_step)
     (hand,) = parser.AddModelsFromUrl(gripper.url)
     force = gripper.default_force if grip_force is None else float(grip_force)
     for joint in gripper.finger_joints:
-        plant.get_mutable_joint_actuator(plant.GetJointActuatorByName(joint, hand).index()).set_effort_limit(force)
+        plant.get_mutable_joint_actuator(
+            plant.GetJointActuatorByName(joint, hand).index()
+        ).set_effort_limit(force)
     lifter, carrier = _add_lifter(plant)
-    R_WG = RollPitchYaw(np.pi, 0, 0).ToRotationMatrix() @ RollPitchYaw(0, np.radians(tilt_deg), 0).ToRotationMatrix()
+    R_WG = (
+        RollPitchYaw(np.pi, 0, 0).ToRotationMatrix()
+        @ RollPitchYaw(0, np.radians(tilt_deg), 0).ToRotationMatrix()
+    )
     X_WG = RigidTransform(R_WG, [0, 0, 0.5])
     X_WM = X_WG @ RigidTransform([0, 0, -gripper.grasp_depth])
     plant.WeldFrames(carrier.body_frame(), plant.GetFrameByName(gripper.mount_frame, hand), X_WM)
@@ -310,13 +367,20 @@ def hold_box(gripper: M.GripperModel, size=(0.05, 0.03, 0.03), mass=0.2, mu=0.8,
     r0 = p_GO()
     contacts = plant.get_contact_results_output_port().Eval(pc)
     x_G = np.array(G.CalcPoseInWorld(pc).rotation().matrix()[:, 0])
-    normal = [abs(contacts.hydroelastic_contact_info(i).F_Ac_W().translational() @ x_G)
-              for i in range(contacts.num_hydroelastic_contacts())]
+    normal = [
+        abs(contacts.hydroelastic_contact_info(i).F_Ac_W().translational() @ x_G)
+        for i in range(contacts.num_hydroelastic_contacts())
+    ]
     opening = float(plant.GetPositions(pc, hand).sum())
     slide_max = 0.0
     for t in np.arange(t_grasp + 0.02, t_end + 1e-9, 0.02):
         sim.AdvanceTo(t)
         slide_max = max(slide_max, float(np.linalg.norm(p_GO() - r0)))
-    return dict(slide=float(np.linalg.norm(p_GO() - r0)), slide_max=slide_max,
-                normal=float(np.mean(normal)) if normal else 0.0, n_contacts=len(normal), opening=opening,
-                load=mass * ((9.81 if gravity else 0.0) + accel))
+    return dict(
+        slide=float(np.linalg.norm(p_GO() - r0)),
+        slide_max=slide_max,
+        normal=float(np.mean(normal)) if normal else 0.0,
+        n_contacts=len(normal),
+        opening=opening,
+        load=mass * ((9.81 if gravity else 0.0) + accel),
+    )

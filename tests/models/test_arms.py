@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from drake_model_helpers import fresh_parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_model_helpers import fresh_parser
 from egrasp_drake.systems import models as M
 
 
@@ -38,18 +38,25 @@ def test_elfin5_stretched_reach_is_straight_up():
 def test_elfin5_joint_origins_match_vendor_kinematics():
     plant, _, inst, _, pc = _arm(M.ELFIN5)
     expected = {  # joint i's frame in link i-1's frame
-        "joint1": ([0, 0, 0.22], [0, 0, 0]), "joint2": ([0, 0, 0], [np.pi / 2, 0, 0]),
-        "joint3": ([0, 0.38, 0], [np.pi, 0, np.pi / 2]), "joint4": ([0, 0, 0], [np.pi / 2, 0, np.pi / 2]),
-        "joint5": ([0, 0, 0.42], [-np.pi / 2, 0, 0]), "joint6": ([0, 0, 0], [np.pi / 2, 0, 0]),
+        "joint1": ([0, 0, 0.22], [0, 0, 0]),
+        "joint2": ([0, 0, 0], [np.pi / 2, 0, 0]),
+        "joint3": ([0, 0.38, 0], [np.pi, 0, np.pi / 2]),
+        "joint4": ([0, 0, 0], [np.pi / 2, 0, np.pi / 2]),
+        "joint5": ([0, 0, 0.42], [-np.pi / 2, 0, 0]),
+        "joint6": ([0, 0, 0], [np.pi / 2, 0, 0]),
     }
     from pydrake.math import RigidTransform, RollPitchYaw
 
     for name, (xyz, rpy) in expected.items():
         joint = plant.GetJointByName(name, inst)
         X = joint.frame_on_parent().GetFixedPoseInBodyFrame()
-        assert np.allclose(X.GetAsMatrix4(), RigidTransform(RollPitchYaw(rpy), xyz).GetAsMatrix4(), atol=1e-8), name
+        assert np.allclose(
+            X.GetAsMatrix4(), RigidTransform(RollPitchYaw(rpy), xyz).GetAsMatrix4(), atol=1e-8
+        ), name
         assert np.allclose(joint.revolute_axis(), [0, 0, 1])
-    assert np.allclose(plant.GetFrameByName("flange", inst).GetFixedPoseInBodyFrame().translation(), [0, 0, 0.1565])
+    assert np.allclose(
+        plant.GetFrameByName("flange", inst).GetFixedPoseInBodyFrame().translation(), [0, 0, 0.1565]
+    )
 
 
 @pytest.mark.parametrize("arm", list(M.ARMS.values()), ids=list(M.ARMS))
@@ -71,23 +78,33 @@ def test_long_reach_arm_reaches_about_1_3_m():
     # Zero pose: stretched along +x of base (DH: a2 + a3 forward, d4 + d6 sideways, d1 - d5 up).
     X = _flange(plant, inst, pc, np.zeros(6))
     dh = M.UR10_DH
-    assert np.allclose(X.translation(), [-(dh["a2"] + dh["a3"]), dh["d4"] + dh["d6"], dh["d1"] - dh["d5"]],
-                       atol=1e-6)
+    assert np.allclose(
+        X.translation(),
+        [-(dh["a2"] + dh["a3"]), dh["d4"] + dh["d6"], dh["d1"] - dh["d5"]],
+        atol=1e-6,
+    )
     # Wrist folded in line with the arm: shoulder-to-wrist-3 distance is the UR10's 1.3 m reach.
     shoulder = plant.GetJointByName("joint2", inst).frame_on_parent()
     wrist3 = plant.GetJointByName("joint6", inst).frame_on_parent()
     plant.SetPositions(pc, inst, [0, 0, 0, -np.pi / 2, 0, 0])
-    d = np.linalg.norm(wrist3.CalcPoseInWorld(pc).translation() - shoulder.CalcPoseInWorld(pc).translation())
+    d = np.linalg.norm(
+        wrist3.CalcPoseInWorld(pc).translation() - shoulder.CalcPoseInWorld(pc).translation()
+    )
     lateral = dh["d4"]
     reach = np.sqrt(d**2 - lateral**2)
     assert reach == pytest.approx(arm.reach, abs=0.005)
-    assert reach == pytest.approx(1.3, abs=0.01)     # the UR10's public reach
+    assert reach == pytest.approx(1.3, abs=0.01)  # the UR10's public reach
     # Targets of the paper's distance grid (up to 1.2 m horizontally, on a table) are reachable.
     flange_max = 0.0
     rng = np.random.default_rng(0)
     for q in rng.uniform(-np.pi, np.pi, (400, 6)):
-        flange_max = max(flange_max, np.linalg.norm(_flange(plant, inst, pc, q).translation()
-                                                    - shoulder.CalcPoseInWorld(pc).translation()))
+        flange_max = max(
+            flange_max,
+            np.linalg.norm(
+                _flange(plant, inst, pc, q).translation()
+                - shoulder.CalcPoseInWorld(pc).translation()
+            ),
+        )
     assert flange_max > 1.2, flange_max  # the grid's farthest targets, 1.2 m out
 
 
@@ -98,7 +115,9 @@ def test_no_self_collision_at_zero_and_home(arm):
         plant.SetPositions(pc, inst, q)
         query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(ctx))
         hits = query.ComputePointPairPenetration()
-        names = [(query.inspector().GetName(h.id_A), query.inspector().GetName(h.id_B)) for h in hits]
+        names = [
+            (query.inspector().GetName(h.id_A), query.inspector().GetName(h.id_B)) for h in hits
+        ]
         assert not names, f"{arm.name} at {q}: {names}"
     # home is in front of the base, flange pointing down
     X = _flange(plant, inst, pc, np.array(arm.home))

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from drake_model_helpers import body_bbox, fresh_parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_model_helpers import body_bbox, fresh_parser
 from egrasp_drake.systems import models as M
 
 
@@ -22,9 +22,11 @@ def test_d455_body_and_frames():
     assert np.allclose(hi - lo, c.size)
     assert sorted(c.size) == pytest.approx(sorted((0.124, 0.029, 0.026)))
     X_BD = plant.GetFrameByName(c.depth_frame, inst).GetFixedPoseInBodyFrame()
-    assert np.allclose(X_BD.rotation().matrix(), np.eye(3))  # optical axes = body axes: z forward, y down
+    assert np.allclose(
+        X_BD.rotation().matrix(), np.eye(3)
+    )  # optical axes = body axes: z forward, y down
     assert np.allclose(X_BD.translation(), c.depth_origin)
-    assert 0 < X_BD.translation()[2] < c.size[2] / 2       # just behind the front face
+    assert 0 < X_BD.translation()[2] < c.size[2] / 2  # just behind the front face
     X_BM = plant.GetFrameByName(c.mount_frame, inst).GetFixedPoseInBodyFrame()
     assert np.allclose(X_BM.translation(), [0, 0, -c.size[2] / 2])
     fx, fy = c.focal_lengths

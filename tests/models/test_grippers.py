@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from drake_model_helpers import fresh_parser, gripper_opening, lift_with_floating_gripper
 from pydrake.multibody.plant import MultibodyPlant
 
-from drake_model_helpers import fresh_parser, gripper_opening, lift_with_floating_gripper
 from egrasp_drake.systems import models as M
 
 GRIPPERS = list(M.GRIPPERS.values())
@@ -51,11 +51,15 @@ def test_model_matches_table(g):
         assert act.effort_limit() == g.default_force
         assert g.force_range[0] <= g.default_force <= g.force_range[1]
         assert act.has_controller()
-    mass = sum(plant.GetBodyByName(b, inst).default_mass() for b in ("base", "left_finger", "right_finger"))
+    mass = sum(
+        plant.GetBodyByName(b, inst).default_mass() for b in ("base", "left_finger", "right_finger")
+    )
     assert mass == pytest.approx(g.mass)
     G = plant.GetFrameByName(g.grasp_frame, inst)
     X = G.GetFixedPoseInBodyFrame()
-    assert np.allclose(X.translation(), [0, 0, g.grasp_depth]) and np.allclose(X.rotation().matrix(), np.eye(3))
+    assert np.allclose(X.translation(), [0, 0, g.grasp_depth]) and np.allclose(
+        X.rotation().matrix(), np.eye(3)
+    )
     assert g.tip_depth - g.grasp_depth == pytest.approx(0.5 * g.pad_length)
 
 
@@ -73,6 +77,6 @@ def test_geometry_is_the_estimators_gripper_spec(g):
 @pytest.mark.parametrize("g", GRIPPERS, ids=IDS)
 def test_holds_a_can_through_a_20cm_lift_at_4_m_s2(g, time_step):
     r = lift_with_floating_gripper(g, M.OBJECTS["can"], time_step=time_step)
-    assert r["width"] < M.OBJECTS["can"].size[0]          # squeezing
-    assert r["slip_max"] < 0.5e-3                          # measured ~0.01 mm
+    assert r["width"] < M.OBJECTS["can"].size[0]  # squeezing
+    assert r["slip_max"] < 0.5e-3  # measured ~0.01 mm
     assert r["lifted"] == pytest.approx(0.2, abs=1e-3)

@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pydrake.geometry import Role
+from drake_model_helpers import body_bbox, fresh_parser, rest_on_support
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_model_helpers import body_bbox, fresh_parser, rest_on_support
 from egrasp_drake.systems import models as M
 
 OBJECTS = list(M.OBJECTS.values())
@@ -17,8 +16,22 @@ IDS = list(M.OBJECTS)
 
 
 def test_registry_covers_the_paper():
-    for name in ("pen", "banana", "apple", "bottle", "can", "gamepad", "scissors", "glasses_case",
-                 "mobile_phone", "box", "tape", "glue", "cup", "mouse"):
+    for name in (
+        "pen",
+        "banana",
+        "apple",
+        "bottle",
+        "can",
+        "gamepad",
+        "scissors",
+        "glasses_case",
+        "mobile_phone",
+        "box",
+        "tape",
+        "glue",
+        "cup",
+        "mouse",
+    ):
         assert name in M.OBJECTS
         assert M.OBJECTS[name].url == f"package://egrasp_models/objects/{name}.sdf"
 
@@ -94,5 +107,11 @@ def test_environment_frames():
     assert M.TABLE.size[0] >= 1.5 and M.TABLE.size[1] >= 1.2
     inspector = sg.model_inspector()
     table = plant.GetBodyByName("table", insts["table"])
-    top_ids = [g for g in plant.GetCollisionGeometriesForBody(table) if inspector.GetName(g).endswith("top")]
-    assert inspector.GetProximityProperties(top_ids[0]).HasProperty("hydroelastic", "compliance_type")
+    top_ids = [
+        g
+        for g in plant.GetCollisionGeometriesForBody(table)
+        if inspector.GetName(g).endswith("top")
+    ]
+    assert inspector.GetProximityProperties(top_ids[0]).HasProperty(
+        "hydroelastic", "compliance_type"
+    )

@@ -8,10 +8,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from drake_model_helpers import REPO, fresh_parser
 from pydrake.multibody.parsing import PackageMap, Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from drake_model_helpers import REPO, fresh_parser
 from egrasp_drake.systems import models as M
 
 REMOTE = "drake" + "_models"  # spelled apart so this file does not match its own grep
@@ -64,24 +64,45 @@ def test_no_file_references_remote_models():
     pattern = "package://" + REMOTE
     for folder in ("egrasp_drake", "sim", "scripts", "notebooks", "benchmarks"):
         for path in (REPO / folder).rglob("*"):
-            if path.is_file() and path.suffix in {".py", ".sdf", ".urdf", ".xml", ".yaml", ".yml", ".dmd", ".ipynb"}:
+            if path.is_file() and path.suffix in {
+                ".py",
+                ".sdf",
+                ".urdf",
+                ".xml",
+                ".yaml",
+                ".yml",
+                ".dmd",
+                ".ipynb",
+            }:
                 if pattern in path.read_text(errors="ignore"):
                     offenders.append(path)
     assert not offenders, f"files referring to {REMOTE}: {offenders}"
 
 
 def _run(script, out):
-    subprocess.run([sys.executable, str(REPO / "models" / script), str(out)], check=True,
-                   capture_output=True, cwd=REPO)
+    subprocess.run(
+        [sys.executable, str(REPO / "models" / script), str(out)],
+        check=True,
+        capture_output=True,
+        cwd=REPO,
+    )
 
 
 def test_generate_meshes_reproduces_committed_objs(tmp_path):
     _run("generate_meshes.py", tmp_path)
     made = sorted(p.name for p in tmp_path.glob("*.obj"))
-    assert made == ["banana.obj", "gamepad.obj", "gamepad_body.obj", "gamepad_grip_left.obj", "gamepad_grip_right.obj",
-                    "scissors.obj"]
+    assert made == [
+        "banana.obj",
+        "gamepad.obj",
+        "gamepad_body.obj",
+        "gamepad_grip_left.obj",
+        "gamepad_grip_right.obj",
+        "scissors.obj",
+    ]
     for name in made:
-        assert (tmp_path / name).read_bytes() == (REPO / "models" / "meshes" / name).read_bytes(), name
+        assert (tmp_path / name).read_bytes() == (REPO / "models" / "meshes" / name).read_bytes(), (
+            name
+        )
 
 
 def test_generate_sdf_reproduces_committed_sdfs(tmp_path):
@@ -90,7 +111,8 @@ def test_generate_sdf_reproduces_committed_sdfs(tmp_path):
     assert made == sorted(M.MODEL_PATHS.values())
     for rel in made:
         assert (tmp_path / rel).read_bytes() == (REPO / "models" / rel).read_bytes(), (
-            f"{rel} differs from the generator's output: run `python models/generate_sdf.py`")
+            f"{rel} differs from the generator's output: run `python models/generate_sdf.py`"
+        )
 
 
 def test_plant_config_is_sap_hydroelastic():

@@ -13,7 +13,9 @@ REAL_RGBD = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "re
 def frame_path(index: int) -> Path:
     path = REAL_RGBD / f"uois_realsense_{index:02d}.npz"
     if not path.is_file():
-        pytest.skip(f"real RGB-D frames not found at {REAL_RGBD} (../shared/data is absent in a fresh clone)")
+        pytest.skip(
+            f"real RGB-D frames not found at {REAL_RGBD} (../shared/data is absent in a fresh clone)"
+        )
     return path
 
 

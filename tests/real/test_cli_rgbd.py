@@ -11,10 +11,23 @@ from .conftest import frame_path
 
 def test_cli_json_and_overlay(tmp_path, capsys):
     out = tmp_path / "grasp.png"
-    code = main(["estimate", "--rgbd", str(frame_path(0)), "--prompt", "540,360", "--json", "--overlay", str(out)])
+    code = main(
+        [
+            "estimate",
+            "--rgbd",
+            str(frame_path(0)),
+            "--prompt",
+            "540,360",
+            "--json",
+            "--overlay",
+            str(out),
+        ]
+    )
     assert code == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["inputs"]["segmenter"] == "region" and data["inputs"]["camera_pose"] == "table frame"
+    assert (
+        data["inputs"]["segmenter"] == "region" and data["inputs"]["camera_pose"] == "table frame"
+    )
     assert 0 < data["width"] <= 0.095 and out.stat().st_size > 10_000
     assert data["extraction"]["target_points"] > 500
 

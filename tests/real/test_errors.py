@@ -29,7 +29,9 @@ def test_mask_over_holes(frame):
 
 
 def test_prompt_on_the_table(frame):
-    with pytest.raises(PointCloudError, match=r"prompt pixel \(100, 450\) lies on the support plane"):
+    with pytest.raises(
+        PointCloudError, match=r"prompt pixel \(100, 450\) lies on the support plane"
+    ):
         estimate_from_frame(frame, (100, 450))
 
 
@@ -38,13 +40,17 @@ def test_prompt_on_empty_space(frame):
     with pytest.raises(PointCloudError, match=r"no valid depth .* outside \[0.1, 2\] m"):
         estimate_from_frame(frame, (int(far[1]), int(far[0])))
     v, u = np.argwhere(frame.depth == 0)[len(np.argwhere(frame.depth == 0)) // 2]
-    window = frame.depth[max(0, v - 6): v + 7, max(0, u - 6): u + 7]
+    window = frame.depth[max(0, v - 6) : v + 7, max(0, u - 6) : u + 7]
     if (window == 0).all():
         with pytest.raises(PointCloudError, match="no return"):
             estimate_from_frame(frame, (int(u), int(v)))
-    with pytest.raises(PointCloudError, match=r"prompt pixel \(700, 10\) is outside the 640x480 image"):
+    with pytest.raises(
+        PointCloudError, match=r"prompt pixel \(700, 10\) is outside the 640x480 image"
+    ):
         estimate_from_frame(frame, (700, 10))
-    with pytest.raises(PointCloudError, match=r"prompt box \(0, 440, 200, 479\) holds \d+ valid depth pixels"):
+    with pytest.raises(
+        PointCloudError, match=r"prompt box \(0, 440, 200, 479\) holds \d+ valid depth pixels"
+    ):
         estimate_from_frame(frame, Prompt(box=(0, 440, 200, 479)))
 
 

@@ -12,15 +12,33 @@ torch = pytest.importorskip("torch")
 
 from egrasp_drake.estimation.errors import PointCloudError  # noqa: E402
 from egrasp_drake.estimation.rgbd import estimate_from_frame, load_rgbd  # noqa: E402
-from egrasp_drake.estimation.segmentation import PlaneClusterSegmenter, Prompt, make_segmenter  # noqa: E402
-from egrasp_drake.learning.mobilesam import (MobileSAMConfig, MobileSAMSegmenter, build_mobile_sam,  # noqa: E402
-                                             load_mobile_sam)
+from egrasp_drake.estimation.segmentation import (  # noqa: E402
+    PlaneClusterSegmenter,
+    Prompt,
+    make_segmenter,
+)
+from egrasp_drake.learning.mobilesam import (
+    MobileSAMConfig,
+    MobileSAMSegmenter,
+    build_mobile_sam,  # noqa: E402
+    load_mobile_sam,
+)
 
 from .conftest import frame_path  # noqa: E402
 
-TINY = MobileSAMConfig(img_size=256, embed_dims=(16, 32, 40, 320), depths=(1, 1, 1, 1), num_heads=(1, 2, 2, 4),
-                       window_sizes=(7, 7, 7, 7), num_classes=0, prompt_embed_dim=32, decoder_mlp_dim=64,
-                       decoder_heads=2, iou_head_hidden_dim=32, mask_in_chans=4)
+TINY = MobileSAMConfig(
+    img_size=256,
+    embed_dims=(16, 32, 40, 320),
+    depths=(1, 1, 1, 1),
+    num_heads=(1, 2, 2, 4),
+    window_sizes=(7, 7, 7, 7),
+    num_classes=0,
+    prompt_embed_dim=32,
+    decoder_mlp_dim=64,
+    decoder_heads=2,
+    iou_head_hidden_dim=32,
+    mask_in_chans=4,
+)
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +60,9 @@ def test_real_architecture_state_dict_round_trip(tmp_path):
     assert n("prompt_encoder.") == 6220 + 256
     assert n("mask_decoder.") == 4_058_340
     assert "image_encoder.layers.1.blocks.0.attn.attention_biases" in state
-    assert "image_encoder.neck.3.bias" in state and "prompt_encoder.mask_downscaling.6.weight" in state
+    assert (
+        "image_encoder.neck.3.bias" in state and "prompt_encoder.mask_downscaling.6.weight" in state
+    )
     path = tmp_path / "mobile_sam.pt"
     torch.save(state, path)
     loaded = load_mobile_sam(path)
@@ -52,7 +72,9 @@ def test_real_architecture_state_dict_round_trip(tmp_path):
     bad = {k: v for k, v in state.items() if not k.startswith("mask_decoder.iou")}
     bad["extra.weight"] = torch.zeros(1)
     torch.save(bad, tmp_path / "bad.pt")
-    with pytest.raises(PointCloudError, match=r"does not fit the architecture: \d+ missing keys .*iou"):
+    with pytest.raises(
+        PointCloudError, match=r"does not fit the architecture: \d+ missing keys .*iou"
+    ):
         load_mobile_sam(tmp_path / "bad.pt")
     with pytest.raises(PointCloudError, match="not found; download mobile_sam.pt"):
         load_mobile_sam(tmp_path / "absent.pt")
@@ -85,12 +107,23 @@ def test_mobilesam_segmenter_in_the_frame_pipeline(tiny_checkpoint, monkeypatch)
     # untrained weights give no useful mask: stand in logits from the plane segmenter's mask
     ref = PlaneClusterSegmenter().segment(frame, Prompt(point=(540, 360))).mask
     real_predict = seg.model.predict
-    monkeypatch.setattr(seg.model, "predict", lambda rgb, point=None, box=None: (
-        real_predict(rgb, point=point, box=box)[0][:1] * 0 + np.where(ref, 1.0, -1.0)[None], np.array([0.9])))
+    monkeypatch.setattr(
+        seg.model,
+        "predict",
+        lambda rgb, point=None, box=None: (
+            real_predict(rgb, point=point, box=box)[0][:1] * 0 + np.where(ref, 1.0, -1.0)[None],
+            np.array([0.9]),
+        ),
+    )
     fg = estimate_from_frame(frame, (540, 360), segmenter=seg)
     assert fg.segmentation.backend == "mobilesam" and fg.segmentation.score == pytest.approx(0.9)
     assert 0 < fg.grasp.width <= 0.095
-    monkeypatch.setattr(seg.model, "predict", lambda rgb, point=None, box=None: (
-        -np.ones((1,) + frame.shape), np.array([0.1])))
-    with pytest.raises(PointCloudError, match=r"MobileSAM found no target at the pixel \(540, 360\)"):
+    monkeypatch.setattr(
+        seg.model,
+        "predict",
+        lambda rgb, point=None, box=None: (-np.ones((1,) + frame.shape), np.array([0.1])),
+    )
+    with pytest.raises(
+        PointCloudError, match=r"MobileSAM found no target at the pixel \(540, 360\)"
+    ):
         seg.segment(frame, Prompt(point=(540, 360)))

@@ -42,8 +42,14 @@ def test_replay_source_through_the_perception_and_grasp_systems():
     outcome = est.GetOutputPort("grasp").Eval(est.GetMyContextFromRoot(ctx))
     assert outcome.grasp is not None, outcome.error
     # the direct pipeline with the same segmenter, parameters and camera pose
-    direct = estimate_from_frame(frame, Prompt(point=PROMPT), segmenter=params.make_segmenter(),
-                                 method=GraspEstimator(), T_WC=T_WC, params=params.extraction_params())
+    direct = estimate_from_frame(
+        frame,
+        Prompt(point=PROMPT),
+        segmenter=params.make_segmenter(),
+        method=GraspEstimator(),
+        T_WC=T_WC,
+        params=params.extraction_params(),
+    )
     target = from_point_cloud(ext.GetOutputPort("target_cloud").Eval(ext.GetMyContextFromRoot(ctx)))
     assert target.shape == direct.target.shape
     np.testing.assert_allclose(target, direct.target, atol=1e-5)  # the PointCloud port is float32

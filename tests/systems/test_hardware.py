@@ -11,7 +11,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from egrasp_drake.systems.camera_sources import (
-    CameraSourceError, RealSenseCameraSource, ReplayCameraSource, load_rgbd_frame)
+    CameraSourceError,
+    RealSenseCameraSource,
+    ReplayCameraSource,
+    load_rgbd_frame,
+)
 from egrasp_drake.systems.hardware import make_sim_driver
 from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.station import SIM_ONLY_PORTS, make_station, station_port_sizes
@@ -42,8 +46,13 @@ def test_hardware_and_simulated_stations_have_the_same_controller_ports(hw_scena
     hw = station_port_sizes(make_station(hw_scenario, hardware=True))
     sim_common = {k: v for k, v in sim.items() if k.split(".")[-1] not in SIM_ONLY_PORTS}
     assert hw == sim_common
-    assert {"arm.position": ("in", 6), "gripper.position": ("in", 1), "arm.position_measured": ("out", 6),
-            "arm.state_estimated": ("out", 12), "gripper.state_measured": ("out", 2)}.items() <= hw.items()
+    assert {
+        "arm.position": ("in", 6),
+        "gripper.position": ("in", 1),
+        "arm.position_measured": ("out", 6),
+        "arm.state_estimated": ("out", 12),
+        "gripper.state_measured": ("out", 2),
+    }.items() <= hw.items()
 
 
 def test_hardware_station_drives_the_simulated_driver_over_memq_lcm(hw_scenario):
@@ -65,16 +74,20 @@ def test_hardware_station_drives_the_simulated_driver_over_memq_lcm(hw_scenario)
     sim.AdvanceTo(0.02)
     receiver = driver.GetSubsystemByName("arm.command_receiver")
     rc = receiver.GetMyContextFromRoot(ctx)
-    assert np.allclose(receiver.GetOutputPort("position").Eval(rc), q_cmd)          # the command arrived
+    assert np.allclose(receiver.GetOutputPort("position").Eval(rc), q_cmd)  # the command arrived
     wsg = driver.GetSubsystemByName("gripper.command_receiver")
-    assert wsg.GetOutputPort("position").Eval(wsg.GetMyContextFromRoot(ctx))[0] == pytest.approx(0.03)
-    assert wsg.GetOutputPort("force_limit").Eval(wsg.GetMyContextFromRoot(ctx))[0] == s.gripper.force()
+    assert wsg.GetOutputPort("position").Eval(wsg.GetMyContextFromRoot(ctx))[0] == pytest.approx(
+        0.03
+    )
+    assert (
+        wsg.GetOutputPort("force_limit").Eval(wsg.GetMyContextFromRoot(ctx))[0] == s.gripper.force()
+    )
 
     sim.AdvanceTo(1.5)
     q_sim = driver.GetOutputPort("arm.position_measured").Eval(dc)
     q_hw = hw.GetOutputPort("arm.position_measured").Eval(hc)
-    assert np.abs(q_sim - q_cmd).max() < 1e-3                                       # the robot moved there
-    assert np.allclose(q_hw, q_sim, atol=1e-5)                                      # and reported it
+    assert np.abs(q_sim - q_cmd).max() < 1e-3  # the robot moved there
+    assert np.allclose(q_hw, q_sim, atol=1e-5)  # and reported it
     x_hw = hw.GetOutputPort("arm.state_estimated").Eval(hc)
     assert np.allclose(x_hw, driver.GetOutputPort("arm.state_estimated").Eval(dc), atol=1e-4)
     g_hw = hw.GetOutputPort("gripper.state_measured").Eval(hc)
@@ -134,7 +147,7 @@ def test_replay_source_plays_the_real_realsense_frames():
             assert np.array_equal(depth, data["depth"])
             assert np.array_equal(rgb[:, :, :3], data["rgb"])
         valid = depth > 0
-        assert 0.8 < valid.mean() < 0.99                        # real sensor holes (README: 8-10 %)
+        assert 0.8 < valid.mean() < 0.99  # real sensor holes (README: 8-10 %)
         assert 0.3 < np.median(depth[valid]) < 2.0
 
 
@@ -160,5 +173,7 @@ def test_realsense_source_explains_what_is_missing():
 
 def test_missing_camera_source_is_a_clear_error(hw_scenario):
     hw_scenario.hardware.cameras.clear()
-    with pytest.raises(CameraSourceError, match=r"camera 'camera' has no source: add hardware\.cameras\.camera"):
+    with pytest.raises(
+        CameraSourceError, match=r"camera 'camera' has no source: add hardware\.cameras\.camera"
+    ):
         make_station(hw_scenario, hardware=True)

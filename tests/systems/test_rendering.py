@@ -41,13 +41,13 @@ def test_rendered_depth_of_a_known_box_matches_its_geometry_within_1mm(box_scene
     s, station, ctx, depth, X_WC = box_scene
     K = camera_intrinsics(s, "top")
     assert depth.shape == K.shape == (480, 848)
-    assert np.allclose(X_WC.rotation().col(2), [0, 0, -1])          # looking straight down
+    assert np.allclose(X_WC.rotation().col(2), [0, 0, -1])  # looking straight down
     z_cam = X_WC.translation()[2]
     assert z_cam == pytest.approx(0.6 - (M.D455.depth_origin[2] + 0.5 * M.D455.size[2]))
     # every pixel is the box top (z_cam - 0.05) or the table (z_cam), to 1 mm
     top = np.abs(depth - (z_cam - BOX.size[2])) < 1e-3
     table = np.abs(depth - z_cam) < 1e-3
-    assert (top | table).mean() > 0.995                               # the rest: edge pixels
+    assert (top | table).mean() > 0.995  # the rest: edge pixels
     # the top face, back-projected to the world, has the box's footprint
     pts_C = backproject_depth(np.where(top, depth, 0.0), K)
     pts_W = pts_C @ X_WC.rotation().matrix().T + X_WC.translation()
@@ -68,7 +68,9 @@ def test_label_image_separates_every_object():
     xy = [(0.15, 0.15), (0.15, -0.15), (0.35, 0.0), (0.45, 0.2), (0.45, -0.2), (0.2, 0.0)]
     text = "".join(
         f"  - {{name: obj_{n}, model: {n}, pose: {{base_frame: table, translation: [{x}, {y}, "
-        f"{M.OBJECTS[n].rest_height}]}}}}\n" for n, (x, y) in zip(names, xy))
+        f"{M.OBJECTS[n].rest_height}]}}}}\n"
+        for n, (x, y) in zip(names, xy)
+    )
     s = fixed_camera_scenario(text)
     station = make_station(s)
     ctx = station.CreateDefaultContext()
@@ -80,7 +82,7 @@ def test_label_image_separates_every_object():
     seen = set()
     for n in names:
         body = plant.GetBodyByName(n, plant.GetModelInstanceByName(f"obj_{n}"))
-        mask = label == int(body.index())         # MultibodyPlant labels each body by its index
+        mask = label == int(body.index())  # MultibodyPlant labels each body by its index
         assert mask.sum() > 200, n
         # its pixels back-project onto the object (within its bounding box)
         pts_C = backproject_depth(np.where(mask, depth, 0.0), K)
@@ -111,7 +113,7 @@ def test_depth_noise_is_seeded_and_noise_off_is_exact():
     db = b.GetOutputPort("top.depth_image").Eval(cb).data[:, :, 0].copy()
     assert db.dtype == np.float32
     valid = db > 0
-    assert 0.9 < valid.mean() < 0.995                   # the model's dropout
+    assert 0.9 < valid.mean() < 0.995  # the model's dropout
     err = (db - da)[valid]
     assert 0.0002 < err.std() < 0.005 and abs(err.mean()) < 0.0005
     again = b.GetOutputPort("top.depth_image").Eval(b.CreateDefaultContext()).data[:, :, 0]

@@ -20,8 +20,10 @@ from .conftest import SIM
 def expected_ports(s, sim=True):
     a, g = s.arm.name, s.gripper.name
     ports = {
-        f"{a}.position": ("in", 6), f"{g}.position": ("in", 1),
-        f"{a}.position_measured": ("out", 6), f"{a}.state_estimated": ("out", 12),
+        f"{a}.position": ("in", 6),
+        f"{g}.position": ("in", 1),
+        f"{a}.position_measured": ("out", 6),
+        f"{a}.state_estimated": ("out", 12),
         f"{g}.state_measured": ("out", 2),
     }
     for c in s.cameras:
@@ -49,7 +51,9 @@ def test_station_exports_exactly_the_design_ports(name, tabletop):
     plant = station.GetSubsystemByName("plant")
     cfg = s.plant_config
     assert plant.time_step() == cfg.time_step == M.CONTACT["time_step"] == 0.005
-    assert cfg.sap_near_rigid_threshold == M.CONTACT["sap_near_rigid_threshold"] == 0.1   # docs/simulation.md
+    assert (
+        cfg.sap_near_rigid_threshold == M.CONTACT["sap_near_rigid_threshold"] == 0.1
+    )  # docs/simulation.md
     assert plant.get_discrete_contact_approximation().name == "kSap"
     assert plant.get_contact_model().name == "kHydroelasticWithFallback"
 
@@ -72,7 +76,7 @@ def test_commanded_arm_position_is_reached(name, tabletop):
     ctx = _run(station, s, q_cmd, 0.05, 1.5)
     q = station.GetOutputPort(f"{s.arm.name}.position_measured").Eval(ctx)
     x = station.GetOutputPort(f"{s.arm.name}.state_estimated").Eval(ctx)
-    assert np.abs(q - q_cmd).max() < 1e-3           # measured: < 1e-5 rad after 1.5 s
+    assert np.abs(q - q_cmd).max() < 1e-3  # measured: < 1e-5 rad after 1.5 s
     assert np.allclose(x[:6], q) and np.abs(x[6:]).max() < 1e-2
 
 
@@ -105,7 +109,9 @@ def test_grip_force_sets_the_finger_effort_limit():
     s = load_scenario(text, source="force.yaml")
     plant = make_station(s).GetSubsystemByName("plant")
     g = plant.GetModelInstanceByName("gripper")
-    assert [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices(g)] == [120, 120]
+    assert [
+        plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices(g)
+    ] == [120, 120]
 
 
 def test_X_WC_is_the_optical_frame_and_matches_the_sensor(tabletop):
@@ -121,10 +127,17 @@ def test_X_WC_is_the_optical_frame_and_matches_the_sensor(tabletop):
     cam = s.cameras[0]
     X_FC = X_WF.inverse() @ X_WC
     expected = cam.pose.GetDeterministicValue() @ RigidTransform(
-        [M.D455.depth_origin[0], M.D455.depth_origin[1], M.D455.depth_origin[2] + 0.5 * M.D455.size[2]])
+        [
+            M.D455.depth_origin[0],
+            M.D455.depth_origin[1],
+            M.D455.depth_origin[2] + 0.5 * M.D455.size[2],
+        ]
+    )
     assert np.allclose(X_FC.GetAsMatrix4(), expected.GetAsMatrix4(), atol=1e-9)
     # eye-in-hand: looking along the approach direction, toed in 10 degrees
-    assert np.degrees(np.arccos(X_WC.rotation().col(2) @ X_WF.rotation().col(2))) == pytest.approx(10, abs=1e-6)
+    assert np.degrees(np.arccos(X_WC.rotation().col(2) @ X_WF.rotation().col(2))) == pytest.approx(
+        10, abs=1e-6
+    )
 
 
 def test_objects_start_at_the_scenario_placement_and_can_be_moved(tabletop):

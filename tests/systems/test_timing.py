@@ -17,8 +17,6 @@ from egrasp_drake.systems.station import make_station
 from .conftest import SIM
 
 
-
-
 def run(name, camera: str, seconds=2.0):
     s = load_scenario(SIM / f"{name}.yaml")
     if camera == "none":
@@ -30,15 +28,17 @@ def run(name, camera: str, seconds=2.0):
     builder.AddSystem(station)
     grabber = None
     if camera == "on":
-        from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
         from pydrake.common.value import Value
+        from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
 
         class Grabber(LeafSystem):
             def __init__(self, fps):
                 super().__init__()
-                self.inputs = [self.DeclareAbstractInputPort("rgb", Value(ImageRgba8U())),
-                               self.DeclareAbstractInputPort("depth", Value(ImageDepth32F())),
-                               self.DeclareAbstractInputPort("label", Value(ImageLabel16I()))]
+                self.inputs = [
+                    self.DeclareAbstractInputPort("rgb", Value(ImageRgba8U())),
+                    self.DeclareAbstractInputPort("depth", Value(ImageDepth32F())),
+                    self.DeclareAbstractInputPort("label", Value(ImageLabel16I())),
+                ]
                 self.n = 0
                 self.DeclarePeriodicPublishEvent(1.0 / fps, 0.0, self._grab)
 
@@ -69,7 +69,9 @@ def run(name, camera: str, seconds=2.0):
 def test_timing_and_objects_at_rest(name):
     for camera in ("none", "off", "on"):
         s, station, sc, plant, build, wall, frames = run(name, camera)
-        print(f"\n{name} camera {camera}: build {build:.3f} s, 2 s sim at 5 ms {wall:.3f} s wall, {frames} frames")
+        print(
+            f"\n{name} camera {camera}: build {build:.3f} s, 2 s sim at 5 ms {wall:.3f} s wall, {frames} frames"
+        )
     from egrasp_drake.systems.scenario import sample_placements
 
     X0 = sample_placements(s)["target"]

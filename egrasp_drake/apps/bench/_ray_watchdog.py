@@ -27,7 +27,7 @@ def _stat(pid: int):
             text = f.read()
     except OSError:
         return None
-    fields = text[text.rindex(")") + 2:].split()   # (the name in parentheses may hold spaces)
+    fields = text[text.rindex(")") + 2 :].split()  # (the name in parentheses may hold spaces)
     if fields[0] == "Z":
         return None
     return int(fields[1]), fields[19]
@@ -70,9 +70,9 @@ def main(driver: int, temp_dir: str) -> None:
     while True:
         ready, _, _ = select.select([sys.stdin], [], [], 0.5)
         if ready and not os.read(sys.stdin.fileno(), 1024):
-            break                      # EOF: the driver is done or dead
+            break  # EOF: the driver is done or dead
         seen.update(_ray_processes(driver, temp_dir, seen))
-    seen.update(_ray_processes(driver, temp_dir, seen))   # (and what they started since)
+    seen.update(_ray_processes(driver, temp_dir, seen))  # (and what they started since)
     for pid, started in seen.items():
         st = _stat(pid)
         if st is not None and st[1] == started:

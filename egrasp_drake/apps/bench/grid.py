@@ -41,9 +41,9 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
 
 from ...estimation.errors import EgraspError
 from ...yaml_io import YamlError, brief, load_yaml
@@ -76,7 +76,7 @@ class Trial:
     method: str
     object: str
     bin: DistanceBin
-    noise: float          # sigma, m
+    noise: float  # sigma, m
     index: int
     placement_seed: int
     noise_seed: int
@@ -106,7 +106,7 @@ def _mm(noise: float) -> str:
 def derive_seed(*parts) -> int:
     """A seed in [0, 2**31) from ``parts`` (stable across runs, machines and Python versions)."""
     h = hashlib.sha256("\x1f".join(str(p) for p in parts).encode()).digest()
-    return int.from_bytes(h[:8], "little") % (2 ** 31)
+    return int.from_bytes(h[:8], "little") % (2**31)
 
 
 @dataclass
@@ -114,13 +114,13 @@ class Grid:
     """A benchmark grid (see the module docstring)."""
 
     name: str
-    scenario: str                      # resolved: a file path, or a name in sim/
+    scenario: str  # resolved: a file path, or a name in sim/
     trials: int
     objects: list[str]
     distances: list[DistanceBin]
-    noise: list[float]                 # sigmas, m
+    noise: list[float]  # sigmas, m
     methods: list[str] = field(default_factory=lambda: ["adaptive"])
-    success_height: float = SUCCESS_HEIGHT     # (the defaults: egrasp_drake.apps.success)
+    success_height: float = SUCCESS_HEIGHT  # (the defaults: egrasp_drake.apps.success)
     lift_height: float = LIFT_HEIGHT
     lift_peak_acceleration: float = LIFT_PEAK_ACCELERATION
     hold_time: float = HOLD_TIME
@@ -135,9 +135,16 @@ class Grid:
         return [(o, b, n) for o in self.objects for b in self.distances for n in self.noise]
 
     def trial(self, method: str, obj: str, bin: DistanceBin, noise: float, index: int) -> Trial:
-        return Trial(self.name, method, obj, bin, noise, index,
-                     placement_seed=derive_seed(self.seed, "placement", obj, bin.name, index),
-                     noise_seed=derive_seed(self.seed, "noise", cell_name(obj, bin.name, noise), index))
+        return Trial(
+            self.name,
+            method,
+            obj,
+            bin,
+            noise,
+            index,
+            placement_seed=derive_seed(self.seed, "placement", obj, bin.name, index),
+            noise_seed=derive_seed(self.seed, "noise", cell_name(obj, bin.name, noise), index),
+        )
 
     def iter_trials(self, methods: list[str], trials: int | None = None) -> Iterator[Trial]:
         """Every trial, one at a time (a grid of 10^9 trials is never held in
@@ -162,7 +169,9 @@ class Grid:
         """How many trials :meth:`iter_trials` yields (without making them)."""
         return (self.trials if trials is None else trials) * len(self.cells()) * len(methods)
 
-    def count_stored(self, done: set[tuple[str, str, int]], methods: list[str], trials: int | None = None) -> int:
+    def count_stored(
+        self, done: set[tuple[str, str, int]], methods: list[str], trials: int | None = None
+    ) -> int:
         """How many of those trials are among ``done`` ((method, cell, index) keys)."""
         n = self.trials if trials is None else trials
         cells = {cell_name(o, b.name, s) for o, b, s in self.cells()}
@@ -180,7 +189,9 @@ class Grid:
         d = dataclasses.asdict(self)
         for k in ("trials", "methods", "source"):
             d.pop(k)
-        if d["free_space"] == "simulated":   # (the reference: the fingerprints of grids of before the key)
+        if (
+            d["free_space"] == "simulated"
+        ):  # (the reference: the fingerprints of grids of before the key)
             d.pop("free_space")
         d["scenario_text"] = _scenario_text(self.scenario)
         return d
@@ -205,9 +216,21 @@ def _scenario_text(scenario: str) -> str:
 # loading
 
 _KEYS = {
-    "name": str, "scenario": str, "trials": int, "methods": list, "objects": list, "distances": list,
-    "noise_mm": list, "success_height": float, "lift_height": float, "lift_peak_acceleration": float,
-    "hold_time": float, "seed": int, "distractors_follow_bin": bool, "observe": str, "free_space": str,
+    "name": str,
+    "scenario": str,
+    "trials": int,
+    "methods": list,
+    "objects": list,
+    "distances": list,
+    "noise_mm": list,
+    "success_height": float,
+    "lift_height": float,
+    "lift_peak_acceleration": float,
+    "hold_time": float,
+    "seed": int,
+    "distractors_follow_bin": bool,
+    "observe": str,
+    "free_space": str,
 }
 _REQUIRED = ("name", "scenario", "trials", "objects", "distances", "noise_mm")
 
@@ -221,7 +244,9 @@ def resolve_grid_path(path_or_name: str | Path) -> Path:
     if p.parent == Path(".") and named.exists():
         return named
     known = sorted(q.stem for q in GRID_DIR.glob("*.yaml"))
-    raise GridError(f"grid {str(path_or_name)!r}: file not found (grids in {GRID_DIR}: {', '.join(known)})")
+    raise GridError(
+        f"grid {str(path_or_name)!r}: file not found (grids in {GRID_DIR}: {', '.join(known)})"
+    )
 
 
 def load_grid(path_or_name: str | Path, *, check_names: bool = True) -> Grid:
@@ -238,12 +263,16 @@ def load_grid(path_or_name: str | Path, *, check_names: bool = True) -> Grid:
     return grid_from_dict(raw, src, base_dir=path.parent, check_names=check_names)
 
 
-def grid_from_dict(raw, src: str = "<grid>", base_dir: Path | None = None, check_names: bool = True) -> Grid:
+def grid_from_dict(
+    raw, src: str = "<grid>", base_dir: Path | None = None, check_names: bool = True
+) -> Grid:
     def fail(key, msg):
         raise GridError(f"{src}: key '{key}': {msg}")
 
     if not isinstance(raw, dict):
-        raise GridError(f"{src}: expected a mapping of grid keys ({', '.join(_KEYS)}), got {type(raw).__name__}")
+        raise GridError(
+            f"{src}: expected a mapping of grid keys ({', '.join(_KEYS)}), got {type(raw).__name__}"
+        )
     for k in raw:
         if k not in _KEYS:
             fail(str(k)[:80], f"unknown key; known keys: {', '.join(_KEYS)}")
@@ -283,7 +312,10 @@ def grid_from_dict(raw, src: str = "<grid>", base_dir: Path | None = None, check
 
         for i, o in enumerate(objects):
             if o not in M.OBJECTS:
-                fail(f"objects[{i}]", f"unknown object {brief(o)}; known: {', '.join(sorted(M.OBJECTS))}")
+                fail(
+                    f"objects[{i}]",
+                    f"unknown object {brief(o)}; known: {', '.join(sorted(M.OBJECTS))}",
+                )
         check_methods(methods, f"{src}: key 'methods'")
 
     bins = []
@@ -323,19 +355,45 @@ def grid_from_dict(raw, src: str = "<grid>", base_dir: Path | None = None, check
     for k in ("success_height", "lift_height", "lift_peak_acceleration", "hold_time"):
         if k in vals and not vals[k] > 0:
             fail(k, f"must be > 0, got {vals[k]}")
-    grid = Grid(name=name, scenario=_resolve_scenario(vals["scenario"], base_dir, src), trials=vals["trials"],
-                objects=objects, distances=bins, noise=noise, methods=methods, source=src,
-                **{k: vals[k] for k in ("success_height", "lift_height", "lift_peak_acceleration", "hold_time",
-                                        "seed", "distractors_follow_bin", "observe", "free_space") if k in vals})
+    grid = Grid(
+        name=name,
+        scenario=_resolve_scenario(vals["scenario"], base_dir, src),
+        trials=vals["trials"],
+        objects=objects,
+        distances=bins,
+        noise=noise,
+        methods=methods,
+        source=src,
+        **{
+            k: vals[k]
+            for k in (
+                "success_height",
+                "lift_height",
+                "lift_peak_acceleration",
+                "hold_time",
+                "seed",
+                "distractors_follow_bin",
+                "observe",
+                "free_space",
+            )
+            if k in vals
+        },
+    )
     if grid.observe not in ("look_at", "fixed"):
         fail("observe", f"must be 'look_at' or 'fixed', got {brief(grid.observe)}")
     if "free_space" in vals:
         from ..pick import FREE_SPACE
 
         if grid.free_space not in FREE_SPACE:
-            fail("free_space", f"must be one of {', '.join(FREE_SPACE)}, got {brief(grid.free_space)}")
+            fail(
+                "free_space",
+                f"must be one of {', '.join(FREE_SPACE)}, got {brief(grid.free_space)}",
+            )
     if grid.success_height > grid.lift_height:
-        fail("success_height", f"{grid.success_height} m can never be reached with lift_height {grid.lift_height} m")
+        fail(
+            "success_height",
+            f"{grid.success_height} m can never be reached with lift_height {grid.lift_height} m",
+        )
     return grid
 
 
@@ -349,7 +407,9 @@ def _resolve_scenario(text: str, base_dir: Path | None, src: str) -> str:
         return str(p)
     if (SIM_DIR / (text if text.endswith(".yaml") else text + ".yaml")).exists():
         return text
-    raise GridError(f"{src}: key 'scenario': no scenario {brief(text)} (relative to {base_dir}, or a name in {SIM_DIR})")
+    raise GridError(
+        f"{src}: key 'scenario': no scenario {brief(text)} (relative to {base_dir}, or a name in {SIM_DIR})"
+    )
 
 
 def check_methods(methods: list[str], where: str = "--methods") -> None:

@@ -49,14 +49,16 @@ class Progress:
         fill = int(round(frac * self.width))
         bar = "#" * fill + "-" * (self.width - fill)
         succ = f"{100.0 * self.successes / self.done:5.1f}%" if self.done else "  -  "
-        return (f"[{bar}] {self.done}/{self.total} trials ({100 * frac:.1f}%)  success {succ}  "
-                f"{60 * rate:.1f}/min  elapsed {_hms(elapsed)}  to go {_hms(eta) if left else '00:00'}")
+        return (
+            f"[{bar}] {self.done}/{self.total} trials ({100 * frac:.1f}%)  success {succ}  "
+            f"{60 * rate:.1f}/min  elapsed {_hms(elapsed)}  to go {_hms(eta) if left else '00:00'}"
+        )
 
     def _draw(self, force: bool = False) -> None:
         now = time.perf_counter()
         state = (self.done, self.successes)
         if force and not self.tty and state == getattr(self, "_drawn", None):
-            return   # (a log gets no repeated line)
+            return  # (a log gets no repeated line)
         if not force and now - self._last < self.interval and self.done < self.total:
             return
         self._last = now

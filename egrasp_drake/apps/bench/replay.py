@@ -25,14 +25,34 @@ def replay_arguments(db, trial_id: str) -> tuple[dict, dict]:
         # rows from before the "observe" setting existed used the fixed pose
         settings = TrialSettings(**{"observe": "fixed", **spec["settings"]})
     except (TypeError, KeyError, ValueError) as exc:
-        raise DatabaseError(f"trial {trial_id!r} in {db}: its stored description cannot be read ({exc})") from None
+        raise DatabaseError(
+            f"trial {trial_id!r} in {db}: its stored description cannot be read ({exc})"
+        ) from None
     pp, vp = pick_params(settings)
-    kwargs = dict(scenario=trial_scenario(settings, trial), obj=None, noise=trial.noise, seed=trial.noise_seed,
-                  method=trial.method, placement_seed=trial.placement_seed, pick_params=pp, validator_params=vp,
-                  success_height=settings.success_height, look_at=settings.observe == "look_at",
-                  free_space=settings.free_space,
-                  extra={"replay": {"db": str(db), "trial_id": str(trial_id), "row_id": row["id"],
-                                    "grid": row["grid"], "cell": row["cell"], "index": row["idx"],
-                                    "stored_outcome": row["outcome"], "stored_lifted_height": row["lifted_height"],
-                                    "stored_code_version": row["code_version"]}})
+    kwargs = dict(
+        scenario=trial_scenario(settings, trial),
+        obj=None,
+        noise=trial.noise,
+        seed=trial.noise_seed,
+        method=trial.method,
+        placement_seed=trial.placement_seed,
+        pick_params=pp,
+        validator_params=vp,
+        success_height=settings.success_height,
+        look_at=settings.observe == "look_at",
+        free_space=settings.free_space,
+        extra={
+            "replay": {
+                "db": str(db),
+                "trial_id": str(trial_id),
+                "row_id": row["id"],
+                "grid": row["grid"],
+                "cell": row["cell"],
+                "index": row["idx"],
+                "stored_outcome": row["outcome"],
+                "stored_lifted_height": row["lifted_height"],
+                "stored_code_version": row["code_version"],
+            }
+        },
+    )
     return kwargs, row

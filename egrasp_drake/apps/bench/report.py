@@ -19,32 +19,58 @@ from pathlib import Path
 
 from .store import ResultStore
 
-__all__ = ["wilson", "paired_difference", "write_report", "tgsr_table", "PAPER_TABLE1", "PAPER_MEANS", "PAPER_TABLE2"]
+__all__ = [
+    "wilson",
+    "paired_difference",
+    "write_report",
+    "tgsr_table",
+    "PAPER_TABLE1",
+    "PAPER_MEANS",
+    "PAPER_TABLE2",
+]
 
-OUTCOMES = ("success", "perception", "estimation", "no_valid_candidate", "execution", "slip", "error")
+OUTCOMES = (
+    "success",
+    "perception",
+    "estimation",
+    "no_valid_candidate",
+    "execution",
+    "slip",
+    "error",
+)
 
 #: The paper's Table 1 (Gazebo; mean TGSR % over its three noise levels), per object, from the text.
 PAPER_OBJECTS = ("pen", "banana", "apple", "bottle", "can", "gamepad", "scissors", "glasses_case")
 PAPER_TABLE1 = {
-    "GPD": {"d1": (46.2, 54.7, 72.1, 73.3, 56.9, 52.8, 63.8, 50.8),
-            "d2": (52.1, 56.1, 71.2, 70.9, 60.4, 63.4, 73.5, 68.3),
-            "d3": (40.2, 37.3, 36.5, 50.3, 47.2, 31.1, 34.9, 40.8)},
-    "PointNetGPD": {"d1": (65.1, 66.7, 83.4, 76.9, 82.6, 77.3, 78.8, 72.7),
-                    "d2": (65.6, 79.5, 86.6, 82.6, 76.5, 74.8, 83.3, 87.2),
-                    "d3": (58.0, 52.9, 68.3, 64.3, 72.8, 68.3, 67.0, 52.6)},
-    "paper's method": {"d1": (85.4, 90.3, 96.3, 94.5, 92.1, 86.1, 80.8, 86.4),
-                       "d2": (87.4, 90.8, 91.3, 92.6, 88.4, 86.8, 83.2, 84.2),
-                       "d3": (85.6, 80.8, 86.2, 80.5, 85.9, 76.1, 78.9, 79.8)},
+    "GPD": {
+        "d1": (46.2, 54.7, 72.1, 73.3, 56.9, 52.8, 63.8, 50.8),
+        "d2": (52.1, 56.1, 71.2, 70.9, 60.4, 63.4, 73.5, 68.3),
+        "d3": (40.2, 37.3, 36.5, 50.3, 47.2, 31.1, 34.9, 40.8),
+    },
+    "PointNetGPD": {
+        "d1": (65.1, 66.7, 83.4, 76.9, 82.6, 77.3, 78.8, 72.7),
+        "d2": (65.6, 79.5, 86.6, 82.6, 76.5, 74.8, 83.3, 87.2),
+        "d3": (58.0, 52.9, 68.3, 64.3, 72.8, 68.3, 67.0, 52.6),
+    },
+    "paper's method": {
+        "d1": (85.4, 90.3, 96.3, 94.5, 92.1, 86.1, 80.8, 86.4),
+        "d2": (87.4, 90.8, 91.3, 92.6, 88.4, 86.8, 83.2, 84.2),
+        "d3": (85.6, 80.8, 86.2, 80.5, 85.9, 76.1, 78.9, 79.8),
+    },
 }
 #: The paper's Table 2 (its real experiment: Elfin5, AG-95, 20 placements an object), success % per object.
 PAPER_TABLE2_OBJECTS = ("box", "bottle", "glasses_case", "scissors", "pen", "tape")
-PAPER_TABLE2 = {"paper's method": (95.0, 90.0, 100.0, 95.0, 100.0, 95.0),
-                "GPD": (50.0, 45.0, 45.0, 50.0, 30.0, 55.0),
-                "PointNetGPD": (60.0, 65.0, 75.0, 55.0, 50.0, 75.0)}
+PAPER_TABLE2 = {
+    "paper's method": (95.0, 90.0, 100.0, 95.0, 100.0, 95.0),
+    "GPD": (50.0, 45.0, 45.0, 50.0, 30.0, 55.0),
+    "PointNetGPD": (60.0, 65.0, 75.0, 55.0, 50.0, 75.0),
+}
 #: The paper's "Avg." column (as printed; docs/paper_notes.md).
-PAPER_MEANS = {"paper's method": {"d1": 85.6, "d2": 87.1, "d3": 85.8},
-               "GPD": {"d1": 46.8, "d2": 50.8, "d3": 41.1},
-               "PointNetGPD": {"d1": 64.9, "d2": 65.5, "d3": 57.5}}
+PAPER_MEANS = {
+    "paper's method": {"d1": 85.6, "d2": 87.1, "d3": 85.8},
+    "GPD": {"d1": 46.8, "d2": 50.8, "d3": 41.1},
+    "PointNetGPD": {"d1": 64.9, "d2": 65.5, "d3": 57.5},
+}
 
 
 def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -58,8 +84,9 @@ def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def paired_difference(both: int, only_a: int, only_b: int, neither: int,
-                      z: float = 1.959963984540054) -> tuple[float, float, float]:
+def paired_difference(
+    both: int, only_a: int, only_b: int, neither: int, z: float = 1.959963984540054
+) -> tuple[float, float, float]:
     """The difference of two paired proportions, B's minus A's, with its 95 %
     interval (Newcombe 1998, method 10: from the Wilson intervals of the two
     proportions and the pairs' correlation): ``(d, lo, hi)``.  The pairs are
@@ -74,12 +101,16 @@ def paired_difference(both: int, only_a: int, only_b: int, neither: int,
     l2, u2 = wilson(a + c, n, z)
     den = (a + b) * (c + d) * (a + c) * (b + d)
     num = a * d - b * c
-    if num > 0:   # (Newcombe's continuity correction of the correlation)
+    if num > 0:  # (Newcombe's continuity correction of the correlation)
         num = max(num - n / 2, 0.0)
     phi = num / math.sqrt(den) if den > 0 else 0.0
     diff = p2 - p1
-    lo = diff - math.sqrt(max(0.0, (p2 - l2) ** 2 - 2 * phi * (p2 - l2) * (u1 - p1) + (u1 - p1) ** 2))
-    hi = diff + math.sqrt(max(0.0, (u2 - p2) ** 2 - 2 * phi * (u2 - p2) * (p1 - l1) + (p1 - l1) ** 2))
+    lo = diff - math.sqrt(
+        max(0.0, (p2 - l2) ** 2 - 2 * phi * (p2 - l2) * (u1 - p1) + (u1 - p1) ** 2)
+    )
+    hi = diff + math.sqrt(
+        max(0.0, (u2 - p2) ** 2 - 2 * phi * (u2 - p2) * (p1 - l1) + (p1 - l1) ** 2)
+    )
     return (diff, max(-1.0, lo), min(1.0, hi))
 
 
@@ -131,7 +162,9 @@ def _grid_order(rows, grid, store):
     objects = _ordered([r["object"] for r in g_rows], spec.get("objects", ()))
     bins = _ordered([r["bin"] for r in g_rows], [b["name"] for b in spec.get("distances", ())])
     noises = sorted({r["noise"] for r in g_rows})
-    methods = _ordered([r["method"] for r in g_rows], ("adaptive", "paper", "antipodal", "pointnet"))
+    methods = _ordered(
+        [r["method"] for r in g_rows], ("adaptive", "paper", "antipodal", "pointnet")
+    )
     return g_rows, objects, bins, noises, methods
 
 
@@ -154,37 +187,63 @@ def write_report(db, out, grid: str | None = None) -> list[Path]:
         store.close()
     out.mkdir(parents=True, exist_ok=True)
     table = tgsr_table(rows)
-    md = ["# Benchmark report", "", f"Database `{db}`: {len(rows)} trials"
-          + (f" of grid {grid!r}" if grid else "") + ".", ""]
+    md = [
+        "# Benchmark report",
+        "",
+        f"Database `{db}`: {len(rows)} trials" + (f" of grid {grid!r}" if grid else "") + ".",
+        "",
+    ]
     if not rows:
         md.append("No trials stored yet.")
     versions = collections.Counter(r["code_version"] for r in rows)
     if versions:
-        md += ["Code versions: " + ", ".join(f"`{v}` ({n} trials)" for v, n in versions.most_common()), ""]
-    md += ["TGSR (target grasp success rate, %) with its Wilson 95% interval and successes/trials. "
-           "A trial succeeds when the target ends lifted over the grid's success height "
-           "(the paper: 0.20 m, lifted at 4 m/s^2) and is still between the fingers after the hold. "
-           "Trials with outcome `error` count as failures.", ""]
+        md += [
+            "Code versions: " + ", ".join(f"`{v}` ({n} trials)" for v, n in versions.most_common()),
+            "",
+        ]
+    md += [
+        "TGSR (target grasp success rate, %) with its Wilson 95% interval and successes/trials. "
+        "A trial succeeds when the target ends lifted over the grid's success height "
+        "(the paper: 0.20 m, lifted at 4 m/s^2) and is still between the fingers after the hold. "
+        "Trials with outcome `error` count as failures.",
+        "",
+    ]
     csv_rows, fail_rows = [], []
     for g in grids:
         g_rows, objects, bins, noises, methods = orders[g]
         spec = specs[g]
         md += [f"## Grid `{g}`", ""]
         if spec:
-            md += [f"Scenario `{Path(spec.get('scenario', '?')).name}`, success height {spec.get('success_height')} m, "
-                   f"lift {spec.get('lift_height')} m at {spec.get('lift_peak_acceleration')} m/s^2, "
-                   f"hold {spec.get('hold_time')} s; distance bins "
-                   + ", ".join(f"{b['name']} {b['min']}-{b['max']} m" for b in spec.get("distances", ())) + ".", ""]
+            md += [
+                f"Scenario `{Path(spec.get('scenario', '?')).name}`, success height {spec.get('success_height')} m, "
+                f"lift {spec.get('lift_height')} m at {spec.get('lift_peak_acceleration')} m/s^2, "
+                f"hold {spec.get('hold_time')} s; distance bins "
+                + ", ".join(
+                    f"{b['name']} {b['min']}-{b['max']} m" for b in spec.get("distances", ())
+                )
+                + ".",
+                "",
+            ]
         header = ["Dist."] + [o.replace("_", " ") for o in objects] + ["All objects"]
         for m in methods:
             md += [f"### Method `{m}`", ""]
             for noise in [None] + noises:
-                title = "Pooled over the noise levels (the paper's Table 1 layout)" if noise is None \
+                title = (
+                    "Pooled over the noise levels (the paper's Table 1 layout)"
+                    if noise is None
                     else f"Noise sigma {_mm(noise)}"
-                body = [[b] + [table[(g, m, noise, o, b)].cell() for o in objects] + [table[(g, m, noise, None, b)].cell()]
-                        for b in bins]
-                body.append(["all"] + [table[(g, m, noise, o, None)].cell() for o in objects]
-                            + [table[(g, m, noise, None, None)].cell()])
+                )
+                body = [
+                    [b]
+                    + [table[(g, m, noise, o, b)].cell() for o in objects]
+                    + [table[(g, m, noise, None, b)].cell()]
+                    for b in bins
+                ]
+                body.append(
+                    ["all"]
+                    + [table[(g, m, noise, o, None)].cell() for o in objects]
+                    + [table[(g, m, noise, None, None)].cell()]
+                )
                 md += [f"#### {title}", ""] + _md_table(header, body) + [""]
             for noise in noises + [None]:
                 for o in objects + [None]:
@@ -192,10 +251,20 @@ def write_report(db, out, grid: str | None = None) -> list[Path]:
                         c = table[(g, m, noise, o, b)]
                         if c.n:
                             lo, hi = wilson(c.k, c.n)
-                            csv_rows.append({"grid": g, "method": m, "noise_mm": "all" if noise is None else f"{1e3 * noise:g}",
-                                             "object": o or "all", "bin": b or "all", "successes": c.k, "trials": c.n,
-                                             "tgsr_pct": round(100 * c.rate, 2), "wilson_lo_pct": round(100 * lo, 2),
-                                             "wilson_hi_pct": round(100 * hi, 2)})
+                            csv_rows.append(
+                                {
+                                    "grid": g,
+                                    "method": m,
+                                    "noise_mm": "all" if noise is None else f"{1e3 * noise:g}",
+                                    "object": o or "all",
+                                    "bin": b or "all",
+                                    "successes": c.k,
+                                    "trials": c.n,
+                                    "tgsr_pct": round(100 * c.rate, 2),
+                                    "wilson_lo_pct": round(100 * lo, 2),
+                                    "wilson_hi_pct": round(100 * hi, 2),
+                                }
+                            )
         md += _paper_comparison(g, methods, bins, objects, table)
         md += _failures(g, g_rows, methods, bins, fail_rows)
         md += _timings(g_rows, methods)
@@ -204,11 +273,27 @@ def write_report(db, out, grid: str | None = None) -> list[Path]:
     p.write_text("\n".join(md) + "\n")
     files.append(p)
     p = out / "tgsr.csv"
-    _write_csv(p, csv_rows, ["grid", "method", "noise_mm", "object", "bin", "successes", "trials", "tgsr_pct",
-                             "wilson_lo_pct", "wilson_hi_pct"])
+    _write_csv(
+        p,
+        csv_rows,
+        [
+            "grid",
+            "method",
+            "noise_mm",
+            "object",
+            "bin",
+            "successes",
+            "trials",
+            "tgsr_pct",
+            "wilson_lo_pct",
+            "wilson_hi_pct",
+        ],
+    )
     files.append(p)
     p = out / "failures.csv"
-    _write_csv(p, fail_rows, ["grid", "method", "bin", "noise_mm", "object"] + list(OUTCOMES) + ["trials"])
+    _write_csv(
+        p, fail_rows, ["grid", "method", "bin", "noise_mm", "object"] + list(OUTCOMES) + ["trials"]
+    )
     files.append(p)
     if rows:
         files += plot_tgsr(out / "tgsr_by_object.png", grids, orders, table)
@@ -226,21 +311,36 @@ def _write_csv(path, rows, fields):
 def _paper_comparison(g, methods, bins, objects, table) -> list[str]:
     if g.startswith("paper_table2"):
         return _paper_table2(g, methods, objects, table)
-    md = ["### Beside the paper's Table 1 (the paper's Gazebo results, not ours)", "",
-          "Mean TGSR % pooled over objects and noise levels per distance bin.  The paper's rows are its "
-          "Gazebo simulation (different arm, gripper, objects' models and physics), printed for orientation; "
-          "its `Avg.` column is as printed (it is not the mean of its own per-object entries).", ""]
-    header = ["Dist."] + [f"ours: `{m}`" for m in methods] + [f"paper (Gazebo): {k}" for k in PAPER_MEANS]
+    md = [
+        "### Beside the paper's Table 1 (the paper's Gazebo results, not ours)",
+        "",
+        "Mean TGSR % pooled over objects and noise levels per distance bin.  The paper's rows are its "
+        "Gazebo simulation (different arm, gripper, objects' models and physics), printed for orientation; "
+        "its `Avg.` column is as printed (it is not the mean of its own per-object entries).",
+        "",
+    ]
+    header = (
+        ["Dist."]
+        + [f"ours: `{m}`" for m in methods]
+        + [f"paper (Gazebo): {k}" for k in PAPER_MEANS]
+    )
     body = []
     for b in bins:
-        body.append([b] + [table[(g, m, None, None, b)].cell() for m in methods]
-                    + [f"{PAPER_MEANS[k][b]:.1f}" if b in PAPER_MEANS[k] else "-" for k in PAPER_MEANS])
+        body.append(
+            [b]
+            + [table[(g, m, None, None, b)].cell() for m in methods]
+            + [f"{PAPER_MEANS[k][b]:.1f}" if b in PAPER_MEANS[k] else "-" for k in PAPER_MEANS]
+        )
     md += _md_table(header, body) + [""]
     shown = [o for o in PAPER_OBJECTS if o in objects]
     if shown:
         md += ["Per object (the paper's Gazebo Table 1, as printed):", ""]
         header = ["Dist.", "Method"] + [o.replace("_", " ") for o in PAPER_OBJECTS]
-        body = [[b, k] + [f"{v:.1f}" for v in PAPER_TABLE1[k][b]] for b in ("d1", "d2", "d3") for k in PAPER_TABLE1]
+        body = [
+            [b, k] + [f"{v:.1f}" for v in PAPER_TABLE1[k][b]]
+            for b in ("d1", "d2", "d3")
+            for k in PAPER_TABLE1
+        ]
         md += _md_table(header, body) + [""]
     return md
 
@@ -248,26 +348,41 @@ def _paper_comparison(g, methods, bins, objects, table) -> list[str]:
 def _paper_table2(g, methods, objects, table) -> list[str]:
     """The paper's Table 2 layout: success per object, ours (simulated) beside the paper's (real)."""
     shown = list(PAPER_TABLE2_OBJECTS) + [o for o in objects if o not in PAPER_TABLE2_OBJECTS]
-    md = ["### Beside the paper's Table 2 (the paper's real robot, not ours)", "",
-          "Success per object over all placements, with Wilson 95 % intervals; the paper's rows are its real "
-          "Elfin5 + AG-95 experiment (20 placements an object, as printed; its `tape` column is headed "
-          "\"glue\"), printed for orientation: ours are simulated.", ""]
+    md = [
+        "### Beside the paper's Table 2 (the paper's real robot, not ours)",
+        "",
+        "Success per object over all placements, with Wilson 95 % intervals; the paper's rows are its real "
+        "Elfin5 + AG-95 experiment (20 placements an object, as printed; its `tape` column is headed "
+        '"glue"), printed for orientation: ours are simulated.',
+        "",
+    ]
     header = ["Method"] + [o.replace("_", " ") for o in shown] + ["all"]
-    body = [[f"ours: `{m}`"] + [table[(g, m, None, o, None)].cell() for o in shown]
-            + [table[(g, m, None, None, None)].cell()] for m in methods]
+    body = [
+        [f"ours: `{m}`"]
+        + [table[(g, m, None, o, None)].cell() for o in shown]
+        + [table[(g, m, None, None, None)].cell()]
+        for m in methods
+    ]
     for k, values in PAPER_TABLE2.items():
         row = dict(zip(PAPER_TABLE2_OBJECTS, values))
-        body.append([f"paper (real): {k}"] + [f"{row[o]:.0f} %" if o in row else "-" for o in shown]
-                    + [f"{sum(values) / len(values):.1f} %"])
+        body.append(
+            [f"paper (real): {k}"]
+            + [f"{row[o]:.0f} %" if o in row else "-" for o in shown]
+            + [f"{sum(values) / len(values):.1f} %"]
+        )
     return md + _md_table(header, body) + [""]
 
 
 def _failures(g, g_rows, methods, bins, fail_rows) -> list[str]:
-    md = ["### Outcomes per stage", "",
-          "Where the trials ended: `success`, or the stage that failed (`perception`: the target not seen; "
-          "`estimation`: no grasp; `no_valid_candidate`: no candidate passed IK/collision validation; "
-          "`execution`: the hand closed on nothing or the object did not come up; `slip`: lost during the "
-          "hold; `error`: an exception or a dead worker).  Counts, with % of the row's trials.", ""]
+    md = [
+        "### Outcomes per stage",
+        "",
+        "Where the trials ended: `success`, or the stage that failed (`perception`: the target not seen; "
+        "`estimation`: no grasp; `no_valid_candidate`: no candidate passed IK/collision validation; "
+        "`execution`: the hand closed on nothing or the object did not come up; `slip`: lost during the "
+        "hold; `error`: an exception or a dead worker).  Counts, with % of the row's trials.",
+        "",
+    ]
     header = ["Method", "Dist."] + list(OUTCOMES) + ["trials"]
     body = []
     groups = collections.defaultdict(collections.Counter)
@@ -281,25 +396,52 @@ def _failures(g, g_rows, methods, bins, fail_rows) -> list[str]:
             if not c:
                 continue
             n = sum(c.values())
-            body.append([m, b] + [f"{c[o]} ({100 * c[o] / n:.0f}%)" if c[o] else "0" for o in OUTCOMES] + [n])
+            body.append(
+                [m, b]
+                + [f"{c[o]} ({100 * c[o] / n:.0f}%)" if c[o] else "0" for o in OUTCOMES]
+                + [n]
+            )
     for key, c in groups.items():
         if len(key) == 4:
             m, b, noise, o = key
-            fail_rows.append({"grid": g, "method": m, "bin": b, "noise_mm": f"{1e3 * noise:g}", "object": o,
-                              **{k: c[k] for k in OUTCOMES}, "trials": sum(c.values())})
+            fail_rows.append(
+                {
+                    "grid": g,
+                    "method": m,
+                    "bin": b,
+                    "noise_mm": f"{1e3 * noise:g}",
+                    "object": o,
+                    **{k: c[k] for k in OUTCOMES},
+                    "trials": sum(c.values()),
+                }
+            )
     md += _md_table(header, body) + [""]
     errors = [r for r in g_rows if r["outcome"] == "error"]
     if errors:
         md += [f"{len(errors)} trial(s) ended in `error`; first ones:", ""]
-        md += [f"- id {r['id']} `{r['method']}/{r['cell']}/{r['idx']}`: {r['reason']}" for r in errors[:5]] + [""]
+        md += [
+            f"- id {r['id']} `{r['method']}/{r['cell']}/{r['idx']}`: {r['reason']}"
+            for r in errors[:5]
+        ] + [""]
     return md
 
 
 def _timings(g_rows, methods) -> list[str]:
     import numpy as np
 
-    md = ["### Time per trial (median, seconds; wall per stage, `cpu` the worker's CPU time for the whole trial)", ""]
-    keys = ("t_perception", "t_estimation", "t_validation", "t_simulation", "t_build", "t_total", "t_cpu")
+    md = [
+        "### Time per trial (median, seconds; wall per stage, `cpu` the worker's CPU time for the whole trial)",
+        "",
+    ]
+    keys = (
+        "t_perception",
+        "t_estimation",
+        "t_validation",
+        "t_simulation",
+        "t_build",
+        "t_total",
+        "t_cpu",
+    )
     header = ["Method"] + [k[2:] for k in keys] + ["trials"]
     body = []
     for m in methods:
@@ -333,8 +475,13 @@ def plot_tgsr(path: Path, grids, orders, table) -> list[Path]:
     written = []
     for gi, g in enumerate(grids):
         _, objects, _, noises, methods = orders[g]
-        fig, axes = plt.subplots(len(noises), 1, figsize=(max(7.0, 1.1 * len(objects) + 2), 2.8 * len(noises) + 0.6),
-                                 sharex=True, squeeze=False)
+        fig, axes = plt.subplots(
+            len(noises),
+            1,
+            figsize=(max(7.0, 1.1 * len(objects) + 2), 2.8 * len(noises) + 0.6),
+            sharex=True,
+            squeeze=False,
+        )
         width = 0.8 / max(1, len(methods))
         x = np.arange(len(objects))
         colors = plt.get_cmap("tab10").colors
@@ -345,12 +492,28 @@ def plot_tgsr(path: Path, grids, orders, table) -> list[Path]:
                 ci = np.array([wilson(c.k, c.n) if c.n else (np.nan, np.nan) for c in cs]) * 100
                 err = np.vstack([rate - ci[:, 0], ci[:, 1] - rate])
                 pos = x - 0.4 + width * (j + 0.5)
-                ax.bar(pos, rate, width * 0.92, yerr=err, capsize=2, color=colors[j % 10], label=m,
-                       error_kw={"elinewidth": 0.8, "ecolor": "0.25"})
+                ax.bar(
+                    pos,
+                    rate,
+                    width * 0.92,
+                    yerr=err,
+                    capsize=2,
+                    color=colors[j % 10],
+                    label=m,
+                    error_kw={"elinewidth": 0.8, "ecolor": "0.25"},
+                )
                 for px, c, top in zip(pos, cs, ci[:, 1]):
                     if c.n:
-                        ax.text(px, top + 1.5, f"{c.k}/{c.n}", ha="center", va="bottom", fontsize=6, color="0.2",
-                                rotation=90 if len(methods) * len(objects) > 12 else 0)
+                        ax.text(
+                            px,
+                            top + 1.5,
+                            f"{c.k}/{c.n}",
+                            ha="center",
+                            va="bottom",
+                            fontsize=6,
+                            color="0.2",
+                            rotation=90 if len(methods) * len(objects) > 12 else 0,
+                        )
             ax.set_ylim(0, 118)
             ax.set_yticks(range(0, 101, 20))
             ax.set_ylabel("TGSR (%)")
@@ -359,10 +522,20 @@ def plot_tgsr(path: Path, grids, orders, table) -> list[Path]:
             ax.set_axisbelow(True)
         axes[-1, 0].set_xticks(x, [o.replace("_", " ") for o in objects])
         handles, labels = axes[0, 0].get_legend_handles_labels()
-        fig.suptitle(f"Target grasp success rate per object, grid {g} (error bars: Wilson 95%; "
-                     "labels: successes/trials)", fontsize=10)
-        fig.legend(handles, labels, ncol=len(methods), fontsize=8, loc="upper center",
-                   bbox_to_anchor=(0.5, 0.965), frameon=False)
+        fig.suptitle(
+            f"Target grasp success rate per object, grid {g} (error bars: Wilson 95%; "
+            "labels: successes/trials)",
+            fontsize=10,
+        )
+        fig.legend(
+            handles,
+            labels,
+            ncol=len(methods),
+            fontsize=8,
+            loc="upper center",
+            bbox_to_anchor=(0.5, 0.965),
+            frameon=False,
+        )
         fig.tight_layout(rect=(0, 0, 1, 0.94))
         p = path if gi == 0 else path.with_name(f"{path.stem}_{g}{path.suffix}")
         fig.savefig(p, dpi=120)
@@ -375,8 +548,14 @@ def plot_times(path: Path, rows, grids, orders) -> list[Path]:
     """Fig. 11: box plot of the grasp estimation time per method (ms, all grids)."""
     plt = _plt()
     methods = _ordered([m for g in grids for m in orders[g][4]])
-    data = [[1e3 * r["t_estimation"] for r in rows if r["method"] == m and r["t_estimation"] is not None]
-            for m in methods]
+    data = [
+        [
+            1e3 * r["t_estimation"]
+            for r in rows
+            if r["method"] == m and r["t_estimation"] is not None
+        ]
+        for m in methods
+    ]
     fig, ax = plt.subplots(figsize=(max(4.5, 1.4 * len(methods) + 2), 3.6))
     keep = [(m, d) for m, d in zip(methods, data) if d]
     if keep:

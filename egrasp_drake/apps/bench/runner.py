@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import itertools
 import ipaddress
+import itertools
 import json
 import os
 import shutil
@@ -36,19 +36,32 @@ import tempfile
 import threading
 import time
 import traceback
+from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from typing import Callable
 
 from .grid import Grid, GridError, Trial
 from .progress import Progress
 from .store import DatabaseError, ResultStore, code_version
 
-__all__ = ["TrialSettings", "run_trial", "run_trial_on_ray", "run_grid", "RunSummary", "THREAD_VARS"]
+__all__ = [
+    "TrialSettings",
+    "run_trial",
+    "run_trial_on_ray",
+    "run_grid",
+    "RunSummary",
+    "THREAD_VARS",
+]
 
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
-               "VECLIB_MAXIMUM_THREADS", "BLIS_NUM_THREADS")
+THREAD_VARS = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "BLIS_NUM_THREADS",
+)
 MAX_ATTEMPTS = 3
 
 
@@ -63,14 +76,24 @@ class TrialSettings:
     hold_time: float
     distractors_follow_bin: bool
     code_version: str
-    observe: str = "look_at"     # rows stored before this field existed were "fixed"
-    free_space: str = "simulated"   # run_pick's free_space (rows stored before this field: "simulated")
+    observe: str = "look_at"  # rows stored before this field existed were "fixed"
+    free_space: str = (
+        "simulated"  # run_pick's free_space (rows stored before this field: "simulated")
+    )
 
     @classmethod
-    def from_grid(cls, grid: Grid, version: str | None = None) -> "TrialSettings":
-        return cls(grid.scenario, grid.success_height, grid.lift_height, grid.lift_peak_acceleration,
-                   grid.hold_time, grid.distractors_follow_bin, version or code_version(), grid.observe,
-                   grid.free_space)
+    def from_grid(cls, grid: Grid, version: str | None = None) -> TrialSettings:
+        return cls(
+            grid.scenario,
+            grid.success_height,
+            grid.lift_height,
+            grid.lift_peak_acceleration,
+            grid.hold_time,
+            grid.distractors_follow_bin,
+            version or code_version(),
+            grid.observe,
+            grid.free_space,
+        )
 
 
 # ---------------------------------------------------------------------------
@@ -97,8 +120,8 @@ def trial_scenario(settings: TrialSettings, trial: Trial):
     """The scenario of a trial: the grid's, with the target model replaced by
     the trial's object and its random placement restricted to the distance bin
     (and the other randomly placed objects' too, with ``distractors_follow_bin``)."""
-    from ..pick import scenario_with_object
     from ...systems.scenario import load_scenario
+    from ..pick import scenario_with_object
 
     base = _SCENARIOS.get(settings.scenario)
     if base is None:
@@ -107,11 +130,17 @@ def trial_scenario(settings: TrialSettings, trial: Trial):
     objs = []
     for i, o in enumerate(sc.objects):
         if o.placement is not None and (i == 0 or settings.distractors_follow_bin):
-            o = dataclasses.replace(o, placement=dataclasses.replace(
-                o.placement, min_distance=trial.bin.min, max_distance=trial.bin.max))
+            o = dataclasses.replace(
+                o,
+                placement=dataclasses.replace(
+                    o.placement, min_distance=trial.bin.min, max_distance=trial.bin.max
+                ),
+            )
         elif i == 0:
-            raise GridError(f"{sc.source}: the first object (the target) needs a random 'placement' "
-                            "for a benchmark grid")
+            raise GridError(
+                f"{sc.source}: the first object (the target) needs a random 'placement' "
+                "for a benchmark grid"
+            )
         objs.append(o)
     return dataclasses.replace(sc, objects=objs)
 
@@ -120,14 +149,21 @@ def pick_params(settings: TrialSettings):
     from ...systems.pick import PickParams
     from ...systems.validation import GraspValidatorParams
 
-    return (PickParams(lift_height=settings.lift_height, lift_peak_acceleration=settings.lift_peak_acceleration,
-                       hold_time=settings.hold_time),
-            GraspValidatorParams(lift_height=settings.lift_height))
+    return (
+        PickParams(
+            lift_height=settings.lift_height,
+            lift_peak_acceleration=settings.lift_peak_acceleration,
+            hold_time=settings.hold_time,
+        ),
+        GraspValidatorParams(lift_height=settings.lift_height),
+    )
 
 
 def trial_json(trial: Trial, settings: TrialSettings) -> str:
     """Everything needed to re-run the trial (``egrasp demo --replay``)."""
-    return json.dumps({"trial": dataclasses.asdict(trial), "settings": dataclasses.asdict(settings)})
+    return json.dumps(
+        {"trial": dataclasses.asdict(trial), "settings": dataclasses.asdict(settings)}
+    )
 
 
 def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict:
@@ -136,31 +172,73 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
     from ..pick import run_pick
 
     t0, c0 = time.perf_counter(), time.process_time()
-    row = {"grid": trial.grid, "method": trial.method, "cell": trial.cell, "idx": trial.index,
-           "object": trial.object, "bin": trial.bin.name, "bin_min": trial.bin.min, "bin_max": trial.bin.max,
-           "noise": trial.noise, "placement_seed": trial.placement_seed, "noise_seed": trial.noise_seed,
-           "code_version": settings.code_version, "worker": f"{socket.gethostname()}:{os.getpid()}",
-           "trial_json": trial_json(trial, settings)}
+    row = {
+        "grid": trial.grid,
+        "method": trial.method,
+        "cell": trial.cell,
+        "idx": trial.index,
+        "object": trial.object,
+        "bin": trial.bin.name,
+        "bin_min": trial.bin.min,
+        "bin_max": trial.bin.max,
+        "noise": trial.noise,
+        "placement_seed": trial.placement_seed,
+        "noise_seed": trial.noise_seed,
+        "code_version": settings.code_version,
+        "worker": f"{socket.gethostname()}:{os.getpid()}",
+        "trial_json": trial_json(trial, settings),
+    }
     try:
         scenario = trial_scenario(settings, trial)
         pp, vp = pick_params(settings)
-        r = run_pick(scenario, None, noise=trial.noise, seed=trial.noise_seed, method=trial.method,
-                     placement_seed=trial.placement_seed, pick_params=pp, validator_params=vp,
-                     success_height=settings.success_height, cache=_DIAGRAMS if reuse else None,
-                     look_at=settings.observe == "look_at", free_space=settings.free_space)
-    except Exception as exc:  # a bug or a broken scene: stored, counted as a failure, shown in the report
+        r = run_pick(
+            scenario,
+            None,
+            noise=trial.noise,
+            seed=trial.noise_seed,
+            method=trial.method,
+            placement_seed=trial.placement_seed,
+            pick_params=pp,
+            validator_params=vp,
+            success_height=settings.success_height,
+            cache=_DIAGRAMS if reuse else None,
+            look_at=settings.observe == "look_at",
+            free_space=settings.free_space,
+        )
+    except (
+        Exception
+    ) as exc:  # a bug or a broken scene: stored, counted as a failure, shown in the report
         tb = traceback.format_exc(limit=6)
-        row.update(outcome="error", success=0, failure_stage="error", reason=f"{type(exc).__name__}: {exc}",
-                   t_total=time.perf_counter() - t0, t_cpu=time.process_time() - c0, finished_at=time.time(),
-                   result_json=json.dumps({"traceback": tb}))
+        row.update(
+            outcome="error",
+            success=0,
+            failure_stage="error",
+            reason=f"{type(exc).__name__}: {exc}",
+            t_total=time.perf_counter() - t0,
+            t_cpu=time.process_time() - c0,
+            finished_at=time.time(),
+            result_json=json.dumps({"traceback": tb}),
+        )
         return row
     t = r.timings
-    row.update(outcome=r.outcome, success=int(r.success), failure_stage="" if r.success else r.outcome,
-               reason=r.reason, lifted_height=r.lifted_height, distance=r.distance, width=r.width,
-               t_perception=t.get("perception"), t_estimation=t.get("estimation"),
-               t_validation=t.get("validation"), t_simulation=t.get("simulation"), t_build=t.get("build"),
-               t_total=t.get("total"), t_cpu=time.process_time() - c0, finished_at=time.time(),
-               result_json=json.dumps(r.to_dict()))
+    row.update(
+        outcome=r.outcome,
+        success=int(r.success),
+        failure_stage="" if r.success else r.outcome,
+        reason=r.reason,
+        lifted_height=r.lifted_height,
+        distance=r.distance,
+        width=r.width,
+        t_perception=t.get("perception"),
+        t_estimation=t.get("estimation"),
+        t_validation=t.get("validation"),
+        t_simulation=t.get("simulation"),
+        t_build=t.get("build"),
+        t_total=t.get("total"),
+        t_cpu=time.process_time() - c0,
+        finished_at=time.time(),
+        result_json=json.dumps(r.to_dict()),
+    )
     return row
 
 
@@ -174,12 +252,26 @@ def run_trial_on_ray(trial: Trial, settings: TrialSettings, reuse: bool = True) 
 
 
 def error_row(trial: Trial, settings: TrialSettings, reason: str) -> dict:
-    return {"grid": trial.grid, "method": trial.method, "cell": trial.cell, "idx": trial.index,
-            "object": trial.object, "bin": trial.bin.name, "bin_min": trial.bin.min, "bin_max": trial.bin.max,
-            "noise": trial.noise, "placement_seed": trial.placement_seed, "noise_seed": trial.noise_seed,
-            "outcome": "error", "success": 0, "failure_stage": "error", "reason": reason,
-            "code_version": settings.code_version, "finished_at": time.time(),
-            "trial_json": trial_json(trial, settings)}
+    return {
+        "grid": trial.grid,
+        "method": trial.method,
+        "cell": trial.cell,
+        "idx": trial.index,
+        "object": trial.object,
+        "bin": trial.bin.name,
+        "bin_min": trial.bin.min,
+        "bin_max": trial.bin.max,
+        "noise": trial.noise,
+        "placement_seed": trial.placement_seed,
+        "noise_seed": trial.noise_seed,
+        "outcome": "error",
+        "success": 0,
+        "failure_stage": "error",
+        "reason": reason,
+        "code_version": settings.code_version,
+        "finished_at": time.time(),
+        "trial_json": trial_json(trial, settings),
+    }
 
 
 def limit_threads() -> None:
@@ -208,15 +300,15 @@ def _init_pool_worker(parent_pid: int) -> None:
 
 @dataclass
 class RunSummary:
-    total: int            # trials in the grid for these methods
-    already: int          # stored before this run
-    ran: int              # stored by this run
-    duplicates: int       # results of trials stored twice (ignored)
-    successes: int        # among those run now
+    total: int  # trials in the grid for these methods
+    already: int  # stored before this run
+    ran: int  # stored by this run
+    duplicates: int  # results of trials stored twice (ignored)
+    successes: int  # among those run now
     wall: float
     workers: int
     backend: str
-    taken: int = 0        # left to (stored or held by) another run on the same database
+    taken: int = 0  # left to (stored or held by) another run on the same database
 
     @property
     def rate_per_min(self) -> float:
@@ -228,7 +320,6 @@ def preflight(grid: Grid, methods: list[str]) -> None:
     random placement: found here, before any trial runs."""
     from ...estimation.methods import make_method
     from ...systems.scenario import load_scenario
-
     from .grid import check_methods
 
     check_methods(methods)
@@ -237,14 +328,25 @@ def preflight(grid: Grid, methods: list[str]) -> None:
     for m in methods:
         make_method(m, gripper)
     if not sc.objects or sc.objects[0].placement is None:
-        raise GridError(f"{grid.source}: key 'scenario': {sc.source}: the first object (the target) needs a "
-                        "random 'placement'")
+        raise GridError(
+            f"{grid.source}: key 'scenario': {sc.source}: the first object (the target) needs a "
+            "random 'placement'"
+        )
 
 
-def run_grid(grid: Grid, store: ResultStore, *, methods: list[str] | None = None, trials: int | None = None,
-             workers: int | None = None, ray: str | None = None, progress: Progress | None = None,
-             reuse: bool = True, max_trials: int | None = None,
-             log: Callable[[str], None] | None = None) -> RunSummary:
+def run_grid(
+    grid: Grid,
+    store: ResultStore,
+    *,
+    methods: list[str] | None = None,
+    trials: int | None = None,
+    workers: int | None = None,
+    ray: str | None = None,
+    progress: Progress | None = None,
+    reuse: bool = True,
+    max_trials: int | None = None,
+    log: Callable[[str], None] | None = None,
+) -> RunSummary:
     """Run every trial of ``grid`` for ``methods`` not yet in ``store``.
 
     ``workers`` defaults to ``os.cpu_count()``; ``ray`` is None (a local
@@ -269,12 +371,12 @@ def run_grid(grid: Grid, store: ResultStore, *, methods: list[str] | None = None
     counts = {"ran": 0, "dup": 0, "ok": 0, "db_failed": False, "taken": 0}
 
     def on_result(row: dict) -> None:
-        if counts["db_failed"]:   # the database failed earlier: finished rows go to the pending file
+        if counts["db_failed"]:  # the database failed earlier: finished rows go to the pending file
             store.save_pending([row])
             return
         try:
             new = store.add(row)
-        except DatabaseError:     # (store.add saved this row to the pending file)
+        except DatabaseError:  # (store.add saved this row to the pending file)
             counts["db_failed"] = True
             raise
         if new:
@@ -288,20 +390,28 @@ def run_grid(grid: Grid, store: ResultStore, *, methods: list[str] | None = None
     t0 = time.perf_counter()
     others = store.start_run()
     if others:
-        log(f"another egrasp bench run is using {store.path} ({_runs_text(others)}): the runs share its "
-            "trials, each taking the next trial no other run has taken")
+        log(
+            f"another egrasp bench run is using {store.path} ({_runs_text(others)}): the runs share its "
+            "trials, each taking the next trial no other run has taken"
+        )
     try:
         todo = _claimed(grid.iter_trials(methods, trials), done, store, max_trials, counts)
         first = next(todo, None)
         if first is not None:
             n_todo = total - already if max_trials is None else min(max_trials, total - already)
-            log(f"{n_todo} trials to run ({already} of {total} already stored) with "
-                f"{workers} {'Ray CPUs' if ray else 'worker processes'}")
+            log(
+                f"{n_todo} trials to run ({already} of {total} already stored) with "
+                f"{workers} {'Ray CPUs' if ray else 'worker processes'}"
+            )
             runner = _run_ray if ray is not None else _run_pool
             if progress is not None:
-                progress.start(total=total, done=already, successes=store.successes(grid.name, methods))
+                progress.start(
+                    total=total, done=already, successes=store.successes(grid.name, methods)
+                )
             try:
-                runner(itertools.chain([first], todo), settings, workers, on_result, reuse, ray, log)
+                runner(
+                    itertools.chain([first], todo), settings, workers, on_result, reuse, ray, log
+                )
             finally:
                 if progress is not None:
                     progress.finish()
@@ -310,13 +420,24 @@ def run_grid(grid: Grid, store: ResultStore, *, methods: list[str] | None = None
     finally:
         try:
             store.end_run()
-        except DatabaseError:   # (the database failed: the claims lapse with the heartbeat)
+        except DatabaseError:  # (the database failed: the claims lapse with the heartbeat)
             pass
     if counts["taken"]:
-        log(f"{counts['taken']} trials were left to the other run(s) on {store.path}, which store them as "
-            "they finish; re-run this command afterwards to check nothing is missing")
-    return RunSummary(total, already, counts["ran"], counts["dup"], counts["ok"],
-                      time.perf_counter() - t0, workers, backend, counts["taken"])
+        log(
+            f"{counts['taken']} trials were left to the other run(s) on {store.path}, which store them as "
+            "they finish; re-run this command afterwards to check nothing is missing"
+        )
+    return RunSummary(
+        total,
+        already,
+        counts["ran"],
+        counts["dup"],
+        counts["ok"],
+        time.perf_counter() - t0,
+        workers,
+        backend,
+        counts["taken"],
+    )
 
 
 def _claimed(trials, done: set, store: ResultStore, max_trials: int | None, counts: dict):
@@ -338,8 +459,11 @@ def _claimed(trials, done: set, store: ResultStore, max_trials: int | None, coun
 
 
 def _runs_text(runs: list[dict]) -> str:
-    return "; ".join(f"pid {r['pid']} on {r['host']} since "
-                     f"{time.strftime('%H:%M:%S', time.localtime(r['started_at']))}" for r in runs)
+    return "; ".join(
+        f"pid {r['pid']} on {r['host']} since "
+        f"{time.strftime('%H:%M:%S', time.localtime(r['started_at']))}"
+        for r in runs
+    )
 
 
 class _TrialQueue:
@@ -382,18 +506,19 @@ def _run_pool(todo, settings, workers, on_result, reuse, _ray, log):
 
     if workers == 1 and os.environ.get("EGRASP_BENCH_INLINE") == "1":
         return _run_inline(todo, settings, on_result, reuse)
-    ctx = mp.get_context("spawn")   # no fork of a process holding VTK/Drake/threads
+    ctx = mp.get_context("spawn")  # no fork of a process holding VTK/Drake/threads
     pending = _TrialQueue(todo)
     attempts: collections.Counter = collections.Counter()
     saved_env = {v: os.environ.get(v) for v in THREAD_VARS}
-    for v in THREAD_VARS:   # inherited by the spawned workers before numpy loads
+    for v in THREAD_VARS:  # inherited by the spawned workers before numpy loads
         os.environ[v] = "1"
     try:
         while pending:
             inflight: dict = {}
             broken = False
-            with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_pool_worker,
-                                     initargs=(os.getpid(),)) as ex:
+            with ProcessPoolExecutor(
+                workers, mp_context=ctx, initializer=_init_pool_worker, initargs=(os.getpid(),)
+            ) as ex:
                 try:
                     while pending or inflight:
                         while pending and len(inflight) < 2 * workers:
@@ -428,12 +553,20 @@ def _run_pool(todo, settings, workers, on_result, reuse, _ray, log):
                             continue
                         attempts[t.key] += 1
                         if attempts[t.key] >= MAX_ATTEMPTS:
-                            on_result(error_row(t, settings, f"a worker process died {MAX_ATTEMPTS} times while "
-                                                             "running this trial (killed, or crashed in native code)"))
+                            on_result(
+                                error_row(
+                                    t,
+                                    settings,
+                                    f"a worker process died {MAX_ATTEMPTS} times while "
+                                    "running this trial (killed, or crashed in native code)",
+                                )
+                            )
                         else:
                             pending.appendleft(t)
-                    log(f"a worker process died; restarting the pool and re-running {len(inflight)} "
-                        "unfinished trial(s)")
+                    log(
+                        f"a worker process died; restarting the pool and re-running {len(inflight)} "
+                        "unfinished trial(s)"
+                    )
     finally:
         for v, val in saved_env.items():
             if val is None:
@@ -451,7 +584,7 @@ def _start_watchdog() -> str:
     kills what is left of Ray and removes the dir when this process ends,
     even by ``kill -9`` (see :mod:`._ray_watchdog`; Linux, which has /proc)."""
     base = tempfile.gettempdir()
-    if len(base) > 40:   # (Ray's unix sockets under it must stay within 107 characters)
+    if len(base) > 40:  # (Ray's unix sockets under it must stay within 107 characters)
         base = "/tmp"
     # Ray makes its temp dir world-writable (0777): it goes inside our own 0700 one
     private = tempfile.mkdtemp(prefix="egrasp-ray-", dir=base)
@@ -459,8 +592,11 @@ def _start_watchdog() -> str:
     if os.path.isdir("/proc"):
         script = os.path.join(os.path.dirname(__file__), "_ray_watchdog.py")
         # its own session: the Ctrl-C that stops the driver must not stop the cleanup
-        _LOCAL_RAY["watchdog"] = subprocess.Popen([sys.executable, script, str(os.getpid()), private],
-                                                  stdin=subprocess.PIPE, start_new_session=True)
+        _LOCAL_RAY["watchdog"] = subprocess.Popen(
+            [sys.executable, script, str(os.getpid()), private],
+            stdin=subprocess.PIPE,
+            start_new_session=True,
+        )
     return os.path.join(private, "ray")
 
 
@@ -470,7 +606,7 @@ def ray_shutdown(ray) -> None:
     watchdog = _LOCAL_RAY.pop("watchdog", None)
     temp_dir = _LOCAL_RAY.pop("temp_dir", None)
     if watchdog is not None:
-        watchdog.stdin.close()   # (EOF: its signal to clean up)
+        watchdog.stdin.close()  # (EOF: its signal to clean up)
         watchdog.wait(timeout=60)
     elif temp_dir is not None:
         shutil.rmtree(temp_dir, ignore_errors=True)
@@ -513,32 +649,50 @@ def ray_init(address: str, workers: int, log):
         raise GridError("--ray needs Ray: pip install -e '.[distributed]'") from None
     env = {"env_vars": {v: "1" for v in THREAD_VARS}}
     if loopback:
-        ray_constants.ENABLE_RAY_CLUSTER = False   # (read at import; ray may be imported already)
+        ray_constants.ENABLE_RAY_CLUSTER = False  # (read at import; ray may be imported already)
     if address == "auto":
         temp_dir = _start_watchdog()
         try:
-            ray.init(address="local", num_cpus=workers, include_dashboard=False, _node_ip_address="127.0.0.1",
-                     runtime_env=env, log_to_driver=False, configure_logging=False, _temp_dir=temp_dir)
+            ray.init(
+                address="local",
+                num_cpus=workers,
+                include_dashboard=False,
+                _node_ip_address="127.0.0.1",
+                runtime_env=env,
+                log_to_driver=False,
+                configure_logging=False,
+                _temp_dir=temp_dir,
+            )
         except BaseException:
             ray_shutdown(ray)
             raise
         ips = {n["NodeManagerAddress"] for n in ray.nodes()}
         if ips != {"127.0.0.1"}:
             ray_shutdown(ray)
-            raise GridError(f"the local Ray came up on {sorted(ips)}, not 127.0.0.1 only; refusing to run "
-                            "(start a cluster yourself with `ray start --head --node-ip-address 127.0.0.1` "
-                            "and pass its address to --ray)")
+            raise GridError(
+                f"the local Ray came up on {sorted(ips)}, not 127.0.0.1 only; refusing to run "
+                "(start a cluster yourself with `ray start --head --node-ip-address 127.0.0.1` "
+                "and pass its address to --ray)"
+            )
         log(f"started a local Ray on 127.0.0.1 with {workers} CPUs")
     else:
         try:
-            ray.init(address=address, runtime_env=env, log_to_driver=False,
-                     **({"_node_ip_address": "127.0.0.1"} if loopback else {}))
+            ray.init(
+                address=address,
+                runtime_env=env,
+                log_to_driver=False,
+                **({"_node_ip_address": "127.0.0.1"} if loopback else {}),
+            )
         except ConnectionError as exc:
-            raise GridError(f"--ray {address}: cannot join the Ray cluster there ({exc}); start it with "
-                            "`ray start --head` (see the README's harness section) or pass its GCS address") from None
+            raise GridError(
+                f"--ray {address}: cannot join the Ray cluster there ({exc}); start it with "
+                "`ray start --head` (see the README's harness section) or pass its GCS address"
+            ) from None
         nodes = [n for n in ray.nodes() if n.get("Alive")]
-        log(f"connected to the Ray cluster at {address}: {len(nodes)} nodes, "
-            f"{ray.cluster_resources().get('CPU', 0):g} CPUs")
+        log(
+            f"connected to the Ray cluster at {address}: {len(nodes)} nodes, "
+            f"{ray.cluster_resources().get('CPU', 0):g} CPUs"
+        )
     return ray
 
 
@@ -553,9 +707,14 @@ def node_report(scenario: str) -> dict:
     from .grid import _scenario_text
 
     ctx = ray.get_runtime_context()
-    return {"node": ctx.get_node_id(), "host": socket.gethostname(), "code_version": code_version(),
-            "scenario_sha": hashlib.sha256(_scenario_text(scenario).encode()).hexdigest(),
-            "temp_dir": ctx.get_temp_dir(), "temp_private": owner_only(ctx.get_temp_dir())}
+    return {
+        "node": ctx.get_node_id(),
+        "host": socket.gethostname(),
+        "code_version": code_version(),
+        "scenario_sha": hashlib.sha256(_scenario_text(scenario).encode()).hexdigest(),
+        "temp_dir": ctx.get_temp_dir(),
+        "temp_private": owner_only(ctx.get_temp_dir()),
+    }
 
 
 def owner_only(path: str) -> bool:
@@ -583,9 +742,13 @@ def node_problems(reports: list[dict], settings: TrialSettings, scenario_sha: st
     for r in reports:
         where = f"Ray node {r['node'][:12]} on {r['host']}"
         if r["code_version"] != settings.code_version:
-            problems.append(f"{where} runs egrasp {r['code_version']}, the driver {settings.code_version}")
+            problems.append(
+                f"{where} runs egrasp {r['code_version']}, the driver {settings.code_version}"
+            )
         if r["scenario_sha"] != scenario_sha:
-            problems.append(f"{where} has no scenario {settings.scenario!r}, or another one than the driver's")
+            problems.append(
+                f"{where} has no scenario {settings.scenario!r}, or another one than the driver's"
+            )
     return problems
 
 
@@ -600,21 +763,39 @@ def check_nodes(ray, settings: TrialSettings, log) -> None:
 
     from .grid import _scenario_text
 
-    nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive") and n.get("Resources", {}).get("CPU", 0) > 0]
+    nodes = [
+        n["NodeID"]
+        for n in ray.nodes()
+        if n.get("Alive") and n.get("Resources", {}).get("CPU", 0) > 0
+    ]
     task = ray.remote(num_cpus=0, max_retries=MAX_ATTEMPTS - 1)(node_report)
-    refs = [task.options(scheduling_strategy=NodeAffinitySchedulingStrategy(n, soft=False)).remote(settings.scenario)
-            for n in nodes]
+    refs = [
+        task.options(scheduling_strategy=NodeAffinitySchedulingStrategy(n, soft=False)).remote(
+            settings.scenario
+        )
+        for n in nodes
+    ]
     reports = ray.get(refs, timeout=600)
-    problems = node_problems(reports, settings, hashlib.sha256(_scenario_text(settings.scenario).encode()).hexdigest())
+    problems = node_problems(
+        reports, settings, hashlib.sha256(_scenario_text(settings.scenario).encode()).hexdigest()
+    )
     if problems:
-        raise GridError("the Ray cluster cannot run this grid: " + "; ".join(problems) + ". Check out the driver's "
-                        "commit at the same path on every node and `pip install -e .[distributed]` there")
-    log(f"checked {len(nodes)} Ray nodes: egrasp {settings.code_version} and the grid's scenario on each")
+        raise GridError(
+            "the Ray cluster cannot run this grid: "
+            + "; ".join(problems)
+            + ". Check out the driver's "
+            "commit at the same path on every node and `pip install -e .[distributed]` there"
+        )
+    log(
+        f"checked {len(nodes)} Ray nodes: egrasp {settings.code_version} and the grid's scenario on each"
+    )
     for r in reports:
         if not r["temp_private"]:
-            log(f"warning: Ray node {r['node'][:12]} on {r['host']} keeps its files in {r['temp_dir']}, which "
+            log(
+                f"warning: Ray node {r['node'][:12]} on {r['host']} keeps its files in {r['temp_dir']}, which "
                 "other users of that machine can reach (Ray makes its folders world-writable); start its "
-                "`ray start` with --temp-dir inside a folder of mode 0700")
+                "`ray start` with --temp-dir inside a folder of mode 0700"
+            )
 
 
 def _run_ray(todo, settings, workers, on_result, reuse, address, log):
@@ -634,7 +815,7 @@ def _run_ray(todo, settings, workers, on_result, reuse, address, log):
                 t = inflight.pop(ref)
                 try:
                     row = ray.get(ref)
-                except Exception as exc:   # the task's worker died MAX_ATTEMPTS times
+                except Exception as exc:  # the task's worker died MAX_ATTEMPTS times
                     row = error_row(t, settings, f"Ray task failed: {type(exc).__name__}: {exc}")
                 on_result(row)
     finally:

@@ -40,7 +40,14 @@ from pathlib import Path
 
 from ...estimation.errors import EgraspError
 
-__all__ = ["DatabaseError", "ResultStore", "COLUMNS", "code_version", "APPLICATION_ID", "SCHEMA_VERSION"]
+__all__ = [
+    "DatabaseError",
+    "ResultStore",
+    "COLUMNS",
+    "code_version",
+    "APPLICATION_ID",
+    "SCHEMA_VERSION",
+]
 
 #: ``PRAGMA application_id`` of an egrasp results database ("egrs").
 APPLICATION_ID = 0x65677273
@@ -54,14 +61,37 @@ HEARTBEAT_PERIOD = 5.0
 
 #: trial columns: name -> SQL type
 COLUMNS = {
-    "grid": "TEXT NOT NULL", "method": "TEXT NOT NULL", "cell": "TEXT NOT NULL", "idx": "INTEGER NOT NULL",
-    "object": "TEXT NOT NULL", "bin": "TEXT NOT NULL", "bin_min": "REAL", "bin_max": "REAL",
-    "noise": "REAL NOT NULL", "placement_seed": "INTEGER NOT NULL", "noise_seed": "INTEGER NOT NULL",
-    "outcome": "TEXT NOT NULL", "success": "INTEGER NOT NULL", "failure_stage": "TEXT NOT NULL",
-    "reason": "TEXT", "lifted_height": "REAL", "distance": "REAL", "width": "REAL",
-    "t_perception": "REAL", "t_estimation": "REAL", "t_validation": "REAL", "t_simulation": "REAL",
-    "t_build": "REAL", "t_total": "REAL", "t_cpu": "REAL", "code_version": "TEXT", "worker": "TEXT",
-    "finished_at": "REAL", "result_json": "TEXT", "trial_json": "TEXT", "node": "TEXT",
+    "grid": "TEXT NOT NULL",
+    "method": "TEXT NOT NULL",
+    "cell": "TEXT NOT NULL",
+    "idx": "INTEGER NOT NULL",
+    "object": "TEXT NOT NULL",
+    "bin": "TEXT NOT NULL",
+    "bin_min": "REAL",
+    "bin_max": "REAL",
+    "noise": "REAL NOT NULL",
+    "placement_seed": "INTEGER NOT NULL",
+    "noise_seed": "INTEGER NOT NULL",
+    "outcome": "TEXT NOT NULL",
+    "success": "INTEGER NOT NULL",
+    "failure_stage": "TEXT NOT NULL",
+    "reason": "TEXT",
+    "lifted_height": "REAL",
+    "distance": "REAL",
+    "width": "REAL",
+    "t_perception": "REAL",
+    "t_estimation": "REAL",
+    "t_validation": "REAL",
+    "t_simulation": "REAL",
+    "t_build": "REAL",
+    "t_total": "REAL",
+    "t_cpu": "REAL",
+    "code_version": "TEXT",
+    "worker": "TEXT",
+    "finished_at": "REAL",
+    "result_json": "TEXT",
+    "trial_json": "TEXT",
+    "node": "TEXT",
 }
 #: ``worker`` is ``HOST:PID`` of the process that ran the trial; ``node`` the
 #: id of the Ray node it ran on (NULL for the process pool).
@@ -69,7 +99,7 @@ COLUMNS = {
 _SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS trials (
   id INTEGER PRIMARY KEY AUTOINCREMENT,
-  {', '.join(f'{k} {t}' for k, t in COLUMNS.items())},
+  {", ".join(f"{k} {t}" for k, t in COLUMNS.items())},
   UNIQUE (grid, method, cell, idx)
 );
 CREATE TABLE IF NOT EXISTS grids (
@@ -104,8 +134,13 @@ def code_version() -> str:
 
     root = Path(__file__).resolve().parents[3]
     try:
-        out = subprocess.run(["git", "describe", "--always", "--dirty", "--tags"], cwd=root, capture_output=True,
-                             text=True, timeout=5)
+        out = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--tags"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
         if out.returncode == 0 and out.stdout.strip():
             return f"{__version__}+{out.stdout.strip()}"
     except (OSError, subprocess.SubprocessError):
@@ -129,9 +164,13 @@ class ResultStore:
         if self.path.parent and not self.path.parent.exists():
             self.path.parent.mkdir(parents=True, exist_ok=True)
         # (a file without write permission bits counts as read-only even for root, who could write it)
-        if self.path.exists() and (not os.access(self.path, os.W_OK) or not self.path.stat().st_mode & 0o222):
-            raise DatabaseError(f"results database {str(self.path)!r} is read-only; make it writable "
-                                "(chmod u+w) or pass another --db (its finished trials are untouched)")
+        if self.path.exists() and (
+            not os.access(self.path, os.W_OK) or not self.path.stat().st_mode & 0o222
+        ):
+            raise DatabaseError(
+                f"results database {str(self.path)!r} is read-only; make it writable "
+                "(chmod u+w) or pass another --db (its finished trials are untouched)"
+            )
         with self._opening("cannot be opened for writing"):
             self.conn = sqlite3.connect(str(self.path), timeout=busy_timeout, isolation_level=None)
             self.conn.row_factory = sqlite3.Row
@@ -154,8 +193,10 @@ class ResultStore:
             self.conn = sqlite3.connect(uri, uri=True, timeout=self.busy_timeout)
             self.conn.row_factory = sqlite3.Row
             if self._schema_of_file() == 0:
-                raise DatabaseError(f"results database {str(self.path)!r} is empty: no trials (is it the "
-                                    "database egrasp bench wrote?)")
+                raise DatabaseError(
+                    f"results database {str(self.path)!r} is empty: no trials (is it the "
+                    "database egrasp bench wrote?)"
+                )
             self.conn.execute("SELECT count(*) FROM trials").fetchone()
 
     @contextlib.contextmanager
@@ -179,20 +220,30 @@ class ResultStore:
         Raises :class:`DatabaseError` for a database that is not ours, or is newer."""
         app_id = self.conn.execute("PRAGMA application_id").fetchone()[0]
         version = self.conn.execute("PRAGMA user_version").fetchone()[0]
-        tables = {r[0] for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        tables = {
+            r[0] for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+        }
         if app_id == APPLICATION_ID:
             if version > SCHEMA_VERSION:
-                raise DatabaseError(f"results database {str(self.path)!r} has schema {version}, newer than "
-                                    f"this egrasp's {SCHEMA_VERSION}; use the newer egrasp, or pass another --db")
+                raise DatabaseError(
+                    f"results database {str(self.path)!r} has schema {version}, newer than "
+                    f"this egrasp's {SCHEMA_VERSION}; use the newer egrasp, or pass another --db"
+                )
             return version
         if app_id == 0 and version == 0 and not tables:
             return 0
         if app_id == 0 and version == 0 and self._is_legacy_store(tables):
             return 1
-        what = (f"application_id {app_id:#x}" if app_id else
-                f"tables {', '.join(sorted(tables)) or 'none'}" + (f", user_version {version}" if version else ""))
-        raise DatabaseError(f"results database {str(self.path)!r} is not an egrasp results database ({what}); "
-                            "it was left untouched. Pass another --db (a new file is created)")
+        what = (
+            f"application_id {app_id:#x}"
+            if app_id
+            else f"tables {', '.join(sorted(tables)) or 'none'}"
+            + (f", user_version {version}" if version else "")
+        )
+        raise DatabaseError(
+            f"results database {str(self.path)!r} is not an egrasp results database ({what}); "
+            "it was left untouched. Pass another --db (a new file is created)"
+        )
 
     def _is_legacy_store(self, tables: set[str]) -> bool:
         """Exactly the tables, columns and unique key an egrasp store had before the marker."""
@@ -200,11 +251,13 @@ class ResultStore:
             return False
         columns = {r[1] for r in self.conn.execute("PRAGMA table_info(trials)")}
         grid_columns = {r[1] for r in self.conn.execute("PRAGMA table_info(grids)")}
-        if not (_LEGACY_TRIAL_COLUMNS <= columns <= _LEGACY_TRIAL_COLUMNS | set(COLUMNS)
-                and grid_columns == _GRID_COLUMNS):
+        if not (
+            _LEGACY_TRIAL_COLUMNS <= columns <= _LEGACY_TRIAL_COLUMNS | set(COLUMNS)
+            and grid_columns == _GRID_COLUMNS
+        ):
             return False
         for index in self.conn.execute("PRAGMA index_list(trials)").fetchall():
-            if index[2]:   # unique
+            if index[2]:  # unique
                 keyed = tuple(r[2] for r in self.conn.execute(f"PRAGMA index_info('{index[1]}')"))
                 if keyed == _KEY:
                     return True
@@ -214,10 +267,12 @@ class ResultStore:
         """Bring the file (schema ``version``, inside the open transaction) to :data:`SCHEMA_VERSION`."""
         if version == SCHEMA_VERSION:
             return
-        for statement in _SCHEMA.split(";")[:-1]:   # (executescript would commit the transaction first)
-            self.conn.execute(statement)            # (IF NOT EXISTS: a schema-1 store keeps its tables)
+        for statement in _SCHEMA.split(";")[
+            :-1
+        ]:  # (executescript would commit the transaction first)
+            self.conn.execute(statement)  # (IF NOT EXISTS: a schema-1 store keeps its tables)
         have = {r[1] for r in self.conn.execute("PRAGMA table_info(trials)")}
-        for c, t in COLUMNS.items():   # a store of an older version gains the new columns
+        for c, t in COLUMNS.items():  # a store of an older version gains the new columns
             if c not in have:
                 self.conn.execute(f"ALTER TABLE trials ADD COLUMN {c} {t.replace(' NOT NULL', '')}")
         self.conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
@@ -227,13 +282,17 @@ class ResultStore:
         msg = str(exc)
         other = "use another database" if self.readonly else "pass another --db"
         if "locked" in msg or "busy" in msg:
-            hint = (f"another program holds its write lock (waited {self.busy_timeout:g} s); "
-                    f"stop it, or {other}")
+            hint = (
+                f"another program holds its write lock (waited {self.busy_timeout:g} s); "
+                f"stop it, or {other}"
+            )
         elif "readonly" in msg or "read-only" in msg or "permission" in msg.lower():
             hint = f"it (or its folder, for the -wal/-shm files) is read-only; make it writable or {other}"
         elif "malformed" in msg or "corrupt" in msg:
-            hint = (f"the database is corrupt (a damaged page); {other}, or try "
-                    f"`sqlite3 {self.path} .recover | sqlite3 recovered.sqlite`")
+            hint = (
+                f"the database is corrupt (a damaged page); {other}, or try "
+                f"`sqlite3 {self.path} .recover | sqlite3 recovered.sqlite`"
+            )
         elif "not a database" in msg:
             hint = f"it is not an SQLite database; {other}"
         else:
@@ -264,15 +323,18 @@ class ResultStore:
         found = self._query("SELECT fingerprint FROM grids WHERE name = ?", (name,))
         if not found:
             try:
-                self._write("INSERT OR IGNORE INTO grids VALUES (?, ?, ?, ?)",
-                            (name, fingerprint, json.dumps(spec, sort_keys=True), time.time()))
+                self._write(
+                    "INSERT OR IGNORE INTO grids VALUES (?, ?, ?, ?)",
+                    (name, fingerprint, json.dumps(spec, sort_keys=True), time.time()),
+                )
             except sqlite3.DatabaseError as exc:
                 raise self._explain(exc, "cannot be written") from None
         elif found[0][0] != fingerprint:
             raise DatabaseError(
                 f"results database {str(self.path)!r} already holds grid {name!r} with different settings "
                 f"(fingerprint {found[0][0]}, this grid {fingerprint}): its rows would not be comparable. "
-                "Pass another --db, or give the changed grid another name")
+                "Pass another --db, or give the changed grid another name"
+            )
 
     def grid_spec(self, name: str) -> dict | None:
         found = self._query("SELECT spec_json FROM grids WHERE name = ?", (name,))
@@ -297,7 +359,8 @@ class ResultStore:
             self._save_pending([row])
             raise DatabaseError(
                 f"{self._explain(exc, 'cannot be written')}. The finished trial was saved to "
-                f"{str(self.pending_path)!r}; the next run imports it") from None
+                f"{str(self.pending_path)!r}; the next run imports it"
+            ) from None
         return cur.rowcount == 1
 
     def _write(self, sql, params):
@@ -320,7 +383,9 @@ class ResultStore:
         """Store the rows of a previous run's pending file, then remove it; returns how many were new."""
         if not self.pending_path.exists():
             return 0
-        rows = [json.loads(line) for line in self.pending_path.read_text().splitlines() if line.strip()]
+        rows = [
+            json.loads(line) for line in self.pending_path.read_text().splitlines() if line.strip()
+        ]
         cols = list(COLUMNS)
         sql = f"INSERT OR IGNORE INTO trials ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})"
         try:
@@ -350,8 +415,10 @@ class ResultStore:
         else:
             parts = text.split("/")
             if len(parts) != 5 or not parts[4].isdigit():
-                raise DatabaseError(f"trial id {trial_id!r}: expected a row id (an integer) or "
-                                    "METHOD/OBJECT/BIN/NOISE/INDEX such as adaptive/can/d2/10mm/3")
+                raise DatabaseError(
+                    f"trial id {trial_id!r}: expected a row id (an integer) or "
+                    "METHOD/OBJECT/BIN/NOISE/INDEX such as adaptive/can/d2/10mm/3"
+                )
             sql = "SELECT * FROM trials WHERE method = ? AND cell = ? AND idx = ?"
             params = [parts[0], "/".join(parts[1:4]), int(parts[4])]
             if grid:
@@ -359,9 +426,11 @@ class ResultStore:
                 params.append(grid)
             found = self._query(sql, params)
             if len(found) > 1:
-                raise DatabaseError(f"trial id {trial_id!r} is in several grids "
-                                    f"({', '.join(x['grid'] for x in found)}); "
-                                    "prefix it with GRID:")
+                raise DatabaseError(
+                    f"trial id {trial_id!r} is in several grids "
+                    f"({', '.join(x['grid'] for x in found)}); "
+                    "prefix it with GRID:"
+                )
             r = found[0] if found else None
         if r is None:
             raise DatabaseError(f"results database {str(self.path)!r} has no trial {trial_id!r}")
@@ -388,10 +457,14 @@ class ResultStore:
             dead = [r["run_id"] for r in runs if not self._alive(r, now)]
             self.conn.executemany("DELETE FROM runs WHERE run_id = ?", [(d,) for d in dead])
             self.conn.execute("DELETE FROM claims WHERE run_id NOT IN (SELECT run_id FROM runs)")
-            self.conn.execute("INSERT INTO runs VALUES (?, ?, ?, ?, ?)",
-                              (self.run_id, socket.gethostname(), os.getpid(), now, now))
+            self.conn.execute(
+                "INSERT INTO runs VALUES (?, ?, ?, ?, ?)",
+                (self.run_id, socket.gethostname(), os.getpid(), now, now),
+            )
         stop = threading.Event()
-        beat = threading.Thread(target=self._beat_until, args=(stop,), daemon=True, name="egrasp-run-heartbeat")
+        beat = threading.Thread(
+            target=self._beat_until, args=(stop,), daemon=True, name="egrasp-run-heartbeat"
+        )
         beat.start()
         self._heart = (beat, stop)
         return [dict(r) for r in runs if r["run_id"] not in dead]
@@ -402,9 +475,11 @@ class ResultStore:
         try:
             while not stop.wait(HEARTBEAT_PERIOD):
                 try:
-                    conn.execute("UPDATE runs SET heartbeat = ? WHERE run_id = ?", (time.time(), self.run_id))
+                    conn.execute(
+                        "UPDATE runs SET heartbeat = ? WHERE run_id = ?", (time.time(), self.run_id)
+                    )
                 except sqlite3.DatabaseError:
-                    pass   # (locked for longer than the busy timeout: the next beat, or the claims lapse)
+                    pass  # (locked for longer than the busy timeout: the next beat, or the claims lapse)
         finally:
             conn.close()
 
@@ -415,12 +490,21 @@ class ResultStore:
         with self._transaction("cannot be written"):
             if self.conn.execute(f"SELECT 1 FROM trials WHERE {where}", key).fetchone():
                 return False
-            holder = self.conn.execute(f"SELECT runs.* FROM claims JOIN runs USING (run_id) WHERE "
-                                       f"{where.replace('grid', 'claims.grid')}", key).fetchone()
-            if holder is not None and holder["run_id"] != self.run_id and self._alive(holder, time.time()):
+            holder = self.conn.execute(
+                f"SELECT runs.* FROM claims JOIN runs USING (run_id) WHERE "
+                f"{where.replace('grid', 'claims.grid')}",
+                key,
+            ).fetchone()
+            if (
+                holder is not None
+                and holder["run_id"] != self.run_id
+                and self._alive(holder, time.time())
+            ):
                 return False
-            self.conn.execute("INSERT OR REPLACE INTO claims VALUES (?, ?, ?, ?, ?, ?)",
-                              (*key, self.run_id, time.time()))
+            self.conn.execute(
+                "INSERT OR REPLACE INTO claims VALUES (?, ?, ?, ?, ?, ?)",
+                (*key, self.run_id, time.time()),
+            )
         return True
 
     def end_run(self) -> None:
@@ -441,7 +525,7 @@ class ResultStore:
     def _alive(run, now: float) -> bool:
         if now - run["heartbeat"] > RUN_TTL:
             return False
-        if run["host"] == socket.gethostname():   # (kill -9 leaves a run row: is its process there?)
+        if run["host"] == socket.gethostname():  # (kill -9 leaves a run row: is its process there?)
             try:
                 os.kill(run["pid"], 0)
             except ProcessLookupError:
