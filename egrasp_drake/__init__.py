@@ -5,10 +5,10 @@ only when a ``RigidTransform`` is asked for).  The Drake systems live in
 ``egrasp_drake.systems`` and the applications in ``egrasp_drake.apps``.
 """
 
-from .estimation.ellipsoid import Ellipsoid, fit_ellipsoid
-from .estimation.errors import EgraspError, GraspEstimationError, PointCloudError
-from .estimation.grasp import ApproachCone, Grasp, GraspEstimator, GraspEstimatorParams
-from .estimation.gripper import (
+from egrasp_drake.estimation.ellipsoid import Ellipsoid, fit_ellipsoid
+from egrasp_drake.estimation.errors import EgraspError, GraspEstimationError, PointCloudError
+from egrasp_drake.estimation.grasp import ApproachCone, Grasp, GraspEstimator, GraspEstimatorParams
+from egrasp_drake.estimation.gripper import (
     AG95,
     GRIPPERS,
     ROBOTIQ_2F85,
@@ -16,7 +16,7 @@ from .estimation.gripper import (
     GripperSpec,
     gripper_by_name,
 )
-from .estimation.hand import HandModel, Surroundings
+from egrasp_drake.estimation.hand import HandModel, Surroundings
 
 __all__ = [
     "AG95",

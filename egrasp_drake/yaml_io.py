@@ -24,7 +24,7 @@ import reprlib
 
 import yaml
 
-from .estimation.errors import EgraspError
+from egrasp_drake.estimation.errors import EgraspError
 
 __all__ = ["MAX_ALIAS_NODES", "YamlError", "brief", "compose_yaml", "load_yaml"]
 

@@ -43,8 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..estimation.errors import EgraspError, PointCloudError
-from ..estimation.validation import MAX_COORDINATE, as_points
+from egrasp_drake.estimation.errors import EgraspError, PointCloudError
+from egrasp_drake.estimation.validation import MAX_COORDINATE, as_points
 
 __all__ = [
     "build_parser",
@@ -138,7 +138,7 @@ def load_cloud(path, name: str = "cloud", min_points: int = 1) -> np.ndarray:
 def _read_open3d(p: Path, label: str) -> np.ndarray:
     import open3d as o3d  # only when a .ply/.pcd is read: it costs ~0.5 s to import
 
-    from ..estimation.point_files import check_point_file
+    from egrasp_drake.estimation.point_files import check_point_file
 
     declared = check_point_file(
         p, label
@@ -225,7 +225,7 @@ def load_gripper_spec(path):
 
     import yaml
 
-    from ..estimation.gripper import GripperSpec
+    from egrasp_drake.estimation.gripper import GripperSpec
 
     p = Path(path)
     label = f"gripper spec {str(p)!r}"
@@ -236,7 +236,7 @@ def load_gripper_spec(path):
             f"{label} is {p.stat().st_size} bytes; a gripper file is a few lines "
             f"(at most {MAX_GRIPPER_FILE_BYTES} bytes)"
         )
-    from ..yaml_io import YamlError, load_yaml
+    from egrasp_drake.yaml_io import YamlError, load_yaml
 
     try:
         text = p.read_text()
@@ -313,7 +313,7 @@ def parse_base_pose(text: str) -> np.ndarray:
 
 
 def _gripper_arg(text: str):
-    from ..estimation.gripper import gripper_by_name
+    from egrasp_drake.estimation.gripper import gripper_by_name
 
     try:
         return gripper_by_name(text)
@@ -348,7 +348,7 @@ def _inputs(args):
     """(target, target label, environment or None, environment label); with
     ``--rgbd`` the clouds come from the frame pipeline (``args.frame_grasp``
     is set by :func:`cmd_estimate` before)."""
-    from .. import data
+    from egrasp_drake import data
 
     if getattr(args, "rgbd", None) is not None:
         fg = args.frame_grasp
@@ -429,8 +429,8 @@ def _transform_file(text: str) -> np.ndarray:
 
 def _frame_grasp(args, method):
     """Run the RGB-D pipeline of ``--rgbd`` (frame -> mask -> clouds -> grasp)."""
-    from ..estimation.rgbd import estimate_from_frame, load_rgbd
-    from ..estimation.segmentation import MaskSegmenter, make_segmenter
+    from egrasp_drake.estimation.rgbd import estimate_from_frame, load_rgbd
+    from egrasp_drake.estimation.segmentation import MaskSegmenter, make_segmenter
 
     frame = load_rgbd(args.rgbd)
     prompt = args.prompt or args.box
@@ -481,8 +481,13 @@ def _method_name(args) -> str:
 
 
 def cmd_estimate(args) -> int:
-    from ..estimation.grasp import MODES, ApproachCone, GraspEstimator, GraspEstimatorParams
-    from ..estimation.gripper import AG95
+    from egrasp_drake.estimation.grasp import (
+        MODES,
+        ApproachCone,
+        GraspEstimator,
+        GraspEstimatorParams,
+    )
+    from egrasp_drake.estimation.gripper import AG95
 
     rgbd = getattr(args, "rgbd", None)
     if rgbd is not None and (rgbd == BUNDLED_FRAME) != (args.example is not None):
@@ -491,7 +496,7 @@ def cmd_estimate(args) -> int:
             f"({_frame_names()}), with --target/--example left out"
         )
     if rgbd == BUNDLED_FRAME:
-        from .. import data
+        from egrasp_drake import data
 
         try:
             rgbd = args.rgbd = data.frame_path(args.example)
@@ -536,7 +541,7 @@ def cmd_estimate(args) -> int:
     if args.method in MODES:
         method = GraspEstimator(params)
     else:
-        from ..estimation.methods import make_method
+        from egrasp_drake.estimation.methods import make_method
 
         method = make_method(args.method, gripper)
     if rgbd is not None:
@@ -544,7 +549,7 @@ def cmd_estimate(args) -> int:
         grasp = args.frame_grasp.grasp
         target, target_label, env, env_label = _inputs(args)
         if args.overlay is not None:
-            from .visualize import save_frame_overlay
+            from egrasp_drake.apps.visualize import save_frame_overlay
 
             args.overlay.parent.mkdir(parents=True, exist_ok=True)
             save_frame_overlay(args.overlay, args.frame_grasp, frame)
@@ -647,7 +652,7 @@ BUNDLED_FRAME = Path("<bundled>")
 
 
 def _frame_names() -> str:
-    from .. import data
+    from egrasp_drake import data
 
     try:
         return ", ".join(data.frame_names())
@@ -656,7 +661,7 @@ def _frame_names() -> str:
 
 
 def _example_names() -> str:
-    from .. import data
+    from egrasp_drake import data
 
     try:
         return ", ".join(data.example_names())
@@ -665,10 +670,10 @@ def _example_names() -> str:
 
 
 def _add_estimate(sub) -> None:
-    from ..estimation.ellipsoid import FIT_METHODS
-    from ..estimation.grasp import MODES
-    from ..estimation.gripper import AG95, GRIPPERS
-    from ..estimation.methods import method_names
+    from egrasp_drake.estimation.ellipsoid import FIT_METHODS
+    from egrasp_drake.estimation.grasp import MODES
+    from egrasp_drake.estimation.gripper import AG95, GRIPPERS
+    from egrasp_drake.estimation.methods import method_names
 
     p = sub.add_parser(
         "estimate",
@@ -877,11 +882,11 @@ def cmd_demo(args) -> int:
 
 
 def _run_demo_command(args) -> int:
-    from .demo import run_demo
+    from egrasp_drake.apps.demo import run_demo
 
     if args.replay is not None:  # one stored benchmark trial, exactly as it ran
-        from .bench.replay import replay_arguments
-        from .cmd_report import trial_key
+        from egrasp_drake.apps.bench.replay import replay_arguments
+        from egrasp_drake.apps.cmd_report import trial_key
 
         db, trial_id = args.replay
         kwargs, row = replay_arguments(db, trial_id)
@@ -922,8 +927,8 @@ def _nonnegative_float(text: str) -> float:
 
 
 def _add_demo(sub) -> None:
-    from ..estimation.methods import method_names
-    from .success import describe
+    from egrasp_drake.apps.success import describe
+    from egrasp_drake.estimation.methods import method_names
 
     p = sub.add_parser(
         "demo",
@@ -1001,7 +1006,7 @@ COMMAND_MODULES = ("bench", "report", "train_pointnet")
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``egrasp`` parser: one subparser per command, each with ``func`` set."""
-    from .. import __version__
+    from egrasp_drake import __version__
 
     parser = _Parser(
         prog="egrasp",

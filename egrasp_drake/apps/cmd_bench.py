@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import argparse
 
-from .cli import _positive_int  # (cli imports this module only inside build_parser)
+from egrasp_drake.apps.cli import (
+    _positive_int,  # (cli imports this module only inside build_parser)
+)
 
 
 def _methods(text: str) -> list[str]:
@@ -102,10 +104,10 @@ def add_parser(sub) -> None:
 
 
 def cmd_bench(args) -> int:
-    from .bench.grid import check_methods, load_grid
-    from .bench.progress import Progress
-    from .bench.runner import run_grid
-    from .bench.store import ResultStore
+    from egrasp_drake.apps.bench.grid import check_methods, load_grid
+    from egrasp_drake.apps.bench.progress import Progress
+    from egrasp_drake.apps.bench.runner import run_grid
+    from egrasp_drake.apps.bench.store import ResultStore
 
     grid = load_grid(args.grid)
     methods = args.methods or grid.methods
@@ -135,7 +137,7 @@ def cmd_bench(args) -> int:
         + (f"; {summary.taken} left to another run on the same database" if summary.taken else "")
     )
     if args.out:
-        from .bench.report import write_report
+        from egrasp_drake.apps.bench.report import write_report
 
         files = write_report(args.db, args.out)
         print(f"wrote {', '.join(str(f) for f in files)}")

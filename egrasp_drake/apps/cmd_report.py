@@ -56,7 +56,7 @@ def trial_lines(rows: list[dict]) -> list[str]:
 
 def cmd_report(args) -> int:
     if args.trials:
-        from .bench.store import ResultStore
+        from egrasp_drake.apps.bench.store import ResultStore
 
         store = ResultStore(args.db, readonly=True)
         try:
@@ -68,7 +68,7 @@ def cmd_report(args) -> int:
             return 0
         print("\n".join(trial_lines(rows)))
         return 0
-    from .bench.report import write_report
+    from egrasp_drake.apps.bench.report import write_report
 
     files = write_report(args.db, args.out, grid=args.grid)
     print(f"wrote {', '.join(str(f) for f in files)}")

@@ -52,7 +52,7 @@ class _LabelMethod:
     name = LABEL_METHOD
 
     def __init__(self, gripper, rng, num_points: int, top_fraction: float = 0.5):
-        from ..estimation.antipodal import AntipodalSampler
+        from egrasp_drake.estimation.antipodal import AntipodalSampler
 
         self.sampler = AntipodalSampler(gripper)
         self.rng = rng
@@ -63,7 +63,7 @@ class _LabelMethod:
     def estimate(self, target, environment=None, X_WB=None):
         import numpy as np
 
-        from ..learning.pointnet import candidate_features
+        from egrasp_drake.learning.pointnet import candidate_features
 
         cs = self.sampler.candidates(target, environment)
         if self.rng.random() < self.top_fraction:
@@ -89,8 +89,8 @@ def label_trial(job: dict) -> dict:
     """One labelled trial (runs in a worker process)."""
     import numpy as np
 
-    from ..estimation.methods import register_method
-    from .pick import run_pick
+    from egrasp_drake.apps.pick import run_pick
+    from egrasp_drake.estimation.methods import register_method
 
     rng = np.random.default_rng([job["seed"], zlib.crc32(job["object"].encode())])
     holder = {}
@@ -167,7 +167,7 @@ def generate(jobs: list[dict], workers: int = 2, dataset_path=None, log=print, e
 
     import numpy as np
 
-    from ..learning.pointnet import GraspDataset
+    from egrasp_drake.learning.pointnet import GraspDataset
 
     rows_p, rows_g, rows_y, meta = [], [], [], []
     if existing is not None and len(existing):
@@ -252,7 +252,7 @@ def _git_commit() -> str | None:
 def provenance_of(ds, metrics: dict, args_dict: dict, dataset_sha: str | None) -> dict:
     import collections
 
-    from .success import describe
+    from egrasp_drake.apps.success import describe
 
     lab = ds.labelled()
     objects = collections.Counter(m["object"] for m in lab.meta)
@@ -283,8 +283,14 @@ def provenance_of(ds, metrics: dict, args_dict: dict, dataset_sha: str | None) -
 
 def cmd_train_pointnet(args) -> int:
 
-    from ..estimation.errors import GraspEstimationError
-    from ..learning.pointnet import GraspDataset, ModelConfig, save_checkpoint, sha256, train
+    from egrasp_drake.estimation.errors import GraspEstimationError
+    from egrasp_drake.learning.pointnet import (
+        GraspDataset,
+        ModelConfig,
+        save_checkpoint,
+        sha256,
+        train,
+    )
 
     log = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     dataset_path = Path(args.dataset) if args.dataset else None
@@ -294,7 +300,7 @@ def cmd_train_pointnet(args) -> int:
         log(f"loaded {len(ds)} trials from {args.from_dataset}")
     else:
         objects = [o for o in args.objects.split(",") if o]
-        from ..systems import models as M
+        from egrasp_drake.systems import models as M
 
         bad = [o for o in objects if o not in M.OBJECTS]
         if bad:
@@ -330,12 +336,12 @@ def cmd_train_pointnet(args) -> int:
         f"{int((lab.labels == 0).sum())} failures"
     )
     # the weights belong to the gripper the labels were simulated with
-    from ..estimation.gripper import gripper_by_name
+    from egrasp_drake.estimation.gripper import gripper_by_name
 
     if args.gripper:
         gripper = gripper_by_name(args.gripper)
     if not args.gripper or not args.from_dataset:
-        from ..systems.scenario import load_scenario
+        from egrasp_drake.systems.scenario import load_scenario
 
         scenario = ds.info.get("scenario", args.scenario) if args.from_dataset else args.scenario
         simulated = load_scenario(scenario).gripper.spec.spec
@@ -385,7 +391,7 @@ def cmd_train_pointnet(args) -> int:
             args_dict.pop(k, None)
     dataset_sha = sha256(dataset_path) if dataset_path and dataset_path.exists() else None
     if args.export_held_out and args.held_out > 0:
-        from ..learning.pointnet import split_indices
+        from egrasp_drake.learning.pointnet import split_indices
 
         _, te_idx = split_indices(len(lab), args.held_out, args.train_seed)
         held = lab.subset(te_idx)
@@ -404,7 +410,7 @@ def cmd_train_pointnet(args) -> int:
 
 def add_parser(subparsers) -> None:
 
-    from .cli import _nonnegative_float, _positive_int
+    from egrasp_drake.apps.cli import _nonnegative_float, _positive_int
 
     p = subparsers.add_parser(
         "train-pointnet",

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .pick import SUCCESS_HEIGHT, TrialResult, run_pick
+from egrasp_drake.apps.pick import SUCCESS_HEIGHT, TrialResult, run_pick
 
 #: what run_demo writes into its folder
 DEMO_FILES = ("summary.json", "recording.html", "camera.png", "grasp.png", "frame.npz")
@@ -35,7 +35,7 @@ def write_images(out: Path, keep: dict, result: TrialResult) -> None:
     (that view as an RGB-D frame for ``egrasp estimate --rgbd``)."""
     import matplotlib.image
 
-    from .visualize import demo_figure
+    from egrasp_drake.apps.visualize import demo_figure
 
     rgb = keep["camera_rgb"]
     matplotlib.image.imsave(out / "camera.png", rgb)

@@ -21,12 +21,12 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import InitializeParams, Simulator
 from pydrake.systems.framework import EventStatus
 
-from ..systems import models as M
-from ..systems.pick import PickDiagram, PickParams, PickStatus, make_pick_diagram
-from ..systems.scenario import Scenario, load_scenario, sample_placements
-from ..systems.station import set_object_poses
-from ..systems.validation import GraspValidatorParams
-from .success import HOLD_TIME, LIFT_HEIGHT, LIFT_PEAK_ACCELERATION, SUCCESS_HEIGHT
+from egrasp_drake.apps.success import HOLD_TIME, LIFT_HEIGHT, LIFT_PEAK_ACCELERATION, SUCCESS_HEIGHT
+from egrasp_drake.systems import models as M
+from egrasp_drake.systems.pick import PickDiagram, PickParams, PickStatus, make_pick_diagram
+from egrasp_drake.systems.scenario import Scenario, load_scenario, sample_placements
+from egrasp_drake.systems.station import set_object_poses
+from egrasp_drake.systems.validation import GraspValidatorParams
 
 __all__ = [
     "FREE_SPACE",
@@ -96,7 +96,7 @@ def _observation_positions(pick: PickDiagram, s: Scenario):
     """Joints that aim the wrist camera at the middle of the target's placement
     region in ``s``, the trial's scenario (a reused diagram's ``pick.scenario``
     may hold another distance bin)."""
-    from ..systems.scenario import support_surface_pose
+    from egrasp_drake.systems.scenario import support_surface_pose
 
     target = next(o for o in s.objects if o.name == pick.target)
     if target.placement is None:
@@ -140,7 +140,7 @@ def _between_fingers(pick: PickDiagram, context, X_WO: RigidTransform) -> bool:
 
 def _observed(pick: PickDiagram, context, status: PickStatus, keep: dict, meshcat) -> None:
     """What the robot saw and planned, for pictures (costs a second render)."""
-    from ..systems.drake_values import depth_array, from_point_cloud, rgb_array
+    from egrasp_drake.systems.drake_values import depth_array, from_point_cloud, rgb_array
 
     cam = pick.camera
     keep["camera_rgb"] = rgb_array(pick.diagram.GetOutputPort("rgb_image").Eval(context))
@@ -158,7 +158,7 @@ def _observed(pick: PickDiagram, context, status: PickStatus, keep: dict, meshca
     )
     keep["intrinsics"] = pick.extraction.params.intrinsics
     if meshcat is not None:
-        from .visualize import draw_perception
+        from egrasp_drake.apps.visualize import draw_perception
 
         draw_perception(meshcat, keep["target_cloud"], keep["environment_cloud"], status.grasp)
 

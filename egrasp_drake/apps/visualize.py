@@ -8,10 +8,10 @@ import textwrap
 
 import numpy as np
 
-from ..estimation.camera import CameraIntrinsics, project_points
-from ..estimation.ellipsoid import Ellipsoid
-from ..estimation.frames import invert_transform, transform_points
-from ..estimation.grasp import Grasp
+from egrasp_drake.estimation.camera import CameraIntrinsics, project_points
+from egrasp_drake.estimation.ellipsoid import Ellipsoid
+from egrasp_drake.estimation.frames import invert_transform, transform_points
+from egrasp_drake.estimation.grasp import Grasp
 
 
 def draw_perception(

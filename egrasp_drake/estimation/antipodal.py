@@ -52,14 +52,14 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .cloud import voxel_downsample
-from .ellipsoid import Ellipsoid, fit_ellipsoid
-from .errors import GraspEstimationError
-from .frames import as_transform
-from .grasp import Grasp
-from .gripper import AG95, GripperSpec
-from .hand import HandModel, Surroundings
-from .validation import as_points
+from egrasp_drake.estimation.cloud import voxel_downsample
+from egrasp_drake.estimation.ellipsoid import Ellipsoid, fit_ellipsoid
+from egrasp_drake.estimation.errors import GraspEstimationError
+from egrasp_drake.estimation.frames import as_transform
+from egrasp_drake.estimation.grasp import Grasp
+from egrasp_drake.estimation.gripper import AG95, GripperSpec
+from egrasp_drake.estimation.hand import HandModel, Surroundings
+from egrasp_drake.estimation.validation import as_points
 
 __all__ = [
     "AntipodalParams",

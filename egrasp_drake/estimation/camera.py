@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import EgraspError, PointCloudError
-from .validation import as_points
+from egrasp_drake.estimation.errors import EgraspError, PointCloudError
+from egrasp_drake.estimation.validation import as_points
 
 __all__ = [
     "CameraIntrinsics",

@@ -44,9 +44,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import GraspEstimationError
-from .frames import make_transform, to_rigid_transform
-from .validation import as_points
+from egrasp_drake.estimation.errors import GraspEstimationError
+from egrasp_drake.estimation.frames import make_transform, to_rigid_transform
+from egrasp_drake.estimation.validation import as_points
 
 FIT_METHODS = ("auto", "algebraic", "constrained", "pca")
 

@@ -89,7 +89,7 @@ def as_rigid_transform(
         )
     if np.linalg.det(R) < 0:
         raise error(f"{name}: the 3x3 block is a reflection (det = -1), not a rotation")
-    from .validation import MAX_COORDINATE
+    from egrasp_drake.estimation.validation import MAX_COORDINATE
 
     if np.abs(T[:3, 3]).max() > MAX_COORDINATE:
         raise error(f"{name}: translation {T[:3, 3].tolist()} m is beyond {MAX_COORDINATE:g} m")

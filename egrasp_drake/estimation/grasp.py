@@ -50,12 +50,19 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .ellipsoid import FIT_METHODS, Ellipsoid, fit_ellipsoid
-from .errors import GraspEstimationError
-from .frames import as_rigid_transform, make_transform, to_rigid_transform
-from .gripper import AG95, GripperSpec
-from .hand import HandModel, SupportFit, Surroundings, _plane_frame, fit_support, segment_box_shifts
-from .validation import as_points
+from egrasp_drake.estimation.ellipsoid import FIT_METHODS, Ellipsoid, fit_ellipsoid
+from egrasp_drake.estimation.errors import GraspEstimationError
+from egrasp_drake.estimation.frames import as_rigid_transform, make_transform, to_rigid_transform
+from egrasp_drake.estimation.gripper import AG95, GripperSpec
+from egrasp_drake.estimation.hand import (
+    HandModel,
+    SupportFit,
+    Surroundings,
+    _plane_frame,
+    fit_support,
+    segment_box_shifts,
+)
+from egrasp_drake.estimation.validation import as_points
 
 _ROBUST_SAMPLE = 2048
 #: the single view's completed cloud is refitted on an even sample of at least this many points

@@ -47,9 +47,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cloud import ransac_plane
-from .errors import PointCloudError
-from .gripper import GripperSpec
+from egrasp_drake.estimation.cloud import ransac_plane
+from egrasp_drake.estimation.errors import PointCloudError
+from egrasp_drake.estimation.gripper import GripperSpec
 
 __all__ = ["HandModel", "Surroundings", "SupportFit", "fit_support", "segment_box_shifts"]
 

@@ -19,9 +19,9 @@ import importlib
 from collections.abc import Callable
 from typing import Protocol
 
-from .errors import GraspEstimationError
-from .grasp import Grasp, GraspEstimator, GraspEstimatorParams
-from .gripper import GripperSpec
+from egrasp_drake.estimation.errors import GraspEstimationError
+from egrasp_drake.estimation.grasp import Grasp, GraspEstimator, GraspEstimatorParams
+from egrasp_drake.estimation.gripper import GripperSpec
 
 
 class GraspMethod(Protocol):

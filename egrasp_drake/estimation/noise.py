@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import D455_BASELINE, depth_to_metres
-from .errors import EgraspError
-from .validation import as_points
+from egrasp_drake.estimation.camera import D455_BASELINE, depth_to_metres
+from egrasp_drake.estimation.errors import EgraspError
+from egrasp_drake.estimation.validation import as_points
 
 __all__ = ["add_gaussian_noise", "stereo_depth_sigma", "StereoDepthNoise"]
 

@@ -22,7 +22,7 @@ import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import PointCloudError
+from egrasp_drake.estimation.errors import PointCloudError
 
 __all__ = ["PlyElement", "check_point_file", "read_ply_header", "read_pcd_header"]
 

@@ -42,10 +42,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import CameraIntrinsics, depth_to_metres
-from .cloud import SupportPlane, fit_support_plane
-from .errors import EgraspError, PointCloudError
-from .frames import as_transform, invert_transform, make_transform, transform_points
+from egrasp_drake.estimation.camera import CameraIntrinsics, depth_to_metres
+from egrasp_drake.estimation.cloud import SupportPlane, fit_support_plane
+from egrasp_drake.estimation.errors import EgraspError, PointCloudError
+from egrasp_drake.estimation.frames import (
+    as_transform,
+    invert_transform,
+    make_transform,
+    transform_points,
+)
 
 __all__ = [
     "FrameError",
@@ -525,7 +530,7 @@ def extract_clouds(
     mask, a mask whose depth is mostly holes or invalid, and a mask with no
     object above the support (naming the heights measured).
     """
-    from .segmentation import support_band
+    from egrasp_drake.estimation.segmentation import support_band
 
     p = params or ExtractionParams()
     T_WC = np.eye(4) if T_WC is None else as_transform(T_WC)
@@ -584,7 +589,7 @@ def extract_clouds(
     cand = np.flatnonzero(keep)
     # Euclidean clustering of the organised points (image neighbours closer than eps, holes of a
     # grid pixel bridged; linear time), clusters smaller than min_cluster_points are noise
-    from .segmentation import grid_clusters
+    from egrasp_drake.estimation.segmentation import grid_clusters
 
     labels = grid_clusters(
         DepthGrid(k, pts[cand], np.column_stack((u[cand], v[cand])), sub),
@@ -800,8 +805,8 @@ def estimate_from_frame(
     eye-in-hand pose).  Raises :class:`PointCloudError` for a bad frame, mask
     or prompt and :class:`GraspEstimationError` when no grasp is feasible.
     """
-    from .grasp import GraspEstimator
-    from .segmentation import RegionGrowingSegmenter, as_prompt
+    from egrasp_drake.estimation.grasp import GraspEstimator
+    from egrasp_drake.estimation.segmentation import RegionGrowingSegmenter, as_prompt
 
     p = params or ExtractionParams()
     segmenter = segmenter if segmenter is not None else RegionGrowingSegmenter.from_params(p)

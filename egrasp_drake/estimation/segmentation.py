@@ -32,9 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .cloud import SupportPlane
-from .errors import PointCloudError
-from .rgbd import ExtractionParams, RGBDFrame, _as_mask, _block_upsample
+from egrasp_drake.estimation.cloud import SupportPlane
+from egrasp_drake.estimation.errors import PointCloudError
+from egrasp_drake.estimation.rgbd import ExtractionParams, RGBDFrame, _as_mask, _block_upsample
 
 __all__ = [
     "SegmentationError",
@@ -477,7 +477,7 @@ class MaskSegmenter(Segmenter):
 
 
 def _mobilesam(checkpoint=None, **kw):
-    from ..learning.mobilesam import MobileSAMSegmenter
+    from egrasp_drake.learning.mobilesam import MobileSAMSegmenter
 
     if checkpoint is None:
         raise SegmentationError(
@@ -542,7 +542,7 @@ def support_band(
     only the support's own noise lies below it); ``band = max(k sigma,
     floor)``.  None without a plane.
     """
-    from .hand import _support_noise
+    from egrasp_drake.estimation.hand import _support_noise
 
     if plane is None:
         return None

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .frames import make_transform, transform_points
+from egrasp_drake.estimation.frames import make_transform, transform_points
 
 
 def _rng(seed) -> np.random.Generator:

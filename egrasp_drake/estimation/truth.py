@@ -30,8 +30,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .frames import invert_transform, make_transform, rot_z, rotation_about_axis, transform_points
-from .synthetic import box_surface, cylinder_surface, ellipsoid_surface
+from egrasp_drake.estimation.frames import (
+    invert_transform,
+    make_transform,
+    rot_z,
+    rotation_about_axis,
+    transform_points,
+)
+from egrasp_drake.estimation.synthetic import box_surface, cylinder_surface, ellipsoid_surface
 
 __all__ = ["Solid", "TruthScene", "SHAPES", "SETTINGS", "make_scene", "truth_suite", "visible_from"]
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import PointCloudError
+from egrasp_drake.estimation.errors import PointCloudError
 
 #: The largest coordinate (m) a pose in W may have: a scene is a room, not a
 #: country (a base 10^10 m away still gives a "grasp", 1e308 overflows).

@@ -32,7 +32,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..estimation.segmentation import Prompt, Segmentation, SegmentationError, Segmenter, as_prompt
+from egrasp_drake.estimation.segmentation import (
+    Prompt,
+    Segmentation,
+    SegmentationError,
+    Segmenter,
+    as_prompt,
+)
 
 __all__ = [
     "MobileSAMConfig",

@@ -47,11 +47,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..estimation.antipodal import AntipodalSampler, CandidateSet
-from ..estimation.errors import GraspEstimationError
-from ..estimation.frames import as_transform
-from ..estimation.grasp import Grasp
-from ..estimation.gripper import GripperSpec
+from egrasp_drake.estimation.antipodal import AntipodalSampler, CandidateSet
+from egrasp_drake.estimation.errors import GraspEstimationError
+from egrasp_drake.estimation.frames import as_transform
+from egrasp_drake.estimation.grasp import Grasp
+from egrasp_drake.estimation.gripper import GripperSpec
 
 __all__ = [
     "CheckpointError",

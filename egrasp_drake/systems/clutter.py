@@ -24,9 +24,9 @@ import numpy as np
 from pydrake.common.schema import Transform
 from pydrake.math import RigidTransform, RotationMatrix
 
-from ..estimation.noise import StereoDepthNoise
-from . import models as M
-from .scenario import ObjectConfig, Scenario, load_scenario
+from egrasp_drake.estimation.noise import StereoDepthNoise
+from egrasp_drake.systems import models as M
+from egrasp_drake.systems.scenario import ObjectConfig, Scenario, load_scenario
 
 __all__ = [
     "CLUTTER_MODELS",
@@ -245,9 +245,9 @@ def render_clutter_frame(
 ) -> ClutterFrame:
     """Render clutter scene ``seed`` (:func:`clutter_scenario` with ``kwargs``)
     with the simulated station, and add ``noise`` (None: the clean render)."""
-    from .drake_values import depth_array, label_array, rgb_array
-    from .pick import robot_labels
-    from .station import camera_intrinsics, make_sim_station
+    from egrasp_drake.systems.drake_values import depth_array, label_array, rgb_array
+    from egrasp_drake.systems.pick import robot_labels
+    from egrasp_drake.systems.station import camera_intrinsics, make_sim_station
 
     scenario, touching = clutter_scenario(seed, **kwargs)
     station = make_sim_station(scenario)

@@ -8,10 +8,10 @@ from pydrake.math import RigidTransform
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from ..estimation.errors import GraspEstimationError
-from ..estimation.grasp import Grasp, GraspEstimator, GraspEstimatorParams
-from .drake_values import from_point_cloud, to_matrix
-from .validation import LOOK_DISTANCE
+from egrasp_drake.estimation.errors import GraspEstimationError
+from egrasp_drake.estimation.grasp import Grasp, GraspEstimator, GraspEstimatorParams
+from egrasp_drake.systems.drake_values import from_point_cloud, to_matrix
+from egrasp_drake.systems.validation import LOOK_DISTANCE
 
 
 class GraspOutcome:

@@ -60,10 +60,10 @@ from pydrake.systems.lcm import (
 )
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Multiplexer
 
-from . import models as M
-from .camera_sources import CameraSourceError, make_camera_source
-from .scenario import Scenario, load_scenario
-from .station import add_station_models, make_sim_station
+from egrasp_drake.systems import models as M
+from egrasp_drake.systems.camera_sources import CameraSourceError, make_camera_source
+from egrasp_drake.systems.scenario import Scenario, load_scenario
+from egrasp_drake.systems.station import add_station_models, make_sim_station
 
 __all__ = ["ArmCameraPose", "Clock", "make_hardware_station", "make_sim_driver", "hardware_lcm"]
 

@@ -36,9 +36,9 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform, RotationMatrix
 
-from ..estimation.frames import make_transform
-from ..estimation.gripper import GripperSpec
-from ..estimation.truth import Solid, TruthScene
+from egrasp_drake.estimation.frames import make_transform
+from egrasp_drake.estimation.gripper import GripperSpec
+from egrasp_drake.estimation.truth import Solid, TruthScene
 
 __all__ = ["GraspJudge", "Verdict"]
 
@@ -191,7 +191,7 @@ class GraspJudge:
     # -- feasibility ------------------------------------------------------------------
     def _dense_target(self) -> np.ndarray:
         if not hasattr(self, "_dense"):
-            from ..estimation.truth import sample_union
+            from egrasp_drake.estimation.truth import sample_union
 
             self._dense = sample_union(
                 self.scene.target, np.random.default_rng(0), density=400_000.0
@@ -274,7 +274,7 @@ def evaluate(
     message is the reason).  ``feasibility``: also search each scene for a witness."""
     import time
 
-    from ..estimation.errors import EgraspError
+    from egrasp_drake.estimation.errors import EgraspError
 
     out = []
     for i, scene in enumerate(scenes):
@@ -329,7 +329,7 @@ def plot_verdict(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..estimation.truth import sample_union
+    from egrasp_drake.estimation.truth import sample_union
 
     judge = GraspJudge(scene, gripper)
     T = None if grasp is None else np.asarray(grasp.T_WG, dtype=float)

@@ -31,9 +31,9 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..estimation.gripper import AG95 as AG95_SPEC
-from ..estimation.gripper import ROBOTIQ_2F85 as ROBOTIQ_2F85_SPEC
-from ..estimation.gripper import GripperSpec
+from egrasp_drake.estimation.gripper import AG95 as AG95_SPEC
+from egrasp_drake.estimation.gripper import ROBOTIQ_2F85 as ROBOTIQ_2F85_SPEC
+from egrasp_drake.estimation.gripper import GripperSpec
 
 PACKAGE_NAME = "egrasp_models"
 

@@ -12,14 +12,24 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
 
-from ..estimation.camera import CameraIntrinsics, backproject_depth
-from ..estimation.cloud import euclidean_clusters, select_target_cluster, voxel_downsample
-from ..estimation.errors import PointCloudError
-from ..estimation.frames import transform_points
-from ..estimation.noise import StereoDepthNoise, add_gaussian_noise
-from ..estimation.rgbd import ExtractionParams, RGBDFrame, extract_clouds
-from ..estimation.segmentation import Prompt, RegionGrowingSegmenter, Segmenter
-from .drake_values import depth_array, label_array, rgb_array, to_matrix, to_point_cloud
+from egrasp_drake.estimation.camera import CameraIntrinsics, backproject_depth
+from egrasp_drake.estimation.cloud import (
+    euclidean_clusters,
+    select_target_cluster,
+    voxel_downsample,
+)
+from egrasp_drake.estimation.errors import PointCloudError
+from egrasp_drake.estimation.frames import transform_points
+from egrasp_drake.estimation.noise import StereoDepthNoise, add_gaussian_noise
+from egrasp_drake.estimation.rgbd import ExtractionParams, RGBDFrame, extract_clouds
+from egrasp_drake.estimation.segmentation import Prompt, RegionGrowingSegmenter, Segmenter
+from egrasp_drake.systems.drake_values import (
+    depth_array,
+    label_array,
+    rgb_array,
+    to_matrix,
+    to_point_cloud,
+)
 
 
 @dataclass

@@ -28,19 +28,19 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..estimation.grasp import Grasp, GraspEstimatorParams
-from ..estimation.methods import make_method
-from .grasp_systems import (
+from egrasp_drake.estimation.grasp import Grasp, GraspEstimatorParams
+from egrasp_drake.estimation.methods import make_method
+from egrasp_drake.systems.grasp_systems import (
     EllipsoidGraspSystem,
     GraspEstimationSystem,
     GraspOutcome,
     GraspValidatorSystem,
     LookAtPlanner,
 )
-from .perception import TargetExtractionParams, TargetExtractionSystem
-from .scenario import Scenario, load_scenario
-from .station import camera_intrinsics, make_station
-from .validation import GraspValidator, GraspValidatorParams, ValidationResult
+from egrasp_drake.systems.perception import TargetExtractionParams, TargetExtractionSystem
+from egrasp_drake.systems.scenario import Scenario, load_scenario
+from egrasp_drake.systems.station import camera_intrinsics, make_station
+from egrasp_drake.systems.validation import GraspValidator, GraspValidatorParams, ValidationResult
 
 FAILURE_STAGES = ("perception", "estimation", "no_valid_candidate", "execution", "slip")
 

@@ -44,9 +44,8 @@ from egrasp_drake.estimation.errors import EgraspError
 from egrasp_drake.estimation.validation import (
     MAX_COORDINATE,
 )  # m: any pose's translation, any distance
+from egrasp_drake.systems import models as M
 from egrasp_drake.yaml_io import YamlError, brief, compose_yaml
-
-from . import models as M
 
 __all__ = [
     "ArmConfig",

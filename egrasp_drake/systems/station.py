@@ -49,9 +49,13 @@ from pydrake.systems.primitives import MatrixGain, StateInterpolatorWithDiscrete
 from pydrake.systems.sensors import ApplyCameraConfig, CameraConfig, ImageDepth32F, RgbdSensor
 
 from egrasp_drake.estimation.camera import CameraIntrinsics
-
-from . import models as M
-from .scenario import CameraMountConfig, Scenario, load_scenario, sample_placements
+from egrasp_drake.systems import models as M
+from egrasp_drake.systems.scenario import (
+    CameraMountConfig,
+    Scenario,
+    load_scenario,
+    sample_placements,
+)
 
 __all__ = [
     "ArmGravityCompensation",
@@ -418,7 +422,7 @@ def make_station(
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     if hardware:
-        from .hardware import make_hardware_station
+        from egrasp_drake.systems.hardware import make_hardware_station
 
         return make_hardware_station(scenario, meshcat=meshcat, **kwargs)
     if kwargs:

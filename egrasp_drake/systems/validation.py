@@ -44,11 +44,11 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.solvers import SnoptSolver, SolverOptions
 from pydrake.systems.framework import DiagramBuilder
 
-from ..estimation.cloud import fit_support_plane, voxel_downsample
-from ..estimation.errors import PointCloudError
-from ..estimation.grasp import Grasp
-from ..estimation.hand import HandModel, Surroundings
-from . import models as M
+from egrasp_drake.estimation.cloud import fit_support_plane, voxel_downsample
+from egrasp_drake.estimation.errors import PointCloudError
+from egrasp_drake.estimation.grasp import Grasp
+from egrasp_drake.estimation.hand import HandModel, Surroundings
+from egrasp_drake.systems import models as M
 
 #: How far (m) :meth:`GraspValidator.look_at` puts the wrist camera from what it looks at.
 LOOK_DISTANCE = (0.45, 0.60)

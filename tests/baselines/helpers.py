@@ -79,8 +79,7 @@ def tiny_dataset(
     from egrasp_drake.estimation.antipodal import AntipodalSampler
     from egrasp_drake.estimation.gripper import ROBOTIQ_2F85
     from egrasp_drake.learning.pointnet import GraspDataset, candidate_features
-
-    from ..estimation.scenes import tabletop
+    from tests.estimation.scenes import tabletop
 
     rng = np.random.default_rng(seed)
     sampler = AntipodalSampler(ROBOTIQ_2F85, num_samples=20)

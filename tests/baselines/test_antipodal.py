@@ -11,9 +11,8 @@ from egrasp_drake.estimation.antipodal import AntipodalSampler, estimate_normals
 from egrasp_drake.estimation.gripper import AG95, ROBOTIQ_2F85
 from egrasp_drake.estimation.methods import make_method
 from egrasp_drake.estimation.synthetic import box_surface, plane_patch
-
-from ..estimation.scenes import tabletop
-from .helpers import complete_scene, contact_normals, hand_hits
+from tests.baselines.helpers import complete_scene, contact_normals, hand_hits
+from tests.estimation.scenes import tabletop
 
 COS_FRICTION = np.cos(np.radians(20.0))
 

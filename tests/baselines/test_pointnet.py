@@ -25,9 +25,8 @@ from egrasp_drake.learning.pointnet import (
     save_checkpoint,
     train,
 )
-
-from ..estimation.scenes import tabletop  # noqa: E402
-from .helpers import hand_hits, tiny_dataset  # noqa: E402
+from tests.baselines.helpers import hand_hits, tiny_dataset  # noqa: E402
+from tests.estimation.scenes import tabletop  # noqa: E402
 
 HELD_OUT = Path(__file__).parent / "data" / "pointnet_heldout.npz"
 

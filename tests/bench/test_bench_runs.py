@@ -14,7 +14,7 @@ from collections import Counter
 
 import pytest
 
-from .conftest import QUICK, ROOT, db_rows, egrasp
+from tests.bench.conftest import QUICK, ROOT, db_rows, egrasp
 
 
 def _report_totals(out) -> dict:

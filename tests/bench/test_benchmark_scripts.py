@@ -9,9 +9,8 @@ import sys
 
 from egrasp_drake.apps.bench.report import paired_difference, wilson
 from egrasp_drake.apps.bench.store import ResultStore
-
-from .conftest import ROOT
-from .test_store_report import row
+from tests.bench.conftest import ROOT
+from tests.bench.test_store_report import row
 
 
 def _script(name, *args) -> str:

@@ -8,7 +8,7 @@ import re
 import subprocess
 import sys
 
-from .conftest import ROOT
+from tests.bench.conftest import ROOT
 
 
 def test_the_profile_shares_out_the_whole_trial():

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from .conftest import ROOT
-from .test_bench_runs import _descendants, _listening_of_descendants
+from tests.bench.conftest import ROOT
+from tests.bench.test_bench_runs import _descendants, _listening_of_descendants
 
 pytest.importorskip("ray")
 pytestmark = pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc (Linux)")

@@ -23,10 +23,9 @@ from pathlib import Path
 import pytest
 
 from egrasp_drake.apps.bench._ray_watchdog import _cmdline
-
-from .conftest import QUICK, ROOT, db_rows
-from .test_bench_runs import _descendants, _listening_of_descendants
-from .test_ray_cleanup import _alive, _wait_gone
+from tests.bench.conftest import QUICK, ROOT, db_rows
+from tests.bench.test_bench_runs import _descendants, _listening_of_descendants
+from tests.bench.test_ray_cleanup import _alive, _wait_gone
 
 pytest.importorskip("ray")
 pytestmark = pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc (Linux)")

@@ -24,8 +24,7 @@ from egrasp_drake.apps.bench.store import (
     ResultStore,
 )
 from egrasp_drake.apps.cli import main
-
-from .test_store_report import row
+from tests.bench.test_store_report import row
 
 #: The store's tables as egrasp wrote them before the marker (commit 7421f18).
 LEGACY_SCHEMA = f"""

@@ -20,8 +20,7 @@ from hypothesis import strategies as st
 from egrasp_drake import Ellipsoid, GraspEstimationError, fit_ellipsoid
 from egrasp_drake.estimation.frames import make_transform, transform_points
 from egrasp_drake.estimation.synthetic import ellipsoid_surface, random_rotation
-
-from .fit_cases import errors, make_case
+from tests.estimation.fit_cases import errors, make_case
 
 # (shape, view, sigma): centre p50 mm, centre p90 mm, angle p90 deg, ratio min, ratio max
 BOUNDS = {

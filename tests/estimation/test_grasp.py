@@ -18,8 +18,14 @@ from egrasp_drake import (
 )
 from egrasp_drake.estimation.frames import make_transform, transform_points
 from egrasp_drake.estimation.synthetic import ellipsoid_surface, random_rotation
-
-from .scenes import BOTTLE, OBJECTS, hand_clearance_above, hand_hits, tabletop, upright_bottle
+from tests.estimation.scenes import (
+    BOTTLE,
+    OBJECTS,
+    hand_clearance_above,
+    hand_hits,
+    tabletop,
+    upright_bottle,
+)
 
 
 def angle_deg(a, b) -> float:

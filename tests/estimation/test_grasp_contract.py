@@ -24,8 +24,7 @@ from egrasp_drake.estimation.synthetic import (
     plane_patch,
 )
 from egrasp_drake.estimation.truth import make_scene
-
-from .scenes import CAMERA, OBJECTS, hand_clearance_above, tabletop
+from tests.estimation.scenes import CAMERA, OBJECTS, hand_clearance_above, tabletop
 
 CLEARANCE = GraspEstimatorParams().collision_clearance
 

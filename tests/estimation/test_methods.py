@@ -4,8 +4,7 @@ import pytest
 
 from egrasp_drake import AG95, GraspEstimationError
 from egrasp_drake.estimation.methods import make_method, method_names, register_method
-
-from .scenes import tabletop
+from tests.estimation.scenes import tabletop
 
 
 def test_builtin_modes_are_the_ellipsoid_estimator():

@@ -21,8 +21,7 @@ from egrasp_drake.systems.drake_values import (
 )
 from egrasp_drake.systems.grasp_systems import EllipsoidGraspSystem, GraspOutcome
 from egrasp_drake.systems.perception import TargetExtractionParams, TargetExtractionSystem
-
-from ..estimation.scenes import tabletop
+from tests.estimation.scenes import tabletop
 
 K = CameraIntrinsics.from_fov(160, 120, 87.0, 58.0)
 # camera 0.6 m above the table, looking straight down

@@ -10,8 +10,7 @@ from egrasp_drake import ROBOTIQ_2F85, GraspEstimator, GraspEstimatorParams
 from egrasp_drake.systems.grasp_systems import GraspOutcome
 from egrasp_drake.systems.pick import PickController, PickParams
 from egrasp_drake.systems.validation import GraspValidator
-
-from ..estimation.scenes import tabletop
+from tests.estimation.scenes import tabletop
 
 HOME = np.array(
     [-0.2873, -1.7599, 1.8843, -2.1156, -1.4507, 2.879]

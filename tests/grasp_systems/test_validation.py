@@ -9,8 +9,7 @@ from pydrake.math import RigidTransform
 from egrasp_drake import ROBOTIQ_2F85, GraspEstimator, GraspEstimatorParams
 from egrasp_drake.estimation.synthetic import plane_patch
 from egrasp_drake.systems.validation import GraspValidator
-
-from ..estimation.scenes import tabletop
+from tests.estimation.scenes import tabletop
 
 
 @pytest.fixture(scope="module")

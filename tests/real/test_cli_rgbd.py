@@ -5,8 +5,7 @@ from __future__ import annotations
 import json
 
 from egrasp_drake.apps.cli import main
-
-from .conftest import frame_path
+from tests.real.conftest import frame_path
 
 
 def test_cli_json_and_overlay(tmp_path, capsys):

@@ -9,8 +9,7 @@ import pytest
 from egrasp_drake.estimation.errors import PointCloudError
 from egrasp_drake.estimation.rgbd import FrameError, estimate_from_frame, load_rgbd
 from egrasp_drake.estimation.segmentation import MaskSegmenter, Prompt
-
-from .conftest import frame_path
+from tests.real.conftest import frame_path
 
 
 @pytest.fixture(scope="module")

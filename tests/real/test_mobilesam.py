@@ -23,8 +23,7 @@ from egrasp_drake.learning.mobilesam import (
     build_mobile_sam,  # noqa: E402
     load_mobile_sam,
 )
-
-from .conftest import frame_path  # noqa: E402
+from tests.real.conftest import frame_path  # noqa: E402
 
 TINY = MobileSAMConfig(
     img_size=256,

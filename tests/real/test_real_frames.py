@@ -18,8 +18,7 @@ from egrasp_drake import AG95
 from egrasp_drake.estimation.frames import invert_transform, transform_points
 from egrasp_drake.estimation.rgbd import estimate_from_frame, load_rgbd
 from egrasp_drake.estimation.segmentation import Prompt
-
-from .conftest import frame_path
+from tests.real.conftest import frame_path
 
 # (name, frame, prompt, real height, real largest horizontal dimension), metres
 OBJECTS = [

@@ -15,8 +15,7 @@ from egrasp_drake.systems.camera_sources import ReplayCameraSource
 from egrasp_drake.systems.drake_values import from_point_cloud
 from egrasp_drake.systems.grasp_systems import EllipsoidGraspSystem
 from egrasp_drake.systems.perception import TargetExtractionParams, TargetExtractionSystem
-
-from .conftest import frame_path
+from tests.real.conftest import frame_path
 
 PROMPT = (540, 360)  # the soup can of frame 00
 

@@ -19,8 +19,7 @@ from egrasp_drake.systems.camera_sources import (
 from egrasp_drake.systems.hardware import make_sim_driver
 from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.station import SIM_ONLY_PORTS, make_station, station_port_sizes
-
-from .conftest import REAL_RGBD, SIM, needs_real_rgbd, write_fake_frames
+from tests.systems.conftest import REAL_RGBD, SIM, needs_real_rgbd, write_fake_frames
 
 
 @pytest.fixture()

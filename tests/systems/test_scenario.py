@@ -15,8 +15,7 @@ from egrasp_drake.systems.scenario import (
     sample_placements,
     support_surface_pose,
 )
-
-from .conftest import SIM
+from tests.systems.conftest import SIM
 
 SIM_FILES = sorted(SIM.glob("*.yaml"))
 

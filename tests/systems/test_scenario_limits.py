@@ -7,8 +7,7 @@ from __future__ import annotations
 import pytest
 
 from egrasp_drake.systems.scenario import ScenarioError, load_scenario
-
-from .conftest import SIM
+from tests.systems.conftest import SIM
 
 TABLETOP = (SIM / "tabletop.yaml").read_text()
 HARDWARE = (SIM / "hardware_elfin5.yaml").read_text()

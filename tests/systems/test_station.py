@@ -13,8 +13,7 @@ from pydrake.systems.analysis import Simulator
 from egrasp_drake.systems import models as M
 from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.station import make_station, set_object_poses, station_port_sizes
-
-from .conftest import SIM
+from tests.systems.conftest import SIM
 
 
 def expected_ports(s, sim=True):

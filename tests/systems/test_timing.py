@@ -13,8 +13,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.station import make_station
-
-from .conftest import SIM
+from tests.systems.conftest import SIM
 
 
 def run(name, camera: str, seconds=2.0):

@@ -8,7 +8,7 @@ Table 1), a resumable SQLite store, a process pool or Ray, and reports.
 - :mod:`.report`: tables (Markdown, CSV) and plots (PNG) from a database.
 """
 
-from .grid import DistanceBin, Grid, GridError, Trial, load_grid
-from .store import DatabaseError, ResultStore
+from egrasp_drake.apps.bench.grid import DistanceBin, Grid, GridError, Trial, load_grid
+from egrasp_drake.apps.bench.store import DatabaseError, ResultStore
 
 __all__ = ["DistanceBin", "Grid", "GridError", "Trial", "load_grid", "DatabaseError", "ResultStore"]

@@ -45,9 +45,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ...estimation.errors import EgraspError
-from ...yaml_io import YamlError, brief, load_yaml
-from ..success import HOLD_TIME, LIFT_HEIGHT, LIFT_PEAK_ACCELERATION, SUCCESS_HEIGHT
+from egrasp_drake.apps.success import HOLD_TIME, LIFT_HEIGHT, LIFT_PEAK_ACCELERATION, SUCCESS_HEIGHT
+from egrasp_drake.estimation.errors import EgraspError
+from egrasp_drake.yaml_io import YamlError, brief, load_yaml
 
 __all__ = ["DistanceBin", "Grid", "GridError", "Trial", "load_grid", "derive_seed", "GRID_DIR"]
 
@@ -203,7 +203,7 @@ class Grid:
 def _scenario_text(scenario: str) -> str:
     p = Path(scenario)
     if not p.exists():
-        from ...systems.scenario import SIM_DIR
+        from egrasp_drake.systems.scenario import SIM_DIR
 
         p = SIM_DIR / (scenario if scenario.endswith(".yaml") else scenario + ".yaml")
     try:
@@ -308,7 +308,7 @@ def grid_from_dict(
     objects = str_list("objects")
     methods = str_list("methods") if "methods" in vals else ["adaptive"]
     if check_names:
-        from ...systems import models as M
+        from egrasp_drake.systems import models as M
 
         for i, o in enumerate(objects):
             if o not in M.OBJECTS:
@@ -382,7 +382,7 @@ def grid_from_dict(
     if grid.observe not in ("look_at", "fixed"):
         fail("observe", f"must be 'look_at' or 'fixed', got {brief(grid.observe)}")
     if "free_space" in vals:
-        from ..pick import FREE_SPACE
+        from egrasp_drake.apps.pick import FREE_SPACE
 
         if grid.free_space not in FREE_SPACE:
             fail(
@@ -398,7 +398,7 @@ def grid_from_dict(
 
 
 def _resolve_scenario(text: str, base_dir: Path | None, src: str) -> str:
-    from ...systems.scenario import SIM_DIR
+    from egrasp_drake.systems.scenario import SIM_DIR
 
     p = Path(text)
     if base_dir is not None and not p.is_absolute() and (base_dir / p).exists():
@@ -414,7 +414,7 @@ def _resolve_scenario(text: str, base_dir: Path | None, src: str) -> str:
 
 def check_methods(methods: list[str], where: str = "--methods") -> None:
     """Raise :class:`GridError` for a method that is not registered."""
-    from ...estimation.methods import method_names
+    from egrasp_drake.estimation.methods import method_names
 
     known = method_names()
     for m in methods:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import json
 
-from .grid import DistanceBin, Trial
-from .runner import TrialSettings, pick_params, trial_scenario
-from .store import DatabaseError, ResultStore
+from egrasp_drake.apps.bench.grid import DistanceBin, Trial
+from egrasp_drake.apps.bench.runner import TrialSettings, pick_params, trial_scenario
+from egrasp_drake.apps.bench.store import DatabaseError, ResultStore
 
 
 def replay_arguments(db, trial_id: str) -> tuple[dict, dict]:

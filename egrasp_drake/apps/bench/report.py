@@ -17,7 +17,7 @@ import csv
 import math
 from pathlib import Path
 
-from .store import ResultStore
+from egrasp_drake.apps.bench.store import ResultStore
 
 __all__ = [
     "wilson",

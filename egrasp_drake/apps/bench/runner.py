@@ -41,9 +41,9 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
-from .grid import Grid, GridError, Trial
-from .progress import Progress
-from .store import DatabaseError, ResultStore, code_version
+from egrasp_drake.apps.bench.grid import Grid, GridError, Trial
+from egrasp_drake.apps.bench.progress import Progress
+from egrasp_drake.apps.bench.store import DatabaseError, ResultStore, code_version
 
 __all__ = [
     "TrialSettings",
@@ -120,8 +120,8 @@ def trial_scenario(settings: TrialSettings, trial: Trial):
     """The scenario of a trial: the grid's, with the target model replaced by
     the trial's object and its random placement restricted to the distance bin
     (and the other randomly placed objects' too, with ``distractors_follow_bin``)."""
-    from ...systems.scenario import load_scenario
-    from ..pick import scenario_with_object
+    from egrasp_drake.apps.pick import scenario_with_object
+    from egrasp_drake.systems.scenario import load_scenario
 
     base = _SCENARIOS.get(settings.scenario)
     if base is None:
@@ -146,8 +146,8 @@ def trial_scenario(settings: TrialSettings, trial: Trial):
 
 
 def pick_params(settings: TrialSettings):
-    from ...systems.pick import PickParams
-    from ...systems.validation import GraspValidatorParams
+    from egrasp_drake.systems.pick import PickParams
+    from egrasp_drake.systems.validation import GraspValidatorParams
 
     return (
         PickParams(
@@ -169,7 +169,7 @@ def trial_json(trial: Trial, settings: TrialSettings) -> str:
 def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict:
     """Run one trial; returns its database row (never raises for a failed pick;
     an unexpected exception becomes outcome ``error`` with the traceback)."""
-    from ..pick import run_pick
+    from egrasp_drake.apps.pick import run_pick
 
     t0, c0 = time.perf_counter(), time.process_time()
     row = {
@@ -318,9 +318,9 @@ class RunSummary:
 def preflight(grid: Grid, methods: list[str]) -> None:
     """Unknown or unloadable methods, a broken scenario, a target without a
     random placement: found here, before any trial runs."""
-    from ...estimation.methods import make_method
-    from ...systems.scenario import load_scenario
-    from .grid import check_methods
+    from egrasp_drake.apps.bench.grid import check_methods
+    from egrasp_drake.estimation.methods import make_method
+    from egrasp_drake.systems.scenario import load_scenario
 
     check_methods(methods)
     sc = load_scenario(grid.scenario)
@@ -704,7 +704,7 @@ def node_report(scenario: str) -> dict:
 
     import ray
 
-    from .grid import _scenario_text
+    from egrasp_drake.apps.bench.grid import _scenario_text
 
     ctx = ray.get_runtime_context()
     return {
@@ -761,7 +761,7 @@ def check_nodes(ray, settings: TrialSettings, log) -> None:
 
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
-    from .grid import _scenario_text
+    from egrasp_drake.apps.bench.grid import _scenario_text
 
     nodes = [
         n["NodeID"]

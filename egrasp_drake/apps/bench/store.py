@@ -38,7 +38,7 @@ import time
 import uuid
 from pathlib import Path
 
-from ...estimation.errors import EgraspError
+from egrasp_drake.estimation.errors import EgraspError
 
 __all__ = [
     "DatabaseError",
@@ -130,7 +130,7 @@ def code_version() -> str:
     """``git describe --always --dirty`` of the source tree, else the package version."""
     import subprocess
 
-    from ... import __version__
+    from egrasp_drake import __version__
 
     root = Path(__file__).resolve().parents[3]
     try:
