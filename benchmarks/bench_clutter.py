@@ -112,7 +112,8 @@ def grasp_checks(fg, cf, label: int, frame, gripper) -> dict:
             Surroundings(np.zeros((0, 3)), np.zeros(0), support.normal, support.offset),
         )
         ok_plane = bool(ok_plane[0])
-    # (b) on the truth: other bodies' points (clean depth) in the hand, the closing line on the object
+    # (b) on the truth: other bodies' points (clean depth) in the hand, the closing line on the
+    # object
     K = frame.intrinsics
     body_labels = {o["label"] for o in cf.objects.values()} | set(cf.robot_labels)
     others = (cf.labels != label) & (cf.depth_clean > 0) & np.isin(cf.labels, list(body_labels))
@@ -195,16 +196,19 @@ def run(seeds, grasps: bool = False, min_pixels: int = 300, verbose: bool = True
             if verbose:
                 extra = ""
                 if grasps:
-                    extra = (
-                        f" grasp {'-' if not row['grasp'] else ('contract ok' if row['contract'] else 'CONTRACT')}"
-                        + (
-                            f" others-in-hand {row['others_in_hand']} on-object {row['closing_on_object']}"
-                            if row.get("grasp")
-                            else ""
-                        )
+                    if not row["grasp"]:
+                        verdict = "-"
+                    else:
+                        verdict = "contract ok" if row["contract"] else "CONTRACT"
+                    extra = f" grasp {verdict}" + (
+                        f" others-in-hand {row['others_in_hand']} on-object "
+                        f"{row['closing_on_object']}"
+                        if row.get("grasp")
+                        else ""
                     )
                 print(
-                    f"seed {seed} {name:16s} iou point {row['iou_point']:.2f} box {row['iou_box']:.2f}{extra}",
+                    f"seed {seed} {name:16s} iou point {row['iou_point']:.2f} box "
+                    f"{row['iou_box']:.2f}{extra}",
                     flush=True,
                 )
     return {"seeds": list(seeds), "rows": rows, "summary": summarise(rows, grasps)}
@@ -381,9 +385,10 @@ def real_frames(folder: Path, out: Path | None = None, verbose: bool = True) -> 
             lines.append(uv)
             if verbose:
                 print(
-                    f"frame {index} {name:18s} mask {row['mask_pixels']:6d} px, width {1e3 * g.width:.0f} mm, "
-                    f"contract {'ok' if ok else 'FAILS'}, closing on target {row['closing_on_target']}, "
-                    f"from the camera's side {row['from_camera_side']}"
+                    f"frame {index} {name:18s} mask {row['mask_pixels']:6d} px, width "
+                    f"{1e3 * g.width:.0f} mm, contract {'ok' if ok else 'FAILS'}, closing on "
+                    f"target {row['closing_on_target']}, from the camera's side "
+                    f"{row['from_camera_side']}"
                 )
         if out is not None:
             _save_overlay(out / f"clutter_frame_{index}.jpg", picture, lines, prompts)
@@ -403,7 +408,7 @@ def _save_overlay(path: Path, picture: np.ndarray, lines, prompts) -> None:
     for uv in lines:
         ax.plot(uv[:, 0], uv[:, 1], "-", color="red", lw=2)
         ax.plot(uv[:, 0], uv[:, 1], "o", mfc="white", mec="red", ms=5)
-    for name, (u, v) in prompts.items():
+    for u, v in prompts.values():
         ax.plot([u], [v], "+", color="black", ms=9, mew=2)
     ax.set_axis_off()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -430,7 +435,8 @@ def main(argv=None) -> int:
         metavar="DIR",
         nargs="?",
         const=REAL_RGBD,
-        help=f"instead: the real frames 02 and 03 of DIR (default {REAL_RGBD}) and the bundled frame",
+        help=f"instead: the real frames 02 and 03 of DIR (default {REAL_RGBD}) and the bundled "
+        "frame",
     )
     ap.add_argument(
         "--overlays",
@@ -461,7 +467,8 @@ def main(argv=None) -> int:
         if isinstance(val, dict):
             lo, hi = val["wilson95"]
             print(
-                f"{key}: {val['k']}/{val['n']} = {100 * val['rate']:.0f} % [{100 * lo:.0f}-{100 * hi:.0f}]"
+                f"{key}: {val['k']}/{val['n']} = {100 * val['rate']:.0f} % "
+                f"[{100 * lo:.0f}-{100 * hi:.0f}]"
             )
         else:
             print(f"{key}: {val:.3f}")

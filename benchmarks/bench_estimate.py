@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+# One thread for BLAS/OpenMP, set before numpy loads (it reads them once).
+os.environ.update(
+    dict.fromkeys(("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"), "1")
+)
 
 import argparse
 import json
@@ -72,16 +74,17 @@ def main(argv=None) -> int:
     rows = []
     print(f"mode={args.mode}, {args.repeats} repeats per cell, 1 thread")
     print(
-        f"{'target':>7} {'env':>7} {'median ms':>10} {'p95 ms':>8} {'lstsq ms':>9} {'ratio':>6} {'peak MiB':>9}"
+        f"{'target':>7} {'env':>7} {'median ms':>10} {'p95 ms':>8} {'lstsq ms':>9} {'ratio':>6} "
+        f"{'peak MiB':>9}"
     )
     for n_t in (1000, 5000, 20000):
         for n_e in (0, 20000, 100000):
             target, env = make_scene(n_t, n_e)
-            D = design_matrix(target)
             ones = np.ones(len(target))
-            lat = timeit(lambda: est.estimate(target, env), args.repeats)
+            lat = timeit(lambda t=target, e=env: est.estimate(t, e), args.repeats)
             floor = timeit(
-                lambda: np.linalg.lstsq(design_matrix(target), ones, rcond=None), args.repeats
+                lambda t=target, b=ones: np.linalg.lstsq(design_matrix(t), b, rcond=None),
+                args.repeats,
             )
             tracemalloc.start()
             est.estimate(target, env)
@@ -98,14 +101,14 @@ def main(argv=None) -> int:
             row["ratio"] = row["median_ms"] / row["lstsq_ms"]
             rows.append(row)
             print(
-                f"{n_t:>7} {n_e:>7} {row['median_ms']:>10.3f} {row['p95_ms']:>8.3f} {row['lstsq_ms']:>9.3f} "
-                f"{row['ratio']:>6.1f} {peak:>9.2f}"
+                f"{n_t:>7} {n_e:>7} {row['median_ms']:>10.3f} {row['p95_ms']:>8.3f} "
+                f"{row['lstsq_ms']:>9.3f} {row['ratio']:>6.1f} {peak:>9.2f}"
             )
     key = next(r for r in rows if r["target"] == 5000 and r["env"] == 20000)
     verdict = lambda bound: "meets" if key["median_ms"] <= bound else "MISSES"  # noqa: E731
     print(
-        f"5k target + 20k environment: median {key['median_ms']:.3f} ms ({verdict(2.5)} the 2.5 ms bound, "
-        f"{verdict(1.0)} the 1 ms design target)"
+        f"5k target + 20k environment: median {key['median_ms']:.3f} ms ({verdict(2.5)} the 2.5 ms "
+        f"bound, {verdict(1.0)} the 1 ms design target)"
     )
     if args.json:
         with open(args.json, "w") as f:

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+# One thread for BLAS/OpenMP, set before numpy loads (it reads them once).
+os.environ.update(
+    dict.fromkeys(("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"), "1")
+)
 
 import argparse
 import sys
@@ -63,15 +65,18 @@ def main(argv=None) -> int:
     wall = frame_to_grasp_times(args.repeats, root=args.frames)
     cpu = frame_to_grasp_times(args.repeats, time.process_time, root=args.frames)
     print(
-        f"frame to grasp, one BLAS thread, median of {args.repeats} (target {1e3 * TARGET_S:.0f} ms)"
+        f"frame to grasp, one BLAS thread, median of {args.repeats} (target {1e3 * TARGET_S:.0f} "
+        "ms)"
     )
     for key in wall:
         print(
-            f"frame {key[0]:02d} prompt {key[1]}: wall {1e3 * wall[key]:.1f} ms, CPU {1e3 * cpu[key]:.1f} ms"
+            f"frame {key[0]:02d} prompt {key[1]}: wall {1e3 * wall[key]:.1f} ms, CPU "
+            f"{1e3 * cpu[key]:.1f} ms"
         )
     worst = max(cpu.values())
     print(
-        f"worst CPU {1e3 * worst:.1f} ms: the {1e3 * TARGET_S:.0f} ms target is {'met' if worst <= TARGET_S else 'not met'}"
+        f"worst CPU {1e3 * worst:.1f} ms: the {1e3 * TARGET_S:.0f} ms target is "
+        f"{'met' if worst <= TARGET_S else 'not met'}"
     )
     return 0
 

@@ -1,11 +1,13 @@
 """Grasp methods side by side: ``estimate()`` latency (one core) and simulated pick success.
 
-``python benchmarks/bench_methods.py latency [--methods adaptive,paper,antipodal,pointnet] [--repeats 20]``
+``python benchmarks/bench_methods.py latency [--methods adaptive,paper,antipodal,pointnet]
+[--repeats 20]``
     median and p95 latency of ``estimate(target, environment, X_WB)`` on the
     bundled example clouds (single views with 5 mm noise on a table with a
     clutter block: ``egrasp_drake.data``), one thread for BLAS and torch.
 
-``python benchmarks/bench_methods.py picks [--objects can,box,apple,pen] [--seeds 0-4] [--workers 2]``
+``python benchmarks/bench_methods.py picks [--objects can,box,apple,pen] [--seeds 0-4]
+[--workers 2]``
     full simulated picks (``run_pick``, the harness's trial) of every method on
     the same placements and noise draws; prints each trial, then per method
     the successes per object, the total and the median estimation time inside
@@ -17,8 +19,10 @@ from __future__ import annotations
 
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+# One thread for BLAS/OpenMP, set before numpy loads (it reads them once).
+os.environ.update(
+    dict.fromkeys(("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"), "1")
+)
 
 import argparse
 import json

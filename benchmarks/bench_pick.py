@@ -1,6 +1,7 @@
 """Full simulated picks: success per object and wall time per trial (one core).
 
-``python benchmarks/bench_pick.py [--objects can,box,apple,pen] [--seeds 5] [--method adaptive] [--reuse]``
+``python benchmarks/bench_pick.py [--objects can,box,apple,pen] [--seeds 5] [--method adaptive]
+[--reuse]``
 prints each trial, then per object the successes and the median wall time of
 a trial (scene build, perception, estimation, validation and simulation).
 Each trial builds its scene afresh, unless ``--reuse``: then, as the
@@ -12,8 +13,10 @@ from __future__ import annotations
 
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+# One thread for BLAS/OpenMP, set before numpy loads (it reads them once).
+os.environ.update(
+    dict.fromkeys(("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"), "1")
+)
 
 import argparse
 import time
@@ -51,14 +54,14 @@ def main(argv=None) -> int:
             for k, v in r.timings.items():
                 stages.setdefault(k, []).append(v)
             print(
-                f"{obj:8s} seed {seed}  {r.outcome:18s} lifted {r.lifted_height:+.3f} m  d {r.distance:.2f} m  "
-                f"wall {wall:.2f} s  {r.reason[:90]}",
+                f"{obj:8s} seed {seed}  {r.outcome:18s} lifted {r.lifted_height:+.3f} m  "
+                f"d {r.distance:.2f} m  wall {wall:.2f} s  {r.reason[:90]}",
                 flush=True,
             )
         print(f"{obj}: {ok}/{args.seeds} succeeded", flush=True)
     print(
-        f"median wall per trial {np.median(walls):.2f} s over {len(walls)} trials; median per stage: "
-        + ", ".join(f"{k} {np.median(v):.3f} s" for k, v in stages.items())
+        f"median wall per trial {np.median(walls):.2f} s over {len(walls)} trials; "
+        "median per stage: " + ", ".join(f"{k} {np.median(v):.3f} s" for k, v in stages.items())
     )
     return 0
 

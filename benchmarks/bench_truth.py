@@ -21,8 +21,13 @@ from __future__ import annotations
 
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+# One thread for BLAS/OpenMP unless set, before numpy loads (it reads them once).
+os.environ.update(
+    {
+        v: os.environ.get(v, "1")
+        for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    }
+)
 
 import argparse
 import collections
@@ -70,7 +75,7 @@ def main(argv=None) -> int:
         scenes = truth_suite(seeds=seeds, kinds=kinds)
         done = []
 
-        def progress(i, rec):
+        def progress(i, rec, name=name, done=done):
             done.append(rec)
             if i % 48 == 0:
                 print(
@@ -89,12 +94,13 @@ def main(argv=None) -> int:
             f"grasps entering the true support: {sum(r.support_hit for r in rows)} of {len(rows)}"
         )
         print(
-            f"infeasible scenes: {len(rows) - len(feas)}, of which a grasp was returned (and judged) in "
-            f"{sum(r.grasp is not None for r in rows if not r.feasible)}"
+            f"infeasible scenes: {len(rows) - len(feas)}, of which a grasp was returned (and "
+            f"judged) in {sum(r.grasp is not None for r in rows if not r.feasible)}"
         )
         print(
-            f"estimate() median {np.median([r.time_ms for r in rows]):.2f} ms, "
-            f"p95 {np.percentile([r.time_ms for r in rows], 95):.2f} ms (with the judge's process around it)"
+            f"estimate() median {np.median([r.time_ms for r in rows]):.2f} ms, p95 "
+            f"{np.percentile([r.time_ms for r in rows], 95):.2f} ms (with the judge's process "
+            "around it)"
         )
         for field, values in (
             ("kind", list(kinds or SHAPES)),

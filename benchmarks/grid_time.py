@@ -42,17 +42,20 @@ def main(argv=None) -> int:
         f"{n} trials of {args.method} in {args.db}" + (f" (grid {args.grid})" if args.grid else "")
     )
     print(
-        f"CPU per trial: mean {cpu.mean():.3f} s [{cpu.mean() - half:.3f}-{cpu.mean() + half:.3f}], "
-        f"median {np.median(cpu):.3f} s; {60 / cpu.mean():.1f} trials per minute per core of CPU"
+        f"CPU per trial: mean {cpu.mean():.3f} s "
+        f"[{cpu.mean() - half:.3f}-{cpu.mean() + half:.3f}], median {np.median(cpu):.3f} s; "
+        f"{60 / cpu.mean():.1f} trials per minute per core of CPU"
     )
     if span > 0:
         print(
-            f"wall: {n - 1} trials finished in {span / 60:.1f} min after the first: {60 * (n - 1) / span:.1f} "
-            "trials/min (the run that stored them, on its workers and its machine's load)"
+            f"wall: {n - 1} trials finished in {span / 60:.1f} min after the first: "
+            f"{60 * (n - 1) / span:.1f} trials/min (the run that stored them, on its workers and "
+            "its machine's load)"
         )
     hours = args.trials * cpu.mean() / 3600
     print(
-        f"{args.trials} trials: {hours:.1f} CPU hours; on {args.cores} cores {hours / args.cores:.1f} h; "
+        f"{args.trials} trials: {hours:.1f} CPU hours; on {args.cores} cores "
+        f"{hours / args.cores:.1f} h; "
         + ", ".join(f"{k} cores {hours / k:.1f} h" for k in range(args.cores + 1, args.cores + 7))
         + f"; 3 h needs {int(np.ceil(hours / 3))} cores"
     )

@@ -1,7 +1,8 @@
 """Paired validation of a faster trial against the reference: the same trials
 (same cells, indices and seeds) run both ways, compared trial by trial.
 
-``python benchmarks/paired_validation.py REF.sqlite NEW.sqlite [--ref-grid paper_table1] [--new-grid paper_table1_kinematic] [--method adaptive]``
+``python benchmarks/paired_validation.py REF.sqlite NEW.sqlite [--ref-grid paper_table1]
+[--new-grid paper_table1_kinematic] [--method adaptive]``
 
 The two databases are ``egrasp bench`` results of two grids that differ only
 in how a trial is run (e.g. ``paper_table1`` and ``paper_table1_kinematic``,
@@ -9,7 +10,8 @@ whose seeds are the same), for example, 7 trials a cell (504 pairs), both
 runs at once so that they share the machine's load alike::
 
     egrasp bench --grid paper_table1 --trials 7 --methods adaptive --workers 1 --db ref.sqlite &
-    egrasp bench --grid paper_table1_kinematic --trials 7 --methods adaptive --workers 1 --db kin.sqlite &
+    egrasp bench --grid paper_table1_kinematic --trials 7 --methods adaptive --workers 1 \\
+        --db kin.sqlite &
 
 It prints the pairs (trials stored in both, matched by method, cell and index,
 with the same seeds), each TGSR with its Wilson 95 % interval, the
@@ -76,7 +78,8 @@ def main(argv=None) -> int:
     print(f"TGSR reference: {_rate(both + only_ref, n)}")
     print(f"TGSR new:       {_rate(both + only_new, n)}")
     print(
-        f"difference new - reference: {100 * d:+.1f} points [{100 * lo:+.1f}, {100 * hi:+.1f}] (paired, 95 %)"
+        f"difference new - reference: {100 * d:+.1f} points [{100 * lo:+.1f}, {100 * hi:+.1f}] "
+        "(paired, 95 %)"
     )
     print(
         f"flipped outcomes: {_rate(flips, n)} ({only_ref} succeeded only in the reference, "
@@ -116,9 +119,9 @@ def main(argv=None) -> int:
     if cpu:
         a, b = np.array(cpu).T
         print(
-            f"CPU per trial: reference median {np.median(a):.3f} s (mean {np.mean(a):.3f}), new median "
-            f"{np.median(b):.3f} s (mean {np.mean(b):.3f}); paired ratio new/reference median "
-            f"{np.median(b / a):.3f} ({len(cpu)} pairs)"
+            f"CPU per trial: reference median {np.median(a):.3f} s (mean {np.mean(a):.3f}), "
+            f"new median {np.median(b):.3f} s (mean {np.mean(b):.3f}); paired ratio "
+            f"new/reference median {np.median(b / a):.3f} ({len(cpu)} pairs)"
         )
     return 0
 

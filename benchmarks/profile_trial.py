@@ -33,8 +33,10 @@ from __future__ import annotations
 
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+# One thread for BLAS/OpenMP, set before numpy loads (it reads them once).
+os.environ.update(
+    dict.fromkeys(("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"), "1")
+)
 
 import argparse
 import collections
@@ -140,8 +142,8 @@ def main(argv=None) -> int:
                 current[0].extract_cpu += time.process_time() - t0
 
     TargetExtractionSystem.extract = timed_extract
-    # the controller times its computations with time.perf_counter (wall time, which the load inflates):
-    # here they are timed in this process's CPU time
+    # the controller times its computations with time.perf_counter (wall time, which the load
+    # inflates): here they are timed in this process's CPU time
     pick_module.time = types.SimpleNamespace(perf_counter=time.process_time)
     cache = runner._DIAGRAMS
     profiles, outcomes = [], collections.Counter()
@@ -190,7 +192,8 @@ def main(argv=None) -> int:
         f"p90 {np.percentile(totals, 90):.3f})\n"
     )
     print(
-        f"{'item':12s} {'median CPU s':>12s} {'mean share':>10s} {'sim s':>6s} {'steps':>6s} {'CPU/sim s':>9s}"
+        f"{'item':12s} {'median CPU s':>12s} {'mean share':>10s} {'sim s':>6s} {'steps':>6s} "
+        f"{'CPU/sim s':>9s}"
     )
     groups = [
         ("init", ("init",)),
@@ -207,16 +210,18 @@ def main(argv=None) -> int:
             if k in PHASES:
                 sim = np.array([p.sim_time.get(k, 0.0) for p in profiles])
                 steps = np.array([p.steps.get(k, 0) for p in profiles])
-                rate = [c / s for c, s in zip(cpu, sim) if s > 0]
-                line += f" {np.median(sim):6.2f} {np.median(steps):6.0f} {np.median(rate) if rate else 0:9.3f}"
+                rate = [c / s for c, s in zip(cpu, sim, strict=True) if s > 0]
+                rate_median = np.median(rate) if rate else 0
+                line += f" {np.median(sim):6.2f} {np.median(steps):6.0f} {rate_median:9.3f}"
             print(line)
     sim_all = np.array([sum(p.cpu.get(k, 0.0) for k in PHASES) for p in profiles])
     comp_all = np.array([sum(p.cpu.get(k, 0.0) for k in COMPUTATIONS) for p in profiles])
     over = np.array([p.overhead for p in profiles])
     print(f"(the profile's own monitor: median {np.median(over):.4f} s a trial, not counted above)")
     print(
-        f"\nall simulated phases: median {np.median(sim_all):.3f} s ({100 * np.mean(sim_all / totals):.0f} %); "
-        f"all computations: {np.median(comp_all):.3f} s ({100 * np.mean(comp_all / totals):.0f} %)"
+        f"\nall simulated phases: median {np.median(sim_all):.3f} s "
+        f"({100 * np.mean(sim_all / totals):.0f} %); all computations: {np.median(comp_all):.3f} s "
+        f"({100 * np.mean(comp_all / totals):.0f} %)"
     )
     return 0
 

@@ -82,8 +82,9 @@ def _line(node: yaml.Node) -> str:
 
 def _too_many(node: yaml.Node) -> str:
     return (
-        f"{_line(node)}its aliases (*name) expand to more than {MAX_ALIAS_NODES} nodes beyond those "
-        "written in the file; refusing it (an alias bomb?). Write the values out, or share fewer levels"
+        f"{_line(node)}its aliases (*name) expand to more than {MAX_ALIAS_NODES} nodes beyond "
+        "those written in the file; refusing it (an alias bomb?). Write the values out, or share "
+        "fewer levels"
     )
 
 

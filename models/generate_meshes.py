@@ -123,9 +123,9 @@ def write_obj(
     corner = vertex_normals(vertices, faces, crease_deg)
     normals: dict[str, int] = {}
     face_lines = []
-    for f, nrm in zip(faces, corner):
+    for f, nrm in zip(faces, corner, strict=True):
         refs = []
-        for v, n in zip(f, nrm):
+        for v, n in zip(f, nrm, strict=True):
             key = " ".join(_clean(t) for t in n)
             idx = normals.setdefault(key, len(normals))
             refs.append(f"{v + 1}//{idx + 1}")
@@ -194,7 +194,7 @@ def _tube(centres, tangents, radii, n_around, pole0, pole1):
     verts = [pole0]
     faces = []
     ref = np.array([0.0, 0.0, 1.0])
-    for c, t, r in zip(centres, tangents, radii):
+    for c, t, r in zip(centres, tangents, radii, strict=True):
         u = np.cross(ref, t)
         u /= np.linalg.norm(u)
         w = np.cross(t, u)
@@ -245,7 +245,7 @@ def _banana_raw():
         centres.append(pts[0] - tans[0] * r * math.cos(phi))
         tangents.append(tans[0])
         radii.append(r * math.sin(phi))
-    for p, t in zip(pts, tans):
+    for p, t in zip(pts, tans, strict=True):
         centres.append(p)
         tangents.append(t)
         radii.append(r)
@@ -455,7 +455,7 @@ def scissors_parts():
 
 def _ccw(poly):
     area = 0.0
-    for (x0, y0), (x1, y1) in zip(poly, poly[1:] + poly[:1]):
+    for (x0, y0), (x1, y1) in zip(poly, poly[1:] + poly[:1], strict=True):
         area += x0 * y1 - x1 * y0
     return poly if area > 0 else list(reversed(poly))
 
@@ -506,7 +506,8 @@ MESHES = {
     **{
         f"gamepad_{part}": (
             (lambda part=part: make_gamepad_part(part)),
-            f"Gamepad, convex piece '{part}' (20 x 3 samples): its convex hull is a collision geometry.",
+            f"Gamepad, convex piece '{part}' (20 x 3 samples): its convex hull is a collision "
+            "geometry.",
             None,
         )
         for part, _ in GAMEPAD_PARTS

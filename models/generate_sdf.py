@@ -24,10 +24,10 @@ sys.path.insert(0, str(HERE))
 
 import generate_meshes as gm  # noqa: E402
 
-from egrasp_drake.systems import models as M  # noqa: E402
+from egrasp_drake.systems import models  # noqa: E402
 
 PI = math.pi
-PKG = f"package://{M.PACKAGE_NAME}"
+PKG = f"package://{models.PACKAGE_NAME}"
 
 
 # ---------------------------------------------------------------------------
@@ -49,7 +49,8 @@ def rpy_matrix(r, p, y):
     return Rz @ Ry @ Rx
 
 
-def f(v: float) -> str:
+def num(v: float) -> str:
+    """``v`` as SDF text: 9 significant digits, 0 below 1e-12."""
     v = float(v)
     if abs(v) < 1e-12:
         return "0"
@@ -58,7 +59,7 @@ def f(v: float) -> str:
 
 def pose(xyz=(0, 0, 0), rpy=(0, 0, 0), relative_to=None) -> str:
     rel = f' relative_to="{relative_to}"' if relative_to else ""
-    return f"<pose{rel}>{' '.join(f(v) for v in (*xyz, *rpy))}</pose>"
+    return f"<pose{rel}>{' '.join(num(v) for v in (*xyz, *rpy))}</pose>"
 
 
 class Shape:
@@ -117,15 +118,15 @@ class Shape:
     def geometry(self) -> str:
         d = self.dims
         if self.kind == "box":
-            return f"<box><size>{f(d[0])} {f(d[1])} {f(d[2])}</size></box>"
+            return f"<box><size>{num(d[0])} {num(d[1])} {num(d[2])}</size></box>"
         if self.kind == "cylinder":
-            return f"<cylinder><radius>{f(d[0])}</radius><length>{f(d[1])}</length></cylinder>"
+            return f"<cylinder><radius>{num(d[0])}</radius><length>{num(d[1])}</length></cylinder>"
         if self.kind == "capsule":
-            return f"<capsule><radius>{f(d[0])}</radius><length>{f(d[1])}</length></capsule>"
+            return f"<capsule><radius>{num(d[0])}</radius><length>{num(d[1])}</length></capsule>"
         if self.kind == "sphere":
-            return f"<sphere><radius>{f(d[0])}</radius></sphere>"
+            return f"<sphere><radius>{num(d[0])}</radius></sphere>"
         if self.kind == "ellipsoid":
-            return f"<ellipsoid><radii>{f(d[0])} {f(d[1])} {f(d[2])}</radii></ellipsoid>"
+            return f"<ellipsoid><radii>{num(d[0])} {num(d[1])} {num(d[2])}</radii></ellipsoid>"
         raise ValueError(self.kind)
 
 
@@ -136,7 +137,7 @@ def composite_inertia(shapes, mass):
     coms = np.array([s.xyz for s in shapes], dtype=float)
     com = (masses[:, None] * coms).sum(axis=0) / mass
     inertia = np.zeros((3, 3))
-    for s, m, c in zip(shapes, masses, coms):
+    for s, m, c in zip(shapes, masses, coms, strict=True):
         R = rpy_matrix(*s.rpy)
         inertia += m * (R @ s.unit_inertia_local() @ R.T)
         dv = c - com
@@ -145,22 +146,22 @@ def composite_inertia(shapes, mass):
 
 
 def inertial(mass, com, inertia) -> str:
-    I = inertia
+    (ixx, ixy, ixz), (_, iyy, iyz), (_, _, izz) = np.asarray(inertia)
     return (
-        f"<inertial>{pose(com)}<mass>{f(mass)}</mass><inertia>"
-        f"<ixx>{f(I[0, 0])}</ixx><ixy>{f(I[0, 1])}</ixy><ixz>{f(I[0, 2])}</ixz>"
-        f"<iyy>{f(I[1, 1])}</iyy><iyz>{f(I[1, 2])}</iyz><izz>{f(I[2, 2])}</izz>"
+        f"<inertial>{pose(com)}<mass>{num(mass)}</mass><inertia>"
+        f"<ixx>{num(ixx)}</ixx><ixy>{num(ixy)}</ixy><ixz>{num(ixz)}</ixz>"
+        f"<iyy>{num(iyy)}</iyy><iyz>{num(iyz)}</iyz><izz>{num(izz)}</izz>"
         f"</inertia></inertial>"
     )
 
 
-def compliant(modulus, hint, mu, dissipation=M.CONTACT["hunt_crossley_dissipation"]) -> str:
+def compliant(modulus, hint, mu, dissipation=models.CONTACT["hunt_crossley_dissipation"]) -> str:
     return (
         "<drake:proximity_properties><drake:compliant_hydroelastic/>"
-        f"<drake:hydroelastic_modulus>{f(modulus)}</drake:hydroelastic_modulus>"
-        f"<drake:mesh_resolution_hint>{f(hint)}</drake:mesh_resolution_hint>"
-        f"<drake:hunt_crossley_dissipation>{f(dissipation)}</drake:hunt_crossley_dissipation>"
-        f"<drake:mu_dynamic>{f(mu)}</drake:mu_dynamic><drake:mu_static>{f(mu)}</drake:mu_static>"
+        f"<drake:hydroelastic_modulus>{num(modulus)}</drake:hydroelastic_modulus>"
+        f"<drake:mesh_resolution_hint>{num(hint)}</drake:mesh_resolution_hint>"
+        f"<drake:hunt_crossley_dissipation>{num(dissipation)}</drake:hunt_crossley_dissipation>"
+        f"<drake:mu_dynamic>{num(mu)}</drake:mu_dynamic><drake:mu_static>{num(mu)}</drake:mu_static>"
         "</drake:proximity_properties>"
     )
 
@@ -171,13 +172,13 @@ def support_props(mu) -> str:
     supports made thin flat objects (phone, scissors, tape) jump or go NaN at
     5 ms with SAP, and so did a 1e9 Pa support with flat-faced light objects;
     see models/README.md."""
-    return compliant(M.CONTACT["support_modulus"], 0.1, mu)
+    return compliant(models.CONTACT["support_modulus"], 0.1, mu)
 
 
 def rigid(mu) -> str:
     return (
         "<drake:proximity_properties><drake:rigid_hydroelastic/>"
-        f"<drake:mu_dynamic>{f(mu)}</drake:mu_dynamic><drake:mu_static>{f(mu)}</drake:mu_static>"
+        f"<drake:mu_dynamic>{num(mu)}</drake:mu_dynamic><drake:mu_static>{num(mu)}</drake:mu_static>"
         "</drake:proximity_properties>"
     )
 
@@ -185,13 +186,14 @@ def rigid(mu) -> str:
 def point_props(mu) -> str:
     return (
         "<drake:proximity_properties>"
-        f"<drake:mu_dynamic>{f(mu)}</drake:mu_dynamic><drake:mu_static>{f(mu)}</drake:mu_static>"
+        f"<drake:mu_dynamic>{num(mu)}</drake:mu_dynamic><drake:mu_static>{num(mu)}</drake:mu_static>"
         "</drake:proximity_properties>"
     )
 
 
 def rgba(c) -> str:
-    return f"<material><diffuse>{' '.join(f(v) for v in c)}</diffuse><ambient>{' '.join(f(v) for v in c)}</ambient></material>"
+    values = " ".join(num(v) for v in c)
+    return f"<material><diffuse>{values}</diffuse><ambient>{values}</ambient></material>"
 
 
 def visual(name, s: Shape, color, geometry=None) -> str:
@@ -203,8 +205,8 @@ def visual(name, s: Shape, color, geometry=None) -> str:
 
 def collision(name, s: Shape, props, geometry=None) -> str:
     return (
-        f'<collision name="{name}">{pose(s.xyz, s.rpy)}<geometry>{geometry or s.geometry()}</geometry>'
-        f"{props}</collision>"
+        f'<collision name="{name}">{pose(s.xyz, s.rpy)}'
+        f"<geometry>{geometry or s.geometry()}</geometry>{props}</collision>"
     )
 
 
@@ -216,7 +218,8 @@ def sdf_document(model_name, body, comment, static=False) -> str:
     st = "<static>true</static>" if static else ""
     return (
         '<?xml version="1.0"?>\n'
-        f"<!-- {comment.strip()}\n     Generated by models/generate_sdf.py from egrasp_drake/systems/models.py;"
+        f"<!-- {comment.strip()}\n"
+        "     Generated by models/generate_sdf.py from egrasp_drake/systems/models.py;"
         " do not edit by hand. -->\n"
         '<sdf version="1.9" xmlns:drake="http://drake.mit.edu">\n'
         f'<model name="{model_name}">{st}\n{body}\n</model>\n</sdf>\n'
@@ -224,8 +227,8 @@ def sdf_document(model_name, body, comment, static=False) -> str:
 
 
 def shapes_link(name, shapes, mass, color, props, pose_str="", extra=""):
-    com, I = composite_inertia(shapes, mass)
-    parts = [inertial(mass, com, I)]
+    com, inertia = composite_inertia(shapes, mass)
+    parts = [inertial(mass, com, inertia)]
     for i, s in enumerate(shapes):
         cname = s.name or f"part{i}"
         parts.append(visual(f"{cname}_visual", s, color))
@@ -237,8 +240,8 @@ def revolute(name, parent, child, xyz, rpy, lower, upper, velocity, effort) -> s
     return (
         f'<joint name="{name}" type="revolute">{pose(xyz, rpy, relative_to=parent)}'
         f"<parent>{parent}</parent><child>{child}</child>"
-        f"<axis><xyz>0 0 1</xyz><limit><lower>{f(lower)}</lower><upper>{f(upper)}</upper>"
-        f"<effort>{f(effort)}</effort><velocity>{f(velocity)}</velocity></limit>"
+        f"<axis><xyz>0 0 1</xyz><limit><lower>{num(lower)}</lower><upper>{num(upper)}</upper>"
+        f"<effort>{num(effort)}</effort><velocity>{num(velocity)}</velocity></limit>"
         "<dynamics><damping>0.1</damping></dynamics></axis></joint>"
     )
 
@@ -267,13 +270,13 @@ def cyl_axis(centre, axis, r, L, name=None):
 
 
 def arm_sdf(
-    arm: M.ArmModel, joints, links_shapes, base_shapes, base_mass, flange_xyz, filters, comment
+    arm: models.ArmModel, joints, links_shapes, base_shapes, base_mass, flange_xyz, filters, comment
 ):
     """joints: list of (xyz, rpy) of joint i in link i-1 (base for joint1)."""
     parts = [shapes_link("base", base_shapes, base_mass, ARM_DARK, point_props(ARM_MU))]
     parent = "base"
     for i, ((xyz, rpy), shapes, mass) in enumerate(
-        zip(joints, links_shapes, arm.link_masses), start=1
+        zip(joints, links_shapes, arm.link_masses, strict=True), start=1
     ):
         child = f"link{i}"
         parts.append(
@@ -306,14 +309,14 @@ def arm_sdf(
         parts.append(
             f'<drake:collision_filter_group name="{gname}">'
             + "".join(f"<drake:member>{m}</drake:member>" for m in members)
-            + f"<drake:ignored_collision_filter_group>{gname}</drake:ignored_collision_filter_group>"
-            "</drake:collision_filter_group>"
+            + "<drake:ignored_collision_filter_group>"
+            f"{gname}</drake:ignored_collision_filter_group></drake:collision_filter_group>"
         )
     return sdf_document(arm.name, "".join(parts), comment)
 
 
 def elfin5_sdf():
-    a = M.ELFIN5
+    a = models.ELFIN5
     joints = [
         ((0, 0, 0.22), (0, 0, 0)),
         ((0, 0, 0), (PI / 2, 0, 0)),
@@ -355,8 +358,8 @@ def elfin5_sdf():
 
 
 def ur10_class_sdf():
-    a = M.UR10_CLASS
-    dh = M.UR10_DH
+    a = models.UR10_CLASS
+    dh = models.UR10_DH
     d1, a2, a3, d4, d5, d6 = dh["d1"], dh["a2"], dh["a3"], dh["d4"], dh["d5"], dh["d6"]
     # Standard DH: joint i+1's frame in link i's frame = Tz(d_i) Tx(a_i) Rx(alpha_i).
     # joint1 is turned by pi about z so that the zero pose stretches along +x of base.
@@ -399,7 +402,8 @@ def ur10_class_sdf():
         (0, 0, d6),
         filters,
         "Long-reach (about 1.3 m) 6-DoF arm with the public UR10 Denavit-Hartenberg kinematics\n"
-        "     (d1 0.1273, a2 -0.612, a3 -0.5723, d4 0.163941, d5 0.1157, d6 0.0922) and primitive links.\n"
+        "     (d1 0.1273, a2 -0.612, a3 -0.5723, d4 0.163941, d5 0.1157, d6 0.0922) and primitive "
+        "links.\n"
         "     Frames: base (z up), flange (z out of the flange).",
     )
 
@@ -414,7 +418,7 @@ PAD_COLOR = (0.85, 0.45, 0.1, 1.0)
 PAD_LAYER = 0.002
 
 
-def gripper_sdf(g: M.GripperModel, comment):
+def gripper_sdf(g: models.GripperModel, comment):
     """Housing, two fingers on prismatic joints (the right one mimics the
     left), each a velocity-servo drive with the grip force as its effort
     limit (see ``GripperModel``); compliant hydroelastic pads."""
@@ -442,27 +446,29 @@ def gripper_sdf(g: M.GripperModel, comment):
             (sign * (lt + (t - lt) / 2), 0, hz + L - pl / 2),
             name="pad_backing",
         )
-        com, I = composite_inertia([upper, pad], g.finger_mass)
+        com, inertia = composite_inertia([upper, pad], g.finger_mass)
         body = (
-            inertial(g.finger_mass, com, I)
+            inertial(g.finger_mass, com, inertia)
             + visual("finger_visual", upper, FINGER_COLOR)
             + visual("pad_visual", pad, PAD_COLOR)
-            + collision("finger", upper, point_props(M.CONTACT["pad_mu"]))
+            + collision("finger", upper, point_props(models.CONTACT["pad_mu"]))
             + (
-                collision("pad_backing", backing, point_props(M.CONTACT["pad_mu"]))
+                collision("pad_backing", backing, point_props(models.CONTACT["pad_mu"]))
                 if t > lt
                 else ""
             )
-            + collision("pad", layer, compliant(g.pad_modulus, 0.01, M.CONTACT["pad_mu"]))
+            + collision("pad", layer, compliant(g.pad_modulus, 0.01, models.CONTACT["pad_mu"]))
         )
         parts.append(
             f'<joint name="{side}_finger_joint" type="prismatic">{pose(relative_to="base")}'
             f"<parent>base</parent><child>{side}_finger</child>"
-            f"<axis><xyz>{f(sign)} 0 0</xyz><limit><lower>0</lower><upper>{f(g.max_opening / 2)}</upper>"
-            f"<effort>{f(g.default_force)}</effort><velocity>{f(g.finger_speed)}</velocity></limit>"
+            f"<axis><xyz>{num(sign)} 0 0</xyz><limit><lower>0</lower>"
+            f"<upper>{num(g.max_opening / 2)}</upper><effort>{num(g.default_force)}</effort>"
+            f"<velocity>{num(g.finger_speed)}</velocity></limit>"
             "<dynamics><damping>1</damping></dynamics></axis>"
-            f'<drake:controller_gains p="{f(g.kp)}" d="{f(g.kd)}"/>'
-            # one motor and a symmetric linkage in the real grippers: the right finger mimics the left
+            f'<drake:controller_gains p="{num(g.kp)}" d="{num(g.kd)}"/>'
+            # one motor and a symmetric linkage in the real grippers: the right finger mimics the
+            # left one
             + (
                 '<drake:mimic joint="left_finger_joint" multiplier="1" offset="0"/>'
                 if side == "right"
@@ -490,13 +496,13 @@ def gripper_sdf(g: M.GripperModel, comment):
 
 
 def d455_sdf():
-    c = M.D455
+    c = models.D455
     sx, sy, sz = c.size
     box = Shape("box", c.size, name="body")
     glass = Shape("box", (sx - 0.01, sy - 0.008, 0.001), (0, 0, sz / 2 - 0.0004), name="glass")
-    com, I = composite_inertia([box], c.mass)
+    com, inertia = composite_inertia([box], c.mass)
     body = (
-        inertial(c.mass, com, I)
+        inertial(c.mass, com, inertia)
         + visual("body_visual", box, (0.55, 0.57, 0.6, 1.0))
         + visual("glass_visual", glass, (0.05, 0.05, 0.05, 1.0))
         + collision("body", box, point_props(0.5))
@@ -511,7 +517,8 @@ def d455_sdf():
         "".join(parts),
         "Intel RealSense D455 body (124 x 26 x 29 mm box; x along the length, y down, z forward).\n"
         "     Frames: d455 (body centre), mount (back face centre), depth_optical (left imager,\n"
-        "     Drake camera convention +z forward, +x right, +y down). Intrinsics come from CameraConfig.",
+        "     Drake camera convention +z forward, +x right, +y down). Intrinsics come from "
+        "CameraConfig.",
     )
 
 
@@ -523,8 +530,8 @@ WHITE = (0.92, 0.92, 0.9, 1.0)
 
 
 def static_link(name, shapes, props_for, color, mass=10.0, extra=""):
-    com, I = composite_inertia(shapes, mass)
-    parts = [inertial(mass, com, I)]
+    com, inertia = composite_inertia(shapes, mass)
+    parts = [inertial(mass, com, inertia)]
     for s in shapes:
         parts.append(visual(f"{s.name}_visual", s, color))
         props = props_for(s)
@@ -534,7 +541,7 @@ def static_link(name, shapes, props_for, color, mass=10.0, extra=""):
 
 
 def table_sdf():
-    lx, ly, h = M.TABLE.size
+    lx, ly, h = models.TABLE.size
     top_t = 0.04
     shapes = [Shape("box", (lx, ly, top_t), (0, 0, -top_t / 2), name="top")]
     for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
@@ -546,7 +553,7 @@ def table_sdf():
                 name=f"leg{i}",
             )
         )
-    tmu = M.CONTACT["table_mu"]
+    tmu = models.CONTACT["table_mu"]
     body = static_link(
         "table",
         shapes,
@@ -560,13 +567,14 @@ def table_sdf():
     return sdf_document(
         "table",
         body,
-        "Table 1.6 x 1.2 m, top surface at z = 0 of the model frame, 0.75 m high; stiff compliant-hydroelastic top (E 1e8 Pa).\n"
+        "Table 1.6 x 1.2 m, top surface at z = 0 of the model frame, 0.75 m high; stiff "
+        "compliant-hydroelastic top (E 1e8 Pa).\n"
         "     Weld its 'table' body (or frame 'table_top') to the world.",
     )
 
 
 def inclined_board_sdf():
-    ang = M.INCLINE_ANGLE
+    ang = models.INCLINE_ANGLE
     L, W, T = 0.40, 0.40, 0.02
     # The board's bottom face rests with its lower edge at x = -L cos/2 on z = 0.
     x0 = -0.5 * L * math.cos(ang)
@@ -588,18 +596,20 @@ def inclined_board_sdf():
     body = static_link("inclined_board", shapes, lambda s: support_props(0.8), WHITE, 3.0)
     body = body.replace(
         "</link>",
-        f'</link><frame name="surface" attached_to="inclined_board">{pose(top_centre, rpy)}</frame>',
+        '</link><frame name="surface" attached_to="inclined_board">'
+        f"{pose(top_centre, rpy)}</frame>",
     )
     return sdf_document(
         "inclined_board",
         body,
         "Board inclined 30 degrees (rising along +x), 0.4 x 0.4 m, 2 cm lip at the lower edge;\n"
-        "     stands on z = 0 of its model frame. Frame 'surface': top face centre, z normal, x uphill.",
+        "     stands on z = 0 of its model frame. Frame 'surface': top face centre, z normal, "
+        "x uphill.",
     )
 
 
 def bin_sdf():
-    lx, ly, h = M.BIN.size
+    lx, ly, h = models.BIN.size
     t = 0.01
     shapes = [
         Shape("box", (lx, ly, t), (0, 0, t / 2), name="floor"),
@@ -663,7 +673,7 @@ def ring_boxes(r_out, r_in, z0, z1, n, name, offset=(0, 0)):
 CONVEX_PARTS = {"gamepad": tuple(part for part, _ in gm.GAMEPAD_PARTS)}
 
 
-def object_shapes(o: M.ObjectModel):
+def object_shapes(o: models.ObjectModel):
     """(collision shapes, inertia shapes or None for mesh inertia, visual mesh or None)."""
     sx, sy, sz = o.size
     n = o.name
@@ -692,7 +702,7 @@ def object_shapes(o: M.ObjectModel):
         s = ring_boxes(sx / 2, 0.038, -sz / 2, sz / 2, 16, "ring")
         return s, s, None
     if n == "cup":
-        r_out, wall, floor_t, cup_h = 0.041, 0.005, 0.008, sz
+        r_out, wall, floor_t = 0.041, 0.005, 0.008
         cx = -sx / 2 + r_out  # cup axis; the handle reaches +x to the bbox edge
         s = [
             Shape(
@@ -777,17 +787,17 @@ def _box_around_polygon(poly, thickness, off, name):
     )
 
 
-def object_sdf(o: M.ObjectModel):
+def object_sdf(o: models.ObjectModel):
     coll, inertia_shapes, mesh = object_shapes(o)
     props = compliant(o.modulus, o.resolution_hint, o.mu)
     color = OBJ_COLORS[o.name]
     if inertia_shapes is not None:
-        com, I = composite_inertia(inertia_shapes, o.mass)
+        com, inertia = composite_inertia(inertia_shapes, o.mass)
     else:
         v, fc = gm.read_obj(HERE / "meshes" / f"{mesh}.obj")
         vol, com, I_unit = gm.mass_properties(v, fc)
-        I = I_unit * (o.mass / vol)
-    parts = [inertial(o.mass, com, I)]
+        inertia = I_unit * (o.mass / vol)
+    parts = [inertial(o.mass, com, inertia)]
     if mesh is not None:
         uri = f"{PKG}/meshes/{mesh}.obj"
         mshape = Shape("box", (1, 1, 1), name="mesh")
@@ -803,17 +813,18 @@ def object_sdf(o: M.ObjectModel):
                         f"<mesh><uri>{curi}</uri><drake:declare_convex/></mesh>",
                     )
                 )
-    for i, s in enumerate(coll):
+    for s in coll:
         if mesh is None:
             parts.append(visual(f"{s.name}_visual", s, color))
         parts.append(collision(s.name, s, props))
     return sdf_document(
         o.name,
         link(o.name, "".join(parts)),
-        f"{o.name}: {o.shape}; size {' x '.join(f(v) for v in o.size)} m, {f(o.mass)} kg.\n"
+        f"{o.name}: {o.shape}; size {' x '.join(num(v) for v in o.size)} m, {num(o.mass)} kg.\n"
         f"     Body frame at the bounding-box centre; identity = resting pose.\n"
-        f"     Compliant hydroelastic, E = {f(o.modulus)} Pa, resolution hint {f(o.resolution_hint)} m,"
-        f" mu = {f(o.mu)}.",
+        f"     Compliant hydroelastic, E = {num(o.modulus)} Pa, "
+        f"resolution hint {num(o.resolution_hint)} m,"
+        f" mu = {num(o.mu)}.",
     )
 
 
@@ -825,12 +836,12 @@ def all_files() -> dict[str, str]:
         "arms/elfin5.sdf": elfin5_sdf(),
         "arms/ur10_class.sdf": ur10_class_sdf(),
         "grippers/ag95.sdf": gripper_sdf(
-            M.AG95,
+            models.AG95,
             "DH-Robotics AG-95-like parallel gripper (primitive shapes).\n"
             "     Frames: mount (back of the housing), grasp_frame (G of docs/design.md).",
         ),
         "grippers/robotiq_2f85.sdf": gripper_sdf(
-            M.ROBOTIQ_2F85,
+            models.ROBOTIQ_2F85,
             "Robotiq 2F-85-like parallel gripper, modelled with two prismatic\n"
             "     fingers (the real one is a linkage). Frames: mount, grasp_frame (G).",
         ),
@@ -839,7 +850,7 @@ def all_files() -> dict[str, str]:
         "env/inclined_board.sdf": inclined_board_sdf(),
         "env/bin.sdf": bin_sdf(),
     }
-    for o in M.OBJECTS.values():
+    for o in models.OBJECTS.values():
         out[o.path] = object_sdf(o)
     return out
 

@@ -71,7 +71,8 @@ def main() -> None:
     }
     (DATA / "frames.json").write_text(json.dumps(info, indent=1) + "\n")
     print(
-        f"wrote {DATA / 'clutter_frame.npz'} ({(DATA / 'clutter_frame.npz').stat().st_size // 1024} kB)"
+        f"wrote {DATA / 'clutter_frame.npz'} "
+        f"({(DATA / 'clutter_frame.npz').stat().st_size // 1024} kB)"
     )
     for name, o in objects.items():
         print(name, o["centre_pixel"], o["box"], o["touching"])

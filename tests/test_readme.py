@@ -36,19 +36,25 @@ BIN = Path(sys.executable).parent
 #: README lines not run, and why
 NOT_RUN = {
     "make test": "it is this test run (CI runs it: test_ci_runs_the_readme_test_command)",
-    ".venv/bin/pip install torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu": "it downloads torch and the tests run offline (test_make_test_installs_the_test_extras checks what "
-    "make test installs)",
-    "egrasp estimate --rgbd frame.npz --prompt 540,360 --segmenter mobilesam --checkpoint mobile_sam.pt": "it needs the reader's own frame and MobileSAM's weights, which the project does not ship "
+    ".venv/bin/pip install torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu": (
+        "it downloads torch and the tests run offline (test_make_test_installs_the_test_extras "
+        "checks what make test installs)"
+    ),
+    "egrasp estimate --rgbd frame.npz --prompt 540,360 --segmenter mobilesam --checkpoint "
+    "mobile_sam.pt": "it needs the reader's own frame and MobileSAM's weights, which the "
+    "project does not ship "
     "(tests/real/test_mobilesam.py tests that backend)",
 }
 #: README lines run with extra arguments: (arguments, why)
 SHORTENED = {
-    "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --db table1.sqlite": (
+    "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --db "
+    "table1.sqlite": (
         ["--max-new", "1"],
         "the grid is 288,000 trials (days); one trial shows that the command runs, and "
         "writes the database the report line reads",
     ),
-    "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --ray auto --db table1.sqlite": (
+    "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --ray auto --db "
+    "table1.sqlite": (
         ["--max-new", "1", "--workers", "1"],
         "as above, on one Ray worker",
     ),
@@ -61,17 +67,19 @@ SHORTENED = {
     "python benchmarks/bench_clutter.py --seeds 100-129 --grasps --json out/clutter.json": (
         ["--seeds", "100"],
         "the 30 scenes take minutes; one scene shows that the command runs "
-        "(tests/estimation/test_clutter_frames.py checks the segmenter on the bundled clutter frame)",
+        "(tests/estimation/test_clutter_frames.py checks the segmenter on the bundled clutter "
+        "frame)",
     ),
     "python benchmarks/bench_truth.py --seeds 100,101,102 --methods adaptive,paper": (
         ["--seeds", "100", "--kinds", "box", "--methods", "adaptive"],
-        "the 576 scenes take minutes; one shape of one seed shows that the command runs (the default "
-        "tests run seed 102 in full: tests/grasp_systems/test_truth_suite.py)",
+        "the 576 scenes take minutes; one shape of one seed shows that the command runs (the "
+        "default tests run seed 102 in full: tests/grasp_systems/test_truth_suite.py)",
     ),
 }
 #: README lines run only by `make test-slow`, and why
 SLOW = {
-    "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --ray auto --db table1.sqlite": "it starts a local Ray (tens of seconds)",
+    "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --ray auto --db "
+    "table1.sqlite": "it starts a local Ray (tens of seconds)",
 }
 
 
@@ -114,7 +122,8 @@ def _param(e: Example):
 
 @pytest.fixture(scope="module")
 def clone(tmp_path_factory) -> Path:
-    """A folder standing in for a fresh clone's root: the repository's sim/ and benchmarks/ in it."""
+    """A folder standing in for a fresh clone's root: the repository's sim/ and benchmarks/ in
+    it."""
     root = tmp_path_factory.mktemp("clone")
     for linked in LINKED:
         (root / linked).symlink_to(REPO / linked)

@@ -115,7 +115,8 @@ def load_cloud(path, name: str = "cloud", min_points: int = 1) -> np.ndarray:
     suffix = p.suffix.lower()
     if suffix not in CLOUD_SUFFIXES:
         raise PointCloudError(
-            f"{label}: unsupported file type {p.suffix or '(none)'!r}; use one of {', '.join(CLOUD_SUFFIXES)}"
+            f"{label}: unsupported file type {p.suffix or '(none)'!r}; use one of "
+            f"{', '.join(CLOUD_SUFFIXES)}"
         )
     try:
         if suffix in NUMPY_SUFFIXES:
@@ -171,9 +172,9 @@ def check_units(points: np.ndarray, label: str, kind: str = "target") -> None:
     extent = float(np.max(hi - lo))
     if extent > MAX_EXTENT[kind]:
         raise InputError(
-            f"{label} spans {extent:.4g} m, more than a {kind} cloud plausibly can ({MAX_EXTENT[kind]:g} m): "
-            f"clouds are in metres, and this one looks like millimetres; divide its coordinates by 1000 "
-            f"(e.g. np.save(out, np.load(path) / 1000))"
+            f"{label} spans {extent:.4g} m, more than a {kind} cloud plausibly can "
+            f"({MAX_EXTENT[kind]:g} m): clouds are in metres, and this one looks like millimetres; "
+            "divide its coordinates by 1000 (e.g. np.save(out, np.load(path) / 1000))"
         )
 
 
@@ -189,9 +190,10 @@ def refuse_mesh(path, label: str) -> None:
         mesh = o3d.io.read_triangle_mesh(str(p))
     if len(mesh.triangles):
         raise InputError(
-            f"{label} is a triangle mesh ({len(mesh.vertices)} vertices, {len(mesh.triangles)} faces), not a "
-            f"point cloud: sample its surface first, e.g. in Python: mesh = o3d.io.read_triangle_mesh({str(p)!r}); "
-            f"o3d.io.write_point_cloud('cloud.ply', mesh.sample_points_uniformly(5000))"
+            f"{label} is a triangle mesh ({len(mesh.vertices)} vertices, {len(mesh.triangles)} "
+            "faces), not a point cloud: sample its surface first, e.g. in Python: mesh = "
+            f"o3d.io.read_triangle_mesh({str(p)!r}); o3d.io.write_point_cloud('cloud.ply', "
+            "mesh.sample_points_uniformly(5000))"
         )
 
 
@@ -301,8 +303,8 @@ def parse_base_pose(text: str) -> np.ndarray:
     yaw_deg = values[3] if len(values) == 4 else 0.0
     if max(abs(v) for v in values[:3]) > MAX_COORDINATE or abs(yaw_deg) > 360.0:
         raise argparse.ArgumentTypeError(
-            f"base pose {text!r}: X, Y, Z must be within {MAX_COORDINATE:g} m of the origin of W and YAW "
-            "within 360 degrees (metres, not millimetres?)"
+            f"base pose {text!r}: X, Y, Z must be within {MAX_COORDINATE:g} m of the origin of W "
+            "and YAW within 360 degrees (metres, not millimetres?)"
         )
     yaw = math.radians(yaw_deg)
     c, s = math.cos(yaw), math.sin(yaw)
@@ -474,8 +476,9 @@ def _method_name(args) -> str:
             else ""
         )
         raise InputError(
-            f"--from-above {args.from_above:g}: method {name!r} has no approach cone and would ignore "
-            f"it{why}; use --method {' or '.join(CONE_METHODS)} for a cone, or leave --from-above out"
+            f"--from-above {args.from_above:g}: method {name!r} has no approach cone and would "
+            f"ignore it{why}; use --method {' or '.join(CONE_METHODS)} for a cone, or leave "
+            "--from-above out"
         )
     return name
 
@@ -617,12 +620,13 @@ def _summary(grasp, params, target, target_label, env, env_label, args) -> str:
         ),
         (
             "ellipsoid",
-            f"{ell.method} fit, centre {_vec(ell.center)} m, radii {_vec(1e3 * ell.radii, '{:.1f}')} mm",
+            f"{ell.method} fit, centre {_vec(ell.center)} m, radii "
+            f"{_vec(1e3 * ell.radii, '{:.1f}')} mm",
         ),
         (
             "position",
-            f"{_vec(grasp.position)} m (G origin, backed off {1e3 * grasp.depth_shift + 0.0:.1f} mm "
-            "from the ellipsoid centre)",
+            f"{_vec(grasp.position)} m (G origin, backed off {1e3 * grasp.depth_shift + 0.0:.1f} "
+            "mm from the ellipsoid centre)",
         ),
         ("approach", f"{_vec(grasp.approach)} (+z_G in W)"),
         (
@@ -678,8 +682,8 @@ def _add_estimate(sub) -> None:
     p = sub.add_parser(
         "estimate",
         help="estimate a grasp for a target cloud",
-        description="Estimate a parallel-jaw grasp for a target cloud (N x 3 points in W, metres),\n"
-        "optionally among environment points (the scene without the target).",
+        description="Estimate a parallel-jaw grasp for a target cloud (N x 3 points in W, "
+        "metres),\noptionally among environment points (the scene without the target).",
         epilog="examples:\n"
         "  egrasp estimate --example can --environment-example\n"
         "  egrasp estimate --target mug.ply --environment scene.pcd --gripper robotiq_2f85 --json\n"
@@ -803,16 +807,16 @@ def _add_estimate(sub) -> None:
         "--gripper-spec",
         type=Path,
         metavar="FILE.yaml",
-        help="a custom gripper: a YAML mapping of GripperSpec.custom's arguments (name, max_opening, "
-        "pad_length, pad_width; optional finger_thickness, finger_length, housing [x, y, z], "
-        "max_force, width_margin), metres and newtons",
+        help="a custom gripper: a YAML mapping of GripperSpec.custom's arguments (name, "
+        "max_opening, pad_length, pad_width; optional finger_thickness, finger_length, housing "
+        "[x, y, z], max_force, width_margin), metres and newtons",
     )
     p.add_argument(
         "--method",
         choices=method_names(),
         default=None,
-        help="grasp method (default adaptive): adaptive and paper are the ellipsoid estimator's modes "
-        "(paper: the paper's method as printed), the others are baselines",
+        help="grasp method (default adaptive): adaptive and paper are the ellipsoid estimator's "
+        "modes (paper: the paper's method as printed), the others are baselines",
     )
     p.add_argument(
         "--mode",
@@ -872,10 +876,10 @@ def cmd_demo(args) -> int:
     """One full simulated pick (imports pydrake)."""
     if args.gripper_spec is not None:
         raise InputError(
-            f"--gripper-spec {args.gripper_spec}: the simulated demo needs a Drake model of the gripper "
-            "(its links, joints and collision geometry), and models/ has them for ag95 and robotiq_2f85 only "
-            "(a scenario's gripper.model); a custom GripperSpec works with egrasp estimate --gripper-spec and "
-            "with GraspEstimator in Python"
+            f"--gripper-spec {args.gripper_spec}: the simulated demo needs a Drake model of the "
+            "gripper (its links, joints and collision geometry), and models/ has them for ag95 "
+            "and robotiq_2f85 only (a scenario's gripper.model); a custom GripperSpec works with "
+            "egrasp estimate --gripper-spec and with GraspEstimator in Python"
         )
     with _drake_info_hidden(not args.meshcat):
         return _run_demo_command(args)
@@ -933,11 +937,11 @@ def _add_demo(sub) -> None:
     p = sub.add_parser(
         "demo",
         help="run one full simulated pick and write pictures of it",
-        description="Run one full simulated pick headless (observe, estimate, validate, approach, close, lift, "
-        "hold) and write summary.json, recording.html, camera.png, grasp.png and frame.npz.  Success: "
-        f"{describe()}.  Exit status 0 on success, 1 when the pick failed, 2 on bad input.  "
-        "The gripper is the scenario's (tabletop: Robotiq 2F-85; egrasp estimate's default is the "
-        "AG-95).",
+        description="Run one full simulated pick headless (observe, estimate, validate, approach, "
+        "close, lift, hold) and write summary.json, recording.html, camera.png, grasp.png and "
+        f"frame.npz.  Success: {describe()}.  Exit status 0 on success, 1 when the pick failed, 2 "
+        "on bad input.  The gripper is the scenario's (tabletop: Robotiq 2F-85; egrasp estimate's "
+        "default is the AG-95).",
     )
     p.add_argument(
         "--scenario",
@@ -986,16 +990,16 @@ def _add_demo(sub) -> None:
         "--gripper-spec",
         type=Path,
         metavar="FILE.yaml",
-        help="refused: the simulated demo has Drake models of ag95 and robotiq_2f85 only (choose one with "
-        "a scenario's gripper.model); custom grippers are for egrasp estimate",
+        help="refused: the simulated demo has Drake models of ag95 and robotiq_2f85 only (choose "
+        "one with a scenario's gripper.model); custom grippers are for egrasp estimate",
     )
     p.add_argument(
         "--replay",
         nargs=2,
         metavar=("DB", "TRIAL_ID"),
-        help="re-run one trial of an egrasp bench database (its row id, or METHOD/OBJECT/BIN/NOISE/INDEX "
-        "such as adaptive/can/d2/5mm/0: egrasp report DB --trials lists them) with its scene, seeds "
-        "and method; the other options are ignored",
+        help="re-run one trial of an egrasp bench database (its row id, or "
+        "METHOD/OBJECT/BIN/NOISE/INDEX such as adaptive/can/d2/5mm/0: egrasp report DB --trials "
+        "lists them) with its scene, seeds and method; the other options are ignored",
     )
     p.set_defaults(func=cmd_demo)
 

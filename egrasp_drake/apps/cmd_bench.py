@@ -33,22 +33,22 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "bench",
         help="run a benchmark grid of simulated picks (the paper's Table 1) into SQLite",
-        description="Run every trial of a benchmark grid (objects x distance bins x noise levels x trials, "
-        "for each method) as full simulated picks, one SQLite row per trial committed as it "
-        "finishes.  Re-running the same command resumes where it stopped.",
-        epilog="examples:\n"
-        "  egrasp bench --grid quick --db quick.sqlite --out quick_report\n"
-        "  egrasp bench --grid sim/benchmarks/paper_table1.yaml --methods adaptive,paper --db t1.sqlite\n"
-        "  egrasp bench --grid paper_table1 --ray auto --workers 2 --db t1.sqlite\n"
-        "  egrasp bench --grid paper_table1 --ray 10.0.0.5:6379 --db t1.sqlite   (an existing cluster)",
+        description="Run every trial of a benchmark grid (objects x distance bins x noise levels "
+        "x trials, for each method) as full simulated picks, one SQLite row per trial committed "
+        "as it finishes.  Re-running the same command resumes where it stopped.",
+        epilog="examples:\n  egrasp bench --grid quick --db quick.sqlite --out quick_report\n  "
+        "egrasp bench --grid sim/benchmarks/paper_table1.yaml --methods adaptive,paper --db "
+        "t1.sqlite\n  egrasp bench --grid paper_table1 --ray auto --workers 2 --db t1.sqlite\n  "
+        "egrasp bench --grid paper_table1 --ray 10.0.0.5:6379 --db t1.sqlite   (an existing "
+        "cluster)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
         "--grid",
         required=True,
         metavar="FILE",
-        help="grid YAML, or the name of one in sim/benchmarks/ (quick, paper_table1, paper_table1_clutter, "
-        "paper_table1_kinematic)",
+        help="grid YAML, or the name of one in sim/benchmarks/ (quick, paper_table1, "
+        "paper_table1_clutter, paper_table1_kinematic)",
     )
     p.add_argument(
         "--trials",
@@ -130,8 +130,8 @@ def cmd_bench(args) -> int:
         store.close()
     cores = summary.workers
     print(
-        f"{summary.ran} trials run in {summary.wall:.1f} s ({summary.rate_per_min:.1f}/min with {cores} "
-        f"{summary.backend} workers, {summary.rate_per_min / cores:.1f}/min per worker); "
+        f"{summary.ran} trials run in {summary.wall:.1f} s ({summary.rate_per_min:.1f}/min with "
+        f"{cores} {summary.backend} workers, {summary.rate_per_min / cores:.1f}/min per worker); "
         f"{summary.successes} succeeded; {stored} trials of grid {grid.name!r} in {args.db}"
         + (f"; {summary.duplicates} duplicate results ignored" if summary.duplicates else "")
         + (f"; {summary.taken} left to another run on the same database" if summary.taken else "")

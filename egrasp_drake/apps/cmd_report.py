@@ -15,10 +15,11 @@ from __future__ import annotations
 def add_parser(sub) -> None:
     p = sub.add_parser(
         "report",
-        help="tables (Markdown, CSV) and plots (PNG) from a benchmark database, or its list of trials",
-        description="Write report.md, tgsr.csv, failures.csv, tgsr_by_object.png and estimation_time.png "
-        "from an egrasp bench database; with --trials, list its trials instead (the keys "
-        "egrasp demo --replay DB KEY takes).",
+        help="tables (Markdown, CSV) and plots (PNG) from a benchmark database, or its list of "
+        "trials",
+        description="Write report.md, tgsr.csv, failures.csv, tgsr_by_object.png and "
+        "estimation_time.png from an egrasp bench database; with --trials, list its trials "
+        "instead (the keys egrasp demo --replay DB KEY takes).",
     )
     p.add_argument("db", metavar="DB", help="results database written by egrasp bench")
     p.add_argument("--out", default="report", metavar="DIR", help="output folder (default report)")
@@ -28,7 +29,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--trials",
         action="store_true",
-        help="list the stored trials (key, outcome, lifted height, reason) instead of writing files",
+        help="list the stored trials (key, outcome, lifted height, reason) instead of writing "
+        "files",
     )
     p.set_defaults(func=cmd_report)
 
@@ -46,7 +48,7 @@ def trial_lines(rows: list[dict]) -> list[str]:
     keys = [trial_key(r, several) for r in rows]
     width = max([len("key")] + [len(k) for k in keys])
     lines = [f"{'key':<{width}}  {'outcome':<18}  lifted  reason"]
-    for k, r in zip(keys, rows):
+    for k, r in zip(keys, rows, strict=True):
         lifted = "-" if r["lifted_height"] is None else f"{r['lifted_height']:.3f}"
         lines.append(
             f"{k:<{width}}  {r['outcome']:<18}  {lifted:>6}  {(r['reason'] or '')[:100]}".rstrip()

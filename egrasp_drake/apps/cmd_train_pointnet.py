@@ -300,11 +300,11 @@ def cmd_train_pointnet(args) -> int:
         log(f"loaded {len(ds)} trials from {args.from_dataset}")
     else:
         objects = [o for o in args.objects.split(",") if o]
-        from egrasp_drake.systems import models as M
+        from egrasp_drake.systems import models
 
-        bad = [o for o in objects if o not in M.OBJECTS]
+        bad = [o for o in objects if o not in models.OBJECTS]
         if bad:
-            raise GraspEstimationError(f"unknown object(s) {bad}; known: {sorted(M.OBJECTS)}")
+            raise GraspEstimationError(f"unknown object(s) {bad}; known: {sorted(models.OBJECTS)}")
         existing = (
             GraspDataset.load(dataset_path)
             if (dataset_path and dataset_path.exists() and args.resume)
@@ -358,8 +358,9 @@ def cmd_train_pointnet(args) -> int:
     if "held_out" in metrics:
         h = metrics["held_out"]
         log(
-            f"held-out: n {h['n']}, accuracy {h['accuracy']:.3f} (majority {h['majority_baseline']:.3f}), "
-            f"balanced {h['balanced_accuracy']:.3f}, AUC {h['auc']:.3f}"
+            f"held-out: n {h['n']}, accuracy {h['accuracy']:.3f} (majority "
+            f"{h['majority_baseline']:.3f}), balanced {h['balanced_accuracy']:.3f}, AUC "
+            f"{h['auc']:.3f}"
             + (
                 f" (antipodal heuristic AUC {h['heuristic_auc']:.3f})"
                 if "heuristic_auc" in h
@@ -517,7 +518,8 @@ def add_parser(subparsers) -> None:
         "--export-held-out",
         default=None,
         metavar="HELD.npz",
-        help="also write the held-out rows for later evaluation of these weights (default: not written)",
+        help="also write the held-out rows for later evaluation of these weights (default: not "
+        "written)",
     )
     tr.add_argument(
         "--out",

@@ -130,7 +130,8 @@ def run_demo(
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     t = result.timings
     print(
-        f"object {result.object} at {result.distance:.2f} m, method {method}, noise {1e3 * noise:.1f} mm, seed {seed}"
+        f"object {result.object} at {result.distance:.2f} m, method {method}, noise "
+        f"{1e3 * noise:.1f} mm, seed {seed}"
         + (f", placement seed {placement_seed}" if placement_seed is not None else ""),
         file=stream,
     )

@@ -61,7 +61,8 @@ def draw_perception(
         meshcat.SetTransform(path, RigidTransform(R, R.matrix()[:, 2] * length / 2))
 
 
-#: legend entry of the pixels closer than the depth camera's range (the wrist camera's view of its own gripper)
+#: legend entry of the pixels closer than the depth camera's range (the wrist camera's view of its
+#: own gripper)
 NEAR_LABEL = "too near for depth: the gripper's own finger"
 
 
@@ -262,8 +263,9 @@ def save_frame_overlay(path, frame_grasp, frame, title: str | None = None, dpi: 
         cam = frame_grasp.T_WC[:3, 3]
         toward = float(g.approach @ (g.position - cam) / np.linalg.norm(g.position - cam))
         title = (
-            f"{frame_grasp.segmentation.backend} mask, {frame_grasp.clouds.stats.get('target_points', 0)} "
-            f"target points; width {1e3 * g.width:.0f} mm; approach . view ray {toward:+.2f}"
+            f"{frame_grasp.segmentation.backend} mask, "
+            f"{frame_grasp.clouds.stats.get('target_points', 0)} target points; width "
+            f"{1e3 * g.width:.0f} mm; approach . view ray {toward:+.2f}"
         )
     title = wrapped(title, w, 9)
     top = (0.1 + 0.17 * (title.count("\n") + 1)) * dpi

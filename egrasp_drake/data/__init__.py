@@ -54,7 +54,8 @@ def _info() -> dict:
         return json.loads(path.read_text())
     except FileNotFoundError:
         raise FileNotFoundError(
-            f"bundled example index {path} is missing; regenerate it with scripts/make_example_clouds.py"
+            f"bundled example index {path} is missing; regenerate it with "
+            "scripts/make_example_clouds.py"
         ) from None
 
 
@@ -105,7 +106,8 @@ def _frames() -> dict:
         return json.loads(path.read_text())
     except FileNotFoundError:
         raise FileNotFoundError(
-            f"bundled frame index {path} is missing; regenerate it with scripts/make_example_frame.py"
+            f"bundled frame index {path} is missing; regenerate it with "
+            "scripts/make_example_frame.py"
         ) from None
 
 

@@ -276,8 +276,9 @@ class AntipodalSampler:
         S = min(int(p.num_samples), tgt.shape[0])
         samples = rng.choice(tgt.shape[0], size=S, replace=False)
 
-        O, F = int(p.num_orientations), int(p.num_finger_placements)
-        theta = np.linspace(-0.5 * np.pi, 0.5 * np.pi, O)
+        # O orientations x F finger placements: the (O, F, ...) of the shapes below
+        n_orient, F = int(p.num_orientations), int(p.num_finger_placements)
+        theta = np.linspace(-0.5 * np.pi, 0.5 * np.pi, n_orient)
         half_open = 0.5 * g.max_opening
         t, pl, pw, fl = g.finger_thickness, g.pad_length, g.pad_width, g.finger_length
         hx, hy, hz = g.housing
@@ -360,7 +361,11 @@ class AntipodalSampler:
                 "oij,ofj->ofi",
                 R,
                 np.stack(
-                    (np.broadcast_to(ox, (O, F)), np.zeros((O, F)), tip[:, :, 0] - g.tip_offset),
+                    (
+                        np.broadcast_to(ox, (n_orient, F)),
+                        np.zeros((n_orient, F)),
+                        tip[:, :, 0] - g.tip_offset,
+                    ),
                     axis=2,
                 ),
             )
@@ -370,7 +375,7 @@ class AntipodalSampler:
                 open_of.reshape(-1),
                 surroundings,
                 float(bites[-1] - bites[0]),
-            ).reshape(O, F)
+            ).reshape(n_orient, F)
             d_env = np.where(np.isfinite(run), np.floor(run / p.depth_step + 1e-9), -1).astype(int)
             env_free = np.arange(D)[None, None, :] <= d_env[:, :, None]
             free = ~(bad_housing | bad_target_finger) & env_free
@@ -424,8 +429,8 @@ class AntipodalSampler:
                 f"{k}: {v}" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1]) if v
             )
             raise GraspEstimationError(
-                f"antipodal: no collision-free hand among {S} samples x {O} orientations x {F} finger "
-                f"placements ({detail or 'no sample had neighbours within nn_radius'}); "
+                f"antipodal: no collision-free hand among {S} samples x {n_orient} orientations x "
+                f"{F} finger placements ({detail or 'no sample had neighbours within nn_radius'}); "
                 f"{env.shape[0]} environment voxels within {reach:.2f} m of the target"
             )
         T = np.concatenate(out_T)
@@ -433,7 +438,8 @@ class AntipodalSampler:
         anti = np.concatenate(out_anti)
         enc = np.concatenate(out_enc)
         support = np.minimum(np.concatenate(out_L), np.concatenate(out_R))
-        # full antipodal first, then half; within a class, balanced contacts and more points between the pads
+        # full antipodal first, then half; within a class, balanced contacts and more points between
+        # the pads
         score = (
             anti
             + 0.5 * np.minimum(support, 3 * p.min_viable) / (3 * p.min_viable)
@@ -460,7 +466,8 @@ class AntipodalSampler:
     def select(
         self, cs: CandidateSet, order: np.ndarray | None = None, k: int | None = None
     ) -> np.ndarray:
-        """Indices of up to ``k`` candidates in ``order`` (default: as ranked), near-duplicates skipped."""
+        """Indices of up to ``k`` candidates in ``order`` (default: as ranked), near-duplicates
+        skipped."""
         p = self.params
         k = int(p.num_selected if k is None else k)
         order = np.arange(len(cs)) if order is None else np.asarray(order)
@@ -474,7 +481,8 @@ class AntipodalSampler:
             for j in chosen:
                 Tj = cs.T_WG[j]
                 if np.linalg.norm(Ti[:3, 3] - Tj[:3, 3]) < p.nms_distance:
-                    # same approach and the closing axis the same up to sign (a parallel hand's symmetry)
+                    # same approach and the closing axis the same up to sign (a parallel hand's
+                    # symmetry)
                     if Ti[:3, 2] @ Tj[:3, 2] >= cos_a and abs(Ti[:3, 0] @ Tj[:3, 0]) >= cos_a:
                         dup = True
                         break
@@ -497,7 +505,7 @@ class AntipodalSampler:
         up = T_WB[:3, 2]
         ell = cs.ellipsoid
         found = []
-        for i, cst in zip(idx, cost):
+        for i, cst in zip(idx, cost, strict=True):
             T = cs.T_WG[i].copy()
             approach, closing = T[:3, 2], T[:3, 0]
             elevation = float(np.arcsin(np.clip(-approach @ up, -1.0, 1.0)))

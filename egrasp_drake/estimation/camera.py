@@ -195,7 +195,8 @@ class CameraIntrinsics:
         )
 
     def cropped(self, left: int, top: int, width: int, height: int) -> CameraIntrinsics:
-        """The intrinsics of the ``width x height`` window whose top-left pixel is ``(left, top)``."""
+        """The intrinsics of the ``width x height`` window whose top-left pixel is
+        ``(left, top)``."""
         width = _positive_int(width, "width")
         height = _positive_int(height, "height")
         return CameraIntrinsics(

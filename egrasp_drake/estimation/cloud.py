@@ -303,7 +303,8 @@ def ransac_plane(
         ok &= np.abs(normals @ up) >= np.cos(float(max_tilt))
         if not ok.any():
             raise PointCloudError(
-                f"no plane within {np.degrees(float(max_tilt)):.0f} deg of up = {up.tolist()} among {iterations} samples"
+                f"no plane within {np.degrees(float(max_tilt)):.0f} deg of up = {up.tolist()} "
+                f"among {iterations} samples"
             )
     normals, offsets = normals[ok], offsets[ok]
 

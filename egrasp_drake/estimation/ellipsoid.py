@@ -181,9 +181,9 @@ def _normalise(points: np.ndarray) -> _Normalised:
 def _quadric_to_ellipsoid(theta: np.ndarray):
     """Centre, radii (unsorted), eigenvectors of the quadric ``theta`` in normalised
     coordinates, or None when it is not a real ellipsoid."""
-    A, B, C, D, E, F, G, H, I = theta
+    A, B, C, D, E, F = theta[:6]  # the quadratic terms; theta[6:9] the linear ones
     M = np.array([[A, D, E], [D, B, F], [E, F, C]])
-    v = np.array([G, H, I])
+    v = np.array(theta[6:9])
     lam, vecs = np.linalg.eigh(M)
     if not lam[0] > 1e-12 * max(abs(lam[-1]), 1e-300):
         return None

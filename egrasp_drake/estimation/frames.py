@@ -51,7 +51,8 @@ def rot_z(angle: float) -> np.ndarray:
 
 
 def as_transform(X) -> np.ndarray:
-    """Accept a 4x4 array, a pydrake RigidTransform (anything with ``GetAsMatrix4``) or None (identity)."""
+    """Accept a 4x4 array, a pydrake RigidTransform (anything with ``GetAsMatrix4``) or None
+    (identity)."""
     if X is None:
         return np.eye(4)
     if hasattr(X, "GetAsMatrix4"):
@@ -68,7 +69,8 @@ def as_rigid_transform(
     """:func:`as_transform`, checked: finite, a rotation (orthonormal, det +1, to 1e-6), the last
     row [0, 0, 0, 1] and a translation within
     :data:`~egrasp_drake.estimation.validation.MAX_COORDINATE`.  Raises ``error`` naming
-    ``name`` and what is wrong (a NaN, a scale, a shear, a mirror) instead of a silent wrong answer."""
+    ``name`` and what is wrong (a NaN, a scale, a shear, a mirror) instead of a silent wrong
+    answer."""
     if X is None:
         return np.eye(4)
     try:

@@ -504,7 +504,8 @@ class GraspEstimator:
 
     # -- shared pieces ----------------------------------------------------------
     def _base_geometry(self, centre: np.ndarray, T_WB: np.ndarray):
-        """d, h of ``centre`` (W) in B, B's up axis and the horizontal base->centre direction, in W."""
+        """d, h of ``centre`` (W) in B, B's up axis and the horizontal base->centre direction, in
+        W."""
         R_WB, p_WB = T_WB[:3, :3], T_WB[:3, 3]
         c_B = R_WB.T @ (centre - p_WB)
         d = float(np.hypot(c_B[0], c_B[1]))
@@ -602,9 +603,10 @@ class GraspEstimator:
         width, extent, _ = self._widths_along(tgt, ell, closing[None])
         if width[0] + g.width_margin > g.max_opening:
             raise GraspEstimationError(
-                f"object too wide for the gripper: width {width[0]:.3g} m along the pitched closing axis "
-                f"+ margin {g.width_margin:.3g} m > opening {g.max_opening:.3g} m of {g.name} "
-                f"(paper mode: short axis {widths[2]:.3g} m, pitch {np.degrees(theta):.1f} deg)"
+                f"object too wide for the gripper: width {width[0]:.3g} m along the pitched "
+                f"closing axis + margin {g.width_margin:.3g} m > opening {g.max_opening:.3g} m of "
+                f"{g.name} (paper mode: short axis {widths[2]:.3g} m, pitch "
+                f"{np.degrees(theta):.1f} deg)"
             )
         opening = float(self._opening(width, extent)[0])
         # the paper checks nothing for collision; we check its pose with the one hand model,
@@ -806,7 +808,7 @@ class GraspEstimator:
         A = A.reshape(C * Kx, 3)
         X = np.repeat(closings, Kx, axis=0)
         W = np.repeat(widths, Kx)
-        O = np.repeat(openings_c, Kx)
+        openings = np.repeat(openings_c, Kx)
         axis_idx = np.repeat(nearest_axis, Kx)
 
         # J(alpha): variance of P_r along each approach
@@ -852,7 +854,7 @@ class GraspEstimator:
             "A": A[order],
             "X": X[order],
             "W": W[order],
-            "O": O[order],
+            "O": openings[order],
             "axis": axis_idx[order],
             "yaw": yaw[order],
             "elevation": elevation[order],
@@ -884,7 +886,7 @@ class GraspEstimator:
         bounds = [0, p.num_candidates + _FIRST_CHUNK_EXTRA]
         while bounds[-1] < n:
             bounds.append(bounds[-1] + _CHUNK)
-        for k_chunk, (start, stop) in enumerate(zip(bounds[:-1], bounds[1:])):
+        for k_chunk, (start, stop) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
             if (
                 len(found) >= p.num_candidates
                 or start >= n
@@ -1008,8 +1010,9 @@ class GraspEstimator:
         spacing = _spacing(tgt) if not found else 0.0
         if not found and spacing > 0.5 * g.pad_width:
             whole += ("; " if whole else "") + (
-                f"the target cloud is too sparse to look for a part to hold (points {1e3 * spacing:.0f} mm "
-                f"apart; a part needs them closer than half a pad, {0.5e3 * g.pad_width:.0f} mm)"
+                "the target cloud is too sparse to look for a part to hold (points "
+                f"{1e3 * spacing:.0f} mm apart; a part needs them closer than half a pad, "
+                f"{0.5e3 * g.pad_width:.0f} mm)"
             )
         elif not found and not surroundings.has_plane:
             whole += ("; " if whole else "") + (
@@ -1077,10 +1080,10 @@ class GraspEstimator:
         if not found:
             if p.approach_cone is not None and n_tried == 0 and np.isfinite(closest):
                 raise GraspEstimationError(
-                    (whole + "; " if whole else "")
-                    + f"no candidate within the approach cone ({np.degrees(p.approach_cone.half_angle):.1f} deg "
-                    f"about {np.round(p.approach_cone.direction, 3).tolist()}): the closest feasible approach "
-                    f"is {np.degrees(closest):.1f} deg away"
+                    (whole + "; " if whole else "") + "no candidate within the approach cone "
+                    f"({np.degrees(p.approach_cone.half_angle):.1f} deg about "
+                    f"{np.round(p.approach_cone.direction, 3).tolist()}): the closest feasible "
+                    f"approach is {np.degrees(closest):.1f} deg away"
                     + (
                         " (approaches from below the support are not feasible)"
                         if surroundings.has_plane
@@ -1092,9 +1095,10 @@ class GraspEstimator:
             )
             raise GraspEstimationError(
                 (whole + "; and " if whole else "")
-                + f"no collision-free grasp of {'the object or of any' if not whole else 'any'} of its "
-                f"{n_parts} parts among {n_tried} candidates ({detail or 'none fits the stroke'}); "
-                f"{surroundings.points.shape[0]} obstacle points near the target"
+                + f"no collision-free grasp of {'the object or of any' if not whole else 'any'} of "
+                f"its {n_parts} parts among {n_tried} candidates "
+                f"({detail or 'none fits the stroke'}); {surroundings.points.shape[0]} obstacle "
+                "points near the target"
                 + ("" if surroundings.has_plane else ", no support plane found")
             )
         best = replace(found[0])
@@ -1460,8 +1464,8 @@ class _HandPlacer:
         overlap = np.minimum(hi, z_max) - np.maximum(lo, z_min)
         reach_ok = (cnt >= 5) & (overlap >= bite - 1e-9)
 
-        # near the support, the pads must reach up the object by min_contact_height (3 mm): a scissors'
-        # 2.5 mm blade above fingertips 1.5 mm over the table gives them 1 mm to squeeze
+        # near the support, the pads must reach up the object by min_contact_height (3 mm): a
+        # scissors' 2.5 mm blade above fingertips 1.5 mm over the table gives them 1 mm to squeeze
         thin = np.zeros(n, dtype=bool)
         if self.observed is not None and p.min_contact_height > 0:
             tips = origins + (shifts + tip)[:, None] * R[:, :, 2]

@@ -87,7 +87,8 @@ class GripperSpec:
                 )
         if self.finger_length < self.pad_length:
             raise ValueError(
-                f"GripperSpec {self.name!r}: finger_length {self.finger_length} < pad_length {self.pad_length}"
+                f"GripperSpec {self.name!r}: finger_length {self.finger_length} < pad_length "
+                f"{self.pad_length}"
             )
         try:
             housing = tuple(float(h) for h in self.housing)
@@ -99,12 +100,14 @@ class GripperSpec:
         # NaN compares False with everything: test for what is valid, not for what is not
         if len(housing) != 3 or not all(np.isfinite(h) and h > 0 for h in housing):
             raise ValueError(
-                f"GripperSpec {self.name!r}: housing must be three finite sizes > 0, got {self.housing!r}"
+                f"GripperSpec {self.name!r}: housing must be three finite sizes > 0, got "
+                f"{self.housing!r}"
             )
         object.__setattr__(self, "housing", housing)
         if not (np.isfinite(self.width_margin) and 0 <= self.width_margin < self.max_opening):
             raise ValueError(
-                f"GripperSpec {self.name!r}: width_margin {self.width_margin!r} out of [0, max_opening)"
+                f"GripperSpec {self.name!r}: width_margin {self.width_margin!r} out of [0, "
+                "max_opening)"
             )
         if not (np.isfinite(self.min_opening) and 0 <= self.min_opening < self.max_opening):
             raise ValueError(

@@ -111,12 +111,12 @@ def fit_support(
 ) -> SupportFit | None:
     """The plane ``target`` rests on, among environment ``points`` (both (N, 3) in W), or None.
 
-    RANSAC (:func:`~egrasp_drake.estimation.cloud.ransac_plane`, normal within ``max_tilt`` of ``up``)
-    among the points no higher than the target's bottom + 2 cm (so that a
+    RANSAC (:func:`~egrasp_drake.estimation.cloud.ransac_plane`, normal within ``max_tilt`` of
+    ``up``) among the points no higher than the target's bottom + 2 cm (so that a
     taller neighbour's top cannot win); then refitted on its points within 3
     sigma, on an even stride of at most ``max_points``, until it moves less
-    than 0.05 mm (RANSAC's inliers are a slab about one noisy hypothesis).  Accepted when the bulk of
-    the target lies above it and its lowest points at most ``max_gap`` above.
+    than 0.05 mm (RANSAC's inliers are a slab about one noisy hypothesis).  Accepted when the bulk
+    of the target lies above it and its lowest points at most ``max_gap`` above.
     """
     pts = np.asarray(points, dtype=float)
     if pts.shape[0] < 30:
@@ -287,7 +287,8 @@ class Surroundings:
         if pts.shape[0] == 0:
             return pts.reshape(0, 3), np.zeros(0)
         uv = pts @ (uv_frame / cell)
-        # (one column at a time: a reduction along axis 0 of an (m, 2) array is several times slower)
+        # (one column at a time: a reduction along axis 0 of an (m, 2) array is several times
+        # slower)
         i, j = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
         lo = np.array([i.min(), j.min()])
         i -= lo[0]

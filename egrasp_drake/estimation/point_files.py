@@ -217,7 +217,7 @@ def _check_pcd(data, label: str) -> int:
         raise _corrupt(
             label, f"its header declares POINTS {points} but WIDTH x HEIGHT = {width} x {height}"
         )
-    row = sum(s * c for s, c in zip(sizes, counts))
+    row = sum(s * c for s, c in zip(sizes, counts, strict=True))
     kind = fields["DATA"][0].lower()
     body = len(data) - start
     if kind == "ascii":

@@ -544,8 +544,9 @@ def extract_clouds(
     frac = n_valid / n_mask
     if n_valid < p.min_target_points or frac < p.min_valid_fraction:
         raise PointCloudError(
-            f"the target mask covers {n_mask} pixels but only {n_valid} ({100 * frac:.1f} %) have valid depth "
-            f"in [{p.depth_range[0]:g}, {p.depth_range[1]:g}] m; at least {p.min_target_points} and "
+            f"the target mask covers {n_mask} pixels but only {n_valid} ({100 * frac:.1f} %) have "
+            f"valid depth in [{p.depth_range[0]:g}, {p.depth_range[1]:g}] m; at least "
+            f"{p.min_target_points} and "
             f"{100 * p.min_valid_fraction:.0f} % are needed (holes or invalid depth in the mask: a "
             f"reflective, black or transparent surface, or the object too close or too far)"
         )
@@ -582,8 +583,9 @@ def extract_clouds(
                 else ""
             )
             raise PointCloudError(
-                f"the target mask holds {int(np.count_nonzero(keep))} points higher than {1e3 * band_used:.1f} mm "
-                f"above the support plane ({pts.shape[0]} in all, 95 % of them below {1e3 * top:+.1f} mm{noise}): "
+                f"the target mask holds {int(np.count_nonzero(keep))} points higher than "
+                f"{1e3 * band_used:.1f} mm above the support plane ({pts.shape[0]} in all, "
+                f"95 % of them below {1e3 * top:+.1f} mm{noise}): "
                 f"the mask is on the table, not on an object"
             )
     cand = np.flatnonzero(keep)

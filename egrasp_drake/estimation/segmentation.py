@@ -892,8 +892,9 @@ class RegionGrowingSegmenter(Segmenter):
                             < math.cos(math.radians(30.0))
                         )
                     )
-                # (only beside the holes a stereo sensor leaves at an occlusion, where it lifts them: a
-                # low flat part of the support's colour elsewhere, a mallet's handle, is an object's)
+                # (only beside the holes a stereo sensor leaves at an occlusion, where it lifts
+                # them: a low flat part of the support's colour elsewhere, a mallet's handle, is
+                # an object's)
                 from scipy import ndimage
 
                 flat &= ndimage.binary_dilation(
@@ -961,8 +962,9 @@ class RegionGrowingSegmenter(Segmenter):
                         else "lies below the support plane"
                     )
                     raise SegmentationError(
-                        f"prompt pixel ({u}, {v}) {where} ({1e3 * hq:+.1f} mm from it; its points scatter by "
-                        f"{1e3 * band.noise:.1f} mm, so heights within {1e3 * band.band:.1f} mm are the support's), "
+                        f"prompt pixel ({u}, {v}) {where} ({1e3 * hq:+.1f} mm from it; its "
+                        f"points scatter by {1e3 * band.noise:.1f} mm, so heights within "
+                        f"{1e3 * band.band:.1f} mm are the support's), "
                         f"not on an object; put the prompt on the object"
                     )
             gv, gu = g.uv[seed_row, 1] // s, g.uv[seed_row, 0] // s

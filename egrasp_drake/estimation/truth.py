@@ -172,7 +172,8 @@ def visible_from(
     points: np.ndarray, camera: np.ndarray, solids: list[Solid], tol: float = 1e-3
 ) -> np.ndarray:
     """(N,) bool: the points whose line of sight from ``camera`` enters no solid more than ``tol``
-    before reaching them (exact ray casting; the points' own solid included, which hides far sides)."""
+    before reaching them (exact ray casting; the points' own solid included, which hides far
+    sides)."""
     v = points - camera
     L = np.linalg.norm(v, axis=1)
     dirs = v / L[:, None]

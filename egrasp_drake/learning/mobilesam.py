@@ -493,7 +493,7 @@ class MLP(nn.Module):
         super().__init__()
         h = [hidden_dim] * (num_layers - 1)
         self.layers = nn.ModuleList(
-            nn.Linear(n, k) for n, k in zip([input_dim] + h, h + [output_dim])
+            nn.Linear(n, k) for n, k in zip([input_dim] + h, h + [output_dim], strict=True)
         )
 
     def forward(self, x):
@@ -550,13 +550,15 @@ class MaskDecoder(nn.Module):
 
 
 class MobileSAM(nn.Module):
-    """``image_encoder`` (TinyViT) + ``prompt_encoder`` + ``mask_decoder``, as in ``mobile_sam.Sam``."""
+    """``image_encoder`` (TinyViT) + ``prompt_encoder`` + ``mask_decoder``, as in
+    ``mobile_sam.Sam``."""
 
     pixel_mean = (123.675, 116.28, 103.53)
     pixel_std = (58.395, 57.12, 57.375)
 
-    def __init__(self, cfg: MobileSAMConfig = MobileSAMConfig()):
+    def __init__(self, cfg: MobileSAMConfig | None = None):
         super().__init__()
+        cfg = MobileSAMConfig() if cfg is None else cfg
         self.cfg = cfg
         e = cfg.embedding_size
         self.image_encoder = TinyViT(cfg)
@@ -658,8 +660,9 @@ def load_mobile_sam(checkpoint, cfg: MobileSAMConfig | None = None) -> MobileSAM
     ]
     if missing or unexpected or shapes:
         raise SegmentationError(
-            f"MobileSAM checkpoint {str(path)!r} does not fit the architecture: {len(missing)} missing keys "
-            f"{missing[:3]}, {len(unexpected)} unexpected {unexpected[:3]}, {len(shapes)} mis-shaped {shapes[:3]}"
+            f"MobileSAM checkpoint {str(path)!r} does not fit the architecture: {len(missing)} "
+            f"missing keys {missing[:3]}, {len(unexpected)} unexpected {unexpected[:3]}, "
+            f"{len(shapes)} mis-shaped {shapes[:3]}"
         )
     model.load_state_dict(state, strict=True)
     return model.eval()

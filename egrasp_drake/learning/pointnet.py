@@ -208,7 +208,8 @@ class GraspDataset:
             self.points[keep],
             self.globals[keep],
             self.labels[keep],
-            [m for m, k in zip(self.meta, keep) if k],
+            # meta may be empty (a dataset made without it): then it stays empty
+            [m for m, k in zip(self.meta, keep, strict=False) if k],
             dict(self.info),
         )
 
@@ -542,9 +543,10 @@ class PointNetGraspMethod:
                 shipped = sorted(p.stem[len("pointnet_") :] for p in DATA_DIR.glob("pointnet_*.pt"))
                 raise CheckpointError(
                     f"no shipped PointNet weights for gripper {gripper.name!r} (shipped: "
-                    f"{', '.join(shipped) or 'none'}); use one of those grippers (egrasp estimate --gripper ...), "
-                    f"pass checkpoint=<path>, or train weights for it with `egrasp train-pointnet --gripper "
-                    f"{gripper.name} --out {self.checkpoint}` (on a scenario with that gripper)"
+                    f"{', '.join(shipped) or 'none'}); use one of those grippers (egrasp estimate "
+                    "--gripper ...), pass checkpoint=<path>, or train weights for it with `egrasp "
+                    f"train-pointnet --gripper {gripper.name} --out {self.checkpoint}` (on a "
+                    "scenario with that gripper)"
                 )
             self.model, self.provenance = load_checkpoint(self.checkpoint)
             trained_for = self.provenance.get("gripper")
@@ -568,7 +570,7 @@ class PointNetGraspMethod:
         t2 = time.perf_counter()
         order = idx[np.argsort(-prob, kind="stable")]
         chosen = self.sampler.select(cs, order)
-        p_of = dict(zip(idx.tolist(), prob.tolist()))
+        p_of = dict(zip(idx.tolist(), prob.tolist(), strict=True))
         grasp = self.sampler.grasps(
             cs, chosen, np.array([1.0 - p_of[int(i)] for i in chosen]), X_WB, mode=self.name
         )

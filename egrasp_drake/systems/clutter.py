@@ -25,7 +25,7 @@ from pydrake.common.schema import Transform
 from pydrake.math import RigidTransform, RotationMatrix
 
 from egrasp_drake.estimation.noise import StereoDepthNoise
-from egrasp_drake.systems import models as M
+from egrasp_drake.systems import models
 from egrasp_drake.systems.scenario import ObjectConfig, Scenario, load_scenario
 
 __all__ = [
@@ -63,7 +63,8 @@ CLUTTER_MODELS = (
 REALSENSE_NOISE = StereoDepthNoise(subpixel=0.08, dropout=0.02, edge_dropout=0.5, edge_jump=0.02)
 
 _BASE_YAML = """
-plant_config: {time_step: 0.005, discrete_contact_approximation: sap, contact_model: hydroelastic_with_fallback}
+plant_config: {time_step: 0.005, discrete_contact_approximation: sap,
+               contact_model: hydroelastic_with_fallback}
 arm: {name: arm, model: ur10_class, base_pose: {translation: [0, 0, 0]},
       initial_positions: [-0.2873, -1.7599, 1.8843, -2.1156, -1.4507, 2.879]}
 gripper: {name: gripper, model: robotiq_2f85}
@@ -101,7 +102,7 @@ def look_at(eye, target) -> RigidTransform:
     return RigidTransform(RotationMatrix(np.column_stack((x, y, z))), eye)
 
 
-def _polygon(model: M.ObjectModel, xy, yaw: float) -> np.ndarray:
+def _polygon(model: models.ObjectModel, xy, yaw: float) -> np.ndarray:
     """The object's footprint on the table: a 24-gon for round bodies, its box otherwise."""
     hx, hy = 0.5 * model.size[0], 0.5 * model.size[1]
     if (
@@ -183,7 +184,7 @@ def clutter_scenario(
     while len(placed) < n and tries < 400:
         tries += 1
         name_model = str(rng.choice(CLUTTER_MODELS))
-        model = M.OBJECTS[name_model]
+        model = models.OBJECTS[name_model]
         yaw = float(rng.uniform(-np.pi, np.pi))
         anchor = None
         if placed and rng.random() < touch_fraction:

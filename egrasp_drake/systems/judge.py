@@ -199,7 +199,8 @@ class GraspJudge:
         return self._dense
 
     def witness(self, max_tilt_deg: float = 50.0):
-        """An acceptable grasp on the truth, as (T_WG, opening), or None (see the module docstring)."""
+        """An acceptable grasp on the truth, as (T_WG, opening), or None (see the module
+        docstring)."""
         g = self.gripper
         n = self.scene.support.normal
         helper = np.array([1.0, 0, 0]) if abs(n[0]) < 0.9 else np.array([0, 1.0, 0])

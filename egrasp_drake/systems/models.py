@@ -164,7 +164,8 @@ class GripperModel:
         0.075  # closing speed of each finger (m/s): the opening changes at twice this
     )
     kp: float = 0.0  # N/m: the drives are velocity servos (the position loop is the controller's)
-    kd: float = 4000.0  # N s/m per finger: kd * finger_speed >= force_range[1] (a stalled finger pushes its limit)
+    # N s/m per finger: kd * finger_speed >= force_range[1] (a stalled finger pushes its limit)
+    kd: float = 4000.0
     position_gain: float = (
         20.0  # 1/s: the controller's position loop (speed = gain * distance, up to finger_speed)
     )
@@ -189,12 +190,14 @@ class GripperModel:
         lo, hi = self.force_range
         if not (0 < lo <= self.default_force <= hi):
             raise ValueError(
-                f"GripperModel {self.spec.name!r}: default force {self.default_force} N outside {lo}..{hi} N"
+                f"GripperModel {self.spec.name!r}: default force {self.default_force} N outside "
+                f"{lo}..{hi} N"
             )
         if self.kd * self.finger_speed < hi:
             raise ValueError(
-                f"GripperModel {self.spec.name!r}: kd * finger_speed = {self.kd * self.finger_speed:g} N "
-                f"< the top of the force range {hi} N: a stalled finger could not push its limit"
+                f"GripperModel {self.spec.name!r}: kd * finger_speed = "
+                f"{self.kd * self.finger_speed:g} N < the top of the force range {hi} N: a stalled "
+                "finger could not push its limit"
             )
 
     @property
@@ -480,8 +483,8 @@ CONTACT = dict(
 def plant_config(time_step: float = CONTACT["time_step"], **overrides):
     """The MultibodyPlantConfig the models were checked with: discrete SAP,
     hydroelastic contact with point-contact fallback (for the arm links,
-    which carry no hydroelastic properties), SAP's near-rigid threshold 0.1.  Set explicitly because Drake
-    1.51 defaults to the lagged approximation."""
+    which carry no hydroelastic properties), SAP's near-rigid threshold 0.1.  Set explicitly because
+    Drake 1.51 defaults to the lagged approximation."""
     from pydrake.multibody.plant import MultibodyPlantConfig
 
     cfg = MultibodyPlantConfig(
@@ -540,7 +543,8 @@ def add_egrasp_models_package(package_map_or_parser):
     if package_map.Contains(PACKAGE_NAME):
         if Path(package_map.GetPath(PACKAGE_NAME)).resolve() != MODELS_DIR.resolve():
             raise ValueError(
-                f"package {PACKAGE_NAME!r} already maps to {package_map.GetPath(PACKAGE_NAME)}, not {MODELS_DIR}"
+                f"package {PACKAGE_NAME!r} already maps to {package_map.GetPath(PACKAGE_NAME)}, "
+                f"not {MODELS_DIR}"
             )
         return package_map
     package_map.AddPackageXml(str(xml))

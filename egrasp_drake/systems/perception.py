@@ -217,7 +217,8 @@ class TargetExtractionSystem(LeafSystem):
                 env_W = np.concatenate((env_W, target_W[~keep]))
                 target_W = target_W[keep]
         else:
-            # real frames: the layer-1 segmenter and mask -> clouds pipeline (as `egrasp estimate --rgbd`)
+            # real frames: the layer-1 segmenter and mask -> clouds pipeline (as `egrasp estimate
+            # --rgbd`)
             frame = RGBDFrame(rgb, np.where(valid, depth, 0.0), p.intrinsics, source="depth_image")
             prompt = (
                 Prompt(point=p.prompt_pixel)

@@ -162,7 +162,8 @@ class PickController(LeafSystem):
         self.max_opening = float(max_opening)
         if finger_speed is not None and not (np.isfinite(finger_speed) and finger_speed > 0):
             raise ValueError(
-                f"finger_speed must be a positive speed in m/s (or None: instant), got {finger_speed!r}"
+                "finger_speed must be a positive speed in m/s (or None: instant), got "
+                f"{finger_speed!r}"
             )
         # each finger's closing speed (m/s): the close stage waits for the fingers to travel
         self.finger_speed = None if finger_speed is None else float(finger_speed)

@@ -44,7 +44,7 @@ from egrasp_drake.estimation.errors import EgraspError
 from egrasp_drake.estimation.validation import (
     MAX_COORDINATE,
 )  # m: any pose's translation, any distance
-from egrasp_drake.systems import models as M
+from egrasp_drake.systems import models
 from egrasp_drake.yaml_io import YamlError, brief, compose_yaml
 
 __all__ = [
@@ -78,13 +78,13 @@ class ScenarioError(EgraspError):
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
-    return M.plant_config()
+    return models.plant_config()
 
 
 def default_camera_config(name: str = "camera") -> CameraConfig:
     """A D455 depth stream (848 x 480, 87 x 58 degrees) rendered with VTK,
     with rgb, depth and label images, depth range from the model."""
-    c = M.D455
+    c = models.D455
     cfg = CameraConfig()
     cfg.name = name
     cfg.width, cfg.height = c.width, c.height
@@ -115,8 +115,8 @@ class ArmConfig:
     gravity_compensation: bool = True
 
     @property
-    def spec(self) -> M.ArmModel:
-        return M.ARMS[self.model]
+    def spec(self) -> models.ArmModel:
+        return models.ARMS[self.model]
 
     def q0(self) -> np.ndarray:
         return np.array(
@@ -143,8 +143,8 @@ class GripperConfig:
     initial_opening: float | None = None
 
     @property
-    def spec(self) -> M.GripperModel:
-        return M.GRIPPERS[self.model]
+    def spec(self) -> models.GripperModel:
+        return models.GRIPPERS[self.model]
 
     def force(self) -> float:
         return float(self.grip_force if self.grip_force is not None else self.spec.default_force)
@@ -221,8 +221,8 @@ class ObjectConfig:
     placement: RandomPlacement | None = None
 
     @property
-    def spec(self) -> M.ObjectModel:
-        return M.OBJECTS[self.model]
+    def spec(self) -> models.ObjectModel:
+        return models.OBJECTS[self.model]
 
 
 @dataclass
@@ -344,7 +344,8 @@ def _check_scalar(path, node, t):
         raise _Problem(
             path,
             node,
-            f"expected {_type_name(t)}, got a {'list' if isinstance(node, yaml.SequenceNode) else 'mapping'}",
+            f"expected {_type_name(t)}, got a "
+            f"{'list' if isinstance(node, yaml.SequenceNode) else 'mapping'}",
         )
     v = node.value
     try:
@@ -526,7 +527,7 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
         ("point", "hydroelastic", "hydroelastic_with_fallback"),
     )
     arm = scenario.arm
-    one_of("arm.model", arm.model, M.ARMS)
+    one_of("arm.model", arm.model, models.ARMS)
     n = len(arm.spec.joint_names)
     for key in ("initial_positions", "kp", "kd"):
         v = getattr(arm, key)
@@ -542,7 +543,7 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
             f"{q0.tolist()} outside the joint limits {lo.tolist()} .. {hi.tolist()}",
         )
     g = scenario.gripper
-    one_of("gripper.model", g.model, M.GRIPPERS)
+    one_of("gripper.model", g.model, models.GRIPPERS)
     f_lo, f_hi = g.spec.force_range
     if not f_lo <= g.force() <= f_hi:
         fail(
@@ -558,7 +559,7 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
         key = f"cameras[{i}]"
         if cam.mode not in ("wrist", "fixed"):
             fail(f"{key}.mode", f"expected 'wrist' or 'fixed', got {brief(cam.mode)}")
-        one_of(f"{key}.model", cam.model, M.CAMERAS)
+        one_of(f"{key}.model", cam.model, models.CAMERAS)
         c = cam.config
         if not c.name or c.name in names:
             fail(
@@ -575,7 +576,7 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
         if cam.pose.base_frame:
             fail(f"{key}.pose.base_frame", "leave it empty: the parent is set by 'mode'")
     for i, s in enumerate(scenario.supports):
-        one_of(f"supports[{i}].model", s.model, M.ENVIRONMENT)
+        one_of(f"supports[{i}].model", s.model, models.ENVIRONMENT)
         if s.name in names:
             fail(f"supports[{i}].name", f"duplicate name {brief(s.name)}")
         names.add(s.name)
@@ -587,7 +588,7 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
         if o.name in names:
             fail(f"{key}.name", f"duplicate name {brief(o.name)}")
         names.add(o.name)
-        one_of(f"{key}.model", o.model, M.OBJECTS)
+        one_of(f"{key}.model", o.model, models.OBJECTS)
         if (o.pose is None) == (o.placement is None):
             fail(key, "give exactly one of 'pose' (fixed) or 'placement' (random)")
         if o.pose is not None and o.pose.base_frame and o.pose.base_frame not in support_names:
@@ -734,17 +735,19 @@ def _surface_in_model(model: str) -> RigidTransform:
     from pydrake.multibody.plant import MultibodyPlant
 
     plant = MultibodyPlant(0.0)
-    inst = M.add_model(Parser(plant), model)
+    inst = models.add_model(Parser(plant), model)
     # The support's single link sits at its model frame (the station welds the link there).
-    return plant.GetFrameByName(M.ENVIRONMENT[model].surface_frame, inst).GetFixedPoseInBodyFrame()
+    return plant.GetFrameByName(
+        models.ENVIRONMENT[model].surface_frame, inst
+    ).GetFixedPoseInBodyFrame()
 
 
 #: Usable half extents (x, y) of each support's area, in its model frame
 #: (the bin: inside its 1 cm walls).
 _HALF_EXTENTS = {
-    "table": (0.5 * M.TABLE.size[0], 0.5 * M.TABLE.size[1]),
-    "inclined_board": (0.5 * M.INCLINED_BOARD.size[0], 0.5 * M.INCLINED_BOARD.size[1]),
-    "bin": (0.5 * M.BIN.size[0] - 0.01, 0.5 * M.BIN.size[1] - 0.01),
+    "table": (0.5 * models.TABLE.size[0], 0.5 * models.TABLE.size[1]),
+    "inclined_board": (0.5 * models.INCLINED_BOARD.size[0], 0.5 * models.INCLINED_BOARD.size[1]),
+    "bin": (0.5 * models.BIN.size[0] - 0.01, 0.5 * models.BIN.size[1] - 0.01),
 }
 
 
@@ -754,7 +757,7 @@ def support_surface_pose(scenario: Scenario, name: str = "") -> RigidTransform:
     return _X(s.pose) @ _surface_in_model(s.model)
 
 
-def _footprint(obj: M.ObjectModel, xy, yaw: float) -> np.ndarray:
+def _footprint(obj: models.ObjectModel, xy, yaw: float) -> np.ndarray:
     """Corners (4, 2) of the object's bounding-box footprint at ``xy``, ``yaw``."""
     c, s_ = math.cos(yaw), math.sin(yaw)
     hx, hy = 0.5 * obj.size[0], 0.5 * obj.size[1]
@@ -821,8 +824,8 @@ def _place_random(scenario, rng, p_WB, base_yaw, poses, placed, max_tries):
         else:
             return (
                 f"{scenario.source}: key 'objects[{i}].placement': no place found for {o.name!r} "
-                f"on {sup.name!r} at {p.min_distance}-{p.max_distance} m, bearing {p.bearing_deg} deg "
-                f"after {max_tries} tries (support too small or too crowded)"
+                f"on {sup.name!r} at {p.min_distance}-{p.max_distance} m, bearing {p.bearing_deg} "
+                f"deg after {max_tries} tries (support too small or too crowded)"
             )
     return None
 

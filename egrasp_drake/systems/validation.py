@@ -48,7 +48,7 @@ from egrasp_drake.estimation.cloud import fit_support_plane, voxel_downsample
 from egrasp_drake.estimation.errors import PointCloudError
 from egrasp_drake.estimation.grasp import Grasp
 from egrasp_drake.estimation.hand import HandModel, Surroundings
-from egrasp_drake.systems import models as M
+from egrasp_drake.systems import models
 
 #: How far (m) :meth:`GraspValidator.look_at` puts the wrist camera from what it looks at.
 LOOK_DISTANCE = (0.45, 0.60)
@@ -150,12 +150,12 @@ class GraspValidator:
         wrist_camera: RigidTransform | None = None,
         params: GraspValidatorParams | None = None,
     ):
-        if arm not in M.ARMS:
-            raise ValueError(f"unknown arm {arm!r}; known: {sorted(M.ARMS)}")
-        if gripper not in M.GRIPPERS:
-            raise ValueError(f"unknown gripper {gripper!r}; known: {sorted(M.GRIPPERS)}")
+        if arm not in models.ARMS:
+            raise ValueError(f"unknown arm {arm!r}; known: {sorted(models.ARMS)}")
+        if gripper not in models.GRIPPERS:
+            raise ValueError(f"unknown gripper {gripper!r}; known: {sorted(models.GRIPPERS)}")
         self.params = params or GraspValidatorParams()
-        self.arm_model, self.gripper_model = M.ARMS[arm], M.GRIPPERS[gripper]
+        self.arm_model, self.gripper_model = models.ARMS[arm], models.GRIPPERS[gripper]
         X_WB = (
             X_WB
             if isinstance(X_WB, RigidTransform)
@@ -166,8 +166,8 @@ class GraspValidator:
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
         parser = Parser(plant)
-        self.arm = M.add_model(parser, arm)
-        self.hand = M.add_model(parser, gripper)
+        self.arm = models.add_model(parser, arm)
+        self.hand = models.add_model(parser, gripper)
         plant.WeldFrames(
             plant.world_frame(), plant.GetFrameByName(self.arm_model.base_frame, self.arm), X_WB
         )
@@ -175,9 +175,9 @@ class GraspValidator:
         plant.WeldFrames(flange, plant.GetFrameByName(self.gripper_model.mount_frame, self.hand))
         self.camera = None
         if wrist_camera is not None:
-            self.camera = M.add_model(parser, "d455")
+            self.camera = models.add_model(parser, "d455")
             plant.WeldFrames(
-                flange, plant.GetFrameByName(M.D455.mount_frame, self.camera), wrist_camera
+                flange, plant.GetFrameByName(models.D455.mount_frame, self.camera), wrist_camera
             )
         plant.Finalize()
         self.plant, self.scene_graph = plant, scene_graph
@@ -356,7 +356,8 @@ class GraspValidator:
         )
 
     def _clearance(self, context, q_arm: np.ndarray, finger_q: np.ndarray, env_ids: set):
-        """(smallest robot-environment signed distance, the robot body) at q (inf when none within 5 cm)."""
+        """(smallest robot-environment signed distance, the robot body) at q (inf when none within 5
+        cm)."""
         plant = self.plant
         plant_context = plant.GetMyMutableContextFromRoot(context)
         qf = plant.GetPositions(plant_context)
@@ -387,7 +388,7 @@ class GraspValidator:
         full = plant.GetPositions(context)
         full[self.arm_q_index] = np.asarray(q, dtype=float)
         plant.SetPositions(context, full)
-        return plant.GetFrameByName(M.D455.depth_frame, self.camera).CalcPoseInWorld(context)
+        return plant.GetFrameByName(models.D455.depth_frame, self.camera).CalcPoseInWorld(context)
 
     def look_at(
         self,
@@ -406,7 +407,7 @@ class GraspValidator:
         context = plant.CreateDefaultContext()
         ik = InverseKinematics(plant, context, with_joint_limits=True)
         q = ik.q()
-        C = plant.GetFrameByName(M.D455.depth_frame, self.camera)
+        C = plant.GetFrameByName(models.D455.depth_frame, self.camera)
         p = np.asarray(p_WT, dtype=float)
         ik.AddGazeTargetConstraint(
             C, np.zeros(3), np.array([0.0, 0.0, 1.0]), plant.world_frame(), p, np.radians(3.0)

@@ -138,7 +138,7 @@ def test_example_clouds_regenerate_byte_identically(tmp_path):
         )
 
 
-# -- estimate on the examples ------------------------------------------------------------------------
+# -- estimate on the examples ----------------------------------------------------------------------
 @pytest.mark.parametrize("gripper", sorted(GRIPPERS))
 @pytest.mark.parametrize("mode", ["adaptive", "paper"])
 @pytest.mark.parametrize("name", NAMES)
@@ -401,7 +401,7 @@ def test_help_returns_zero(capsys):
     assert status == 0 and "--environment-example" in out and "--from-above" in out
 
 
-# -- as a program --------------------------------------------------------------------------------------
+# -- as a program ----------------------------------------------------------------------------------
 def _env():
     # run the tree under test, whatever the installed copy resolves to
     return {

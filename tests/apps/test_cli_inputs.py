@@ -127,7 +127,7 @@ def test_mode_paper_runs_the_paper_method(capsys):
     assert status == 0 and "method       paper" in out
 
 
-# -- grippers ---------------------------------------------------------------------------------------
+# -- grippers --------------------------------------------------------------------------------------
 GRIPPER_YAML = """\
 # a 110 mm gripper
 name: my_gripper

@@ -124,8 +124,8 @@ def _demo_help() -> str:
 
 
 def test_the_pick_lifts_far_enough_for_the_criterion_and_judges_by_it():
-    # by default the arm lifts 0.22 m, so a held can ends over 0.20 m up (with the old 0.20 m lift it
-    # ended 0.197 m up, under the paper's 20 cm); the height asked for is the one judged
+    # by default the arm lifts 0.22 m, so a held can ends over 0.20 m up (with the old 0.20 m lift
+    # it ended 0.197 m up, under the paper's 20 cm); the height asked for is the one judged
     from egrasp_drake.apps.pick import run_pick
 
     r = run_pick("tabletop", "can", seed=0, success_height=0.30)

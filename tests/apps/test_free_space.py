@@ -34,7 +34,8 @@ def _trial(grid_name: str, cell: int, index: int = 0):
 
 
 class _Steps:
-    """Per controller stage: the simulator's steps, and the arm's joints at the first step of ``descend``."""
+    """Per controller stage: the simulator's steps, and the arm's joints at the first step of
+    ``descend``."""
 
     def __init__(self):
         self.steps = {}
@@ -58,11 +59,13 @@ def test_a_kinematic_approach_skips_the_free_space_and_picks_alike():
     kin = run_pick(**kw, cache=cache, monitor=kin_steps, free_space="kinematic")
     assert ref.outcome == kin.outcome == "success"
     assert abs(ref.lifted_height - kin.lifted_height) < 0.005
-    # (kinematic: the steps to the next controller update on either side of the jump, 0.03 + 0.02 s at most)
+    # (kinematic: the steps to the next controller update on either side of the jump, 0.03 + 0.02 s
+    # at most)
     assert ref_steps.steps["approach"] > 100 and kin_steps.steps.get("approach", 0) <= 11
     for stage in ("descend", "close", "lift", "hold"):  # simulated alike
         assert abs(ref_steps.steps[stage] - kin_steps.steps[stage]) <= 1, stage
-    # the descent starts from the validated pregrasp, at rest, in both (the reference within its tracking error)
+    # the descent starts from the validated pregrasp, at rest, in both (the reference within its
+    # tracking error)
     assert np.max(np.abs(kin_steps.q_descend - ref_steps.q_descend)) < 0.01
     assert ref.stage_times["descend"] == pytest.approx(kin.stage_times["descend"])
 

@@ -20,15 +20,18 @@ import json, os, sys
 import egrasp_drake.apps.demo as demo
 
 def my_sockets():
-    inodes = {os.readlink(f"/proc/self/fd/{fd}")[8:-1] for fd in os.listdir("/proc/self/fd")
-              if os.path.exists(f"/proc/self/fd/{fd}") and os.readlink(f"/proc/self/fd/{fd}").startswith("socket:[")}
+    links = [f"/proc/self/fd/{fd}" for fd in os.listdir("/proc/self/fd")]
+    inodes = {os.readlink(link)[8:-1] for link in links
+              if os.path.exists(link) and os.readlink(link).startswith("socket:[")}
     found = []
     for proto in ("tcp", "tcp6", "udp", "udp6"):
         with open(f"/proc/self/net/{proto}") as f:
             for line in f.read().splitlines()[1:]:
                 cols = line.split()
                 if cols[9] in inodes:
-                    found.append({"proto": proto, "local": cols[1], "remote": cols[2], "state": cols[3]})
+                    found.append(
+                        {"proto": proto, "local": cols[1], "remote": cols[2], "state": cols[3]}
+                    )
     return found
 
 seen = []

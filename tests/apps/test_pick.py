@@ -59,8 +59,8 @@ def _far_table_scenario():
         """  - mode: fixed
     model: d455
     pose: {translation: [2.0, 0.0, 0.7], rotation: !Rpy {deg: [180, 0, -90]}}
-    config: {name: overview, width: 424, height: 240, focal: !FovDegrees {x: 87, y: 58}, z_near: 0.1,
-             z_far: 3.0, rgb: true, depth: true, label: true, renderer_name: vtk,
+    config: {name: overview, width: 424, height: 240, focal: !FovDegrees {x: 87, y: 58},
+             z_near: 0.1, z_far: 3.0, rgb: true, depth: true, label: true, renderer_name: vtk,
              renderer_class: !RenderEngineVtkParams {}}
 supports:
   - name: far_table
@@ -151,7 +151,8 @@ def test_look_at_observes_a_farther_bin_then_looks_again_at_the_target():
     run_pick(
         far, "can", seed=1, look_at=True, keep=first, pick_params=PickParams(second_look=False)
     )
-    # the first look: the optical axis passes near the middle of the bin (1.1 m, bearing 0, table top)
+    # the first look: the optical axis passes near the middle of the bin (1.1 m, bearing 0, table
+    # top)
     assert _axis_miss(first["X_WC"], [1.1, 0.0, 0.0]) < 0.06
     keep: dict = {}
     r = run_pick(far, "can", seed=1, look_at=True, keep=keep)

@@ -88,7 +88,9 @@ def test_zoom_window_stays_inside_the_image():
 def test_every_legend_entry_can_be_seen(scene):
     fig = _figure(scene)
     legend = fig.axes[1].get_legend()
-    entries = dict(zip([t.get_text() for t in legend.get_texts()], legend.legend_handles))
+    entries = dict(
+        zip([t.get_text() for t in legend.get_texts()], legend.legend_handles, strict=True)
+    )
     assert {"target points", "ellipsoid", "closing line", "fingertips", NEAR_LABEL} <= set(entries)
     marker = entries["target points"]
     assert marker.get_markersize() >= 4 and (marker.get_alpha() or 1.0) >= 0.8
@@ -96,9 +98,9 @@ def test_every_legend_entry_can_be_seen(scene):
 
 def test_a_long_failure_title_is_wrapped_to_fit(scene):
     reason = (
-        "no valid candidate: #0: the grasp pose is reachable only in collision: base -84.9 mm from the "
-        "environment; #1: no IK solution for the grasp pose (out of reach or joint limits); #2: the lift pose "
-        "is reachable only in collision"
+        "no valid candidate: #0: the grasp pose is reachable only in collision: base -84.9 mm "
+        "from the environment; #1: no IK solution for the grasp pose (out of reach or joint "
+        "limits); #2: the lift pose is reachable only in collision"
     )
     fig = _figure(scene, title=f"box: no_valid_candidate, width 85 mm -- {reason}")
     fig.canvas.draw()
@@ -127,7 +129,9 @@ def test_the_gripper_in_front_of_the_lens_is_hatched_and_named(scene):
     )
     assert [c for c in ax.collections if "//" in (getattr(c, "hatches", None) or [c.get_hatch()])]
     legend = ax.get_legend()
-    entries = dict(zip([t.get_text() for t in legend.get_texts()], legend.legend_handles))
+    entries = dict(
+        zip([t.get_text() for t in legend.get_texts()], legend.legend_handles, strict=True)
+    )
     assert entries[NEAR_LABEL].get_hatch() == "//"
     plain = Figure().add_subplot()
     grasp_overlay(plain, scene["rgb"], scene["K"], scene["T_WC"], None, scene["target"])

@@ -60,7 +60,8 @@ def contact_normals(grasp, points: np.ndarray, normals: np.ndarray, band: float 
 
 
 def hand_hits(grasp, environment: np.ndarray, opening: float | None = None) -> dict[str, int]:
-    """Environment points inside each of the hand's boxes at ``opening`` (default the grasp's width)."""
+    """Environment points inside each of the hand's boxes at ``opening`` (default the grasp's
+    width)."""
     T = grasp.T_WG
     P_G = (environment - T[:3, 3]) @ T[:3, :3]
     boxes = grasp.gripper.collision_boxes(grasp.width if opening is None else opening, 0.0)

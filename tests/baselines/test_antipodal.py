@@ -25,7 +25,8 @@ def test_best_grasp_closes_across_opposite_faces(shape, yaw):
     contacts = contact_normals(grasp, target, normals)
     assert contacts is not None, "nothing between the pads"
     n_left, n_right = contacts
-    # the surface under each pad faces that pad: outward normals -x_G and +x_G, within the friction cone
+    # the surface under each pad faces that pad: outward normals -x_G and +x_G, within the friction
+    # cone
     assert -n_left[0] >= COS_FRICTION, n_left
     assert n_right[0] >= COS_FRICTION, n_right
     assert n_left @ n_right <= -np.cos(

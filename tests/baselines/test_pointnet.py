@@ -7,15 +7,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+# Skip the module without torch before importing the modules that need it.
 torch = pytest.importorskip("torch")
 
 from egrasp_drake import GraspEstimationError  # noqa: E402
 from egrasp_drake.estimation.gripper import AG95, ROBOTIQ_2F85  # noqa: E402
 from egrasp_drake.estimation.methods import make_method  # noqa: E402
-from egrasp_drake.learning.pointnet import (
+from egrasp_drake.learning.pointnet import (  # noqa: E402
     CheckpointError,
     GraspDataset,
-    ModelConfig,  # noqa: E402
+    ModelConfig,
     PointNetGraspMethod,
     default_checkpoint,
     evaluate,

@@ -27,7 +27,7 @@ def _script(name, *args) -> str:
 
 def _store(path, outcomes, cpu, grid="g"):
     with ResultStore(path) as s:
-        for i, (o, c) in enumerate(zip(outcomes, cpu)):
+        for i, (o, c) in enumerate(zip(outcomes, cpu, strict=True)):
             s.add(
                 {**row(idx=i, outcome=o), "grid": grid, "t_cpu": c, "finished_at": 100.0 + 6.0 * i}
             )

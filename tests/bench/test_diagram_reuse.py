@@ -34,7 +34,7 @@ def test_reused_diagram_aims_the_camera_at_the_trials_own_bin():
     runner._DIAGRAMS.clear()
     reused = [runner.run_trial(t, settings, reuse=True) for t in trials]
     fresh = [runner.run_trial(t, settings, reuse=False) for t in trials]
-    for r, f in zip(reused, fresh):
+    for r, f in zip(reused, fresh, strict=True):
         assert (r["outcome"], r["reason"]) == (f["outcome"], f["reason"]), r["cell"]
         assert r["lifted_height"] == pytest.approx(f["lifted_height"], abs=1e-6)
     # and the can was seen at d3 (the view, not luck, decided the stage)

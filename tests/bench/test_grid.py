@@ -50,7 +50,9 @@ def test_the_kinematic_table1_pairs_with_table1():
         "free_space": None,
     }
     assert kin.trials == ref.trials and kin.methods == ref.methods
-    for a, b in zip(ref.iter_trials(["adaptive"], 2), kin.iter_trials(["adaptive"], 2)):
+    for a, b in zip(
+        ref.iter_trials(["adaptive"], 2), kin.iter_trials(["adaptive"], 2), strict=True
+    ):
         assert (a.cell, a.index, a.placement_seed, a.noise_seed) == (
             b.cell,
             b.index,

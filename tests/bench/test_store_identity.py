@@ -126,7 +126,8 @@ def test_a_newer_schema_is_refused(tmp_path):
 
 
 def test_a_schema_2_store_gains_the_node_column(tmp_path):
-    """A store of schema 2 (before the trials' ``node``) keeps its trials and takes new rows with a node."""
+    """A store of schema 2 (before the trials' ``node``) keeps its trials and takes new rows with a
+    node."""
     db = tmp_path / "v2.sqlite"
     conn = sqlite3.connect(db)
     conn.executescript(LEGACY_SCHEMA.replace("trial_json TEXT", "trial_json TEXT, t_cpu REAL"))

@@ -74,7 +74,8 @@ if __name__ == "__main__":
                     ]
                 )
                 print(
-                    f"{shape:9s} {view:6s} sigma={sigma:.3f}  centre p50/p90 {1e3 * np.median(e[:, 0]):5.1f}/{1e3 * np.percentile(e[:, 0], 90):5.1f} mm"
-                    f"  angle p50/p90 {np.median(e[:, 1]):4.1f}/{np.percentile(e[:, 1], 90):4.1f} deg"
-                    f"  ratio {e[:, 3].min():.2f}-{e[:, 4].max():.2f}"
+                    f"{shape:9s} {view:6s} sigma={sigma:.3f}  centre p50/p90 "
+                    f"{1e3 * np.median(e[:, 0]):5.1f}/{1e3 * np.percentile(e[:, 0], 90):5.1f} mm  "
+                    f"angle p50/p90 {np.median(e[:, 1]):4.1f}/{np.percentile(e[:, 1], 90):4.1f} "
+                    f"deg  ratio {e[:, 3].min():.2f}-{e[:, 4].max():.2f}"
                 )

@@ -31,7 +31,8 @@ class Scene:
 
 
 OBJECTS = {
-    # name: (surface maker, resting rotation, thinnest graspable width, long axis in the object frame)
+    # name: (surface maker, resting rotation, thinnest graspable width, long axis in the object
+    # frame)
     "pen": (
         lambda rng: cylinder_surface(0.005, 0.14, 2500, rng),
         rot_x(np.pi / 2),

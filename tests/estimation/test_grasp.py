@@ -138,7 +138,8 @@ def test_unsatisfiable_cone_says_how_far_the_closest_was():
     cone = ApproachCone(np.array([0.3, -0.2, 0.93]), np.radians(0.1))
     with pytest.raises(
         GraspEstimationError,
-        match=r"no candidate within the approach cone \(0\.1 deg.*closest feasible approach is [0-9.]+ deg away",
+        match=r"no candidate within the approach cone \(0\.1 deg.*"
+        r"closest feasible approach is [0-9.]+ deg away",
     ):
         estimate(scene, approach_cone=cone)
 

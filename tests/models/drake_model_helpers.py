@@ -16,7 +16,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from egrasp_drake.systems import models as M
+from egrasp_drake.systems import models
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -29,17 +29,17 @@ def fresh_parser(plant) -> Parser:
     for name in list(pm.GetPackageNames()):
         if name != "drake":
             pm.Remove(name)
-    M.add_egrasp_models_package(parser)
+    models.add_egrasp_models_package(parser)
     return parser
 
 
-def build(time_step=M.CONTACT["time_step"], **cfg):
+def build(time_step=models.CONTACT["time_step"], **cfg):
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(M.plant_config(time_step, **cfg), builder)
+    plant, scene_graph = AddMultibodyPlant(models.plant_config(time_step, **cfg), builder)
     return builder, plant, scene_graph, fresh_parser(plant)
 
 
-def connect_gripper_controller(builder, plant, hand, gripper: M.GripperModel, opening_port):
+def connect_gripper_controller(builder, plant, hand, gripper: models.GripperModel, opening_port):
     """The station's gripper controller between an opening command (an output
     port, m) and the fingers' drives of ``hand``."""
     from egrasp_drake.systems.station import GripperOpeningCommand
@@ -111,7 +111,7 @@ def body_bbox(plant, scene_graph, context, body, role="proximity"):
 # Simulations
 
 
-def gripper_opening(gripper: M.GripperModel, target_opening: float, seconds=1.0):
+def gripper_opening(gripper: models.GripperModel, target_opening: float, seconds=1.0):
     """Drives both fingers (PD actuation in the model) to half of
     ``target_opening`` and returns (measured opening between the pads' inner
     faces from their geometry, pad centre midpoint in G, G's pose in world,
@@ -151,18 +151,22 @@ def gripper_opening(gripper: M.GripperModel, target_opening: float, seconds=1.0)
 
 
 def rest_on_support(
-    obj: M.ObjectModel, support="table", seconds=2.0, drop=0.001, time_step=M.CONTACT["time_step"]
+    obj: models.ObjectModel,
+    support="table",
+    seconds=2.0,
+    drop=0.001,
+    time_step=models.CONTACT["time_step"],
 ):
     """Drops ``obj`` from ``drop`` above its resting pose on the table top (or
     the inclined board's surface) and simulates.  Returns (X_W_start,
     X_W_end, end speed, wall time)."""
     builder, plant, sg, parser = build(time_step)
-    (table,) = parser.AddModelsFromUrl(M.TABLE.url)
+    (table,) = parser.AddModelsFromUrl(models.TABLE.url)
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table))
     if support == "table":
         X_WS = RigidTransform()
     else:
-        env = M.ENVIRONMENT[support]
+        env = models.ENVIRONMENT[support]
         (inst,) = parser.AddModelsFromUrl(env.url)
         body = plant.GetBodyByName(support, inst)
         plant.WeldFrames(plant.world_frame(), body.body_frame())
@@ -174,7 +178,7 @@ def rest_on_support(
     ctx = sim.get_mutable_context()
     pc = plant.GetMyContextFromRoot(ctx)
     if X_WS is None:
-        X_WS = plant.GetFrameByName(M.ENVIRONMENT[support].surface_frame).CalcPoseInWorld(pc)
+        X_WS = plant.GetFrameByName(models.ENVIRONMENT[support].surface_frame).CalcPoseInWorld(pc)
     X_W0 = X_WS @ RigidTransform([0, 0, obj.rest_height + drop])
     body = plant.GetBodyByName(obj.name, o)
     plant.SetFreeBodyPose(pc, body, X_W0)
@@ -220,9 +224,9 @@ def _connect_lift(builder, plant, lifter, t_grasp, t_end, height, accel):
 
 
 def lift_with_floating_gripper(
-    gripper: M.GripperModel,
-    obj: M.ObjectModel,
-    time_step=M.CONTACT["time_step"],
+    gripper: models.GripperModel,
+    obj: models.ObjectModel,
+    time_step=models.CONTACT["time_step"],
     accel=4.0,
     height=0.2,
 ):
@@ -234,7 +238,7 @@ def lift_with_floating_gripper(
     (end and max, m), height lifted, wall time of the simulation."""
     builder, plant, sg, parser = build(time_step)
     (hand,) = parser.AddModelsFromUrl(gripper.url)
-    (table,) = parser.AddModelsFromUrl(M.TABLE.url)
+    (table,) = parser.AddModelsFromUrl(models.TABLE.url)
     (inst,) = parser.AddModelsFromUrl(obj.url)
     lifter, carrier = _add_lifter(plant)
     z_obj = obj.rest_height
@@ -292,7 +296,7 @@ def combined_mu(mu_a: float, mu_b: float) -> float:
 
 
 def hold_box(
-    gripper: M.GripperModel,
+    gripper: models.GripperModel,
     size=(0.05, 0.03, 0.03),
     mass=0.2,
     mu=0.8,
@@ -302,7 +306,7 @@ def hold_box(
     height=0.2,
     hold=0.5,
     gravity=True,
-    time_step=M.CONTACT["time_step"],
+    time_step=models.CONTACT["time_step"],
 ):
     """The gripper, pointing down (its approach turned ``tilt_deg`` about
     y_G, so the closing axis is tilted as much from horizontal), on a carrier
@@ -341,8 +345,10 @@ def hold_box(
     box = plant.AddModelInstance("box")
     body = plant.AddRigidBody("box", box, SpatialInertia.SolidBoxWithMass(mass, *size))
     props = ProximityProperties()
-    AddCompliantHydroelasticProperties(0.01, M.CONTACT["object_modulus"], props)
-    AddContactMaterial(M.CONTACT["hunt_crossley_dissipation"], None, CoulombFriction(mu, mu), props)
+    AddCompliantHydroelasticProperties(0.01, models.CONTACT["object_modulus"], props)
+    AddContactMaterial(
+        models.CONTACT["hunt_crossley_dissipation"], None, CoulombFriction(mu, mu), props
+    )
     plant.RegisterCollisionGeometry(body, RigidTransform(), Box(*size), "box", props)
     if not gravity:
         plant.mutable_gravity_field().set_gravity_vector([0, 0, 0])

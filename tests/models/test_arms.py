@@ -8,7 +8,7 @@ from drake_model_helpers import fresh_parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from egrasp_drake.systems import models as M
+from egrasp_drake.systems import models
 
 
 def _arm(arm):
@@ -28,15 +28,15 @@ def _flange(plant, inst, pc, q):
 
 
 def test_elfin5_stretched_reach_is_straight_up():
-    plant, _, inst, _, pc = _arm(M.ELFIN5)
+    plant, _, inst, _, pc = _arm(models.ELFIN5)
     X = _flange(plant, inst, pc, np.zeros(6))
     assert np.allclose(X.translation(), [0, 0, 0.22 + 0.38 + 0.42 + 0.1565], atol=1e-6)
     assert np.allclose(X.rotation().col(2), [0, 0, 1], atol=1e-6)
-    assert M.ELFIN5.reach == pytest.approx(1.1765)
+    assert models.ELFIN5.reach == pytest.approx(1.1765)
 
 
 def test_elfin5_joint_origins_match_vendor_kinematics():
-    plant, _, inst, _, pc = _arm(M.ELFIN5)
+    plant, _, inst, _, pc = _arm(models.ELFIN5)
     expected = {  # joint i's frame in link i-1's frame
         "joint1": ([0, 0, 0.22], [0, 0, 0]),
         "joint2": ([0, 0, 0], [np.pi / 2, 0, 0]),
@@ -59,7 +59,7 @@ def test_elfin5_joint_origins_match_vendor_kinematics():
     )
 
 
-@pytest.mark.parametrize("arm", list(M.ARMS.values()), ids=list(M.ARMS))
+@pytest.mark.parametrize("arm", list(models.ARMS.values()), ids=list(models.ARMS))
 def test_limits_and_masses(arm):
     plant, _, inst, _, pc = _arm(arm)
     assert plant.num_positions(inst) == 6 and plant.num_actuators(inst) == 6
@@ -68,16 +68,16 @@ def test_limits_and_masses(arm):
     assert np.allclose(plant.GetVelocityUpperLimits(), arm.velocity_limit)
     masses = [plant.GetBodyByName(f"link{i}", inst).default_mass() for i in range(1, 7)]
     assert np.allclose(masses, arm.link_masses)
-    if arm is M.ELFIN5:
+    if arm is models.ELFIN5:
         assert max(masses) == 3.25 and min(masses) == 0.28
 
 
 def test_long_reach_arm_reaches_about_1_3_m():
-    arm = M.UR10_CLASS
+    arm = models.UR10_CLASS
     plant, _, inst, _, pc = _arm(arm)
     # Zero pose: stretched along +x of base (DH: a2 + a3 forward, d4 + d6 sideways, d1 - d5 up).
     X = _flange(plant, inst, pc, np.zeros(6))
-    dh = M.UR10_DH
+    dh = models.UR10_DH
     assert np.allclose(
         X.translation(),
         [-(dh["a2"] + dh["a3"]), dh["d4"] + dh["d6"], dh["d1"] - dh["d5"]],
@@ -108,7 +108,7 @@ def test_long_reach_arm_reaches_about_1_3_m():
     assert flange_max > 1.2, flange_max  # the grid's farthest targets, 1.2 m out
 
 
-@pytest.mark.parametrize("arm", list(M.ARMS.values()), ids=list(M.ARMS))
+@pytest.mark.parametrize("arm", list(models.ARMS.values()), ids=list(models.ARMS))
 def test_no_self_collision_at_zero_and_home(arm):
     plant, sg, inst, ctx, pc = _arm(arm)
     for q in (np.zeros(6), np.array(arm.home)):

@@ -8,11 +8,11 @@ from drake_model_helpers import body_bbox, fresh_parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from egrasp_drake.systems import models as M
+from egrasp_drake.systems import models
 
 
 def test_d455_body_and_frames():
-    c = M.D455
+    c = models.D455
     builder = DiagramBuilder()
     plant, sg = AddMultibodyPlantSceneGraph(builder, 0.005)
     (inst,) = fresh_parser(plant).AddModelsFromUrl(c.url)

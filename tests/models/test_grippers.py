@@ -7,10 +7,10 @@ import pytest
 from drake_model_helpers import fresh_parser, gripper_opening, lift_with_floating_gripper
 from pydrake.multibody.plant import MultibodyPlant
 
-from egrasp_drake.systems import models as M
+from egrasp_drake.systems import models
 
-GRIPPERS = list(M.GRIPPERS.values())
-IDS = list(M.GRIPPERS)
+GRIPPERS = list(models.GRIPPERS.values())
+IDS = list(models.GRIPPERS)
 
 
 @pytest.mark.parametrize("g", GRIPPERS, ids=IDS)
@@ -73,10 +73,10 @@ def test_geometry_is_the_estimators_gripper_spec(g):
     assert g.spec.max_force == pytest.approx(g.force_range[1])
 
 
-@pytest.mark.parametrize("time_step", [M.CONTACT["time_step"], 0.01])
+@pytest.mark.parametrize("time_step", [models.CONTACT["time_step"], 0.01])
 @pytest.mark.parametrize("g", GRIPPERS, ids=IDS)
 def test_holds_a_can_through_a_20cm_lift_at_4_m_s2(g, time_step):
-    r = lift_with_floating_gripper(g, M.OBJECTS["can"], time_step=time_step)
-    assert r["width"] < M.OBJECTS["can"].size[0]  # squeezing
+    r = lift_with_floating_gripper(g, models.OBJECTS["can"], time_step=time_step)
+    assert r["width"] < models.OBJECTS["can"].size[0]  # squeezing
     assert r["slip_max"] < 0.5e-3  # measured ~0.01 mm
     assert r["lifted"] == pytest.approx(0.2, abs=1e-3)

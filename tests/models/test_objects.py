@@ -9,10 +9,10 @@ from drake_model_helpers import body_bbox, fresh_parser, rest_on_support
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from egrasp_drake.systems import models as M
+from egrasp_drake.systems import models
 
-OBJECTS = list(M.OBJECTS.values())
-IDS = list(M.OBJECTS)
+OBJECTS = list(models.OBJECTS.values())
+IDS = list(models.OBJECTS)
 
 
 def test_registry_covers_the_paper():
@@ -32,8 +32,8 @@ def test_registry_covers_the_paper():
         "cup",
         "mouse",
     ):
-        assert name in M.OBJECTS
-        assert M.OBJECTS[name].url == f"package://egrasp_models/objects/{name}.sdf"
+        assert name in models.OBJECTS
+        assert models.OBJECTS[name].url == f"package://egrasp_models/objects/{name}.sdf"
 
 
 @pytest.mark.parametrize("o", OBJECTS, ids=IDS)
@@ -44,8 +44,8 @@ def test_size_mass_and_contact_properties(o):
     plant.Finalize()
     body = plant.GetBodyByName(o.name, inst)
     assert body.default_mass() == pytest.approx(o.mass)
-    I = body.default_rotational_inertia().CopyToFullMatrix3()
-    assert np.all(np.linalg.eigvalsh(I) > 0)
+    inertia = body.default_rotational_inertia().CopyToFullMatrix3()
+    assert np.all(np.linalg.eigvalsh(inertia) > 0)
     # the body frame is at the bounding-box centre of the collision geometry
     lo, hi = body_bbox(plant, sg, None, body)
     assert np.allclose(hi - lo, o.size, atol=1.5e-3), (hi - lo, o.size)
@@ -63,7 +63,7 @@ def test_size_mass_and_contact_properties(o):
 
 
 # the scenarios step at 5 ms; 10 ms (twice as fast to simulate, README) must rest the same
-@pytest.mark.parametrize("time_step", [M.CONTACT["time_step"], 0.01])
+@pytest.mark.parametrize("time_step", [models.CONTACT["time_step"], 0.01])
 @pytest.mark.parametrize("o", OBJECTS, ids=IDS)
 def test_rests_stably_on_the_table(o, time_step):
     X_WS, X_W0, X_W1, speed, wall = rest_on_support(o, time_step=time_step)
@@ -83,7 +83,7 @@ def test_rests_stably_on_the_table(o, time_step):
 
 @pytest.mark.parametrize("name", ["box", "mobile_phone", "glasses_case", "tape"])
 def test_rests_on_the_inclined_board(name):
-    o = M.OBJECTS[name]
+    o = models.OBJECTS[name]
     X_WS, X_W0, X_W1, speed, _ = rest_on_support(o, support="inclined_board")
     assert np.linalg.norm(X_W1.translation() - X_W0.translation()) < 3e-3
     assert speed < 1e-3
@@ -93,7 +93,7 @@ def test_environment_frames():
     builder = DiagramBuilder()
     plant, sg = AddMultibodyPlantSceneGraph(builder, 0.005)
     parser = fresh_parser(plant)
-    insts = {e.name: parser.AddModelsFromUrl(e.url)[0] for e in M.ENVIRONMENT.values()}
+    insts = {e.name: parser.AddModelsFromUrl(e.url)[0] for e in models.ENVIRONMENT.values()}
     plant.Finalize()
     ctx = plant.CreateDefaultContext()
     top = plant.GetFrameByName("table_top", insts["table"]).CalcPoseInWorld(ctx)
@@ -104,7 +104,7 @@ def test_environment_frames():
     floor = plant.GetFrameByName("floor", insts["bin"]).CalcPoseInWorld(ctx)
     assert floor.translation()[2] == pytest.approx(0.01)
     # the table is large enough for targets 0.6-1.2 m from a base at its edge
-    assert M.TABLE.size[0] >= 1.5 and M.TABLE.size[1] >= 1.2
+    assert models.TABLE.size[0] >= 1.5 and models.TABLE.size[1] >= 1.2
     inspector = sg.model_inspector()
     table = plant.GetBodyByName("table", insts["table"])
     top_ids = [

@@ -12,35 +12,35 @@ from drake_model_helpers import REPO, fresh_parser
 from pydrake.multibody.parsing import PackageMap, Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from egrasp_drake.systems import models as M
+from egrasp_drake.systems import models
 
 REMOTE = "drake" + "_models"  # spelled apart so this file does not match its own grep
 
 
 def test_models_dir_is_the_repo_models_folder():
-    assert M.MODELS_DIR == REPO / "models"
-    assert (M.MODELS_DIR / "package.xml").is_file()
+    assert models.MODELS_DIR == REPO / "models"
+    assert (models.MODELS_DIR / "package.xml").is_file()
     pm = PackageMap.MakeEmpty()
-    M.add_egrasp_models_package(pm)
-    M.add_egrasp_models_package(pm)  # twice is harmless
-    assert Path(pm.GetPath(M.PACKAGE_NAME)).resolve() == M.MODELS_DIR.resolve()
+    models.add_egrasp_models_package(pm)
+    models.add_egrasp_models_package(pm)  # twice is harmless
+    assert Path(pm.GetPath(models.PACKAGE_NAME)).resolve() == models.MODELS_DIR.resolve()
 
 
 def test_model_url():
-    assert M.model_url("can") == "package://egrasp_models/objects/can.sdf"
-    assert M.model_url("elfin5") == "package://egrasp_models/arms/elfin5.sdf"
-    assert M.model_url("objects/can.sdf") == "package://egrasp_models/objects/can.sdf"
-    assert M.model_path("ag95").is_file()
+    assert models.model_url("can") == "package://egrasp_models/objects/can.sdf"
+    assert models.model_url("elfin5") == "package://egrasp_models/arms/elfin5.sdf"
+    assert models.model_url("objects/can.sdf") == "package://egrasp_models/objects/can.sdf"
+    assert models.model_path("ag95").is_file()
     with pytest.raises(KeyError, match="known models"):
-        M.model_url("no_such_model")
+        models.model_url("no_such_model")
 
 
-@pytest.mark.parametrize("name", sorted(M.MODEL_PATHS))
+@pytest.mark.parametrize("name", sorted(models.MODEL_PATHS))
 def test_every_model_parses_offline(name):
     plant = MultibodyPlant(0.005)
     parser = fresh_parser(plant)
     assert not parser.package_map().Contains(REMOTE)
-    (instance,) = parser.AddModelsFromUrl(M.model_url(name))
+    (instance,) = parser.AddModelsFromUrl(models.model_url(name))
     plant.Finalize()
     assert plant.num_bodies() > 1
     assert plant.GetModelInstanceName(instance) == name
@@ -49,8 +49,8 @@ def test_every_model_parses_offline(name):
 def test_add_model_renames():
     plant = MultibodyPlant(0.005)
     parser = Parser(plant)
-    a = M.add_model(parser, "can", "can_1")
-    b = M.add_model(parser, "can", "can_2")
+    a = models.add_model(parser, "can", "can_1")
+    b = models.add_model(parser, "can", "can_2")
     plant.Finalize()
     assert plant.GetModelInstanceName(a) == "can_1"
     assert plant.GetBodyByName("can", b).name() == "can"
@@ -108,7 +108,7 @@ def test_generate_meshes_reproduces_committed_objs(tmp_path):
 def test_generate_sdf_reproduces_committed_sdfs(tmp_path):
     _run("generate_sdf.py", tmp_path)
     made = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*.sdf"))
-    assert made == sorted(M.MODEL_PATHS.values())
+    assert made == sorted(models.MODEL_PATHS.values())
     for rel in made:
         assert (tmp_path / rel).read_bytes() == (REPO / "models" / rel).read_bytes(), (
             f"{rel} differs from the generator's output: run `python models/generate_sdf.py`"
@@ -116,7 +116,7 @@ def test_generate_sdf_reproduces_committed_sdfs(tmp_path):
 
 
 def test_plant_config_is_sap_hydroelastic():
-    cfg = M.plant_config()
+    cfg = models.plant_config()
     assert cfg.discrete_contact_approximation == "sap"
     assert cfg.contact_model == "hydroelastic_with_fallback"
     assert cfg.time_step == 0.005

@@ -14,7 +14,8 @@ def frame_path(index: int) -> Path:
     path = REAL_RGBD / f"uois_realsense_{index:02d}.npz"
     if not path.is_file():
         pytest.skip(
-            f"real RGB-D frames not found at {REAL_RGBD} (../shared/data is absent in a fresh clone)"
+            f"real RGB-D frames not found at {REAL_RGBD} (../shared/data is absent in a fresh "
+            "clone)"
         )
     return path
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+# Skip the module without torch before importing the modules that need it.
 torch = pytest.importorskip("torch")
 
 from egrasp_drake.estimation.errors import PointCloudError  # noqa: E402
@@ -17,10 +18,10 @@ from egrasp_drake.estimation.segmentation import (  # noqa: E402
     Prompt,
     make_segmenter,
 )
-from egrasp_drake.learning.mobilesam import (
+from egrasp_drake.learning.mobilesam import (  # noqa: E402
     MobileSAMConfig,
     MobileSAMSegmenter,
-    build_mobile_sam,  # noqa: E402
+    build_mobile_sam,
     load_mobile_sam,
 )
 from tests.real.conftest import frame_path  # noqa: E402
@@ -51,13 +52,17 @@ def tiny_checkpoint(tmp_path_factory):
 def test_real_architecture_state_dict_round_trip(tmp_path):
     model = build_mobile_sam()
     state = model.state_dict()
+
+    def numel(prefix):
+        """The number of entries of the state whose names start with ``prefix``."""
+        return sum(v.numel() for k, v in state.items() if k.startswith(prefix))
+
     # MobileSAM: TinyViT-5M encoder (5.78 M without its 1000-class head), SAM's prompt
     # encoder (6,220 parameters + the 2x128 Gaussian PE buffer) and mask decoder (4.06 M)
-    n = lambda prefix: sum(v.numel() for k, v in state.items() if k.startswith(prefix))  # noqa: E731
-    head = n("image_encoder.head.")
-    assert 5.7e6 < n("image_encoder.") - head < 5.8e6
-    assert n("prompt_encoder.") == 6220 + 256
-    assert n("mask_decoder.") == 4_058_340
+    head = numel("image_encoder.head.")
+    assert 5.7e6 < numel("image_encoder.") - head < 5.8e6
+    assert numel("prompt_encoder.") == 6220 + 256
+    assert numel("mask_decoder.") == 4_058_340
     assert "image_encoder.layers.1.blocks.0.attn.attention_biases" in state
     assert (
         "image_encoder.neck.3.bias" in state and "prompt_encoder.mask_downscaling.6.weight" in state

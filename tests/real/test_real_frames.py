@@ -80,12 +80,12 @@ def test_grasp_on_real_object(case):
     ray = g.position - fg.camera_position
     assert g.approach @ ray / np.linalg.norm(ray) > 0.2
     # the target's size matches the real object's
-    h, l = measured_size(fg.target)
-    assert abs(h - real_h) <= max(0.012, 0.10 * real_h), (
-        f"{name}: height {h:.3f} m, real {real_h} m"
+    height, extent = measured_size(fg.target)
+    assert abs(height - real_h) <= max(0.012, 0.10 * real_h), (
+        f"{name}: height {height:.3f} m, real {real_h} m"
     )
-    assert abs(l - real_l) <= max(0.025, 0.20 * real_l), (
-        f"{name}: extent {l:.3f} m, real {real_l} m"
+    assert abs(extent - real_l) <= max(0.025, 0.20 * real_l), (
+        f"{name}: extent {extent:.3f} m, real {real_l} m"
     )
 
 

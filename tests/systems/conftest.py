@@ -15,13 +15,15 @@ REAL_RGBD = SHARED_DATA / "real_rgbd"
 
 needs_real_rgbd = pytest.mark.skipif(
     not sorted(REAL_RGBD.glob("*.npz")),
-    reason=f"real RGB-D frames not found in {REAL_RGBD} (../shared/data is not part of a fresh clone)",
+    reason=f"real RGB-D frames not found in {REAL_RGBD} (../shared/data is not part of a fresh "
+    "clone)",
 )
 
 #: A fixed camera 0.6 m above the table looking straight down (the mount
 #: frame's z forward = world -z), the Elfin5 at its home pose out of view.
 FIXED_CAMERA_SCENE = """
-plant_config: {time_step: 0.005, discrete_contact_approximation: sap, contact_model: hydroelastic_with_fallback}
+plant_config: {time_step: 0.005, discrete_contact_approximation: sap,
+               contact_model: hydroelastic_with_fallback}
 arm: {model: elfin5}
 gripper: {model: ag95}
 cameras:

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from egrasp_drake.estimation.camera import backproject_depth
-from egrasp_drake.systems import models as M
+from egrasp_drake.systems import models
 from egrasp_drake.systems.station import camera_intrinsics, make_station
 from tests.systems.conftest import fixed_camera_scenario
 
-BOX = M.OBJECTS["box"]
+BOX = models.OBJECTS["box"]
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +42,7 @@ def test_rendered_depth_of_a_known_box_matches_its_geometry_within_1mm(box_scene
     assert depth.shape == K.shape == (480, 848)
     assert np.allclose(X_WC.rotation().col(2), [0, 0, -1])  # looking straight down
     z_cam = X_WC.translation()[2]
-    assert z_cam == pytest.approx(0.6 - (M.D455.depth_origin[2] + 0.5 * M.D455.size[2]))
+    assert z_cam == pytest.approx(0.6 - (models.D455.depth_origin[2] + 0.5 * models.D455.size[2]))
     # every pixel is the box top (z_cam - 0.05) or the table (z_cam), to 1 mm
     top = np.abs(depth - (z_cam - BOX.size[2])) < 1e-3
     table = np.abs(depth - z_cam) < 1e-3
@@ -67,8 +67,8 @@ def test_label_image_separates_every_object():
     xy = [(0.15, 0.15), (0.15, -0.15), (0.35, 0.0), (0.45, 0.2), (0.45, -0.2), (0.2, 0.0)]
     text = "".join(
         f"  - {{name: obj_{n}, model: {n}, pose: {{base_frame: table, translation: [{x}, {y}, "
-        f"{M.OBJECTS[n].rest_height}]}}}}\n"
-        for n, (x, y) in zip(names, xy)
+        f"{models.OBJECTS[n].rest_height}]}}}}\n"
+        for n, (x, y) in zip(names, xy, strict=True)
     )
     s = fixed_camera_scenario(text)
     station = make_station(s)
@@ -88,7 +88,7 @@ def test_label_image_separates_every_object():
         pts_W = pts_C @ X_WC.rotation().matrix().T + X_WC.translation()
         X_WO = station.GetOutputPort("body_poses").Eval(ctx)[int(body.index())]
         p_O = (pts_W - X_WO.translation()) @ X_WO.rotation().matrix()
-        assert np.all(np.abs(p_O) <= 0.5 * np.array(M.OBJECTS[n].size) + 2e-3), n
+        assert np.all(np.abs(p_O) <= 0.5 * np.array(models.OBJECTS[n].size) + 2e-3), n
         seen.add(int(body.index()))
     assert len(seen) == len(names)
     table = plant.GetBodyByName("table")

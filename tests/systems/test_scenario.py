@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from egrasp_drake.systems import models as M
+from egrasp_drake.systems import models
 from egrasp_drake.systems.scenario import (
     ScenarioError,
     load_scenario,
@@ -182,7 +182,7 @@ def test_text_errors_name_the_given_source_and_missing_files_are_clear(tmp_path)
 def test_random_placements_lie_in_the_annulus_resting_on_the_table_and_repeat_with_the_seed():
     s = load_scenario(SIM / "tabletop.yaml")
     p = s.objects[0].placement
-    spec = M.OBJECTS[s.objects[0].model]
+    spec = models.OBJECTS[s.objects[0].model]
     r, bearings, yaws = [], [], []
     for seed in range(200):
         X = sample_placements(s, seed)["target"]
@@ -208,7 +208,7 @@ def test_incline_placement_rests_on_the_inclined_surface():
     s = load_scenario(SIM / "incline.yaml")
     X_WS = support_surface_pose(s, "board")
     assert np.degrees(np.arccos(X_WS.rotation().col(2)[2])) == pytest.approx(30.0, abs=1e-6)
-    spec = M.OBJECTS[s.objects[0].model]
+    spec = models.OBJECTS[s.objects[0].model]
     for seed in range(20):
         X_SO = X_WS.inverse() @ sample_placements(s, seed)["target"]
         assert X_SO.translation()[2] == pytest.approx(spec.rest_height, abs=1e-9)

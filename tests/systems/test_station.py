@@ -10,7 +10,7 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
-from egrasp_drake.systems import models as M
+from egrasp_drake.systems import models
 from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.station import make_station, set_object_poses, station_port_sizes
 from tests.systems.conftest import SIM
@@ -49,9 +49,9 @@ def test_station_exports_exactly_the_design_ports(name, tabletop):
     assert station_port_sizes(station) == expected_ports(s)
     plant = station.GetSubsystemByName("plant")
     cfg = s.plant_config
-    assert plant.time_step() == cfg.time_step == M.CONTACT["time_step"] == 0.005
+    assert plant.time_step() == cfg.time_step == models.CONTACT["time_step"] == 0.005
     assert (
-        cfg.sap_near_rigid_threshold == M.CONTACT["sap_near_rigid_threshold"] == 0.1
+        cfg.sap_near_rigid_threshold == models.CONTACT["sap_near_rigid_threshold"] == 0.1
     )  # docs/simulation.md
     assert plant.get_discrete_contact_approximation().name == "kSap"
     assert plant.get_contact_model().name == "kHydroelasticWithFallback"
@@ -127,9 +127,9 @@ def test_X_WC_is_the_optical_frame_and_matches_the_sensor(tabletop):
     X_FC = X_WF.inverse() @ X_WC
     expected = cam.pose.GetDeterministicValue() @ RigidTransform(
         [
-            M.D455.depth_origin[0],
-            M.D455.depth_origin[1],
-            M.D455.depth_origin[2] + 0.5 * M.D455.size[2],
+            models.D455.depth_origin[0],
+            models.D455.depth_origin[1],
+            models.D455.depth_origin[2] + 0.5 * models.D455.size[2],
         ]
     )
     assert np.allclose(X_FC.GetAsMatrix4(), expected.GetAsMatrix4(), atol=1e-9)

@@ -69,7 +69,8 @@ def test_timing_and_objects_at_rest(name):
     for camera in ("none", "off", "on"):
         s, station, sc, plant, build, wall, frames = run(name, camera)
         print(
-            f"\n{name} camera {camera}: build {build:.3f} s, 2 s sim at 5 ms {wall:.3f} s wall, {frames} frames"
+            f"\n{name} camera {camera}: build {build:.3f} s, 2 s sim at 5 ms {wall:.3f} s wall, "
+            f"{frames} frames"
         )
     from egrasp_drake.systems.scenario import sample_placements
 

@@ -308,13 +308,13 @@ def grid_from_dict(
     objects = str_list("objects")
     methods = str_list("methods") if "methods" in vals else ["adaptive"]
     if check_names:
-        from egrasp_drake.systems import models as M
+        from egrasp_drake.systems import models
 
         for i, o in enumerate(objects):
-            if o not in M.OBJECTS:
+            if o not in models.OBJECTS:
                 fail(
                     f"objects[{i}]",
-                    f"unknown object {brief(o)}; known: {', '.join(sorted(M.OBJECTS))}",
+                    f"unknown object {brief(o)}; known: {', '.join(sorted(models.OBJECTS))}",
                 )
         check_methods(methods, f"{src}: key 'methods'")
 
@@ -408,7 +408,8 @@ def _resolve_scenario(text: str, base_dir: Path | None, src: str) -> str:
     if (SIM_DIR / (text if text.endswith(".yaml") else text + ".yaml")).exists():
         return text
     raise GridError(
-        f"{src}: key 'scenario': no scenario {brief(text)} (relative to {base_dir}, or a name in {SIM_DIR})"
+        f"{src}: key 'scenario': no scenario {brief(text)} (relative to {base_dir}, or a name in "
+        f"{SIM_DIR})"
     )
 
 

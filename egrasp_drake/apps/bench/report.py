@@ -58,7 +58,8 @@ PAPER_TABLE1 = {
         "d3": (85.6, 80.8, 86.2, 80.5, 85.9, 76.1, 78.9, 79.8),
     },
 }
-#: The paper's Table 2 (its real experiment: Elfin5, AG-95, 20 placements an object), success % per object.
+#: The paper's Table 2 (its real experiment: Elfin5, AG-95, 20 placements an object), success % per
+#: object.
 PAPER_TABLE2_OBJECTS = ("box", "bottle", "glasses_case", "scissors", "pen", "tape")
 PAPER_TABLE2 = {
     "paper's method": (95.0, 90.0, 100.0, 95.0, 100.0, 95.0),
@@ -215,9 +216,10 @@ def write_report(db, out, grid: str | None = None) -> list[Path]:
         md += [f"## Grid `{g}`", ""]
         if spec:
             md += [
-                f"Scenario `{Path(spec.get('scenario', '?')).name}`, success height {spec.get('success_height')} m, "
-                f"lift {spec.get('lift_height')} m at {spec.get('lift_peak_acceleration')} m/s^2, "
-                f"hold {spec.get('hold_time')} s; distance bins "
+                f"Scenario `{Path(spec.get('scenario', '?')).name}`, success height "
+                f"{spec.get('success_height')} m, lift {spec.get('lift_height')} m at "
+                f"{spec.get('lift_peak_acceleration')} m/s^2, hold {spec.get('hold_time')} s; "
+                "distance bins "
                 + ", ".join(
                     f"{b['name']} {b['min']}-{b['max']} m" for b in spec.get("distances", ())
                 )
@@ -314,9 +316,10 @@ def _paper_comparison(g, methods, bins, objects, table) -> list[str]:
     md = [
         "### Beside the paper's Table 1 (the paper's Gazebo results, not ours)",
         "",
-        "Mean TGSR % pooled over objects and noise levels per distance bin.  The paper's rows are its "
-        "Gazebo simulation (different arm, gripper, objects' models and physics), printed for orientation; "
-        "its `Avg.` column is as printed (it is not the mean of its own per-object entries).",
+        "Mean TGSR % pooled over objects and noise levels per distance bin.  The paper's rows are "
+        "its Gazebo simulation (different arm, gripper, objects' models and physics), printed for "
+        "orientation; its `Avg.` column is as printed (it is not the mean of its own per-object "
+        "entries).",
         "",
     ]
     header = (
@@ -346,13 +349,15 @@ def _paper_comparison(g, methods, bins, objects, table) -> list[str]:
 
 
 def _paper_table2(g, methods, objects, table) -> list[str]:
-    """The paper's Table 2 layout: success per object, ours (simulated) beside the paper's (real)."""
+    """The paper's Table 2 layout: success per object, ours (simulated) beside the paper's
+    (real)."""
     shown = list(PAPER_TABLE2_OBJECTS) + [o for o in objects if o not in PAPER_TABLE2_OBJECTS]
     md = [
         "### Beside the paper's Table 2 (the paper's real robot, not ours)",
         "",
-        "Success per object over all placements, with Wilson 95 % intervals; the paper's rows are its real "
-        "Elfin5 + AG-95 experiment (20 placements an object, as printed; its `tape` column is headed "
+        "Success per object over all placements, with Wilson 95 % intervals; the paper's rows are "
+        "its real Elfin5 + AG-95 experiment (20 placements an object, as printed; its `tape` "
+        "column is headed "
         '"glue"), printed for orientation: ours are simulated.',
         "",
     ]
@@ -364,7 +369,7 @@ def _paper_table2(g, methods, objects, table) -> list[str]:
         for m in methods
     ]
     for k, values in PAPER_TABLE2.items():
-        row = dict(zip(PAPER_TABLE2_OBJECTS, values))
+        row = dict(zip(PAPER_TABLE2_OBJECTS, values, strict=True))
         body.append(
             [f"paper (real): {k}"]
             + [f"{row[o]:.0f} %" if o in row else "-" for o in shown]
@@ -377,10 +382,11 @@ def _failures(g, g_rows, methods, bins, fail_rows) -> list[str]:
     md = [
         "### Outcomes per stage",
         "",
-        "Where the trials ended: `success`, or the stage that failed (`perception`: the target not seen; "
-        "`estimation`: no grasp; `no_valid_candidate`: no candidate passed IK/collision validation; "
-        "`execution`: the hand closed on nothing or the object did not come up; `slip`: lost during the "
-        "hold; `error`: an exception or a dead worker).  Counts, with % of the row's trials.",
+        "Where the trials ended: `success`, or the stage that failed (`perception`: the target "
+        "not seen; `estimation`: no grasp; `no_valid_candidate`: no candidate passed IK/collision "
+        "validation; `execution`: the hand closed on nothing or the object did not come up; "
+        "`slip`: lost during the hold; `error`: an exception or a dead worker).  Counts, with % "
+        "of the row's trials.",
         "",
     ]
     header = ["Method", "Dist."] + list(OUTCOMES) + ["trials"]
@@ -430,7 +436,8 @@ def _timings(g_rows, methods) -> list[str]:
     import numpy as np
 
     md = [
-        "### Time per trial (median, seconds; wall per stage, `cpu` the worker's CPU time for the whole trial)",
+        "### Time per trial (median, seconds; wall per stage, `cpu` the worker's CPU time for the "
+        "whole trial)",
         "",
     ]
     keys = (
@@ -468,7 +475,8 @@ def _plt():
 
 
 def plot_tgsr(path: Path, grids, orders, table) -> list[Path]:
-    """Fig. 9: TGSR per object, one panel per noise level, methods side by side (Wilson 95% error bars)."""
+    """Fig. 9: TGSR per object, one panel per noise level, methods side by side (Wilson 95% error
+    bars)."""
     import numpy as np
 
     plt = _plt()
@@ -485,7 +493,7 @@ def plot_tgsr(path: Path, grids, orders, table) -> list[Path]:
         width = 0.8 / max(1, len(methods))
         x = np.arange(len(objects))
         colors = plt.get_cmap("tab10").colors
-        for ax, noise in zip(axes[:, 0], noises):
+        for ax, noise in zip(axes[:, 0], noises, strict=True):
             for j, m in enumerate(methods):
                 cs = [table[(g, m, noise, o, None)] for o in objects]
                 rate = np.array([100 * c.rate if c.n else np.nan for c in cs])
@@ -502,7 +510,7 @@ def plot_tgsr(path: Path, grids, orders, table) -> list[Path]:
                     label=m,
                     error_kw={"elinewidth": 0.8, "ecolor": "0.25"},
                 )
-                for px, c, top in zip(pos, cs, ci[:, 1]):
+                for px, c, top in zip(pos, cs, ci[:, 1], strict=True):
                     if c.n:
                         ax.text(
                             px,
@@ -557,7 +565,7 @@ def plot_times(path: Path, rows, grids, orders) -> list[Path]:
         for m in methods
     ]
     fig, ax = plt.subplots(figsize=(max(4.5, 1.4 * len(methods) + 2), 3.6))
-    keep = [(m, d) for m, d in zip(methods, data) if d]
+    keep = [(m, d) for m, d in zip(methods, data, strict=True) if d]
     if keep:
         ax.boxplot([d for _, d in keep], showfliers=True, flierprops={"markersize": 2})
         ax.set_xticks(range(1, len(keep) + 1), [f"{m}\n(n={len(d)})" for m, d in keep])

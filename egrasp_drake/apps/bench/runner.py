@@ -391,8 +391,8 @@ def run_grid(
     others = store.start_run()
     if others:
         log(
-            f"another egrasp bench run is using {store.path} ({_runs_text(others)}): the runs share its "
-            "trials, each taking the next trial no other run has taken"
+            f"another egrasp bench run is using {store.path} ({_runs_text(others)}): the runs "
+            "share its trials, each taking the next trial no other run has taken"
         )
     try:
         todo = _claimed(grid.iter_trials(methods, trials), done, store, max_trials, counts)
@@ -424,8 +424,8 @@ def run_grid(
             pass
     if counts["taken"]:
         log(
-            f"{counts['taken']} trials were left to the other run(s) on {store.path}, which store them as "
-            "they finish; re-run this command afterwards to check nothing is missing"
+            f"{counts['taken']} trials were left to the other run(s) on {store.path}, which store "
+            "them as they finish; re-run this command afterwards to check nothing is missing"
         )
     return RunSummary(
         total,
@@ -539,7 +539,7 @@ def _run_pool(todo, settings, workers, on_result, reuse, _ray, log):
                     for f in inflight:
                         f.cancel()
                     # finished results still in hand are stored before leaving
-                    for f, t in list(inflight.items()):
+                    for f in list(inflight):
                         if f.done() and not f.cancelled() and f.exception() is None:
                             try:
                                 on_result(f.result())
@@ -564,8 +564,8 @@ def _run_pool(todo, settings, workers, on_result, reuse, _ray, log):
                         else:
                             pending.appendleft(t)
                     log(
-                        f"a worker process died; restarting the pool and re-running {len(inflight)} "
-                        "unfinished trial(s)"
+                        "a worker process died; restarting the pool and re-running "
+                        f"{len(inflight)} unfinished trial(s)"
                     )
     finally:
         for v, val in saved_env.items():
@@ -613,7 +613,8 @@ def ray_shutdown(ray) -> None:
 
 
 def is_loopback_address(address: str) -> bool:
-    """Whether a Ray address (``HOST:PORT``, ``[V6]:PORT`` or ``HOST``) names this machine's loopback interface."""
+    """Whether a Ray address (``HOST:PORT``, ``[V6]:PORT`` or ``HOST``) names this machine's
+    loopback interface."""
     host = address.split("://", 1)[-1]
     if host.startswith("["):
         host = host[1:].split("]", 1)[0]
@@ -787,14 +788,16 @@ def check_nodes(ray, settings: TrialSettings, log) -> None:
             "commit at the same path on every node and `pip install -e .[distributed]` there"
         )
     log(
-        f"checked {len(nodes)} Ray nodes: egrasp {settings.code_version} and the grid's scenario on each"
+        f"checked {len(nodes)} Ray nodes: egrasp {settings.code_version} and the grid's scenario "
+        "on each"
     )
     for r in reports:
         if not r["temp_private"]:
             log(
-                f"warning: Ray node {r['node'][:12]} on {r['host']} keeps its files in {r['temp_dir']}, which "
-                "other users of that machine can reach (Ray makes its folders world-writable); start its "
-                "`ray start` with --temp-dir inside a folder of mode 0700"
+                f"warning: Ray node {r['node'][:12]} on {r['host']} keeps its files in "
+                f"{r['temp_dir']}, which other users of that machine can reach (Ray makes its "
+                "folders world-writable); start its `ray start` with --temp-dir inside a folder "
+                "of mode 0700"
             )
 
 

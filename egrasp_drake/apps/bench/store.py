@@ -115,7 +115,8 @@ CREATE TABLE IF NOT EXISTS claims (
   PRIMARY KEY (grid, method, cell, idx)
 );
 """
-#: The tables and columns of a store of before the marker (schema 1; ``t_cpu`` and ``node`` came later).
+#: The tables and columns of a store of before the marker (schema 1; ``t_cpu`` and ``node`` came
+#: later).
 _LEGACY_TABLES = {"trials", "grids", "sqlite_sequence"}
 _LEGACY_TRIAL_COLUMNS = {"id"} | set(COLUMNS) - {"t_cpu", "node"}
 _GRID_COLUMNS = {"name", "fingerprint", "spec_json", "created_at"}
@@ -123,7 +124,8 @@ _KEY = ("grid", "method", "cell", "idx")
 
 
 class DatabaseError(EgraspError):
-    """The results database cannot be opened, read or written; the message says why and what to do."""
+    """The results database cannot be opened, read or written; the message says why and what to
+    do."""
 
 
 def code_version() -> str:
@@ -163,7 +165,8 @@ class ResultStore:
             return
         if self.path.parent and not self.path.parent.exists():
             self.path.parent.mkdir(parents=True, exist_ok=True)
-        # (a file without write permission bits counts as read-only even for root, who could write it)
+        # (a file without write permission bits counts as read-only even for root, who could write
+        # it)
         if self.path.exists() and (
             not os.access(self.path, os.W_OK) or not self.path.stat().st_mode & 0o222
         ):
@@ -201,7 +204,8 @@ class ResultStore:
 
     @contextlib.contextmanager
     def _opening(self, what: str):
-        """If opening fails, the connection is rolled back and closed, and a database error explained."""
+        """If opening fails, the connection is rolled back and closed, and a database error
+        explained."""
         try:
             yield
         except BaseException as exc:
@@ -264,7 +268,8 @@ class ResultStore:
         return False
 
     def _create_or_migrate(self, version: int) -> None:
-        """Bring the file (schema ``version``, inside the open transaction) to :data:`SCHEMA_VERSION`."""
+        """Bring the file (schema ``version``, inside the open transaction) to
+        :data:`SCHEMA_VERSION`."""
         if version == SCHEMA_VERSION:
             return
         for statement in _SCHEMA.split(";")[
@@ -287,7 +292,10 @@ class ResultStore:
                 f"stop it, or {other}"
             )
         elif "readonly" in msg or "read-only" in msg or "permission" in msg.lower():
-            hint = f"it (or its folder, for the -wal/-shm files) is read-only; make it writable or {other}"
+            hint = (
+                "it (or its folder, for the -wal/-shm files) is read-only; make it writable or "
+                f"{other}"
+            )
         elif "malformed" in msg or "corrupt" in msg:
             hint = (
                 f"the database is corrupt (a damaged page); {other}, or try "
@@ -331,9 +339,9 @@ class ResultStore:
                 raise self._explain(exc, "cannot be written") from None
         elif found[0][0] != fingerprint:
             raise DatabaseError(
-                f"results database {str(self.path)!r} already holds grid {name!r} with different settings "
-                f"(fingerprint {found[0][0]}, this grid {fingerprint}): its rows would not be comparable. "
-                "Pass another --db, or give the changed grid another name"
+                f"results database {str(self.path)!r} already holds grid {name!r} with different "
+                f"settings (fingerprint {found[0][0]}, this grid {fingerprint}): its rows would "
+                "not be comparable. Pass another --db, or give the changed grid another name"
             )
 
     def grid_spec(self, name: str) -> dict | None:
@@ -352,7 +360,10 @@ class ResultStore:
         On a write failure the row is appended to the pending file and
         :class:`DatabaseError` is raised."""
         cols = list(COLUMNS)
-        sql = f"INSERT OR IGNORE INTO trials ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})"
+        sql = (
+            f"INSERT OR IGNORE INTO trials ({', '.join(cols)}) "
+            f"VALUES ({', '.join('?' * len(cols))})"
+        )
         try:
             cur = self._write(sql, tuple(row.get(c) for c in cols))
         except sqlite3.DatabaseError as exc:
@@ -380,14 +391,18 @@ class ResultStore:
             self._save_pending(rows)
 
     def import_pending(self) -> int:
-        """Store the rows of a previous run's pending file, then remove it; returns how many were new."""
+        """Store the rows of a previous run's pending file, then remove it; returns how many were
+        new."""
         if not self.pending_path.exists():
             return 0
         rows = [
             json.loads(line) for line in self.pending_path.read_text().splitlines() if line.strip()
         ]
         cols = list(COLUMNS)
-        sql = f"INSERT OR IGNORE INTO trials ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})"
+        sql = (
+            f"INSERT OR IGNORE INTO trials ({', '.join(cols)}) "
+            f"VALUES ({', '.join('?' * len(cols))})"
+        )
         try:
             self.conn.execute("BEGIN IMMEDIATE")
             n = sum(self.conn.execute(sql, tuple(r.get(c) for c in cols)).rowcount for r in rows)
@@ -479,7 +494,8 @@ class ResultStore:
                         "UPDATE runs SET heartbeat = ? WHERE run_id = ?", (time.time(), self.run_id)
                     )
                 except sqlite3.DatabaseError:
-                    pass  # (locked for longer than the busy timeout: the next beat, or the claims lapse)
+                    # (locked for longer than the busy timeout: the next beat, or the claims lapse)
+                    pass
         finally:
             conn.close()
 
