@@ -60,7 +60,7 @@ def test_no_look_when_close_enough_already_or_nothing_seen(planner):
     assert look(planner, np.zeros((0, 3))) is None
 
 
-def test_controller_looks_again_then_plans_from_the_second_view(scene_and_grasp):  # noqa: F811
+def test_controller_looks_again_then_plans_from_the_second_view(scene_and_grasp):
     scene, grasp, validation = scene_and_grasp
     p = PickParams()
     c = PickController(6, p, max_opening=0.085)
