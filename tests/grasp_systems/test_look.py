@@ -11,13 +11,8 @@ from egrasp_drake.systems.grasp_systems import GraspOutcome, LookAtPlanner
 from egrasp_drake.systems.pick import PickController, PickParams
 from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.validation import LOOK_DISTANCE, GraspValidator
-from tests.grasp_systems.test_pick_controller import (  # noqa: F401 (fixtures)
-    HOME,
-    Runner,
-    make,
-    scene_and_grasp,
-    validator,
-)
+from tests.grasp_systems.conftest import HOME
+from tests.grasp_systems.test_pick_controller import Runner, make
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +61,7 @@ def test_no_look_when_close_enough_already_or_nothing_seen(planner):
     assert look(planner, np.zeros((0, 3))) is None
 
 
-def test_controller_looks_again_then_plans_from_the_second_view(scene_and_grasp):  # noqa: F811
+def test_controller_looks_again_then_plans_from_the_second_view(scene_and_grasp):
     scene, grasp, validation = scene_and_grasp
     p = PickParams()
     c = PickController(6, p, max_opening=0.085)
