@@ -145,8 +145,9 @@ def grasp_checks(fg, cf, label: int, frame, gripper) -> dict:
 
 def run(seeds, grasps: bool = False, min_pixels: int = 300, verbose: bool = True) -> dict:
     from egrasp_drake.estimation.errors import EgraspError
-    from egrasp_drake.estimation.grasp import GraspEstimator, GraspEstimatorParams
+    from egrasp_drake.estimation.grasp import GraspEstimator
     from egrasp_drake.estimation.gripper import ROBOTIQ_2F85
+    from egrasp_drake.estimation.params import GraspEstimatorParams
     from egrasp_drake.estimation.rgbd import RGBDFrame, estimate_from_frame
     from egrasp_drake.estimation.segmentation import Prompt, RegionGrowingSegmenter
     from egrasp_drake.systems.clutter import render_clutter_frame

@@ -25,8 +25,9 @@ import tracemalloc
 import numpy as np
 
 from egrasp_drake.estimation.ellipsoid import design_matrix
-from egrasp_drake.estimation.grasp import GraspEstimator, GraspEstimatorParams
+from egrasp_drake.estimation.grasp import GraspEstimator
 from egrasp_drake.estimation.gripper import ROBOTIQ_2F85
+from egrasp_drake.estimation.params import GraspEstimatorParams
 from egrasp_drake.estimation.synthetic import (
     cylinder_surface,
     drop_hidden_by_support,

@@ -7,7 +7,8 @@ only when a ``RigidTransform`` is asked for).  The Drake systems live in
 
 from egrasp_drake.estimation.ellipsoid import Ellipsoid, fit_ellipsoid
 from egrasp_drake.estimation.errors import EgraspError, GraspEstimationError, PointCloudError
-from egrasp_drake.estimation.grasp import ApproachCone, Grasp, GraspEstimator, GraspEstimatorParams
+from egrasp_drake.estimation.grasp import GraspEstimator
+from egrasp_drake.estimation.grasp_types import ApproachCone, Grasp
 from egrasp_drake.estimation.gripper import (
     AG95,
     GRIPPERS,
@@ -17,6 +18,7 @@ from egrasp_drake.estimation.gripper import (
     gripper_by_name,
 )
 from egrasp_drake.estimation.hand import HandModel, Surroundings
+from egrasp_drake.estimation.params import GraspEstimatorParams
 
 __all__ = [
     "AG95",

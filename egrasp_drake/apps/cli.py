@@ -481,13 +481,10 @@ def _method_name(args) -> str:
 
 
 def cmd_estimate(args) -> int:
-    from egrasp_drake.estimation.grasp import (
-        MODES,
-        ApproachCone,
-        GraspEstimator,
-        GraspEstimatorParams,
-    )
+    from egrasp_drake.estimation.grasp import GraspEstimator
+    from egrasp_drake.estimation.grasp_types import ApproachCone
     from egrasp_drake.estimation.gripper import AG95
+    from egrasp_drake.estimation.params import MODES, GraspEstimatorParams
 
     rgbd = getattr(args, "rgbd", None)
     if rgbd is not None and (rgbd == BUNDLED_FRAME) != (args.example is not None):
@@ -671,9 +668,9 @@ def _example_names() -> str:
 
 def _add_estimate(sub) -> None:
     from egrasp_drake.estimation.ellipsoid import FIT_METHODS
-    from egrasp_drake.estimation.grasp import MODES
     from egrasp_drake.estimation.gripper import AG95, GRIPPERS
     from egrasp_drake.estimation.methods import method_names
+    from egrasp_drake.estimation.params import MODES
 
     p = sub.add_parser(
         "estimate",

@@ -11,7 +11,7 @@ import numpy as np
 from egrasp_drake.estimation.camera import CameraIntrinsics, project_points
 from egrasp_drake.estimation.ellipsoid import Ellipsoid
 from egrasp_drake.estimation.frames import invert_transform, transform_points
-from egrasp_drake.estimation.grasp import Grasp
+from egrasp_drake.estimation.grasp_types import Grasp
 
 
 def draw_perception(

@@ -56,7 +56,7 @@ from egrasp_drake.estimation.cloud import voxel_downsample
 from egrasp_drake.estimation.ellipsoid import Ellipsoid, fit_ellipsoid
 from egrasp_drake.estimation.errors import GraspEstimationError
 from egrasp_drake.estimation.frames import as_transform
-from egrasp_drake.estimation.grasp import Grasp
+from egrasp_drake.estimation.grasp_types import Grasp
 from egrasp_drake.estimation.gripper import AG95, GripperSpec
 from egrasp_drake.estimation.hand import HandModel, Surroundings
 from egrasp_drake.estimation.validation import as_points

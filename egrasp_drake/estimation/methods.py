@@ -20,8 +20,10 @@ from collections.abc import Callable
 from typing import Protocol
 
 from egrasp_drake.estimation.errors import GraspEstimationError
-from egrasp_drake.estimation.grasp import Grasp, GraspEstimator, GraspEstimatorParams
+from egrasp_drake.estimation.grasp import GraspEstimator
+from egrasp_drake.estimation.grasp_types import Grasp
 from egrasp_drake.estimation.gripper import GripperSpec
+from egrasp_drake.estimation.params import GraspEstimatorParams
 
 
 class GraspMethod(Protocol):

@@ -50,7 +50,7 @@ from torch import nn
 from egrasp_drake.estimation.antipodal import AntipodalSampler, CandidateSet
 from egrasp_drake.estimation.errors import GraspEstimationError
 from egrasp_drake.estimation.frames import as_transform
-from egrasp_drake.estimation.grasp import Grasp
+from egrasp_drake.estimation.grasp_types import Grasp
 from egrasp_drake.estimation.gripper import GripperSpec
 
 __all__ = [

@@ -9,7 +9,9 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from egrasp_drake.estimation.errors import GraspEstimationError
-from egrasp_drake.estimation.grasp import Grasp, GraspEstimator, GraspEstimatorParams
+from egrasp_drake.estimation.grasp import GraspEstimator
+from egrasp_drake.estimation.grasp_types import Grasp
+from egrasp_drake.estimation.params import GraspEstimatorParams
 from egrasp_drake.systems.drake_values import from_point_cloud, to_matrix
 from egrasp_drake.systems.validation import LOOK_DISTANCE
 

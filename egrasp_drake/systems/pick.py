@@ -28,8 +28,9 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource
 from pydrake.trajectories import PiecewisePolynomial
 
-from egrasp_drake.estimation.grasp import Grasp, GraspEstimatorParams
+from egrasp_drake.estimation.grasp_types import Grasp
 from egrasp_drake.estimation.methods import make_method
+from egrasp_drake.estimation.params import GraspEstimatorParams
 from egrasp_drake.systems.grasp_systems import (
     EllipsoidGraspSystem,
     GraspEstimationSystem,

@@ -46,7 +46,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from egrasp_drake.estimation.cloud import fit_support_plane, voxel_downsample
 from egrasp_drake.estimation.errors import PointCloudError
-from egrasp_drake.estimation.grasp import Grasp
+from egrasp_drake.estimation.grasp_types import Grasp
 from egrasp_drake.estimation.hand import HandModel, Surroundings
 from egrasp_drake.systems import models as M
 

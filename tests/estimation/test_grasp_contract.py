@@ -16,7 +16,7 @@ from egrasp_drake import (
     GraspEstimator,
     GraspEstimatorParams,
 )
-from egrasp_drake.estimation.grasp import _same_grasp
+from egrasp_drake.estimation.adaptive import _same_grasp
 from egrasp_drake.estimation.synthetic import (
     box_surface,
     drop_hidden_by_support,

@@ -1,0 +1,670 @@
+"""The adaptive mode (default; ``docs/algorithm.md``).
+
+* closing directions: the ellipsoid's axes the gripper can span (width + margin <= opening),
+  sweeps in the planes of two axes, and sweeps normal to the preferred approaches (the
+  support's normal, a cone's axis);
+* about each, approach directions over 360 degrees and the preferred ones, scored by
+  ``J(alpha)`` (normalised), the pitch prior (the Gaussian theta(d, h) read as the preferred
+  elevation of the approach below B's horizontal), a penalty for approaching towards the arm
+  base, and the closing width; an optional approach cone is a hard constraint;
+* candidates are placed in cost order by
+  :class:`~egrasp_drake.estimation.placement.HandPlacer`: the deepest depth along the approach
+  at which the hand model passes, the housing behind the target, the pads over what they grip;
+* the best distinct candidates are returned, ranked; where the whole object gives none, grasps
+  of parts of it (narrow places of its footprint on the support, slabs of its cloud) are looked
+  for the same way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from egrasp_drake.estimation.ellipsoid import Ellipsoid, fit_ellipsoid
+from egrasp_drake.estimation.errors import GraspEstimationError
+from egrasp_drake.estimation.frames import make_transform
+from egrasp_drake.estimation.grasp_types import Grasp
+from egrasp_drake.estimation.gripper import GripperSpec
+from egrasp_drake.estimation.hand import HandModel, Surroundings, _plane_frame
+from egrasp_drake.estimation.params import GraspEstimatorParams
+from egrasp_drake.estimation.placement import HandPlacer
+from egrasp_drake.estimation.shape import (
+    base_geometry,
+    cross_rows,
+    pregrasp_opening,
+    unit,
+    widths_along,
+)
+
+
+class AdaptivePlanner:
+    """The adaptive mode's search, for one set of parameters and one hand model."""
+
+    def __init__(self, params: GraspEstimatorParams, hand: HandModel):
+        self.params = params
+        self.hand = hand
+
+    def preferred_directions(self, T_WB, surroundings: Surroundings) -> list[np.ndarray]:
+        """Approach directions (W) the candidates always include where a closing allows:
+        straight onto the support (or down B's z without one), and the cone's axis."""
+        down = -surroundings.normal if surroundings.has_plane else -T_WB[:3, 2]
+        dirs = [down]
+        if self.params.approach_cone is not None:
+            dirs.append(self.params.approach_cone.direction)
+        return dirs
+
+    def closing_directions(
+        self, tgt, ell: Ellipsoid, preferred: list[np.ndarray], part: bool = False
+    ):
+        """Closing directions the gripper can span, with the width along each.
+
+        The ellipsoid's axes, plus directions every ``closing_step`` in each
+        plane of two axes (for a can or an apple two semi-axes are nearly equal,
+        their eigenvectors are arbitrary, and the useful closing direction
+        lies between them), plus the same sweep in the plane normal to each
+        ``preferred`` approach (so that the approach itself is a candidate:
+        straight down, or an approach cone's axis).  Returns the directions
+        (W), the width and the pre-grasp opening along each (see
+        :func:`~egrasp_drake.estimation.shape.widths_along`; for a ``part``,
+        :meth:`part_widths`), the
+        nearest ellipsoid axis, an approach basis vector u for each, and the
+        smallest width seen (all arrays empty when nothing fits).
+        """
+        g = self.params.gripper
+        steps = max(int(round(np.pi / self.params.closing_step)), 1)
+        phi = np.arange(1, steps) * (np.pi / steps)
+        dirs_local = [np.eye(3)]
+        for i, j in ((0, 1), (0, 2), (1, 2)):
+            d = np.zeros((phi.size, 3))
+            d[:, i], d[:, j] = np.cos(phi), np.sin(phi)
+            dirs_local.append(d)
+        full = np.concatenate(([0.0], phi))
+        for a_W in preferred:
+            a = ell.R.T @ a_W
+            # start the sweep from the ellipsoid axis most normal to the approach
+            e = np.eye(3)[int(np.argmin(np.abs(a)))]
+            e1 = unit(e - (e @ a) * a)
+            e2 = cross_rows(a, e1)
+            dirs_local.append(np.outer(np.cos(full), e1) + np.outer(np.sin(full), e2))
+        dl = np.concatenate(dirs_local)
+        # the sweeps share directions (an axis, a preferred plane's start): keep one of each
+        # (a direction and its opposite are the same closing)
+        dup = np.triu(np.abs(dl @ dl.T) > np.cos(_SAME_ANGLE), 1).any(axis=0)
+        dl = dl[~dup]
+        if part:
+            widths, extents = self.part_widths(tgt, dl @ ell.R.T)
+            sigma = 0.0
+            # a part's width is measured on its points: the fingers need the clearance, and
+            # the opening keeps what it can of the margin
+            fits = widths + 2.0 * self.params.collision_clearance <= g.max_opening
+        else:
+            widths, extents, sigma = widths_along(tgt, ell, dl @ ell.R.T)
+            fits = widths + g.width_margin <= g.max_opening
+        smallest = float(widths.min())
+        dl, widths, extents = dl[fits], widths[fits], extents[fits]
+        # nearest ellipsoid axis, to report which axis the fingers close across
+        nearest = np.argmax(np.abs(dl), axis=1)
+        # the approach basis u starts from the ellipsoid axis most nearly normal
+        # to the closing direction, so that the sampled approaches turn with the
+        # cloud (a world-fixed helper axis would break rotation equivariance)
+        k = np.argmin(np.abs(dl) + 1e-9 * np.arange(3), axis=1)
+        u = np.eye(3)[k]
+        u = unit(u - np.sum(u * dl, axis=1, keepdims=True) * dl)
+        return (
+            dl @ ell.R.T,
+            widths,
+            pregrasp_opening(self.params.gripper, widths, extents),
+            nearest,
+            u @ ell.R.T,
+            smallest,
+            sigma,
+        )
+
+    def footprint_closings(
+        self, pts: np.ndarray, centre: np.ndarray, closing: np.ndarray, surroundings: Surroundings
+    ):
+        """A footprint part's closing directions: every 15 degrees in the support's plane,
+        starting across its narrow place; each one's width measured on the points of its strip
+        (the pads' width about the closing line through ``centre``), and an approach basis u
+        straight onto the support (so the sampled approaches start from it)."""
+        g, c = self.params.gripper, self.params.collision_clearance
+        n = surroundings.normal
+        other = np.cross(n, closing)
+        turns = np.radians(np.arange(0.0, 180.0, 15.0))
+        dirs = np.outer(np.cos(turns), closing) + np.outer(np.sin(turns), other)
+        rel = pts - centre
+        along = rel @ dirs.T  # (m, k)
+        across = rel @ np.cross(n, dirs).T
+        strip = np.abs(across) <= 0.5 * g.pad_width + c
+        # the width of what is joined to the centre along the strip: a gap a finger fits in
+        # ends it (the hole of a ring, the loop of a handle)
+        gap = g.finger_thickness + 2.0 * c
+        widths = np.full(len(dirs), np.inf)
+        for k in range(len(dirs)):
+            a = np.sort(along[strip[:, k], k])
+            if a.size < 3:
+                continue
+            i = int(np.clip(np.searchsorted(a, 0.0), 0, a.size - 1))
+            breaks = np.flatnonzero(np.diff(a) > gap)  # a[b] | a[b + 1] is a gap
+            left = breaks[breaks < i]
+            right = breaks[breaks >= i]
+            lo = a[left[-1] + 1] if left.size else a[0]
+            hi = a[right[0]] if right.size else a[-1]
+            widths[k] = hi - lo
+        fits = widths + 2.0 * c <= g.max_opening
+        dirs, widths = dirs[fits], widths[fits]
+        u = np.broadcast_to(-n, dirs.shape)
+        return (
+            dirs,
+            widths,
+            pregrasp_opening(self.params.gripper, widths, widths),
+            np.zeros(len(dirs), dtype=int),
+            u,
+        )
+
+    def part_widths(self, pts: np.ndarray, dirs: np.ndarray):
+        """(width, extent) of a part along ``dirs``: its points' 1st-99th percentile extent for
+        both (a part's ellipsoid is a summary of a slab, not of a surface)."""
+        sample = pts[:: max(1, pts.shape[0] // 512)]
+        proj = np.sort(dirs @ sample.T, axis=1)
+        m = proj.shape[1]
+        k = max(int(0.01 * (m - 1)), 0)
+        extent = proj[:, m - 1 - k] - proj[:, k]
+        return extent, extent
+
+    def candidates(
+        self,
+        closings,
+        widths,
+        openings_c,
+        nearest_axis,
+        u,
+        ell: Ellipsoid,
+        centre: np.ndarray,
+        nbr: np.ndarray,
+        T_WB,
+        surroundings: Surroundings,
+        preferred: list[np.ndarray],
+        max_tilt: float | None = None,
+    ):
+        """Every (closing, approach) candidate about ``centre`` and its cost, cheapest first.
+
+        About each closing direction, ``yaw_samples`` approaches over 360
+        degrees, plus each ``preferred`` direction made normal to it.  The
+        cost: J (the variance of P_r along the approach, in units of r^2), the
+        pitch prior, approaching towards the base, and the width.  Approaches
+        from the support's far side and outside the cone are dropped.
+        Returns a dict of per-candidate arrays in cost order.
+        """
+        p, g = self.params, self.params.gripper
+        d, h, up_W, out_W = base_geometry(centre, T_WB)
+        theta = p.pitch_angle(d, h)
+        K = int(p.yaw_samples)
+        alpha = np.arange(K) * (2 * np.pi / K)
+        ca, sa = np.cos(alpha), np.sin(alpha)
+        # an orthonormal (u, v) about each closing direction; approach(alpha) = cos u + sin v
+        v = cross_rows(closings, u)
+        C = closings.shape[0]
+        A = ca[None, :, None] * u[:, None, :] + sa[None, :, None] * v[:, None, :]  # (C, K, 3)
+        extra = []
+        for a_W in preferred:
+            a = a_W[None, :] - (closings @ a_W)[:, None] * closings
+            norm = np.linalg.norm(a, axis=1, keepdims=True)
+            extra.append(np.where(norm > 1e-6, a / np.maximum(norm, 1e-12), u))
+        A = np.concatenate([A] + [e[:, None, :] for e in extra], axis=1)
+        Kx = A.shape[1]
+        yaw = np.arctan2(np.einsum("ckj,cj->ck", A, v), np.einsum("ckj,cj->ck", A, u)).reshape(-1)
+        A = A.reshape(C * Kx, 3)
+        X = np.repeat(closings, Kx, axis=0)
+        W = np.repeat(widths, Kx)
+        openings = np.repeat(openings_c, Kx)
+        axis_idx = np.repeat(nearest_axis, Kx)
+
+        # J(alpha): variance of P_r along each approach
+        if nbr.shape[0] >= 3:
+            mean = np.ones(nbr.shape[0]) @ nbr / nbr.shape[0]
+            nbr_c = nbr - mean
+            cov = nbr_c.T @ nbr_c / nbr_c.shape[0]
+            # in units of r^2, so that J keeps its physical meaning (how deep the
+            # surroundings reach along the approach) whatever their shape
+            J = np.einsum("ij,jk,ik->i", A, cov, A) / max(p.neighbourhood_radius, 1e-3) ** 2
+            if not surroundings.has_plane:
+                # J does not tell an approach from its opposite; without a support to rule
+                # out its far side, the gripper should come from the side P_r is not on
+                J = J + ((A @ (mean - ell.center)) < 0)
+        else:
+            J = np.zeros(len(A))
+        elevation = np.arcsin(np.clip(-(A @ up_W), -1.0, 1.0))
+        # linear, not quadratic: a steady pull towards the preferred elevation that
+        # J (a table's normal, clutter) can override, and small width differences cannot
+        pitch_cost = np.abs(elevation - theta) / p.pitch_tolerance
+        # approaching towards the base puts the wrist beyond the object
+        base_cost = np.maximum(0.0, -(A @ out_W))
+        cost = (
+            p.weight_variance * J
+            + p.weight_pitch * pitch_cost
+            + p.weight_base * base_cost
+            + p.weight_width * W / g.max_opening
+        )
+        admissible = np.ones(len(A), dtype=bool)
+        if surroundings.has_plane:
+            admissible &= A @ surroundings.normal <= 1e-9  # never from the support's far side
+        if max_tilt is not None:
+            admissible &= A @ preferred[0] >= np.cos(max_tilt) - 1e-12
+        closest = np.inf
+        if p.approach_cone is not None:
+            if admissible.any():
+                closest = float(
+                    np.arccos(np.clip(A[admissible] @ p.approach_cone.direction, -1, 1)).min()
+                )
+            admissible &= p.approach_cone.admits(A)
+        order = np.flatnonzero(admissible)[np.argsort(cost[admissible], kind="stable")]
+        return {
+            "A": A[order],
+            "X": X[order],
+            "W": W[order],
+            "O": openings[order],
+            "axis": axis_idx[order],
+            "yaw": yaw[order],
+            "elevation": elevation[order],
+            "cost": cost[order],
+            "C": np.broadcast_to(centre, (order.size, 3)),
+            "closest": closest,
+        }
+
+    def place(
+        self,
+        cand: dict,
+        tgt: np.ndarray,
+        ell: Ellipsoid,
+        surroundings: Surroundings,
+        found: list,
+        reasons: dict,
+        max_chunks: int | None = None,
+        part: bool = False,
+        noise: float = 0.0,
+        observed: np.ndarray | None = None,
+    ) -> None:
+        """Test ``cand`` in cost order with the hand model; append distinct free grasps to ``found``
+        (up to ``num_candidates``) and count the reasons of the rejected ones."""
+        p, g = self.params, self.params.gripper
+        placer = HandPlacer(
+            self.hand, surroundings, tgt, p, part=part, noise=noise, observed=observed
+        )
+        n = len(cand["A"])
+        bounds = [0, p.num_candidates + _FIRST_CHUNK_EXTRA]
+        while bounds[-1] < n:
+            bounds.append(bounds[-1] + _CHUNK)
+        for k_chunk, (start, stop) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+            if (
+                len(found) >= p.num_candidates
+                or start >= n
+                or (max_chunks and k_chunk >= max_chunks)
+            ):
+                break
+            sl = slice(start, min(stop, n))
+            Ai, Xi, Ci = cand["A"][sl], cand["X"][sl], cand["C"][sl]
+            R = np.stack((Xi, cross_rows(Ai, Xi), Ai), axis=2)  # (n, 3, 3), columns x, y, z
+            # the approach line through the centre can pass beside the part the pads
+            # reach (a tilted hand over a bottle's neck): recentre moves the hand over it
+            ok, positions, why, openings = placer.place(
+                R, cand["O"][sl], Ci, recentre=p.recentre_pads
+            )
+            for w in why[~ok]:
+                reasons[w] = reasons.get(w, 0) + 1
+            free = np.flatnonzero(ok)
+            if free.size == 0:
+                continue
+            # each free hand against the better ones: those found before, and this chunk's
+            T_found = np.array([f.T_WG for f in found]).reshape(-1, 4, 4)
+            same_found = _same_grasps(
+                positions[free], R[free], T_found[:, :3, 3], T_found[:, :3, :3]
+            ).any(axis=1)
+            same_here = _same_grasps(positions[free], R[free], positions[free], R[free])
+            kept: list[int] = []
+            for i, k in enumerate(free.tolist()):
+                if same_found[i] or same_here[i, kept].any():
+                    reasons["same as a better candidate"] = (
+                        reasons.get("same as a better candidate", 0) + 1
+                    )
+                    continue
+                kept.append(i)
+                j = start + k
+                T = make_transform(R[k], positions[k])
+                found.append(
+                    Grasp(
+                        T,
+                        float(openings[k]),
+                        ell,
+                        float(cand["elevation"][j]),
+                        float(cand["yaw"][j]),
+                        float(cand["cost"][j]),
+                        closing_axis=int(cand["axis"][j]),
+                        depth_shift=float(-(positions[k] - Ci[k]) @ Ai[k]),
+                        mode="adaptive",
+                        gripper=g,
+                    )
+                )
+                if len(found) >= p.num_candidates:
+                    break
+
+    def plan(
+        self,
+        tgt,
+        ell: Ellipsoid,
+        nbr: np.ndarray,
+        T_WB,
+        surroundings: Surroundings,
+        observed: np.ndarray | None = None,
+    ) -> Grasp:
+        p, g = self.params, self.params.gripper
+        preferred = self.preferred_directions(T_WB, surroundings)
+        found: list[Grasp] = []
+        reasons: dict[str, int] = {}
+        closings, widths, openings_c, nearest_axis, u, smallest, sigma = self.closing_directions(
+            tgt, ell, preferred
+        )
+        n_tried, closest = 0, np.inf
+        whole = ""
+        if closings.shape[0]:
+            # a low object (lower than a pad is long: a pen, a phone, scissors) is held with the
+            # pads across its height, closing parallel to its support: a tilted hand would pinch
+            # it above its middle, where the fingertips cannot reach lower than the clearance
+            # (both fingertips as low: the closing direction parallel to the support, within 3 deg)
+            low = False
+            if surroundings.has_plane:
+                h = surroundings.height(tgt[:: max(1, tgt.shape[0] // 512)])
+                low = (
+                    float(np.partition(h, int(0.98 * (h.size - 1)))[int(0.98 * (h.size - 1))])
+                    < g.pad_length
+                )
+            if low:
+                level = np.abs(closings @ surroundings.normal) <= np.sin(np.radians(3.0))
+                if level.any():
+                    closings, widths, openings_c, nearest_axis, u = (
+                        closings[level],
+                        widths[level],
+                        openings_c[level],
+                        nearest_axis[level],
+                        u[level],
+                    )
+            cand = self.candidates(
+                closings,
+                widths,
+                openings_c,
+                nearest_axis,
+                u,
+                ell,
+                ell.center,
+                nbr,
+                T_WB,
+                surroundings,
+                preferred,
+                max_tilt=p.part_max_tilt if low else None,
+            )
+            n_tried, closest = len(cand["A"]), cand["closest"]
+            # the noise on the target: the larger of the support's sigma and the points' spread
+            # about the ellipsoid (which also holds the ellipsoid's misfit: the whole-object check
+            # in the placement is a veto of gross errors, not a fine one)
+            noise = max(surroundings.noise, sigma)
+            self.place(cand, tgt, ell, surroundings, found, reasons, noise=noise, observed=observed)
+        else:
+            whole = (
+                f"object too wide for the gripper: smallest width {smallest:.3g} m + margin "
+                f"{g.width_margin:.3g} m > opening {g.max_opening:.3g} m of {g.name}"
+            )
+        n_parts = 0
+        spacing = _spacing(tgt) if not found else 0.0
+        if not found and spacing > 0.5 * g.pad_width:
+            whole += ("; " if whole else "") + (
+                "the target cloud is too sparse to look for a part to hold (points "
+                f"{1e3 * spacing:.0f} mm "
+                f"apart; a part needs them closer than half a pad, {0.5e3 * g.pad_width:.0f} mm)"
+            )
+        elif not found and not surroundings.has_plane:
+            whole += ("; " if whole else "") + (
+                "no support plane was found under it, so no part of it is looked for (a part's "
+                "grasp relies on the object being solid down to its support)"
+            )
+        elif not found:
+            # no grasp of the whole: one of a part the gripper can hold (a handle, a rim, a grip,
+            # a flat object's edge), approached within part_max_tilt of the support's normal (a
+            # tilted hand on a part holds it by an edge); first where the object's footprint on
+            # its support is narrow, then on slabs of the cloud
+            sources = [
+                list(_footprint_parts(tgt, surroundings, g, spacing, p.collision_clearance)),
+                list(_parts(tgt, min_points=max(20, tgt.shape[0] // 40))),
+            ]
+            for parts in sources:
+                cands = []
+                for part_centre, part_ell, part_pts, closing in parts:
+                    n_parts += 1
+                    if closing is None:
+                        pc, pw, po, pn, pu, _, _ = self.closing_directions(
+                            part_pts, part_ell, preferred, part=True
+                        )
+                    else:
+                        pc, pw, po, pn, pu = self.footprint_closings(
+                            part_pts, part_centre, closing, surroundings
+                        )
+                    if pc.shape[0]:
+                        cands.append(
+                            self.candidates(
+                                pc,
+                                pw,
+                                po,
+                                pn,
+                                pu,
+                                ell,
+                                part_centre,
+                                nbr,
+                                T_WB,
+                                surroundings,
+                                preferred,
+                                max_tilt=p.part_max_tilt,
+                            )
+                        )
+                if not cands:
+                    continue
+                cand = _merge_candidates(cands)
+                n_tried += len(cand["A"])
+                closest = min(closest, cand["closest"])
+                self.place(
+                    cand,
+                    tgt,
+                    ell,
+                    surroundings,
+                    found,
+                    reasons,
+                    max_chunks=8,
+                    part=True,
+                    noise=spacing,
+                    observed=observed,
+                )
+                if found:
+                    break
+            found.sort(key=lambda gr: gr.cost)
+        if not found:
+            if p.approach_cone is not None and n_tried == 0 and np.isfinite(closest):
+                raise GraspEstimationError(
+                    (whole + "; " if whole else "") + "no candidate within the approach cone "
+                    f"({np.degrees(p.approach_cone.half_angle):.1f} deg "
+                    f"about {np.round(p.approach_cone.direction, 3).tolist()}): "
+                    "the closest feasible approach "
+                    f"is {np.degrees(closest):.1f} deg away"
+                    + (
+                        " (approaches from below the support are not feasible)"
+                        if surroundings.has_plane
+                        else ""
+                    )
+                )
+            detail = ", ".join(
+                f"{k}: {v}" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1])
+            )
+            raise GraspEstimationError(
+                (whole + "; and " if whole else "") + "no collision-free grasp of "
+                f"{'the object or of any' if not whole else 'any'} of its "
+                f"{n_parts} parts among {n_tried} candidates ({detail or 'none fits the stroke'}); "
+                f"{surroundings.points.shape[0]} obstacle points near the target"
+                + ("" if surroundings.has_plane else ", no support plane found")
+            )
+        best = replace(found[0])
+        best.candidates = found
+        return best
+
+
+_FIRST_CHUNK_EXTRA = 3
+_CHUNK = 32
+#: two candidates closer than this in position (m) and in angle (rad) are the same grasp
+_SAME_POSITION = 0.005
+_SAME_ANGLE = np.radians(5.0)
+
+
+def _same_grasp(T1: np.ndarray, T2: np.ndarray) -> bool:
+    """True when two grasps are within 5 mm and 5 degrees (a parallel hand turned half a
+    turn about its approach is the same hand)."""
+    return bool(
+        _same_grasps(T1[None, :3, 3], T1[None, :3, :3], T2[None, :3, 3], T2[None, :3, :3])[0, 0]
+    )
+
+
+def _same_grasps(p_a: np.ndarray, R_a: np.ndarray, p_b: np.ndarray, R_b: np.ndarray) -> np.ndarray:
+    """(a, b): which hands (positions (a, 3), rotations (a, 3, 3)) are the same grasp
+    (:func:`_same_grasp`) as which of (b, 3), (b, 3, 3)."""
+    if p_a.shape[0] == 0 or p_b.shape[0] == 0:
+        return np.zeros((p_a.shape[0], p_b.shape[0]), dtype=bool)
+    d = p_a[:, None, :] - p_b[None, :, :]
+    near = np.einsum("abi,abi->ab", d, d) < _SAME_POSITION**2
+    # column by column: the trace of R_a^T R_b, and that of diag(-1, -1, 1) R_a^T R_b
+    cols = np.einsum("aik,bik->abk", R_a, R_b)
+    cos_direct = 0.5 * (cols.sum(axis=2) - 1.0)
+    cos_flip = 0.5 * (cols[:, :, 2] - cols[:, :, 0] - cols[:, :, 1] - 1.0)
+    return near & (np.maximum(cos_direct, cos_flip) > np.cos(_SAME_ANGLE))
+
+
+def _spacing(points: np.ndarray, sample: int = 600) -> float:
+    """The typical distance (m) between neighbouring points of a cloud: the median nearest-
+    neighbour distance in an even sample, scaled back to the whole cloud."""
+    from scipy.spatial import cKDTree
+
+    stride = max(1, points.shape[0] // sample)
+    sub = points[::stride]
+    d, _ = cKDTree(sub).query(sub, k=2)
+    return float(np.median(d[:, 1]) / np.sqrt(stride))
+
+
+def _merge_candidates(cands: list[dict]) -> dict:
+    """One candidate set from several, cheapest first."""
+    keys = [k for k in cands[0] if k != "closest"]
+    out = {k: np.concatenate([c[k] for c in cands]) for k in keys}
+    order = np.argsort(out["cost"], kind="stable")
+    out = {k: v[order] for k, v in out.items()}
+    out["closest"] = min(c["closest"] for c in cands)
+    return out
+
+
+def _footprint_parts(
+    points: np.ndarray,
+    support,
+    g: GripperSpec,
+    spacing: float,
+    clearance: float,
+    cell: float = 0.002,
+    max_parts: int = 32,
+):
+    """Narrow places of the target's footprint on its support: where a gripper can close
+    across the object from above (a handle, a grip, a rim, the width of a flat object).
+
+    The points above the support are rasterised on the plane (``cell`` m), gaps of the
+    points' ``spacing`` closed, and the distance of each footprint cell to the outside
+    computed (a Euclidean distance transform): along the footprint's ridges it is half the
+    object's local width, and the nearest outside cell gives the direction across it.
+    Ridge cells narrow enough for the stroke (with the margin) are spread over 1 cm blocks
+    (at most ``max_parts``).  Yields (centre, None, local points, closing direction) for each:
+    the centre at half the height of the object there.
+    """
+    from scipy import ndimage
+
+    n, offset = support.normal, support.offset
+    frame = _plane_frame(n)
+    h = points @ n + offset
+    above = h > -0.005
+    uv = points[above] @ frame
+    h = np.maximum(h[above], 0.0)
+    if uv.shape[0] < 10:
+        return
+    border = 3
+    ij = np.floor(uv / cell).astype(np.int64)
+    lo = ij.min(axis=0) - border
+    ij -= lo
+    shape = tuple(ij.max(axis=0) + border + 1)
+    if shape[0] * shape[1] > 250_000:  # > 1 m x 1 m at 2 mm: not an object to hold by a part
+        return
+    occ = np.zeros(shape, dtype=bool)
+    occ[ij[:, 0], ij[:, 1]] = True
+    top = np.zeros(shape)
+    np.maximum.at(top, (ij[:, 0], ij[:, 1]), h)
+    # gaps between the points (a random sample leaves holes of a few times its spacing)
+    close = max(2, int(np.ceil(3.0 * spacing / cell)))
+    occ = ndimage.binary_closing(
+        occ, structure=np.ones((3, 3), bool), iterations=close, border_value=0
+    )
+    dist, (ni, nj) = ndimage.distance_transform_edt(occ, return_indices=True)
+    half = dist * cell
+    ridge = (
+        (dist >= ndimage.maximum_filter(dist, size=3) - 1e-9)
+        & (half >= 2 * cell)
+        & (2 * half + 2 * clearance <= g.max_opening)
+    )
+    ci, cj = np.nonzero(ridge)
+    if ci.size == 0:
+        return
+    # one ridge cell per 1 cm block, the narrowest there
+    block = np.maximum(1, int(round(0.01 / cell)))
+    key = (ci // block) * (shape[1] // block + 1) + (cj // block)
+    order = np.lexsort((half[ci, cj], key))
+    first = order[np.r_[True, key[order][1:] != key[order][:-1]]]
+    if first.size > max_parts:
+        first = first[np.linspace(0, first.size - 1, max_parts).astype(int)]
+    tall = ndimage.maximum_filter(top, size=5)
+    for k in first:
+        i, j = ci[k], cj[k]
+        across = np.array([ni[i, j] - i, nj[i, j] - j], dtype=float)
+        if not across.any():
+            continue
+        across /= np.linalg.norm(across)
+        uv_c = (np.array([i, j]) + lo + 0.5) * cell
+        centre = frame @ uv_c + (0.5 * tall[i, j] - offset) * n
+        closing = frame @ across
+        near = np.sum((points - centre) ** 2, axis=1) <= (0.5 * g.max_opening + g.pad_width) ** 2
+        if near.sum() < 5:
+            continue
+        yield centre, None, points[near], closing
+
+
+def _parts(points: np.ndarray, depth: int = 3, min_points: int = 20):
+    """Parts of a cloud for grasps where the whole gives none: a binary tree of halves, each
+    split at its centroid across its longest principal axis, to ``depth`` levels (2 + 4 + 8
+    parts).  Yields (ellipsoid, points) for each part, the covariance ("pca") ellipsoid
+    centred on its points' robust bounding box, larger parts first."""
+    level = [points]
+    for _ in range(depth):
+        nxt = []
+        for pts in level:
+            if pts.shape[0] < 2 * min_points:
+                continue
+            mean = pts.mean(axis=0)
+            c = pts - mean
+            _, vecs = np.linalg.eigh(c.T @ c)
+            proj = c @ vecs[:, 2]
+            for half in (pts[proj <= 0], pts[proj > 0]):
+                if half.shape[0] >= min_points:
+                    nxt.append(half)
+        for pts in nxt:
+            ell = fit_ellipsoid(pts, "pca")
+            local = (pts - ell.center) @ ell.R
+            lo, hi = np.percentile(local, [1, 99], axis=0)
+            centre = ell.center + ell.R @ (0.5 * (lo + hi))
+            yield centre, Ellipsoid(centre, ell.radii, ell.R, "part"), pts, None
+        level = nxt

@@ -1,0 +1,137 @@
+"""The estimator's parameters: :class:`GraspEstimatorParams` (and the paper's pitch Gaussian)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from egrasp_drake.estimation.ellipsoid import FIT_METHODS
+from egrasp_drake.estimation.errors import GraspEstimationError
+from egrasp_drake.estimation.grasp_types import ApproachCone
+from egrasp_drake.estimation.gripper import AG95, GripperSpec
+
+#: the estimator's two modes: the paper's method as printed, and the project's
+MODES = ("adaptive", "paper")
+
+
+@dataclass
+class GraspEstimatorParams:
+    """Parameters of :class:`GraspEstimator` (SI units, radians).
+
+    Pitch Gaussian (paper eq. in 2.3.2):
+    ``theta(h, d) = theta0 * exp(-(d-d0)^2/(2 sigma_d^2) - (h-h0)^2/(2 sigma_h^2))``
+    with d the target's horizontal distance from the arm base and h its height
+    above it.  The paper gives no values; the defaults suit a 1.3 m-reach arm
+    on a table at base height: theta is 70 deg at 0.5 m, 55 deg at 0.8 m and
+    26 deg at 1.2 m (steep near the base, flatter far out so the arm can
+    reach).  For a short arm such as the Elfin5 (0.8 m reach) use d0 = 0.3,
+    sigma_d = 0.35.
+    """
+
+    gripper: GripperSpec = AG95
+    mode: str = "adaptive"
+    fit_method: str = "auto"
+    theta0: float = np.radians(70.0)
+    d0: float = 0.5
+    h0: float = 0.0
+    sigma_d: float = 0.5
+    sigma_h: float = 0.4
+    neighbourhood_radius: float = 0.05
+    yaw_samples: int = 36
+    closing_step: float = np.radians(22.5)
+    approach_cone: ApproachCone | None = None
+    num_candidates: int = 5
+    # single views: extrude the target down to a support plane it rests on
+    complete_to_support: bool = True
+    # the target's lowest visible point may lie this far below the plane (noise)
+    support_gap: float = -0.02
+    max_support_gap: float = 0.30
+    # a support plane noisier than this is not used to complete a single view
+    max_support_noise: float = 0.012
+    # adaptive cost weights: J in units of neighbourhood_radius^2, |pitch error|
+    # in units of pitch_tolerance, approach towards the base (0-1), width / opening.
+    weight_variance: float = 1.0
+    weight_pitch: float = 0.1
+    pitch_tolerance: float = np.radians(45.0)
+    weight_base: float = 0.5
+    weight_width: float = 0.1
+    # the hand test (hand.HandModel): clearance around the hand's boxes and above the support
+    collision_clearance: float = 0.0015
+    # a support's normal lies within this of the base's up axis
+    max_support_tilt: float = np.radians(60.0)
+    min_pad_overlap: float = 0.5
+    # adaptive: move the hand along y_G (up to a pad width) to the middle of the
+    # target in the pads' depth band before the collision test
+    recentre_pads: bool = True
+    # adaptive: a grasp of a part, or of an object lower than a pad is long, comes within
+    # this of the support's normal
+    part_max_tilt: float = np.radians(30.0)
+    # near the support, the pads reach at least this far up the object above the fingertips
+    min_contact_height: float = 0.003
+
+    def validate(self) -> None:
+        """Raise :class:`GraspEstimationError` naming the first parameter out of range."""
+        if self.mode not in MODES:
+            raise GraspEstimationError(f"unknown mode {self.mode!r}; choose one of {MODES}")
+        if not isinstance(self.gripper, GripperSpec):
+            raise GraspEstimationError(
+                f"gripper must be a GripperSpec, got {type(self.gripper).__name__}"
+            )
+        if self.approach_cone is not None and not isinstance(self.approach_cone, ApproachCone):
+            raise GraspEstimationError(
+                f"approach_cone must be an ApproachCone or None, got {self.approach_cone!r}"
+            )
+        # (name, low, high, low included): every real parameter is finite and in its range
+        ranges = {
+            "theta0": (-np.pi / 2, np.pi / 2, True),
+            "d0": (-10.0, 10.0, True),
+            "h0": (-10.0, 10.0, True),
+            "sigma_d": (0.0, 10.0, False),
+            "sigma_h": (0.0, 10.0, False),
+            "neighbourhood_radius": (0.0, 1.0, True),
+            "closing_step": (np.radians(1.0), np.pi / 2, True),
+            "support_gap": (-0.5, 0.5, True),
+            "max_support_gap": (0.0, 2.0, True),
+            "max_support_noise": (0.0, 0.1, True),
+            "weight_variance": (0.0, 1e3, True),
+            "weight_pitch": (0.0, 1e3, True),
+            "pitch_tolerance": (0.0, np.pi, False),
+            "weight_base": (0.0, 1e3, True),
+            "weight_width": (0.0, 1e3, True),
+            "collision_clearance": (0.0, 0.05, True),
+            "max_support_tilt": (0.0, np.pi / 2, False),
+            "min_pad_overlap": (0.0, 1.0, True),
+            "part_max_tilt": (0.0, np.pi, True),
+            "min_contact_height": (0.0, 0.05, True),
+        }
+        for key, (lo, hi, closed) in ranges.items():
+            v = getattr(self, key)
+            ok = (
+                isinstance(v, (int, float, np.floating, np.integer))
+                and not isinstance(v, bool)
+                and np.isfinite(v)
+            )
+            if not ok or not ((lo <= v if closed else lo < v) and v <= hi):
+                raise GraspEstimationError(
+                    f"{key} = {v!r} is out of range: expected a finite number in "
+                    f"{'[' if closed else '('}{lo:.4g}, {hi:.4g}]"
+                )
+        for key, lo, hi in (("yaw_samples", 4, 720), ("num_candidates", 1, 100)):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+                raise GraspEstimationError(f"{key} = {v!r} must be an integer in [{lo}, {hi}]")
+        if self.fit_method not in FIT_METHODS:
+            raise GraspEstimationError(
+                f"unknown fit_method {self.fit_method!r}; choose one of {FIT_METHODS}"
+            )
+
+    def pitch_angle(self, d: float, h: float) -> float:
+        """theta(h, d) of the paper's 2-D Gaussian, radians."""
+        return float(
+            self.theta0
+            * np.exp(
+                -((d - self.d0) ** 2) / (2 * self.sigma_d**2)
+                - ((h - self.h0) ** 2) / (2 * self.sigma_h**2)
+            )
+        )
