@@ -558,7 +558,7 @@ def cmd_estimate(args) -> int:
         out["gripper"] = params.gripper.name
         out["graspnet"] = grasp.to_graspnet_array().tolist()
         out["graspnet_columns"] = GRASPNET_COLUMNS
-        out["graspnet_candidates"] = [c.to_graspnet_array().tolist() for c in grasp.candidates]
+        out["graspnet_candidates"] = grasp.candidates.to_graspnet_array().tolist()
         out["inputs"] = {
             "target": target_label,
             "target_points": int(target.shape[0]),

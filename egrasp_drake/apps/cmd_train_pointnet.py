@@ -77,7 +77,7 @@ class _LabelMethod:
         self.record = {
             "points": pts[0],
             "globals": glob[0],
-            "heuristic_score": float(cs.score[i]),
+            "heuristic_score": float(cs.heuristic[i]),
             "antipodal": int(cs.antipodal[i]),
             "candidates": len(cs),
             "rank": i,

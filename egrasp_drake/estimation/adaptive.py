@@ -24,7 +24,7 @@ import numpy as np
 from egrasp_drake.estimation.ellipsoid import Ellipsoid, fit_ellipsoid
 from egrasp_drake.estimation.errors import GraspEstimationError
 from egrasp_drake.estimation.frames import make_transform
-from egrasp_drake.estimation.grasp_types import Grasp
+from egrasp_drake.estimation.grasp_types import SAME_ANGLE, Grasp, GraspGroup, same_grasps
 from egrasp_drake.estimation.gripper import GripperSpec
 from egrasp_drake.estimation.hand import HandModel, Surroundings, _plane_frame
 from egrasp_drake.estimation.params import GraspEstimatorParams
@@ -90,7 +90,7 @@ class AdaptivePlanner:
         dl = np.concatenate(dirs_local)
         # the sweeps share directions (an axis, a preferred plane's start): keep one of each
         # (a direction and its opposite are the same closing)
-        dup = np.triu(np.abs(dl @ dl.T) > np.cos(_SAME_ANGLE), 1).any(axis=0)
+        dup = np.triu(np.abs(dl @ dl.T) > np.cos(SAME_ANGLE), 1).any(axis=0)
         dl = dl[~dup]
         if part:
             widths, extents = self.part_widths(tgt, dl @ ell.R.T)
@@ -318,10 +318,10 @@ class AdaptivePlanner:
                 continue
             # each free hand against the better ones: those found before, and this chunk's
             T_found = np.array([f.T_WG for f in found]).reshape(-1, 4, 4)
-            same_found = _same_grasps(
+            same_found = same_grasps(
                 positions[free], R[free], T_found[:, :3, 3], T_found[:, :3, :3]
             ).any(axis=1)
-            same_here = _same_grasps(positions[free], R[free], positions[free], R[free])
+            same_here = same_grasps(positions[free], R[free], positions[free], R[free])
             kept: list[int] = []
             for i, k in enumerate(free.tolist()):
                 if same_found[i] or same_here[i, kept].any():
@@ -510,37 +510,12 @@ class AdaptivePlanner:
                 + ("" if surroundings.has_plane else ", no support plane found")
             )
         best = replace(found[0])
-        best.candidates = found
+        best.candidates = GraspGroup.from_grasps(found)
         return best
 
 
 _FIRST_CHUNK_EXTRA = 3
 _CHUNK = 32
-#: two candidates closer than this in position (m) and in angle (rad) are the same grasp
-_SAME_POSITION = 0.005
-_SAME_ANGLE = np.radians(5.0)
-
-
-def _same_grasp(T1: np.ndarray, T2: np.ndarray) -> bool:
-    """True when two grasps are within 5 mm and 5 degrees (a parallel hand turned half a
-    turn about its approach is the same hand)."""
-    return bool(
-        _same_grasps(T1[None, :3, 3], T1[None, :3, :3], T2[None, :3, 3], T2[None, :3, :3])[0, 0]
-    )
-
-
-def _same_grasps(p_a: np.ndarray, R_a: np.ndarray, p_b: np.ndarray, R_b: np.ndarray) -> np.ndarray:
-    """(a, b): which hands (positions (a, 3), rotations (a, 3, 3)) are the same grasp
-    (:func:`_same_grasp`) as which of (b, 3), (b, 3, 3)."""
-    if p_a.shape[0] == 0 or p_b.shape[0] == 0:
-        return np.zeros((p_a.shape[0], p_b.shape[0]), dtype=bool)
-    d = p_a[:, None, :] - p_b[None, :, :]
-    near = np.einsum("abi,abi->ab", d, d) < _SAME_POSITION**2
-    # column by column: the trace of R_a^T R_b, and that of diag(-1, -1, 1) R_a^T R_b
-    cols = np.einsum("aik,bik->abk", R_a, R_b)
-    cos_direct = 0.5 * (cols.sum(axis=2) - 1.0)
-    cos_flip = 0.5 * (cols[:, :, 2] - cols[:, :, 0] - cols[:, :, 1] - 1.0)
-    return near & (np.maximum(cos_direct, cos_flip) > np.cos(_SAME_ANGLE))
 
 
 def _spacing(points: np.ndarray, sample: int = 600) -> float:

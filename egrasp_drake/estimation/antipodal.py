@@ -53,10 +53,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from egrasp_drake.estimation.cloud import voxel_downsample
-from egrasp_drake.estimation.ellipsoid import Ellipsoid, fit_ellipsoid
+from egrasp_drake.estimation.ellipsoid import fit_ellipsoid
 from egrasp_drake.estimation.errors import GraspEstimationError
 from egrasp_drake.estimation.frames import as_transform
-from egrasp_drake.estimation.grasp_types import Grasp
+from egrasp_drake.estimation.grasp_types import Grasp, GraspGroup
 from egrasp_drake.estimation.gripper import AG95, GripperSpec
 from egrasp_drake.estimation.hand import HandModel, Surroundings
 from egrasp_drake.estimation.validation import as_points
@@ -154,43 +154,26 @@ def estimate_normals(
 
 
 @dataclass
-class CandidateSet:
-    """Every hand that passed the collision and enclosure tests, best first by
-    the antipodal score; arrays over K candidates.
-
-    ``T_WG`` (K, 4, 4); ``width`` (K,) the opening used; ``score`` (K,) the
-    heuristic score (higher is better); ``antipodal`` (K,) 2 full, 1 half,
-    0 not antipodal; ``enclosed`` (K,) target points between the pads.
-    ``target`` / ``normals`` (the voxelised target and its normals) and
+class CandidateSet(GraspGroup):
+    """Every hand that passed the collision and enclosure tests, best first by the antipodal
+    score: a :class:`~egrasp_drake.estimation.grasp_types.GraspGroup` (``T_WG``, ``width`` the
+    opening used, ``cost`` = max(2.75 - heuristic, 0), lower is better) with the sampler's own
+    per-candidate arrays: ``heuristic`` (K,) the antipodal score (higher is better),
+    ``antipodal`` (K,) 2 full, 1 half, 0 not antipodal, ``enclosed`` (K,) target points between
+    the pads.  ``target`` / ``normals`` (the voxelised target and its normals) and
     ``environment`` (voxelised) are what the hands were tested against, in W.
     """
 
-    T_WG: np.ndarray
-    width: np.ndarray
-    score: np.ndarray
-    antipodal: np.ndarray
-    enclosed: np.ndarray
-    target: np.ndarray
-    normals: np.ndarray
-    environment: np.ndarray
-    ellipsoid: Ellipsoid
-    gripper: GripperSpec
+    heuristic: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    antipodal: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    enclosed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    target: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    normals: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    environment: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     reasons: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
 
-    def __len__(self) -> int:
-        return int(self.T_WG.shape[0])
-
-    def subset(self, idx) -> CandidateSet:
-        idx = np.asarray(idx)
-        return replace(
-            self,
-            T_WG=self.T_WG[idx],
-            width=self.width[idx],
-            score=self.score[idx],
-            antipodal=self.antipodal[idx],
-            enclosed=self.enclosed[idx],
-        )
+    ARRAY_FIELDS = (*GraspGroup.ARRAY_FIELDS, "heuristic", "antipodal", "enclosed")
 
 
 def _darboux(normals_nb: np.ndarray, normal: np.ndarray):
@@ -440,18 +423,25 @@ class AntipodalSampler:
             + 0.25 * enc / max(enc.max(), 1)
         )
         order = np.argsort(-score, kind="stable")
+        K = order.size
         cs = CandidateSet(
-            T[order],
-            width[order],
-            score[order],
-            anti[order],
-            enc[order],
-            tgt,
-            normals,
-            env,
-            ell,
-            g,
-            reasons,
+            T_WG=T[order],
+            width=width[order],
+            cost=np.maximum(2.75 - score[order], 0.0),
+            pitch=np.zeros(K),
+            yaw=np.zeros(K),
+            closing_axis=np.zeros(K, dtype=int),
+            depth_shift=np.zeros(K),
+            ellipsoid=ell,
+            mode=self.name,
+            gripper=g,
+            heuristic=score[order],
+            antipodal=anti[order],
+            enclosed=enc[order],
+            target=tgt,
+            normals=normals,
+            environment=env,
+            reasons=reasons,
         )
         cs.timings = {"normals": t1 - t0, "candidates": t2 - t1}
         return cs
@@ -517,7 +507,7 @@ class AntipodalSampler:
                 )
             )
         best = replace(found[0])
-        best.candidates = found
+        best.candidates = GraspGroup.from_grasps(found)
         return best
 
     def estimate(self, target, environment=None, X_WB=None) -> Grasp:
@@ -526,7 +516,7 @@ class AntipodalSampler:
         cs = self.candidates(target, environment)
         idx = self.select(cs)
         # cost: 0 for a perfect full-antipodal hand, lower is better
-        grasp = self.grasps(cs, idx, np.maximum(2.75 - cs.score[idx], 0.0), X_WB)
+        grasp = self.grasps(cs, idx, cs.cost[idx], X_WB)
         grasp.timings = {**cs.timings, "total": time.perf_counter() - t0}
         return grasp
 

@@ -1,8 +1,11 @@
-"""What the estimator returns and what it is asked: :class:`Grasp` and :class:`ApproachCone`."""
+"""What the estimators return and what they are asked: :class:`Grasp` (one grasp and how it was
+found), :class:`GraspGroup` (ranked grasps as arrays, graspnetAPI's model: one N x 17 array out,
+``sort_by_score``, ``nms``), :class:`ApproachCone`, and when two hands are the same grasp."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -63,7 +66,7 @@ class Grasp:
     closing_axis: int = 2
     depth_shift: float = 0.0
     mode: str = "adaptive"
-    candidates: list[Grasp] = field(default_factory=list)
+    candidates: GraspGroup = field(default_factory=lambda: GraspGroup())
     timings: dict = field(default_factory=dict)
     gripper: GripperSpec | None = None
 
@@ -96,24 +99,8 @@ class Grasp:
         return self.position + np.outer([-half, half], self.closing)
 
     def to_graspnet_array(self, object_id: int = -1) -> np.ndarray:
-        """The 17-column graspnetAPI row
-        ``[score, width, height, depth, R (9, row-major), t (3), object_id]``.
-
-        graspnet's gripper frame has x = approach and y = closing, so
-        ``R = [z_G, x_G, y_G]``; ``t`` is the origin of G and the fingertips lie
-        ``depth`` beyond it along the approach (half a pad length); ``height``
-        is the pad width.
-        """
-        g = self.gripper or AG95
-        R = np.column_stack((self.T_WG[:3, 2], self.T_WG[:3, 0], self.T_WG[:3, 1]))
-        return np.concatenate(
-            (
-                [self.score, self.width, g.pad_width, g.tip_offset],
-                R.reshape(-1),
-                self.T_WG[:3, 3],
-                [float(object_id)],
-            )
-        )
+        """The 17-column graspnetAPI row (:meth:`GraspGroup.to_graspnet_array`)."""
+        return GraspGroup.from_grasps([self]).to_graspnet_array(object_id)[0]
 
     def to_dict(self) -> dict:
         return {
@@ -129,3 +116,181 @@ class Grasp:
             "timings": {k: float(v) for k, v in self.timings.items()},
             "num_candidates": len(self.candidates),
         }
+
+
+#: two candidates closer than this in position (m) and in angle (rad) are the same grasp
+SAME_POSITION = 0.005
+SAME_ANGLE = np.radians(5.0)
+
+
+def same_grasp(T1: np.ndarray, T2: np.ndarray) -> bool:
+    """True when two grasps are within 5 mm and 5 degrees (a parallel hand turned half a
+    turn about its approach is the same hand)."""
+    return bool(
+        same_grasps(T1[None, :3, 3], T1[None, :3, :3], T2[None, :3, 3], T2[None, :3, :3])[0, 0]
+    )
+
+
+def same_grasps(p_a: np.ndarray, R_a: np.ndarray, p_b: np.ndarray, R_b: np.ndarray) -> np.ndarray:
+    """(a, b): which hands (positions (a, 3), rotations (a, 3, 3)) are the same grasp
+    (:func:`same_grasp`) as which of (b, 3), (b, 3, 3)."""
+    if p_a.shape[0] == 0 or p_b.shape[0] == 0:
+        return np.zeros((p_a.shape[0], p_b.shape[0]), dtype=bool)
+    d = p_a[:, None, :] - p_b[None, :, :]
+    near = np.einsum("abi,abi->ab", d, d) < SAME_POSITION**2
+    # column by column: the trace of R_a^T R_b, and that of diag(-1, -1, 1) R_a^T R_b
+    cols = np.einsum("aik,bik->abk", R_a, R_b)
+    cos_direct = 0.5 * (cols.sum(axis=2) - 1.0)
+    cos_flip = 0.5 * (cols[:, :, 2] - cols[:, :, 0] - cols[:, :, 1] - 1.0)
+    return near & (np.maximum(cos_direct, cos_flip) > np.cos(SAME_ANGLE))
+
+
+def _zeros(dtype=float):
+    return lambda: np.zeros(0, dtype=dtype)
+
+
+@dataclass
+class GraspGroup:
+    """Grasps as arrays over K of them, best first where a method ranked them (graspnetAPI's
+    ``GraspGroup`` model): ``T_WG`` (K, 4, 4) and per-grasp ``width``, ``cost`` (lower is
+    better), ``pitch``, ``yaw``, ``closing_axis``, ``depth_shift`` (K,), as in :class:`Grasp`;
+    what they share: the target's ``ellipsoid``, the ``mode`` that found them and the
+    ``gripper``.
+
+    Indexing with an int gives a :class:`Grasp`, with a slice, an index array or a mask a
+    ``GraspGroup``; iterating gives the :class:`Grasp` objects in order.
+    """
+
+    T_WG: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
+    width: np.ndarray = field(default_factory=_zeros())
+    cost: np.ndarray = field(default_factory=_zeros())
+    pitch: np.ndarray = field(default_factory=_zeros())
+    yaw: np.ndarray = field(default_factory=_zeros())
+    closing_axis: np.ndarray = field(default_factory=_zeros(int))
+    depth_shift: np.ndarray = field(default_factory=_zeros())
+    ellipsoid: Ellipsoid | None = None
+    mode: str = "adaptive"
+    gripper: GripperSpec | None = None
+
+    #: the fields that hold one row per grasp (a subclass adds its own)
+    ARRAY_FIELDS = ("T_WG", "width", "cost", "pitch", "yaw", "closing_axis", "depth_shift")
+
+    def __post_init__(self):
+        T = np.asarray(self.T_WG, dtype=float)
+        if T.ndim != 3 or T.shape[1:] != (4, 4):
+            raise ValueError(f"GraspGroup.T_WG must be (K, 4, 4), got shape {T.shape}")
+        self.T_WG = T
+        for name in self.ARRAY_FIELDS[1:]:
+            v = np.asarray(getattr(self, name))
+            if v.shape[:1] != (T.shape[0],):
+                raise ValueError(
+                    f"GraspGroup.{name} must have one row per grasp ({T.shape[0]}), "
+                    f"got shape {v.shape}"
+                )
+            setattr(self, name, v)
+
+    @classmethod
+    def from_grasps(cls, grasps: Sequence[Grasp]) -> GraspGroup:
+        """The group of ``grasps`` (in their order); they share the first one's ellipsoid, mode
+        and gripper."""
+        if not grasps:
+            return cls()
+        first = grasps[0]
+        return cls(
+            T_WG=np.array([g.T_WG for g in grasps], dtype=float).reshape(-1, 4, 4),
+            width=np.array([g.width for g in grasps], dtype=float),
+            cost=np.array([g.cost for g in grasps], dtype=float),
+            pitch=np.array([g.pitch for g in grasps], dtype=float),
+            yaw=np.array([g.yaw for g in grasps], dtype=float),
+            closing_axis=np.array([g.closing_axis for g in grasps], dtype=int),
+            depth_shift=np.array([g.depth_shift for g in grasps], dtype=float),
+            ellipsoid=first.ellipsoid,
+            mode=first.mode,
+            gripper=first.gripper,
+        )
+
+    def __len__(self) -> int:
+        return int(self.T_WG.shape[0])
+
+    def __getitem__(self, index) -> Grasp | GraspGroup:
+        if isinstance(index, (int, np.integer)):
+            i = int(index)
+            if not -len(self) <= i < len(self):
+                raise IndexError(f"grasp index {i} out of range for {len(self)} grasps")
+            return Grasp(
+                self.T_WG[i].copy(),
+                float(self.width[i]),
+                self.ellipsoid,
+                float(self.pitch[i]),
+                float(self.yaw[i]),
+                float(self.cost[i]),
+                closing_axis=int(self.closing_axis[i]),
+                depth_shift=float(self.depth_shift[i]),
+                mode=self.mode,
+                gripper=self.gripper,
+            )
+        return self.take(index)
+
+    def __iter__(self) -> Iterator[Grasp]:
+        for i in range(len(self)):
+            yield self[i]
+
+    def take(self, index) -> GraspGroup:
+        """The grasps at ``index`` (a slice, indices or a mask), every per-grasp field with them."""
+        if isinstance(index, slice):
+            rows = index
+        else:
+            rows = np.asarray(index)
+            if rows.dtype != bool:
+                rows = rows.astype(int).reshape(-1)
+        return replace(self, **{name: getattr(self, name)[rows] for name in self.ARRAY_FIELDS})
+
+    @property
+    def score(self) -> np.ndarray:
+        """(K,) 1 / (1 + cost), in (0, 1], higher is better (:attr:`Grasp.score`)."""
+        return 1.0 / (1.0 + np.maximum(self.cost, 0.0))
+
+    def sort_by_score(self, reverse: bool = False) -> GraspGroup:
+        """The grasps by score, best first (``reverse``: worst first), ties in their order."""
+        order = np.argsort(self.cost, kind="stable")
+        return self.take(order[::-1] if reverse else order)
+
+    def nms(self, translation: float = SAME_POSITION, rotation: float = SAME_ANGLE) -> GraspGroup:
+        """Greedy non-maximum suppression in the current order: a grasp within ``translation``
+        (m) and ``rotation`` (rad, a parallel hand's half-turn symmetry included) of one kept
+        before it is dropped.  Sort first (:meth:`sort_by_score`) to keep the best of each."""
+        p, R = self.T_WG[:, :3, 3], self.T_WG[:, :3, :3]
+        d = p[:, None, :] - p[None, :, :]
+        near = np.einsum("abi,abi->ab", d, d) < translation**2
+        cols = np.einsum("aik,bik->abk", R, R)
+        cos_direct = 0.5 * (cols.sum(axis=2) - 1.0)
+        cos_flip = 0.5 * (cols[:, :, 2] - cols[:, :, 0] - cols[:, :, 1] - 1.0)
+        same = near & (np.maximum(cos_direct, cos_flip) > np.cos(rotation))
+        kept: list[int] = []
+        for i in range(len(self)):
+            if not same[i, kept].any():
+                kept.append(i)
+        return self.take(np.array(kept, dtype=int))
+
+    def to_graspnet_array(self, object_id: int = -1) -> np.ndarray:
+        """(K, 17) graspnetAPI rows ``[score, width, height, depth, R (9, row-major), t (3),
+        object_id]``.
+
+        graspnet's gripper frame has x = approach and y = closing, so ``R = [z_G, x_G, y_G]``;
+        ``t`` is the origin of G and the fingertips lie ``depth`` beyond it along the approach
+        (half a pad length); ``height`` is the pad width.
+        """
+        g = self.gripper or AG95
+        K = len(self)
+        R = self.T_WG[:, :3, [2, 0, 1]]
+        return np.column_stack(
+            (
+                self.score,
+                self.width,
+                np.full(K, g.pad_width),
+                np.full(K, g.tip_offset),
+                R.reshape(K, 9),
+                self.T_WG[:, :3, 3],
+                np.full(K, float(object_id)),
+            )
+        )

@@ -22,14 +22,12 @@ hand model passes (the paper checks nothing for collision).
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from egrasp_drake.estimation.ellipsoid import Ellipsoid
 from egrasp_drake.estimation.errors import GraspEstimationError
 from egrasp_drake.estimation.frames import make_transform
-from egrasp_drake.estimation.grasp_types import Grasp
+from egrasp_drake.estimation.grasp_types import Grasp, GraspGroup
 from egrasp_drake.estimation.hand import HandModel, Surroundings
 from egrasp_drake.estimation.params import GraspEstimatorParams
 from egrasp_drake.estimation.shape import base_geometry, pregrasp_opening, unit, widths_along
@@ -147,5 +145,5 @@ def paper_grasp(
         mode="paper",
         gripper=g,
     )
-    grasp.candidates = [replace(grasp)]
+    grasp.candidates = GraspGroup.from_grasps([grasp])
     return grasp

@@ -107,7 +107,7 @@ def tiny_dataset(
                     "seed": s,
                     "noise": 0.002,
                     "outcome": "synthetic",
-                    "heuristic_score": float(cs.score[i]),
+                    "heuristic_score": float(cs.heuristic[i]),
                 }
             )
     return GraspDataset(

@@ -16,7 +16,7 @@ from egrasp_drake import (
     GraspEstimator,
     GraspEstimatorParams,
 )
-from egrasp_drake.estimation.adaptive import _same_grasp
+from egrasp_drake.estimation.grasp_types import same_grasp
 from egrasp_drake.estimation.synthetic import (
     box_surface,
     drop_hidden_by_support,
@@ -99,7 +99,7 @@ def test_ranked_candidates_are_distinct(name):
                     np.arccos(np.clip(0.5 * (-Rr[0, 0] - Rr[1, 1] + Rr[2, 2] - 1), -1, 1))
                 )
                 assert far or min(angle, flip) >= 5.0, (name, seed, i, j)
-                assert not _same_grasp(a, b)
+                assert not same_grasp(a, b)
 
 
 @pytest.mark.parametrize("seed", range(3))
