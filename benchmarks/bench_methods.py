@@ -42,7 +42,7 @@ def latency(methods, repeats: int, gripper_name: str) -> dict:
     from egrasp_drake import data
     from egrasp_drake.estimation.errors import GraspEstimationError
     from egrasp_drake.estimation.gripper import gripper_by_name
-    from egrasp_drake.estimation.methods import make_method
+    from egrasp_drake.methods.registry import make_method
 
     _single_thread()
     gripper = gripper_by_name(gripper_name)

@@ -33,8 +33,8 @@ import numpy as np
 
 from egrasp_drake.apps.bench.report import wilson
 from egrasp_drake.estimation.gripper import gripper_by_name
-from egrasp_drake.estimation.methods import make_method
 from egrasp_drake.estimation.truth import SHAPES, truth_suite
+from egrasp_drake.methods.registry import make_method
 from egrasp_drake.systems.judge import evaluate
 
 

@@ -538,7 +538,7 @@ def cmd_estimate(args) -> int:
     if args.method in MODES:
         method = GraspEstimator(params)
     else:
-        from egrasp_drake.estimation.methods import make_method
+        from egrasp_drake.methods.registry import make_method
 
         method = make_method(args.method, gripper)
     if rgbd is not None:
@@ -669,8 +669,8 @@ def _example_names() -> str:
 def _add_estimate(sub) -> None:
     from egrasp_drake.estimation.ellipsoid import FIT_METHODS
     from egrasp_drake.estimation.gripper import AG95, GRIPPERS
-    from egrasp_drake.estimation.methods import method_names
     from egrasp_drake.estimation.params import MODES
+    from egrasp_drake.methods.registry import method_names
 
     p = sub.add_parser(
         "estimate",
@@ -925,7 +925,7 @@ def _nonnegative_float(text: str) -> float:
 
 def _add_demo(sub) -> None:
     from egrasp_drake.apps.success import describe
-    from egrasp_drake.estimation.methods import method_names
+    from egrasp_drake.methods.registry import method_names
 
     p = sub.add_parser(
         "demo",

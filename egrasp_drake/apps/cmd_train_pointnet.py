@@ -52,7 +52,7 @@ class _LabelMethod:
     name = LABEL_METHOD
 
     def __init__(self, gripper, rng, num_points: int, top_fraction: float = 0.5):
-        from egrasp_drake.estimation.antipodal import AntipodalSampler
+        from egrasp_drake.methods.antipodal import AntipodalSampler
 
         self.sampler = AntipodalSampler(gripper)
         self.rng = rng
@@ -63,7 +63,7 @@ class _LabelMethod:
     def estimate(self, target, environment=None, X_WB=None):
         import numpy as np
 
-        from egrasp_drake.learning.pointnet import candidate_features
+        from egrasp_drake.methods.pointnet import candidate_features
 
         cs = self.sampler.candidates(target, environment)
         if self.rng.random() < self.top_fraction:
@@ -90,7 +90,7 @@ def label_trial(job: dict) -> dict:
     import numpy as np
 
     from egrasp_drake.apps.pick import run_pick
-    from egrasp_drake.estimation.methods import register_method
+    from egrasp_drake.methods.registry import register_method
 
     rng = np.random.default_rng([job["seed"], zlib.crc32(job["object"].encode())])
     holder = {}
@@ -167,7 +167,7 @@ def generate(jobs: list[dict], workers: int = 2, dataset_path=None, log=print, e
 
     import numpy as np
 
-    from egrasp_drake.learning.pointnet import GraspDataset
+    from egrasp_drake.methods.pointnet import GraspDataset
 
     rows_p, rows_g, rows_y, meta = [], [], [], []
     if existing is not None and len(existing):
@@ -284,7 +284,7 @@ def provenance_of(ds, metrics: dict, args_dict: dict, dataset_sha: str | None) -
 def cmd_train_pointnet(args) -> int:
 
     from egrasp_drake.estimation.errors import GraspEstimationError
-    from egrasp_drake.learning.pointnet import (
+    from egrasp_drake.methods.pointnet import (
         GraspDataset,
         ModelConfig,
         save_checkpoint,
@@ -391,7 +391,7 @@ def cmd_train_pointnet(args) -> int:
             args_dict.pop(k, None)
     dataset_sha = sha256(dataset_path) if dataset_path and dataset_path.exists() else None
     if args.export_held_out and args.held_out > 0:
-        from egrasp_drake.learning.pointnet import split_indices
+        from egrasp_drake.methods.pointnet import split_indices
 
         _, te_idx = split_indices(len(lab), args.held_out, args.train_seed)
         held = lab.subset(te_idx)

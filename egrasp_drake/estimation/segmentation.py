@@ -18,7 +18,7 @@ mask to the depth and clusters it, whatever segmenter made it.
   the prompt box).
 * :class:`MaskSegmenter` (``"mask"``): a mask given by the caller, as an array
   or a PNG (nonzero = target), for users with a segmenter of their own.
-* ``"mobilesam"``: :class:`egrasp_drake.learning.mobilesam.MobileSAMSegmenter`
+* ``"mobilesam"``: :class:`egrasp_drake.methods.mobilesam.MobileSAMSegmenter`
   (torch, the ``learning`` extra), which needs a local checkpoint.
 
 Layer 1: no pydrake, no torch at import time.
@@ -477,7 +477,7 @@ class MaskSegmenter(Segmenter):
 
 
 def _mobilesam(checkpoint=None, **kw):
-    from egrasp_drake.learning.mobilesam import MobileSAMSegmenter
+    from egrasp_drake.methods.mobilesam import MobileSAMSegmenter
 
     if checkpoint is None:
         raise SegmentationError(

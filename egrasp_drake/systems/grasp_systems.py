@@ -34,7 +34,7 @@ class GraspOutcome:
 
 
 class GraspEstimationSystem(LeafSystem):
-    """Wraps a grasp method (see ``estimation.methods``: ``estimate(target,
+    """Wraps a grasp method (see ``methods.registry``: ``estimate(target,
     environment, X_WB) -> Grasp``).
 
     Input ports:

@@ -29,8 +29,8 @@ from pydrake.systems.primitives import ConstantValueSource
 from pydrake.trajectories import PiecewisePolynomial
 
 from egrasp_drake.estimation.grasp_types import Grasp
-from egrasp_drake.estimation.methods import make_method
 from egrasp_drake.estimation.params import GraspEstimatorParams
+from egrasp_drake.methods.registry import make_method
 from egrasp_drake.systems.grasp_systems import (
     EllipsoidGraspSystem,
     GraspEstimationSystem,

@@ -76,9 +76,9 @@ def tiny_dataset(
     """A small labelled set from synthetic scenes: antipodal candidates, labelled
     1 when the target between the pads is centred on the hand (|mean x_G| < 8 mm):
     a rule the points alone decide, so a working train loop must learn it."""
-    from egrasp_drake.estimation.antipodal import AntipodalSampler
     from egrasp_drake.estimation.gripper import ROBOTIQ_2F85
-    from egrasp_drake.learning.pointnet import GraspDataset, candidate_features
+    from egrasp_drake.methods.antipodal import AntipodalSampler
+    from egrasp_drake.methods.pointnet import GraspDataset, candidate_features
     from tests.estimation.scenes import tabletop
 
     rng = np.random.default_rng(seed)

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from egrasp_drake import GraspEstimationError
-from egrasp_drake.estimation.antipodal import AntipodalSampler, estimate_normals
 from egrasp_drake.estimation.gripper import AG95, ROBOTIQ_2F85
-from egrasp_drake.estimation.methods import make_method
 from egrasp_drake.estimation.synthetic import box_surface, plane_patch
+from egrasp_drake.methods.antipodal import AntipodalSampler, estimate_normals
+from egrasp_drake.methods.registry import make_method
 from tests.baselines.helpers import complete_scene, contact_normals, hand_hits
 from tests.estimation.scenes import tabletop
 
@@ -129,7 +129,7 @@ def test_registered_by_name_and_layer_1_only():
     assert m.name == "antipodal" and m.params.num_samples == 10
     assert m.estimate(scene.target, scene.environment).gripper is ROBOTIQ_2F85
     code = (
-        "import sys\nimport egrasp_drake.estimation.antipodal\n"
+        "import sys\nimport egrasp_drake.methods.antipodal\n"
         "assert 'pydrake' not in sys.modules and 'torch' not in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -11,8 +11,7 @@ torch = pytest.importorskip("torch")
 
 from egrasp_drake import GraspEstimationError  # noqa: E402
 from egrasp_drake.estimation.gripper import AG95, ROBOTIQ_2F85  # noqa: E402
-from egrasp_drake.estimation.methods import make_method  # noqa: E402
-from egrasp_drake.learning.pointnet import (
+from egrasp_drake.methods.pointnet import (
     CheckpointError,
     GraspDataset,
     ModelConfig,  # noqa: E402
@@ -25,6 +24,7 @@ from egrasp_drake.learning.pointnet import (
     save_checkpoint,
     train,
 )
+from egrasp_drake.methods.registry import make_method  # noqa: E402
 from tests.baselines.helpers import hand_hits, tiny_dataset  # noqa: E402
 from tests.estimation.scenes import tabletop  # noqa: E402
 

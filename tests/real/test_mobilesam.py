@@ -17,7 +17,7 @@ from egrasp_drake.estimation.segmentation import (  # noqa: E402
     Prompt,
     make_segmenter,
 )
-from egrasp_drake.learning.mobilesam import (
+from egrasp_drake.methods.mobilesam import (
     MobileSAMConfig,
     MobileSAMSegmenter,
     build_mobile_sam,  # noqa: E402

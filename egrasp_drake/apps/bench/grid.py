@@ -414,7 +414,7 @@ def _resolve_scenario(text: str, base_dir: Path | None, src: str) -> str:
 
 def check_methods(methods: list[str], where: str = "--methods") -> None:
     """Raise :class:`GridError` for a method that is not registered."""
-    from egrasp_drake.estimation.methods import method_names
+    from egrasp_drake.methods.registry import method_names
 
     known = method_names()
     for m in methods:

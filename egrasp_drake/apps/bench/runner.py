@@ -319,7 +319,7 @@ def preflight(grid: Grid, methods: list[str]) -> None:
     """Unknown or unloadable methods, a broken scenario, a target without a
     random placement: found here, before any trial runs."""
     from egrasp_drake.apps.bench.grid import check_methods
-    from egrasp_drake.estimation.methods import make_method
+    from egrasp_drake.methods.registry import make_method
     from egrasp_drake.systems.scenario import load_scenario
 
     check_methods(methods)

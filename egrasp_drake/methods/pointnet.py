@@ -4,7 +4,7 @@ After Liang et al., "PointNetGPD: Detecting Grasp Configurations from Point
 Sets" (ICRA 2019): a small PointNet classifies a hand candidate from the
 points inside its closing region, expressed in the grasp frame G.  The
 candidates come from the GPD-style sampler
-(:mod:`egrasp_drake.estimation.antipodal`); the method returns the ones the
+(:mod:`egrasp_drake.methods.antipodal`); the method returns the ones the
 network rates most likely to succeed.  It is named for what it is: a
 re-implementation of the idea, trained on this project's own simulator, not
 the authors' network or weights.
@@ -47,11 +47,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from egrasp_drake.estimation.antipodal import AntipodalSampler, CandidateSet
 from egrasp_drake.estimation.errors import GraspEstimationError
 from egrasp_drake.estimation.frames import as_transform
 from egrasp_drake.estimation.grasp_types import Grasp
 from egrasp_drake.estimation.gripper import GripperSpec
+from egrasp_drake.methods.antipodal import AntipodalSampler, CandidateSet
 
 __all__ = [
     "CheckpointError",

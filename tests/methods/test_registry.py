@@ -3,7 +3,7 @@
 import pytest
 
 from egrasp_drake import AG95, GraspEstimationError
-from egrasp_drake.estimation.methods import make_method, method_names, register_method
+from egrasp_drake.methods.registry import make_method, method_names, register_method
 from tests.estimation.scenes import tabletop
 
 
@@ -39,6 +39,6 @@ def test_registered_method_is_found_and_listed():
         with pytest.raises(GraspEstimationError, match="fixed finds nothing"):
             make_method("fixed", AG95).estimate(None)
     finally:
-        from egrasp_drake.estimation import methods
+        from egrasp_drake.methods import registry
 
-        methods._REGISTRY.pop("fixed")
+        registry._REGISTRY.pop("fixed")

@@ -45,8 +45,8 @@ def _ellipsoid(mode: str) -> Callable[..., GraspMethod]:
 _REGISTRY: dict[str, Callable[..., GraspMethod] | str] = {
     "adaptive": _ellipsoid("adaptive"),
     "paper": _ellipsoid("paper"),
-    "antipodal": "egrasp_drake.estimation.antipodal:make_antipodal",
-    "pointnet": "egrasp_drake.learning.pointnet:make_pointnet",
+    "antipodal": "egrasp_drake.methods.antipodal:make_antipodal",
+    "pointnet": "egrasp_drake.methods.pointnet:make_pointnet",
 }
 
 _EXTRA_HINT = {
