@@ -43,6 +43,10 @@ NOT_RUN = {
 }
 #: README lines run with extra arguments: (arguments, why)
 SHORTENED = {
+    "python benchmarks/bench_scaling.py --json report/scaling.json": (
+        ["--max-points", "100000", "--repeats", "1"],
+        "the 10M-point environment takes seconds a run; clouds up to 100k show the command runs",
+    ),
     "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --db table1.sqlite": (
         ["--max-new", "1"],
         "the grid is 288,000 trials (days); one trial shows that the command runs, and "

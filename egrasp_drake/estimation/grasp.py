@@ -87,20 +87,28 @@ class GraspEstimator:
         if env.shape[0] == 0:
             return env
         c = centre
-        # |p - c|^2 = |p|^2 - 2 p.c + |c|^2 through BLAS: no (N, 3) temporaries
-        d2 = np.square(env) @ np.ones(3) - 2.0 * (env @ c) + c @ c
-        return env[d2 <= reach * reach]
+
+        def within(block):
+            # |p - c|^2 = |p|^2 - 2 p.c + |c|^2 through BLAS
+            d2 = np.square(block) @ np.ones(3) - 2.0 * (block @ c) + c @ c
+            return block[d2 <= reach * reach]
+
+        return _blockwise(within, env)
 
     def _neighbourhood(self, near_W: np.ndarray, ell: Ellipsoid) -> np.ndarray:
         """P_r in W: the environment points inside the ellipsoid grown by r."""
         r = self.params.neighbourhood_radius
         if near_W.shape[0] == 0 or r == 0:
             return near_W[:0]
-        rel = near_W - ell.center
-        d2 = np.square(rel) @ np.ones(3)
-        cand = np.compress(d2 <= (ell.radii[0] + r) ** 2, rel, axis=0)
-        q = cand @ (ell.R / (ell.radii + r))
-        return np.compress(np.square(q) @ np.ones(3) <= 1.0, cand, axis=0) + ell.center
+
+        def inside(block):
+            rel = block - ell.center
+            d2 = np.square(rel) @ np.ones(3)
+            cand = np.compress(d2 <= (ell.radii[0] + r) ** 2, rel, axis=0)
+            q = cand @ (ell.R / (ell.radii + r))
+            return np.compress(np.square(q) @ np.ones(3) <= 1.0, cand, axis=0) + ell.center
+
+        return _blockwise(inside, near_W)
 
     def estimate(self, target, environment=None, X_WB=None) -> Grasp:
         """Grasp for ``target`` ((N, 3) in W) among ``environment`` ((M, 3) in W or None).
@@ -199,3 +207,17 @@ class GraspEstimator:
         if not (p.support_gap <= h_low <= p.max_support_gap):
             return None
         return np.concatenate((tgt, sample - np.outer(h, support.normal)))
+
+
+#: points a pass over a large environment takes at once: its (n, 3) temporaries stay in the
+#: cache and the memory beyond the inputs stays bounded whatever the cloud's size
+_BLOCK = 1 << 16
+
+
+def _blockwise(select, points: np.ndarray) -> np.ndarray:
+    """``select(points)`` (rows kept of an (N, 3) array, in order), a block of rows at a time."""
+    if points.shape[0] <= _BLOCK:
+        return select(points)
+    return np.concatenate(
+        [select(points[i : i + _BLOCK]) for i in range(0, points.shape[0], _BLOCK)]
+    )

@@ -1,9 +1,10 @@
 """``benchmarks/paired_validation.py`` and ``benchmarks/grid_time.py`` on
 synthetic stores (no simulation): the pairs, flips, difference and CPU they
-print, and the projected grid time."""
+print, and the projected grid time; ``benchmarks/bench_scaling.py`` on small clouds."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -60,3 +61,21 @@ def test_grid_time_projects_from_the_mean_cpu(tmp_path):
         "7200 trials: 3.0 CPU hours; on 2 cores 1.5 h; 3 cores 1.0 h" in out
         and "3 h needs 1 cores" in out
     )
+
+
+def test_scaling_reports_time_and_memory_per_size(tmp_path):
+    out = tmp_path / "scaling.json"
+    _script("bench_scaling.py", "--repeats", "1", "--max-points", "100000", "--json", out)
+    rows = json.loads(out.read_text())
+    assert [(r["grow"], r["target"], r["env"]) for r in rows] == [
+        ("target", 1000, 20000),
+        ("target", 10000, 20000),
+        ("target", 100000, 20000),
+        ("env", 5000, 0),
+        ("env", 5000, 100000),
+    ]
+    for r in rows:
+        assert r["median_ms"] > 0 and r["peak_mib"] > 0
+        # what the estimate allocates stays within a few times its inputs
+        assert 0 < r["peak_over_inputs"] < 10
+    assert "ms_per_mpts" in rows[-1] and "ms_per_mpts" not in rows[0]

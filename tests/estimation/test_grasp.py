@@ -277,3 +277,24 @@ def test_moving_the_scene_moves_the_grasp(seed, shift):
         ok |= same_pos and same_app and same_close
     assert ok
     assert g2.width == pytest.approx(g1.width, abs=1e-9)
+
+
+def test_large_environments_are_gathered_block_by_block_with_the_same_points():
+    """An environment beyond one block (``grasp._BLOCK`` points) is passed over a block at a
+    time; the points near the target and P_r are those of one pass over all of it."""
+    from egrasp_drake.estimation import grasp as grasp_module
+    from egrasp_drake.estimation.ellipsoid import fit_ellipsoid
+
+    rng = np.random.default_rng(3)
+    env = rng.uniform(-0.6, 0.6, size=(3 * grasp_module._BLOCK + 17, 3))
+    centre, reach = np.array([0.1, -0.05, 0.02]), 0.55
+    est = GraspEstimator()
+    near = est._near(env, centre, reach)
+    d = np.linalg.norm(env - centre, axis=1)
+    np.testing.assert_array_equal(near, env[d <= reach])
+    assert grasp_module._BLOCK < near.shape[0] < env.shape[0]
+    ell = fit_ellipsoid(rng.normal(scale=[0.05, 0.03, 0.02], size=(500, 3)) + centre, "pca")
+    nbr = est._neighbourhood(near, ell)
+    r = est.params.neighbourhood_radius
+    q = (near - ell.center) @ ell.R / (ell.radii + r)
+    np.testing.assert_allclose(nbr, near[np.sum(q * q, axis=1) <= 1.0], atol=1e-15)
