@@ -484,13 +484,10 @@ def _method_name(args) -> str:
 
 
 def cmd_estimate(args) -> int:
-    from egrasp_drake.estimation.grasp import (
-        MODES,
-        ApproachCone,
-        GraspEstimator,
-        GraspEstimatorParams,
-    )
+    from egrasp_drake.estimation.grasp import GraspEstimator
+    from egrasp_drake.estimation.grasp_types import ApproachCone
     from egrasp_drake.estimation.gripper import AG95
+    from egrasp_drake.estimation.params import MODES, GraspEstimatorParams
 
     rgbd = getattr(args, "rgbd", None)
     if rgbd is not None and (rgbd == BUNDLED_FRAME) != (args.example is not None):
@@ -544,7 +541,7 @@ def cmd_estimate(args) -> int:
     if args.method in MODES:
         method = GraspEstimator(params)
     else:
-        from egrasp_drake.estimation.methods import make_method
+        from egrasp_drake.methods.registry import make_method
 
         method = make_method(args.method, gripper)
     if rgbd is not None:
@@ -564,7 +561,7 @@ def cmd_estimate(args) -> int:
         out["gripper"] = params.gripper.name
         out["graspnet"] = grasp.to_graspnet_array().tolist()
         out["graspnet_columns"] = GRASPNET_COLUMNS
-        out["graspnet_candidates"] = [c.to_graspnet_array().tolist() for c in grasp.candidates]
+        out["graspnet_candidates"] = grasp.candidates.to_graspnet_array().tolist()
         out["inputs"] = {
             "target": target_label,
             "target_points": int(target.shape[0]),
@@ -675,9 +672,9 @@ def _example_names() -> str:
 
 def _add_estimate(sub) -> None:
     from egrasp_drake.estimation.ellipsoid import FIT_METHODS
-    from egrasp_drake.estimation.grasp import MODES
     from egrasp_drake.estimation.gripper import AG95, GRIPPERS
-    from egrasp_drake.estimation.methods import method_names
+    from egrasp_drake.estimation.params import MODES
+    from egrasp_drake.methods.registry import method_names
 
     p = sub.add_parser(
         "estimate",
@@ -932,7 +929,7 @@ def _nonnegative_float(text: str) -> float:
 
 def _add_demo(sub) -> None:
     from egrasp_drake.apps.success import describe
-    from egrasp_drake.estimation.methods import method_names
+    from egrasp_drake.methods.registry import method_names
 
     p = sub.add_parser(
         "demo",

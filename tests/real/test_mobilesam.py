@@ -18,7 +18,7 @@ from egrasp_drake.estimation.segmentation import (  # noqa: E402
     Prompt,
     make_segmenter,
 )
-from egrasp_drake.learning.mobilesam import (  # noqa: E402
+from egrasp_drake.methods.mobilesam import (  # noqa: E402
     MobileSAMConfig,
     MobileSAMSegmenter,
     build_mobile_sam,

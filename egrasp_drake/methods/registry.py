@@ -20,8 +20,10 @@ from collections.abc import Callable
 from typing import Protocol
 
 from egrasp_drake.estimation.errors import GraspEstimationError
-from egrasp_drake.estimation.grasp import Grasp, GraspEstimator, GraspEstimatorParams
+from egrasp_drake.estimation.grasp import GraspEstimator
+from egrasp_drake.estimation.grasp_types import Grasp
 from egrasp_drake.estimation.gripper import GripperSpec
+from egrasp_drake.estimation.params import GraspEstimatorParams
 
 
 class GraspMethod(Protocol):
@@ -43,8 +45,8 @@ def _ellipsoid(mode: str) -> Callable[..., GraspMethod]:
 _REGISTRY: dict[str, Callable[..., GraspMethod] | str] = {
     "adaptive": _ellipsoid("adaptive"),
     "paper": _ellipsoid("paper"),
-    "antipodal": "egrasp_drake.estimation.antipodal:make_antipodal",
-    "pointnet": "egrasp_drake.learning.pointnet:make_pointnet",
+    "antipodal": "egrasp_drake.methods.antipodal:make_antipodal",
+    "pointnet": "egrasp_drake.methods.pointnet:make_pointnet",
 }
 
 _EXTRA_HINT = {
