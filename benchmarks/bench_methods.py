@@ -83,16 +83,15 @@ def latency(methods, repeats: int, gripper_name: str) -> dict:
 
 def _trial(job):
     _single_thread()
-    from egrasp_drake.apps.pick import run_pick
+    from egrasp_drake.apps.pick import PickOptions, TrialSetup, run_pick
 
     t = time.perf_counter()
     try:
         r = run_pick(
             job["scenario"],
             job["object"],
-            noise=job["noise"],
-            seed=job["seed"],
-            method=job["method"],
+            TrialSetup(job["noise"], job["seed"]),
+            PickOptions(method=job["method"]),
         )
         res = {
             "outcome": r.outcome,

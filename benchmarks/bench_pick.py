@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from egrasp_drake.apps.pick import run_pick
+from egrasp_drake.apps.pick import PickOptions, TrialSetup, run_pick
 from egrasp_drake.systems.scenario import load_scenario
 
 
@@ -43,7 +43,11 @@ def main(argv=None) -> int:
         for seed in range(args.seeds):
             t = time.perf_counter()
             r = run_pick(
-                scenario, obj, noise=args.noise, seed=seed, method=args.method, cache=cache
+                scenario,
+                obj,
+                TrialSetup(args.noise, seed),
+                PickOptions(method=args.method),
+                cache=cache,
             )
             wall = time.perf_counter() - t
             walls.append(wall)

@@ -38,6 +38,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse
 import collections
+import dataclasses
 import time
 import types
 
@@ -148,18 +149,10 @@ def main(argv=None) -> int:
     warmed = set()
     for trial in trials:
         scenario = runner.trial_scenario(settings, trial)
-        pp, vp = runner.pick_params(settings)
-        kw = dict(
-            noise=trial.noise,
-            seed=trial.noise_seed,
-            method=trial.method,
-            placement_seed=trial.placement_seed,
-            pick_params=pp,
-            validator_params=vp,
-            success_height=settings.success_height,
-            cache=cache,
-            look_at=settings.observe == "look_at",
-        )
+        setup, options = runner.trial_pick(trial, settings)
+        # (the reference free-space motion, whatever the grid says: the profile is of that)
+        options = dataclasses.replace(options, free_space="simulated")
+        kw = dict(trial=setup, options=options, cache=cache)
         if (
             trial.object not in warmed
         ):  # builds the object's diagram, as a worker's first trial does

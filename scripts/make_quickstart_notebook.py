@@ -18,15 +18,14 @@ Frames and units: see `docs/algorithm.md` (W world, z up; G the grasp frame, +z_
 import matplotlib.pyplot as plt
 
 from egrasp_drake import GraspEstimator, GraspEstimatorParams, fit_ellipsoid
-from egrasp_drake.systems.pick import make_pick_diagram
-from egrasp_drake.systems.scenario import load_scenario, sample_placements
-from egrasp_drake.systems.station import set_object_poses
+from egrasp_drake.apps.pick import TrialSetup, make_simulated_pick, set_trial
+from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.drake_values import rgb_array, depth_array, label_array
 
 scenario = load_scenario("tabletop")          # sim/tabletop.yaml: UR10-class arm, Robotiq 2F-85, wrist D455, a can
-pick = make_pick_diagram(scenario, noise=0.005, seed=0)
+pick = make_simulated_pick(scenario)          # the station, the pick diagram on it, the can's prompt from the labels
 context = pick.diagram.CreateDefaultContext()
-set_object_poses(pick.station, context, sample_placements(scenario, seed=0))
+set_trial(pick, context, scenario, TrialSetup(noise=0.005, seed=0), look_at=False)  # noise, placement
 print([pick.station.get_output_port(i).get_name() for i in range(pick.station.num_output_ports())])"""),
     new_markdown_cell("## What the wrist camera sees"),
     new_code_cell("""station_context = pick.station.GetMyContextFromRoot(context)
@@ -69,13 +68,13 @@ print("joint targets (rad): pregrasp", np.round(result.q_pregrasp, 2), "grasp", 
         "## Run the whole pick\n`run_pick` builds its own diagram, simulates observe -> approach -> close -> lift 0.22 m -> hold 1 s, and judges the outcome on the simulated object: success when it ends at least 0.20 m up, still between the fingers (`egrasp_drake/apps/success.py`)."
     ),
     new_code_cell("""from egrasp_drake.apps.pick import run_pick
-keep = {}
-trial = run_pick("tabletop", "can", noise=0.005, seed=0, keep=keep)
+trial = run_pick("tabletop", "can", TrialSetup(noise=0.005, seed=0), details=True)
 print(trial.outcome, f"lifted {trial.lifted_height:.3f} m", {k: round(v, 3) for k, v in trial.timings.items()})
 from egrasp_drake.apps.visualize import demo_figure
 
-demo_figure(keep["camera_rgb"], keep["intrinsics"], keep["X_WC"].GetAsMatrix4(), keep["status"].grasp,
-            keep["target_cloud"], title=f"{trial.object}: {trial.outcome}", near_mask=keep["camera_depth"] == 0)"""),
+seen = trial.details.observation
+demo_figure(seen.camera_rgb, seen.intrinsics, seen.X_WC.GetAsMatrix4(), trial.details.status.grasp,
+            seen.target_cloud, title=f"{trial.object}: {trial.outcome}", near_mask=seen.camera_depth == 0)"""),
 ]
 nb = new_notebook(
     cells=cells,

@@ -89,7 +89,7 @@ def label_trial(job: dict) -> dict:
     """One labelled trial (runs in a worker process)."""
     import numpy as np
 
-    from egrasp_drake.apps.pick import run_pick
+    from egrasp_drake.apps.pick import PickOptions, TrialSetup, run_pick
     from egrasp_drake.estimation.methods import register_method
 
     rng = np.random.default_rng([job["seed"], zlib.crc32(job["object"].encode())])
@@ -105,9 +105,8 @@ def label_trial(job: dict) -> dict:
         r = run_pick(
             job["scenario"],
             job["object"],
-            noise=job["noise"],
-            seed=job["seed"],
-            method=LABEL_METHOD,
+            TrialSetup(job["noise"], job["seed"]),
+            PickOptions(method=LABEL_METHOD),
         )
         outcome, reason = r.outcome, r.reason
     except Exception as exc:  # a broken trial must not end a long labelling run

@@ -23,34 +23,36 @@ from pathlib import Path
 
 import numpy as np
 
-from egrasp_drake.apps.pick import SUCCESS_HEIGHT, TrialResult, run_pick
+from egrasp_drake.apps.pick import SUCCESS_HEIGHT, PickOptions, TrialResult, TrialSetup, run_pick
 
 #: what run_demo writes into its folder
 DEMO_FILES = ("summary.json", "recording.html", "camera.png", "grasp.png", "frame.npz")
 
 
-def write_images(out: Path, keep: dict, result: TrialResult) -> None:
+def write_images(out: Path, result: TrialResult) -> None:
     """camera.png (the wrist camera's image as rendered), grasp.png (the
     two-panel :func:`~egrasp_drake.apps.visualize.demo_figure`) and frame.npz
-    (that view as an RGB-D frame for ``egrasp estimate --rgbd``)."""
+    (that view as an RGB-D frame for ``egrasp estimate --rgbd``), from a
+    result of ``run_pick(..., details=True)``."""
     import matplotlib.image
 
     from egrasp_drake.apps.visualize import demo_figure
 
-    rgb = keep["camera_rgb"]
+    seen, grasp = result.details.observation, result.details.status.grasp
+    rgb = seen.camera_rgb
     matplotlib.image.imsave(out / "camera.png", rgb)
     title = (
         f"{result.object}: {result.outcome}"
         + (f", width {1e3 * result.width:.0f} mm" if result.width else "")
         + (f" -- {result.reason}" if result.reason else "")
     )
-    depth = keep["camera_depth"]
+    depth = seen.camera_depth
     fig = demo_figure(
         rgb,
-        keep["intrinsics"],
-        keep["X_WC"].GetAsMatrix4(),
-        keep["status"].grasp,
-        keep.get("target_cloud"),
+        seen.intrinsics,
+        seen.X_WC.GetAsMatrix4(),
+        grasp,
+        seen.target_cloud,
         title=title,
         near_mask=depth == 0.0,
     )
@@ -60,7 +62,7 @@ def write_images(out: Path, keep: dict, result: TrialResult) -> None:
         out / "frame.npz",
         rgb=rgb,
         depth=np.where(np.isfinite(depth), depth, 0.0).astype(np.float32),
-        K=keep["intrinsics"].K,
+        K=seen.intrinsics.K,
     )
 
 
@@ -98,27 +100,26 @@ def run_demo(
     meshcat = Meshcat(MeshcatParams(host="localhost", port=None if serve_meshcat else 0))
     if serve_meshcat:
         print(f"meshcat: {meshcat.web_url()}", file=stream, flush=True)
-    keep: dict = {}
     t0 = time.perf_counter()
     result = run_pick(
         scenario,
         obj,
-        noise=noise,
-        seed=seed,
-        method=method,
+        TrialSetup(noise, seed, placement_seed),
+        PickOptions(
+            method=method,
+            pick_params=pick_params,
+            validator_params=validator_params,
+            success_height=success_height,
+            look_at=look_at,
+            free_space=free_space,
+        ),
         meshcat=meshcat,
-        keep=keep,
         record=True,
-        placement_seed=placement_seed,
-        pick_params=pick_params,
-        validator_params=validator_params,
-        success_height=success_height,
-        look_at=look_at,
-        free_space=free_space,
+        details=True,
     )
     wall = time.perf_counter() - t0
     (out / "recording.html").write_text(meshcat.StaticHtml())
-    write_images(out, keep, result)
+    write_images(out, result)
     summary = {
         **result.to_dict(),
         "scenario": str(getattr(scenario, "source", scenario)),

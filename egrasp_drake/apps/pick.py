@@ -12,6 +12,7 @@ up with the hand but was lost during the hold).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 from dataclasses import dataclass, field
@@ -19,20 +20,29 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import InitializeParams, Simulator
-from pydrake.systems.framework import EventStatus
+from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
 
 from egrasp_drake.apps.success import HOLD_TIME, LIFT_HEIGHT, LIFT_PEAK_ACCELERATION, SUCCESS_HEIGHT
+from egrasp_drake.estimation.camera import CameraIntrinsics
+from egrasp_drake.estimation.methods import make_method
 from egrasp_drake.systems import models as M
+from egrasp_drake.systems.perception import LabelPrompt, PointNoise
 from egrasp_drake.systems.pick import PickDiagram, PickParams, PickStatus, make_pick_diagram
 from egrasp_drake.systems.scenario import Scenario, load_scenario, sample_placements
-from egrasp_drake.systems.station import set_object_poses
+from egrasp_drake.systems.station import make_sim_station, robot_labels, set_object_poses
 from egrasp_drake.systems.validation import GraspValidatorParams
 
 __all__ = [
     "FREE_SPACE",
     "SUCCESS_HEIGHT",
+    "Observation",
+    "PickOptions",
+    "SimulatedPick",
+    "TrialDetails",
     "TrialResult",
+    "TrialSetup",
     "default_pick_params",
+    "make_simulated_pick",
     "run_pick",
     "scenario_with_object",
     "skip_free_space",
@@ -44,6 +54,177 @@ def default_pick_params() -> PickParams:
     return PickParams(
         lift_height=LIFT_HEIGHT, lift_peak_acceleration=LIFT_PEAK_ACCELERATION, hold_time=HOLD_TIME
     )
+
+
+#: How a trial moves the arm through free space (``PickOptions.free_space``).
+FREE_SPACE = ("simulated", "kinematic")
+
+
+@dataclass(frozen=True)
+class PickOptions:
+    """How a simulated pick is built and judged: the same for every trial of a
+    benchmark cell (with the scenario, the key of a reused diagram).
+
+    Attributes:
+        method: the grasp method's name (``estimation.methods``).
+        camera: the camera perceived with (default the scenario's first).
+        pick_params: the controller's (default :func:`default_pick_params`).
+        validator_params: ``GraspValidatorParams``; its ``lift_height`` is the
+            lift the arm is planned to (default the pick's).
+        success_height: how far up the object must end (m).
+        look_at: start from arm joints that point the wrist camera at the middle
+            of the target's placement region (its distance annulus and bearing
+            range, on the support) instead of the scenario's fixed observation
+            pose, which suits one distance range only.  The object's true pose
+            is not used.
+        free_space: ``"simulated"`` (the reference: every motion is simulated)
+            or ``"kinematic"``: the arm's moves through free space (to the second
+            look, and the approach to the pregrasp) are not simulated; the arm and
+            fingers are put where the controller commands them at the move's end,
+            at rest (:func:`skip_free_space`); the descent, closing, lift and hold
+            are simulated as in the reference.
+    """
+
+    method: str = "adaptive"
+    camera: str | None = None
+    pick_params: PickParams | None = None
+    validator_params: GraspValidatorParams | None = None
+    success_height: float = SUCCESS_HEIGHT
+    look_at: bool = False
+    free_space: str = "simulated"
+
+    def __post_init__(self):
+        if self.free_space not in FREE_SPACE:
+            raise ValueError(
+                f"free_space must be one of {', '.join(FREE_SPACE)}, got {self.free_space!r}"
+            )
+
+    def resolved(self) -> PickOptions:
+        """These options with the defaults of ``pick_params`` and ``validator_params`` filled in."""
+        pp = self.pick_params or default_pick_params()
+        # the validated lift pose is the one the arm goes to
+        vp = self.validator_params or GraspValidatorParams(lift_height=pp.lift_height)
+        return dataclasses.replace(self, pick_params=pp, validator_params=vp)
+
+
+@dataclass(frozen=True)
+class TrialSetup:
+    """A trial's own values, set on the context before it runs (a reused
+    diagram is never changed): the paper's Gaussian ``noise`` on the target
+    points (m) and its ``seed``, which also seeds the placement unless
+    ``placement_seed`` is given."""
+
+    noise: float = 0.005
+    seed: int = 0
+    placement_seed: int | None = None
+
+    @property
+    def placement(self) -> int:
+        return self.seed if self.placement_seed is None else self.placement_seed
+
+
+@dataclass
+class SimulatedPick:
+    """The pick diagram (:func:`~egrasp_drake.systems.pick.make_pick_diagram`)
+    over the simulated station, in a root ``diagram`` with what only a
+    simulation has: the target's prompt from the label image
+    (:class:`~egrasp_drake.systems.perception.LabelPrompt`, ground truth) and
+    the ``plant`` the outcome is judged on.  The root exports ``status``."""
+
+    diagram: Diagram
+    pick: PickDiagram
+    plant: object
+    target: str
+    prompt: LabelPrompt
+
+    @property
+    def station(self):
+        return self.pick.station
+
+    @property
+    def controller(self):
+        return self.pick.controller
+
+    @property
+    def extraction(self):
+        return self.pick.extraction
+
+    @property
+    def validator(self):
+        return self.pick.validator
+
+    @property
+    def scenario(self) -> Scenario:
+        return self.pick.scenario
+
+    @property
+    def camera(self) -> str:
+        return self.pick.camera
+
+
+def make_simulated_pick(
+    scenario: Scenario, options: PickOptions | None = None, meshcat=None
+) -> SimulatedPick:
+    """The simulated station, the pick diagram on it with the method named in
+    ``options``, and the target's prompt (the scenario's first object) from
+    the camera's label image."""
+    o = (options or PickOptions()).resolved()
+    station = make_sim_station(scenario, meshcat=meshcat)
+    method = make_method(o.method, scenario.gripper.spec.spec)
+    pick = make_pick_diagram(
+        station,
+        scenario,
+        method,
+        camera=o.camera,
+        pick_params=o.pick_params,
+        validator_params=o.validator_params,
+    )
+    if not scenario.objects:
+        raise ValueError(f"{scenario.source}: no objects to pick")
+    target = scenario.objects[0].name
+    plant = pick.station.GetSubsystemByName("plant")
+    (target_body,) = plant.GetBodyIndices(plant.GetModelInstanceByName(target))
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("pick", pick.diagram)
+    prompt = builder.AddNamedSystem(
+        "target_prompt", LabelPrompt(int(target_body), robot_labels(plant, scenario))
+    )
+    builder.Connect(
+        pick.diagram.GetOutputPort(f"{pick.camera}.label_image"), prompt.get_input_port()
+    )
+    builder.Connect(prompt.get_output_port(), pick.diagram.GetInputPort("target_prompt"))
+    builder.ExportOutput(pick.diagram.GetOutputPort("status"), "status")
+    diagram = builder.Build()
+    diagram.set_name("simulated_pick")
+    return SimulatedPick(diagram, pick, plant, target, prompt)
+
+
+@dataclass
+class Observation:
+    """What the robot saw at its (last) observation, for pictures: the camera's
+    ``camera_rgb`` (H, W, 3) and ``camera_depth`` (H, W, metres), its pose
+    ``X_WC`` and ``intrinsics``, and the extracted clouds (N, 3) in W."""
+
+    camera_rgb: np.ndarray
+    camera_depth: np.ndarray
+    X_WC: RigidTransform
+    intrinsics: CameraIntrinsics
+    target_cloud: np.ndarray
+    environment_cloud: np.ndarray
+
+
+@dataclass
+class TrialDetails:
+    """A trial's machinery, for callers that look further (``run_pick(details=True)``):
+    the pick, its simulator and root context at the end, the controller's
+    final status, the objects' start poses and the observation."""
+
+    pick: SimulatedPick
+    simulator: Simulator
+    context: object
+    status: PickStatus
+    poses: dict
+    observation: Observation | None = None
 
 
 @dataclass
@@ -64,13 +245,19 @@ class TrialResult:
     ellipsoid: dict | None
     timings: dict = field(default_factory=dict)
     stage_times: dict = field(default_factory=dict)
+    details: TrialDetails | None = field(default=None, repr=False, compare=False)
 
     @property
     def success(self) -> bool:
         return self.outcome == "success"
 
     def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
+        """The outcome, JSON-friendly (without ``details``)."""
+        d = {
+            f.name: copy.deepcopy(getattr(self, f.name))
+            for f in dataclasses.fields(self)
+            if f.name != "details"
+        }
         for k in ("X_WO_start", "X_WG"):
             d[k] = None if d[k] is None else np.asarray(d[k]).tolist()
         d["success"] = self.success
@@ -92,7 +279,7 @@ def scenario_with_object(scenario: Scenario | str, obj: str | None) -> Scenario:
     return dataclasses.replace(scenario, objects=[first] + list(scenario.objects[1:]))
 
 
-def _observation_positions(pick: PickDiagram, s: Scenario):
+def _observation_positions(pick: SimulatedPick, s: Scenario):
     """Joints that aim the wrist camera at the middle of the target's placement
     region in ``s``, the trial's scenario (a reused diagram's ``pick.scenario``
     may hold another distance bin)."""
@@ -112,14 +299,14 @@ def _observation_positions(pick: PickDiagram, s: Scenario):
     return pick.validator.validator.look_at(p, q_seed=s.arm.q0())
 
 
-def _object_pose(pick: PickDiagram, context) -> RigidTransform:
+def _object_pose(pick: SimulatedPick, context) -> RigidTransform:
     plant = pick.plant
     pc = plant.GetMyContextFromRoot(context)
     (b,) = plant.GetBodyIndices(plant.GetModelInstanceByName(pick.target))
     return plant.get_body(b).EvalPoseInWorld(pc)
 
 
-def _between_fingers(pick: PickDiagram, context, X_WO: RigidTransform) -> bool:
+def _between_fingers(pick: SimulatedPick, context, X_WO: RigidTransform) -> bool:
     """Whether the object (its bounding sphere about its origin) still reaches between the
     pads: its origin lies within its own half size of the closing region.  A part held (a
     tape's wall, a mug's handle) has the origin beside the pads, not between them."""
@@ -138,33 +325,30 @@ def _between_fingers(pick: PickDiagram, context, X_WO: RigidTransform) -> bool:
     )
 
 
-def _observed(pick: PickDiagram, context, status: PickStatus, keep: dict, meshcat) -> None:
+def _observed(pick: SimulatedPick, context, status: PickStatus, meshcat) -> Observation:
     """What the robot saw and planned, for pictures (costs a second render)."""
     from egrasp_drake.systems.drake_values import depth_array, from_point_cloud, rgb_array
 
     cam = pick.camera
-    keep["camera_rgb"] = rgb_array(pick.diagram.GetOutputPort("rgb_image").Eval(context))
     station_ctx = pick.station.GetMyContextFromRoot(context)
-    keep["camera_depth"] = depth_array(
-        pick.station.GetOutputPort(f"{cam}.depth_image").Eval(station_ctx)
-    ).copy()
-    keep["X_WC"] = pick.station.GetOutputPort(f"{cam}.X_WC").Eval(station_ctx)
     ext_ctx = pick.extraction.GetMyContextFromRoot(context)
-    keep["target_cloud"] = from_point_cloud(
-        pick.extraction.GetOutputPort("target_cloud").Eval(ext_ctx)
+    seen = Observation(
+        camera_rgb=rgb_array(pick.station.GetOutputPort(f"{cam}.rgb_image").Eval(station_ctx)),
+        camera_depth=depth_array(
+            pick.station.GetOutputPort(f"{cam}.depth_image").Eval(station_ctx)
+        ).copy(),
+        X_WC=pick.station.GetOutputPort(f"{cam}.X_WC").Eval(station_ctx),
+        intrinsics=pick.extraction.params.intrinsics,
+        target_cloud=from_point_cloud(pick.extraction.GetOutputPort("target_cloud").Eval(ext_ctx)),
+        environment_cloud=from_point_cloud(
+            pick.extraction.GetOutputPort("environment_cloud").Eval(ext_ctx)
+        ),
     )
-    keep["environment_cloud"] = from_point_cloud(
-        pick.extraction.GetOutputPort("environment_cloud").Eval(ext_ctx)
-    )
-    keep["intrinsics"] = pick.extraction.params.intrinsics
     if meshcat is not None:
         from egrasp_drake.apps.visualize import draw_perception
 
-        draw_perception(meshcat, keep["target_cloud"], keep["environment_cloud"], status.grasp)
-
-
-#: How a trial moves the arm through free space (``run_pick``'s ``free_space``).
-FREE_SPACE = ("simulated", "kinematic")
+        draw_perception(meshcat, seen.target_cloud, seen.environment_cloud, status.grasp)
+    return seen
 
 
 def skip_free_space(pick: PickDiagram, simulator: Simulator, t_end: float) -> None:
@@ -195,105 +379,17 @@ def skip_free_space(pick: PickDiagram, simulator: Simulator, t_end: float) -> No
     simulator.Initialize(InitializeParams(suppress_initialization_events=True))
 
 
-def run_pick(
-    scenario: Scenario | str = "tabletop",
-    obj: str | None = None,
-    noise: float = 0.005,
-    seed: int = 0,
-    method: str = "adaptive",
-    meshcat=None,
-    pick_params: PickParams | None = None,
-    placement_seed: int | None = None,
-    keep=None,
-    record: bool = False,
-    camera: str | None = None,
-    validator_params=None,
-    success_height: float = SUCCESS_HEIGHT,
-    cache: dict | None = None,
-    look_at: bool = False,
-    monitor=None,
-    free_space: str = "simulated",
-) -> TrialResult:
-    """Build the scene, place the object (seeded), run the pick, judge it.
-
-    ``seed`` seeds both the placement and the noise draw unless
-    ``placement_seed`` is given.  ``keep`` (a dict) receives the diagram,
-    simulator, context, the wrist camera's RGB image at the observation
-    (``camera_rgb``, with ``X_WC`` and the clouds) for callers that want
-    images.  With ``meshcat`` and ``record``, the run is recorded in it and
-    the perceived cloud, ellipsoid and grasp frame are drawn.
-
-    ``look_at``: start from arm joints that point the wrist camera at the
-    middle of the target's placement region (its distance annulus and bearing
-    range, on the support), instead of the scenario's fixed observation pose,
-    which suits one distance range only.  The object's true pose is not used.
-
-    ``pick_params`` (default :func:`default_pick_params`),
-    ``validator_params`` (``GraspValidatorParams``; its ``lift_height`` is
-    the lift the arm is planned to, by default the pick's) and
-    ``success_height`` (how far up the object must end) are for the
-    benchmark harness.  ``cache`` (a dict the
-    caller keeps across trials, without meshcat): the pick diagram for the
-    same scenario source, objects, method, camera and parameters is built
-    once and reused; each trial runs from a fresh default context with its
-    own noise draw, so its outcome is the same as with a new diagram.
-    ``monitor`` (for profiling, ``benchmarks/profile_trial.py``): called as
-    ``monitor(pick, context)`` after the simulator's initialisation and after
-    every step; it must not change the context.
-
-    ``free_space``: ``"simulated"`` (the reference: every motion is simulated)
-    or ``"kinematic"``: the arm's moves through free space (to the second
-    look, and the approach to the pregrasp) are not simulated; the arm and
-    fingers are put where the controller commands them at the move's end, at
-    rest, and the simulation goes on from there (:func:`skip_free_space`);
-    the descent, closing, lift and hold are simulated as in the reference.
-    """
-    if free_space not in FREE_SPACE:
-        raise ValueError(f"free_space must be one of {', '.join(FREE_SPACE)}, got {free_space!r}")
-    kinematic = free_space == "kinematic"
-    t0 = time.perf_counter()
-    scenario = scenario_with_object(scenario, obj)
-    pick_params = pick_params or default_pick_params()
-    if validator_params is None:  # the validated lift pose is the one the arm goes to
-        validator_params = GraspValidatorParams(lift_height=pick_params.lift_height)
-    key = None
-    if cache is not None and meshcat is None:
-        key = (
-            scenario.source,
-            tuple((o.name, o.model) for o in scenario.objects),
-            method,
-            camera,
-            repr(pick_params),
-            repr(validator_params),
-        )
-    pick = cache.get(key) if key is not None else None
-    if pick is None:
-        pick = make_pick_diagram(
-            scenario,
-            method=method,
-            noise=noise,
-            seed=seed,
-            meshcat=meshcat,
-            pick_params=pick_params,
-            camera=camera,
-            validator_params=validator_params,
-        )
-        if key is not None:
-            cache[key] = pick
-    else:  # the extraction reads its noise and seed when it runs
-        pick.extraction.params = dataclasses.replace(
-            pick.extraction.params, gaussian_sigma=noise, seed=seed
-        )
-    simulator = Simulator(pick.diagram)
-    if monitor is not None:
-
-        def _watch(root_context, _pick=pick):
-            monitor(_pick, root_context)
-            return EventStatus.Succeeded()
-
-        simulator.set_monitor(_watch)
-    context = simulator.get_mutable_context()
-    poses = sample_placements(scenario, seed if placement_seed is None else placement_seed)
+def set_trial(pick: SimulatedPick, context, scenario: Scenario, setup: TrialSetup, look_at: bool):
+    """Sets a trial's values on a root ``context`` of ``pick``: the noise draw
+    (the extraction's parameter), the objects' seeded placement in
+    ``scenario`` (the trial's: a reused diagram's ``pick.scenario`` may hold
+    another distance bin) and, with ``look_at``, the arm's starting joints.
+    Returns the placement (name -> RigidTransform)."""
+    pick.extraction.set_noise(
+        pick.extraction.GetMyMutableContextFromRoot(context),
+        PointNoise(float(setup.noise), int(setup.seed)),
+    )
+    poses = sample_placements(scenario, setup.placement)
     set_object_poses(pick.station, context, poses)  # (any root context holding the station)
     if look_at:
         q_obs = _observation_positions(pick, scenario)
@@ -304,12 +400,74 @@ def run_pick(
                 plant.GetModelInstanceByName(scenario.arm.name),
                 q_obs,
             )
+    return poses
+
+
+def run_pick(
+    scenario: Scenario | str = "tabletop",
+    obj: str | None = None,
+    trial: TrialSetup | None = None,
+    options: PickOptions | None = None,
+    *,
+    meshcat=None,
+    record: bool = False,
+    cache: dict | None = None,
+    monitor=None,
+    details: bool = False,
+) -> TrialResult:
+    """Build the scene (``obj``: the first object's model, see
+    :func:`scenario_with_object`), set the ``trial`` (:class:`TrialSetup`) on a
+    fresh context, run the pick, judge it.
+
+    ``options`` (:class:`PickOptions`): how the pick is built and judged.
+    ``cache`` (a dict the caller keeps across trials, without meshcat): the
+    pick for the same scenario source, objects and options is built once and
+    reused; each trial runs from a fresh default context with its own
+    :class:`TrialSetup`, so its outcome is the same as with a new diagram.
+    With ``meshcat`` and ``record``, the run is recorded in it and the
+    perceived cloud, ellipsoid and grasp frame are drawn.  ``monitor`` (for
+    profiling, ``benchmarks/profile_trial.py``): called as ``monitor(pick,
+    context)`` after the simulator's initialisation and after every step; it
+    must not change the context.  ``details``: the result's ``details``
+    (:class:`TrialDetails`) hold the pick, simulator, context, final status,
+    placement and the :class:`Observation` (a second render).
+    """
+    setup = trial or TrialSetup()
+    o = (options or PickOptions()).resolved()
+    kinematic = o.free_space == "kinematic"
+    t0 = time.perf_counter()
+    scenario = scenario_with_object(scenario, obj)
+    key = None
+    if cache is not None and meshcat is None:
+        key = (
+            scenario.source,
+            tuple((x.name, x.model) for x in scenario.objects),
+            o.method,
+            o.camera,
+            repr(o.pick_params),
+            repr(o.validator_params),
+        )
+    pick = cache.get(key) if key is not None else None
+    if pick is None:
+        pick = make_simulated_pick(scenario, o, meshcat=meshcat)
+        if key is not None:
+            cache[key] = pick
+    simulator = Simulator(pick.diagram)
+    if monitor is not None:
+
+        def _watch(root_context, _pick=pick):
+            monitor(_pick, root_context)
+            return EventStatus.Succeeded()
+
+        simulator.set_monitor(_watch)
+    context = simulator.get_mutable_context()
+    poses = set_trial(pick, context, scenario, setup, o.look_at)
     X_WO0 = _object_pose(pick, context)
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()
     simulator.Initialize()
     status_port = pick.diagram.GetOutputPort("status")
-    p = pick_params
+    p = o.pick_params
     # step to the observation, then to the planned end (checking for failure on the way)
     if meshcat is not None and record:
         meshcat.StartRecording(set_visualizations_while_recording=False)
@@ -322,8 +480,9 @@ def run_pick(
         status = status_port.Eval(context)
     if kinematic and status.stage == "approach":
         skip_free_space(pick, simulator, status.times["descend"])
-    if keep is not None or (meshcat is not None and record):
-        _observed(pick, context, status, keep if keep is not None else {}, meshcat)
+    observation = None
+    if details or (meshcat is not None and record):
+        observation = _observed(pick, context, status, meshcat)
     lifted_at_top = None
     if not status.finished:
         t_top = status.times.get("hold", np.inf)
@@ -344,9 +503,9 @@ def run_pick(
     distance = float(np.hypot(*(X_WO0.translation()[:2] - base[:2])))
     if status.stage == "failed":
         outcome, reason = status.failed_stage, status.reason
-    elif lifted >= success_height and _between_fingers(pick, context, X_WO):
+    elif lifted >= o.success_height and _between_fingers(pick, context, X_WO):
         outcome, reason = "success", ""
-    elif lifted_at_top is not None and lifted_at_top >= success_height:
+    elif lifted_at_top is not None and lifted_at_top >= o.success_height:
         outcome, reason = (
             "slip",
             f"lifted {lifted_at_top:.3f} m, then lost during the hold (now {lifted:.3f} m)",
@@ -354,7 +513,7 @@ def run_pick(
     else:
         outcome, reason = (
             "execution",
-            f"the object came up {lifted:.3f} m (needs {success_height} m)",
+            f"the object came up {lifted:.3f} m (needs {o.success_height} m)",
         )
     g = status.grasp
     timings = {
@@ -363,15 +522,13 @@ def run_pick(
         "simulation": t_sim - sum(status.timings.values()),
         "total": time.perf_counter() - t0,
     }
-    if keep is not None:
-        keep.update(pick=pick, simulator=simulator, context=context, status=status, poses=poses)
     return TrialResult(
         outcome,
         reason,
         scenario.objects[0].model,
-        method,
-        float(noise),
-        int(seed),
+        o.method,
+        float(setup.noise),
+        int(setup.seed),
         lifted,
         distance,
         X_WO0.GetAsMatrix4(),
@@ -380,4 +537,5 @@ def run_pick(
         None if g is None else g.ellipsoid.to_dict(),
         timings,
         dict(status.times),
+        TrialDetails(pick, simulator, context, status, poses, observation) if details else None,
     )

@@ -14,6 +14,9 @@ fixed at construction), and an ``intrinsics`` attribute (layer 1's
 * :class:`RealSenseCameraSource` streams from a RealSense through the
   optional ``pyrealsense2`` package (colour aligned to depth), polled at
   ``fps`` by a periodic update.
+* :class:`InputCameraSource` passes on images that arrive on its input ports
+  (the hardware station exports them as ``{camera}.source.rgb_image`` and
+  ``{camera}.source.depth_image``): a test wires a simulated camera to it.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from egrasp_drake.estimation.rgbd import FrameError, load_rgbd
 
 __all__ = [
     "CameraSourceError",
+    "InputCameraSource",
     "RealSenseCameraSource",
     "ReplayCameraSource",
     "load_rgbd_frame",
@@ -230,6 +234,38 @@ class RealSenseCameraSource(LeafSystem):
             self._pipeline.stop()
         except Exception:
             pass
+
+
+class InputCameraSource(LeafSystem):
+    """Images from its input ports ``rgb_image`` (ImageRgba8U) and
+    ``depth_image`` (ImageDepth32F, metres) passed on unchanged, with
+    ``intrinsics`` given (the camera that makes them) and ``X_WC`` fixed
+    (unused for a wrist camera, whose pose the hardware station computes).
+    For a hardware station fed by a simulated camera (a test: the simulated
+    station stands in for the robot), as a real camera's driver would feed it."""
+
+    def __init__(self, intrinsics: CameraIntrinsics, X_WC: RigidTransform | None = None):
+        super().__init__()
+        self.intrinsics = intrinsics
+        self._X_WC = RigidTransform() if X_WC is None else X_WC
+        w, h = intrinsics.width, intrinsics.height
+        rgb = self.DeclareAbstractInputPort("rgb_image", Value(ImageRgba8U(w, h)))
+        depth = self.DeclareAbstractInputPort("depth_image", Value(ImageDepth32F(w, h)))
+        self.DeclareAbstractOutputPort(
+            "rgb_image",
+            lambda: Value(ImageRgba8U(w, h)),
+            lambda c, o: o.set_value(rgb.Eval(c)),
+            {rgb.ticket()},
+        )
+        self.DeclareAbstractOutputPort(
+            "depth_image",
+            lambda: Value(ImageDepth32F(w, h)),
+            lambda c, o: o.set_value(depth.Eval(c)),
+            {depth.ticket()},
+        )
+        self.DeclareAbstractOutputPort(
+            "X_WC", lambda: Value(RigidTransform()), lambda c, o: o.set_value(self._X_WC)
+        )
 
 
 def make_camera_source(

@@ -246,8 +246,7 @@ def render_clutter_frame(
     """Render clutter scene ``seed`` (:func:`clutter_scenario` with ``kwargs``)
     with the simulated station, and add ``noise`` (None: the clean render)."""
     from egrasp_drake.systems.drake_values import depth_array, label_array, rgb_array
-    from egrasp_drake.systems.pick import robot_labels
-    from egrasp_drake.systems.station import camera_intrinsics, make_sim_station
+    from egrasp_drake.systems.station import camera_intrinsics, make_sim_station, robot_labels
 
     scenario, touching = clutter_scenario(seed, **kwargs)
     station = make_sim_station(scenario)

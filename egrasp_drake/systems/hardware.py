@@ -1,5 +1,5 @@
-"""The hardware station (LCM drivers + camera sources) and the simulated
-driver that stands in for the robot on the other end of the LCM bus.
+"""The hardware station: the arm and gripper over LCM, the cameras from
+camera source systems.
 
 Messages (Drake's own, so Drake's senders and receivers do the packing):
 
@@ -18,18 +18,14 @@ poses or query object).  Its ``{camera}.X_WC`` is computed from
 ``{arm}.position_measured`` by forward kinematics for a wrist camera, or is
 the scenario's fixed pose.
 
-``make_sim_driver(scenario)`` wraps the simulated station: it subscribes to
-the commands, feeds them to the station and publishes the statuses, so a
-hardware station can be tested against it over the in-process ``memq://``
-LCM.  The simulated gripper squeezes with the scenario's ``grip_force``; the
-force limit in the command is not applied, and the status reports force 0.
+The simulated driver that stands in for the robot on the other end of the
+bus is :func:`~egrasp_drake.systems.sim_driver.make_sim_driver`.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 from drake import (
     lcmt_iiwa_command,
     lcmt_iiwa_status,
@@ -39,15 +35,11 @@ from drake import (
 from pydrake.common.value import Value
 from pydrake.lcm import DrakeLcmInterface
 from pydrake.manipulation import (
-    IiwaCommandReceiver,
     IiwaCommandSender,
     IiwaControlMode,
     IiwaStatusReceiver,
-    IiwaStatusSender,
-    SchunkWsgCommandReceiver,
     SchunkWsgCommandSender,
     SchunkWsgStatusReceiver,
-    SchunkWsgStatusSender,
 )
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
@@ -58,14 +50,14 @@ from pydrake.systems.lcm import (
     LcmPublisherSystem,
     LcmSubscriberSystem,
 )
-from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Multiplexer
+from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
 
 from egrasp_drake.systems import models as M
 from egrasp_drake.systems.camera_sources import CameraSourceError, make_camera_source
+from egrasp_drake.systems.robot_plant import RobotCamera, add_robot_models, model_frame_pose
 from egrasp_drake.systems.scenario import Scenario, load_scenario
-from egrasp_drake.systems.station import add_station_models, make_sim_station
 
-__all__ = ["ArmCameraPose", "Clock", "make_hardware_station", "make_sim_driver", "hardware_lcm"]
+__all__ = ["ArmCameraPose", "Clock", "make_hardware_station", "hardware_lcm"]
 
 
 class ArmCameraPose(LeafSystem):
@@ -75,23 +67,25 @@ class ArmCameraPose(LeafSystem):
 
     def __init__(self, scenario: Scenario, camera: str):
         super().__init__()
+        cam = scenario.camera(camera)
+        if cam.mode != "wrist":
+            raise ValueError(
+                f"camera {camera!r} is {cam.mode!r}: ArmCameraPose is for a wrist camera"
+            )
+        a = scenario.arm
         plant = MultibodyPlant(0.0)
-        one = Scenario(
-            **{
-                **scenario.__dict__,
-                "cameras": [scenario.camera(camera)],
-                "objects": [],
-                "supports": [],
-            }
+        robot = add_robot_models(
+            plant,
+            a.model,
+            scenario.gripper.model,
+            a.base_pose.GetDeterministicValue(),
+            [RobotCamera(cam.model, cam.pose.GetDeterministicValue(), name=cam.name)],
         )
-        parts = add_station_models(one, plant)
         plant.Finalize()
-        self._plant, self._arm = plant, parts.arm
-        self._frame = plant.GetFrameByName(
-            M.CAMERAS[one.cameras[0].model].depth_frame, parts.cameras[camera]
-        )
+        self._plant, self._arm = plant, robot.arm
+        self._frame = plant.GetFrameByName(M.CAMERAS[cam.model].depth_frame, robot.cameras[camera])
         self._ctx = plant.CreateDefaultContext()
-        n = plant.num_positions(parts.arm)
+        n = plant.num_positions(robot.arm)
         self.DeclareVectorInputPort("position_measured", n)
         self.DeclareAbstractOutputPort("X_WC", lambda: Value(RigidTransform()), self._calc)
 
@@ -232,6 +226,9 @@ def make_hardware_station(
                 )
             source = make_camera_source(hw.cameras[c], base_dir, X_WC=X_fixed)
         builder.AddNamedSystem(f"{c}.source", source)
+        for i in range(source.num_input_ports()):  # a source fed from outside (InputCameraSource)
+            port = source.get_input_port(i)
+            builder.ExportInput(port, f"{c}.source.{port.get_name()}")
         builder.ExportOutput(source.GetOutputPort("rgb_image"), f"{c}.rgb_image")
         builder.ExportOutput(source.GetOutputPort("depth_image"), f"{c}.depth_image")
         if cam.mode == "wrist":
@@ -252,94 +249,5 @@ def make_hardware_station(
 
 def _mount_to_optical(model: str) -> RigidTransform:
     """X_(mount)(optical) of a camera model, from its SDF."""
-    from pydrake.multibody.parsing import Parser
-
-    plant = MultibodyPlant(0.0)
-    inst = M.add_model(Parser(plant), model)
     cam = M.CAMERAS[model]
-    X_BM = plant.GetFrameByName(cam.mount_frame, inst).GetFixedPoseInBodyFrame()
-    X_BD = plant.GetFrameByName(cam.depth_frame, inst).GetFixedPoseInBodyFrame()
-    return X_BM.inverse() @ X_BD
-
-
-def make_sim_driver(
-    scenario: Scenario | str, lcm: DrakeLcmInterface | None = None, meshcat=None
-) -> Diagram:
-    """The simulated station acting as the robot's driver: arm and gripper
-    commands from LCM into the station, statuses from the station onto LCM.
-    Exports every output of the simulated station (cameras, ``body_poses``,
-    ``query_object``, ...) so a test can watch the simulated world."""
-    if not isinstance(scenario, Scenario):
-        scenario = load_scenario(scenario)
-    hw = scenario.hardware
-    a, g = scenario.arm, scenario.gripper
-    n = len(a.spec.joint_names)
-    builder = DiagramBuilder()
-    lcm = hardware_lcm(scenario, builder, lcm)
-    station = builder.AddNamedSystem("station", make_sim_station(scenario, meshcat))
-
-    # arm
-    cmd_sub = _sub(
-        builder, f"{a.name}.command_subscriber", hw.arm_command_channel, lcmt_iiwa_command, lcm
-    )
-    cmd = builder.AddNamedSystem(
-        f"{a.name}.command_receiver", IiwaCommandReceiver(n, IiwaControlMode.kPositionOnly)
-    )
-    builder.Connect(cmd_sub.get_output_port(), cmd.GetInputPort("lcmt_iiwa_command"))
-    builder.Connect(
-        station.GetOutputPort(f"{a.name}.position_measured"), cmd.GetInputPort("position_measured")
-    )
-    builder.Connect(cmd.GetOutputPort("position"), station.GetInputPort(f"{a.name}.position"))
-    status = builder.AddNamedSystem(f"{a.name}.status_sender", IiwaStatusSender(n))
-    demux = builder.AddNamedSystem(f"{a.name}.split_state", Demultiplexer([n, n]))
-    builder.Connect(station.GetOutputPort(f"{a.name}.state_estimated"), demux.get_input_port())
-    builder.Connect(cmd.GetOutputPort("position"), status.GetInputPort("position_commanded"))
-    builder.Connect(demux.get_output_port(0), status.GetInputPort("position_measured"))
-    builder.Connect(demux.get_output_port(1), status.GetInputPort("velocity_estimated"))
-    clock = builder.AddNamedSystem("clock", Clock())
-    builder.Connect(clock.get_output_port(), status.GetInputPort("time_measured"))
-    zero = builder.AddNamedSystem(f"{a.name}.zero_torque", ConstantVectorSource(np.zeros(n)))
-    builder.Connect(zero.get_output_port(), status.GetInputPort("torque_commanded"))
-    status_pub = _pub(
-        builder,
-        f"{a.name}.status_publisher",
-        hw.arm_status_channel,
-        lcmt_iiwa_status,
-        lcm,
-        hw.arm_status_period,
-    )
-    builder.Connect(status.get_output_port(), status_pub.get_input_port())
-
-    # gripper
-    wsg_sub = _sub(
-        builder,
-        f"{g.name}.command_subscriber",
-        hw.gripper_command_channel,
-        lcmt_schunk_wsg_command,
-        lcm,
-    )
-    wsg_cmd = builder.AddNamedSystem(
-        f"{g.name}.command_receiver", SchunkWsgCommandReceiver(g.opening0(), g.force())
-    )
-    builder.Connect(wsg_sub.get_output_port(), wsg_cmd.get_input_port())
-    builder.Connect(wsg_cmd.GetOutputPort("position"), station.GetInputPort(f"{g.name}.position"))
-    wsg_status = builder.AddNamedSystem(f"{g.name}.status_sender", SchunkWsgStatusSender())
-    builder.Connect(station.GetOutputPort(f"{g.name}.state_measured"), wsg_status.get_input_port(0))
-    zero_f = builder.AddNamedSystem(f"{g.name}.zero_force", ConstantVectorSource([0.0]))
-    builder.Connect(zero_f.get_output_port(), wsg_status.get_input_port(1))
-    wsg_pub = _pub(
-        builder,
-        f"{g.name}.status_publisher",
-        hw.gripper_status_channel,
-        lcmt_schunk_wsg_status,
-        lcm,
-        hw.gripper_status_period,
-    )
-    builder.Connect(wsg_status.get_output_port(), wsg_pub.get_input_port())
-
-    for i in range(station.num_output_ports()):
-        p = station.get_output_port(i)
-        builder.ExportOutput(p, p.get_name())
-    diagram = builder.Build()
-    diagram.set_name("sim_driver")
-    return diagram
+    return model_frame_pose(model, cam.depth_frame, relative_to=cam.mount_frame)

@@ -45,26 +45,32 @@ class TargetExtractionParams:
             :func:`~egrasp_drake.estimation.rgbd.extract_clouds` the clouds --
             the same code as ``egrasp estimate --rgbd``.
         prompt_box: (u0, v0, u1, v1) around the target, instead of prompt_pixel.
+        prompt_input: the target is named on the ``target_prompt`` input port (a
+            :class:`TargetPrompt`, set per trial), not here: the pick's controller
+            diagram, the same over a simulated or a hardware station.
         segmenter: a :class:`Segmenter` for the prompt modes (a MobileSAM one
             reads the ``rgb_image`` input port).
         ignore_labels: labels dropped from both clouds (e.g. the robot's own bodies).
         cluster_eps: Euclidean clustering distance threshold epsilon (m).
         min_cluster_points: clusters smaller than this are noise.
         depth_range: valid depths (m).
-        gaussian_sigma: the paper's zero-mean Gaussian on target points (m; 0: off).
+        gaussian_sigma: the paper's zero-mean Gaussian on target points (m; 0: off);
+            the default of the ``noise`` parameter (:class:`PointNoise`).
         stereo_noise: optional stereo depth model applied to the whole image first.
         environment_stride: keep every n-th pixel, each way, of the environment
             (a 848x480 view is 400k points; every 3rd is 45k, ~4 mm apart at 0.6 m);
             in the prompt modes only beyond the hand's reach of the target, within
             it every pixel (``ExtractionParams.environment_reach``).
         environment_voxel: voxel size for down-sampling the environment cloud (m; 0: off).
-        seed: seed of the noise draws (the same inputs give the same clouds).
+        seed: seed of the noise draws (the same inputs give the same clouds); the
+            default of the ``noise`` parameter.
     """
 
     intrinsics: CameraIntrinsics
     target_label: int | None = None
     prompt_pixel: tuple[int, int] | None = None
     prompt_box: tuple[int, int, int, int] | None = None
+    prompt_input: bool = False
     segmenter: Segmenter | None = None
     ignore_labels: tuple[int, ...] = ()
     cluster_eps: float = 0.01
@@ -101,13 +107,49 @@ class ExtractedClouds:
     error: str = ""
 
 
+@dataclass(frozen=True)
+class PointNoise:
+    """The per-trial noise draw of :class:`TargetExtractionSystem` (its ``noise``
+    context parameter): the paper's Gaussian ``sigma`` (m) on the target points,
+    and the ``seed`` of every noise draw of an extraction."""
+
+    sigma: float = 0.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class TargetPrompt:
+    """Which pixels are the target, on the ``target_prompt`` input port.
+
+    Either a ``mask`` (bool, the depth image's shape: the target's pixels, e.g.
+    a simulated perfect segmenter's, made from the label image by the
+    simulation app) or a ``prompt`` (:class:`Prompt`: a pixel or a box) for the
+    segmenter.  ``ignore`` (bool mask, optional): pixels dropped from both
+    clouds (the robot's own bodies).  ``what`` names the mask in messages.
+    """
+
+    mask: np.ndarray | None = None
+    prompt: Prompt | None = None
+    ignore: np.ndarray | None = None
+    what: str = "the target mask"
+
+    def __post_init__(self):
+        if (self.mask is None) == (self.prompt is None):
+            raise ValueError("a TargetPrompt needs a mask or a prompt (one of them)")
+
+
 class TargetExtractionSystem(LeafSystem):
     """Depth image and camera pose in; target and environment clouds (W) out.
 
     Input ports:
         depth_image (ImageDepth32F, metres), label_image (ImageLabel16I, optional;
         required when ``target_label`` is set), X_WC (RigidTransform), rgb_image
-        (ImageRgba8U, optional; for segmenters that look at colour).
+        (ImageRgba8U, optional; for segmenters that look at colour),
+        target_prompt (:class:`TargetPrompt`, optional: when connected it names
+        the target instead of the parameters' label, pixel or box).
+    Parameters:
+        noise (:class:`PointNoise`; default ``params.gaussian_sigma``, ``params.seed``):
+        a trial's noise, set on its context (a built diagram is reused unchanged).
     Output ports:
         target_cloud (PointCloud), environment_cloud (PointCloud), status (str:
         "" or why the target could not be extracted; the clouds are then empty).
@@ -119,10 +161,11 @@ class TargetExtractionSystem(LeafSystem):
             params.target_label is None
             and params.prompt_pixel is None
             and params.prompt_box is None
+            and not params.prompt_input
         ):
             raise ValueError(
                 "TargetExtractionParams needs target_label (with a label image) or prompt_pixel "
-                "(or prompt_box)"
+                "(or prompt_box, or prompt_input=True: the target_prompt input port)"
             )
         self.params = params
         self.segmenter = params.make_segmenter() if params.target_label is None else None
@@ -137,6 +180,12 @@ class TargetExtractionSystem(LeafSystem):
         self._rgb = self.DeclareAbstractInputPort(
             "rgb_image", AbstractValue.Make(ImageRgba8U(w, h))
         )
+        self._prompt = self.DeclareAbstractInputPort(
+            "target_prompt", AbstractValue.Make(TargetPrompt(prompt=Prompt()))
+        )
+        self._noise = self.DeclareAbstractParameter(
+            AbstractValue.Make(PointNoise(params.gaussian_sigma, params.seed))
+        )
         self._cache = self.DeclareCacheEntry(
             "extracted",
             ValueProducer(
@@ -145,7 +194,7 @@ class TargetExtractionSystem(LeafSystem):
                 ).Clone,
                 calc=self._extract,
             ),
-            {self.all_input_ports_ticket()},
+            {self.all_input_ports_ticket(), self.all_parameters_ticket()},
         )
         self.DeclareAbstractOutputPort(
             "target_cloud",
@@ -164,12 +213,45 @@ class TargetExtractionSystem(LeafSystem):
         )
 
     # -- computation --------------------------------------------------------------
-    def extract(
-        self, depth: np.ndarray, labels: np.ndarray | None, X_WC, rgb: np.ndarray | None = None
-    ) -> ExtractedClouds:
-        """The system's computation on plain arrays (also handy outside a diagram)."""
+    def params_prompt(self, labels: np.ndarray | None) -> TargetPrompt:
+        """The target named by the parameters: the ``target_label`` pixels of
+        ``labels``, or the ``prompt_pixel``/``prompt_box``; with ``labels``,
+        ``ignore_labels`` become the ignored pixels."""
         p = self.params
-        rng = np.random.default_rng(p.seed)
+        ignore = (
+            np.isin(labels, p.ignore_labels) if labels is not None and p.ignore_labels else None
+        )
+        if p.target_label is not None:
+            if labels is None:
+                raise PointCloudError("target_label is set but no label image is connected")
+            return TargetPrompt(
+                mask=labels == p.target_label, ignore=ignore, what=f"target label {p.target_label}"
+            )
+        if p.prompt_pixel is None and p.prompt_box is None:
+            raise PointCloudError(
+                "no target named: the target_prompt input is not connected and the "
+                "parameters give no target_label, prompt_pixel or prompt_box"
+            )
+        point = Prompt(point=p.prompt_pixel) if p.prompt_pixel is not None else None
+        return TargetPrompt(prompt=point or Prompt(box=p.prompt_box), ignore=ignore)
+
+    def extract(
+        self,
+        depth: np.ndarray,
+        labels: np.ndarray | None,
+        X_WC,
+        rgb: np.ndarray | None = None,
+        *,
+        prompt: TargetPrompt | None = None,
+        noise: PointNoise | None = None,
+    ) -> ExtractedClouds:
+        """The system's computation on plain arrays (also handy outside a diagram).
+
+        ``prompt`` names the target (default :meth:`params_prompt` of ``labels``);
+        ``noise`` the draw (default the parameters')."""
+        p = self.params
+        noise = noise or PointNoise(p.gaussian_sigma, p.seed)
+        rng = np.random.default_rng(noise.seed)
         depth = np.asarray(depth, dtype=np.float32)
         if depth.shape != p.intrinsics.shape:
             raise PointCloudError(
@@ -179,17 +261,18 @@ class TargetExtractionSystem(LeafSystem):
         if p.stereo_noise is not None:
             depth = p.stereo_noise.apply(depth, p.intrinsics.fx, seed=rng)
         valid = np.isfinite(depth) & (depth > 0)
-        if labels is not None and p.ignore_labels:
+        if prompt is None and labels is not None and p.ignore_labels:
             valid &= ~np.isin(labels, p.ignore_labels)
+        if prompt is not None and prompt.ignore is not None:
+            valid &= ~prompt.ignore
         T_WC = to_matrix(X_WC)
         if not valid.any():
             return ExtractedClouds(
                 np.zeros((0, 3)), np.zeros((0, 3)), "empty view: no valid depth pixels"
             )
-        if p.target_label is not None:
-            if labels is None:
-                raise PointCloudError("target_label is set but no label image is connected")
-            in_mask = valid & (labels == p.target_label)
+        prompt = prompt or self.params_prompt(labels)
+        if prompt.mask is not None:
+            in_mask = valid & prompt.mask
             target_C = (
                 backproject_depth(depth, p.intrinsics, mask=in_mask, depth_range=p.depth_range)
                 if in_mask.any()
@@ -207,7 +290,7 @@ class TargetExtractionSystem(LeafSystem):
                 return ExtractedClouds(
                     np.zeros((0, 3)),
                     env_W,
-                    f"target label {p.target_label} covers {target_W.shape[0]} valid pixels; "
+                    f"{prompt.what} covers {target_W.shape[0]} valid pixels; "
                     f"at least {p.min_cluster_points} are needed",
                 )
             # drop mask spill-over onto the background (the paper's reason for clustering)
@@ -219,12 +302,7 @@ class TargetExtractionSystem(LeafSystem):
         else:
             # real frames: the layer-1 segmenter and mask -> clouds pipeline (as `egrasp estimate --rgbd`)
             frame = RGBDFrame(rgb, np.where(valid, depth, 0.0), p.intrinsics, source="depth_image")
-            prompt = (
-                Prompt(point=p.prompt_pixel)
-                if p.prompt_pixel is not None
-                else Prompt(box=p.prompt_box)
-            )
-            seg = self.segmenter.segment(frame, prompt)
+            seg = self.segmenter.segment(frame, prompt.prompt)
             ep = p.extraction_params()
             plane = (
                 seg.plane
@@ -242,11 +320,16 @@ class TargetExtractionSystem(LeafSystem):
                 claimed=seg.claimed,
             )
             target_W, env_W = clouds.target, clouds.environment
-        if p.gaussian_sigma > 0 and target_W.shape[0]:
-            target_W = add_gaussian_noise(target_W, p.gaussian_sigma, seed=rng)
+        if noise.sigma > 0 and target_W.shape[0]:
+            target_W = add_gaussian_noise(target_W, noise.sigma, seed=rng)
         if p.environment_voxel > 0 and env_W.shape[0]:
             env_W = voxel_downsample(env_W, p.environment_voxel)
         return ExtractedClouds(target_W, env_W)
+
+    def set_noise(self, context, noise: PointNoise) -> None:
+        """Sets a trial's noise draw in this system's ``context`` (its own, or
+        found from a root context by the caller)."""
+        context.get_mutable_abstract_parameter(self._noise).set_value(noise)
 
     def _stride_mask(self, shape) -> np.ndarray:
         k = max(1, int(self.params.environment_stride))
@@ -258,11 +341,16 @@ class TargetExtractionSystem(LeafSystem):
         depth = depth_array(self._depth.Eval(context))
         labels = label_array(self._label.Eval(context)) if self._label.HasValue(context) else None
         X_WC = self._X_WC.Eval(context) if self._X_WC.HasValue(context) else RigidTransform()
-        # the label path needs no colour: skipping it saves a render of the frame
-        wants_rgb = self.params.target_label is None and self._rgb.HasValue(context)
+        prompt = self._prompt.Eval(context) if self._prompt.HasValue(context) else None
+        # a mask needs no colour: skipping it saves a render of the frame
+        by_mask = (
+            prompt.mask is not None if prompt is not None else self.params.target_label is not None
+        )
+        wants_rgb = not by_mask and self._rgb.HasValue(context)
         rgb = rgb_array(self._rgb.Eval(context))[:, :, :3] if wants_rgb else None
+        noise = context.get_abstract_parameter(self._noise).get_value()
         try:
-            result = self.extract(depth, labels, X_WC, rgb)
+            result = self.extract(depth, labels, X_WC, rgb, prompt=prompt, noise=noise)
         except PointCloudError as exc:
             result = ExtractedClouds(np.zeros((0, 3)), np.zeros((0, 3)), str(exc))
         value.set_value(result)
@@ -278,3 +366,30 @@ class TargetExtractionSystem(LeafSystem):
 
     def _calc_status(self, context, output):
         output.set_value(self._extracted(context).error)
+
+
+class LabelPrompt(LeafSystem):
+    """A simulated camera's perfect segmenter: ``label_image`` (ImageLabel16I)
+    -> ``target_prompt`` (:class:`TargetPrompt`): the mask of ``target_label``
+    (the target body's render label: ground truth, which only a simulation
+    has), with the ``ignore_labels`` pixels (the robot's own bodies) ignored."""
+
+    def __init__(self, target_label: int, ignore_labels: tuple[int, ...] = ()):
+        super().__init__()
+        self.target_label = int(target_label)
+        self.ignore_labels = tuple(int(i) for i in ignore_labels)
+        self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
+        self.DeclareAbstractOutputPort(
+            "target_prompt", lambda: AbstractValue.Make(TargetPrompt(prompt=Prompt())), self._calc
+        )
+
+    def _calc(self, context, output):
+        labels = label_array(self.get_input_port().Eval(context))
+        ignore = np.isin(labels, self.ignore_labels) if self.ignore_labels else None
+        output.set_value(
+            TargetPrompt(
+                mask=labels == self.target_label,
+                ignore=ignore,
+                what=f"target label {self.target_label}",
+            )
+        )

@@ -12,8 +12,10 @@ acceleration of 4 m/s^2) -> ``hold`` (1 s) -> ``done``; or ``failed`` with
 controller's to know (it sees no ground truth): the trial runner decides
 success or ``slip`` from the simulated object (:mod:`egrasp_drake.apps.pick`).
 
-The controller only reads ports, so the same diagram runs on the simulated
-station or on the hardware station.
+:func:`make_pick_diagram` puts the controller on a built station and wires
+only the ports the simulated and the hardware station both have, so the same
+diagram runs on either (``tests/systems/test_pick_any_station.py`` drives it
+on both); the target is named on its ``target_prompt`` input.
 """
 
 from __future__ import annotations
@@ -28,18 +30,18 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource
 from pydrake.trajectories import PiecewisePolynomial
 
-from egrasp_drake.estimation.grasp import Grasp, GraspEstimatorParams
-from egrasp_drake.estimation.methods import make_method
+from egrasp_drake.estimation.camera import CameraIntrinsics
+from egrasp_drake.estimation.grasp import Grasp
+from egrasp_drake.estimation.methods import GraspMethod
 from egrasp_drake.systems.grasp_systems import (
-    EllipsoidGraspSystem,
     GraspEstimationSystem,
     GraspOutcome,
     GraspValidatorSystem,
     LookAtPlanner,
 )
 from egrasp_drake.systems.perception import TargetExtractionParams, TargetExtractionSystem
-from egrasp_drake.systems.scenario import Scenario, load_scenario
-from egrasp_drake.systems.station import camera_intrinsics, make_station
+from egrasp_drake.systems.scenario import Scenario
+from egrasp_drake.systems.station import camera_intrinsics
 from egrasp_drake.systems.validation import GraspValidator, GraspValidatorParams, ValidationResult
 
 FAILURE_STAGES = ("perception", "estimation", "no_valid_candidate", "execution", "slip")
@@ -344,82 +346,71 @@ class PickController(LeafSystem):
 
 @dataclass
 class PickDiagram:
-    """Handles on a pick diagram's parts."""
+    """Handles on a pick diagram's parts (``station``: the simulated or the
+    hardware station it was built over)."""
 
     diagram: object
     station: object
-    plant: object
     controller: PickController
     extraction: TargetExtractionSystem
     estimator: GraspEstimationSystem
     validator: GraspValidatorSystem
     scenario: Scenario
-    target: str
     camera: str
     look_planner: LookAtPlanner | None = None
 
 
-def robot_labels(plant, scenario: Scenario) -> tuple[int, ...]:
-    """Render labels (body indices) of the arm, gripper and camera bodies."""
-    names = [scenario.arm.name, scenario.gripper.name] + [c.name for c in scenario.cameras]
-    labels = []
-    for n in names:
-        inst = plant.GetModelInstanceByName(n)
-        labels += [int(b) for b in plant.GetBodyIndices(inst)]
-    return tuple(labels)
+def station_camera_intrinsics(station, scenario: Scenario, camera: str) -> CameraIntrinsics:
+    """The intrinsics of a station's camera: its camera source's (a hardware
+    station's ``{camera}.source``), else the simulated camera's of the scenario."""
+    if station.HasSubsystemNamed(f"{camera}.source"):
+        return station.GetSubsystemByName(f"{camera}.source").intrinsics
+    return camera_intrinsics(scenario, camera)
 
 
 def make_pick_diagram(
-    scenario: Scenario | str,
+    station,
+    scenario: Scenario,
+    method: GraspMethod,
     *,
-    target: str | None = None,
-    method: str = "adaptive",
-    noise: float = 0.0,
-    seed: int = 0,
     camera: str | None = None,
-    meshcat=None,
-    estimator_params: GraspEstimatorParams | None = None,
+    intrinsics: CameraIntrinsics | None = None,
     validator_params: GraspValidatorParams | None = None,
     pick_params: PickParams | None = None,
 ) -> PickDiagram:
-    """Station + target extraction + ellipsoid grasp estimation + validator + controller.
+    """A built ``station`` (simulated, :func:`~egrasp_drake.systems.station.make_sim_station`,
+    or hardware, :func:`~egrasp_drake.systems.hardware.make_hardware_station`, of
+    ``scenario``) with the controller on it: target extraction, the grasp
+    ``method`` (an object with ``estimate(target, environment, X_WB)``, e.g.
+    :func:`~egrasp_drake.estimation.methods.make_method`'s), the validator, the
+    look planner (wrist camera) and :class:`PickController`.
 
-    ``target`` names the object to pick (default the scenario's first);
-    ``method`` the estimator mode; ``noise`` the paper's Gaussian sigma on the
-    target points (m); ``seed`` the seed of that noise.
+    Only the ports both stations have are wired: ``{camera}.depth_image``,
+    ``{camera}.X_WC``, ``{arm}.position_measured``, ``{gripper}.state_measured``
+    in, ``{arm}.position``, ``{gripper}.position`` out.  The diagram exports the
+    input ``target_prompt`` (a :class:`~egrasp_drake.systems.perception.TargetPrompt`:
+    which pixels are the target; a simulation fills it from the label image,
+    a robot from a pixel or box), the output ``status`` (:class:`PickStatus`),
+    and every other station port under its own name (``body_poses`` and the label
+    images of a simulated station, a hardware camera source's inputs), so the
+    caller can wire what only its station has.  Nothing in it knows the target's
+    true pose or label: judging the outcome is the caller's.
+
+    ``camera`` (default the scenario's first) is the one perceived with;
+    ``intrinsics`` (default :func:`station_camera_intrinsics`) its pinhole model.
     """
-    if not isinstance(scenario, Scenario):
-        scenario = load_scenario(scenario)
     if not scenario.cameras:
         raise ValueError(f"{scenario.source}: a pick needs a camera")
     cam = scenario.camera(camera) if camera else scenario.cameras[0]
-    target = target or (scenario.objects[0].name if scenario.objects else None)
-    if target is None:
-        raise ValueError(f"{scenario.source}: no objects to pick")
     builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", make_station(scenario, meshcat=meshcat))
-    plant = station.GetSubsystemByName("plant")
-    target_instance = plant.GetModelInstanceByName(target)
-    (target_body,) = plant.GetBodyIndices(target_instance)
-    K = camera_intrinsics(scenario, cam.name)
+    station = builder.AddNamedSystem("station", station)
+    K = intrinsics or station_camera_intrinsics(station, scenario, cam.name)
+    # the target and the noise are per trial: the target_prompt input, the noise parameter
     extraction = builder.AddNamedSystem(
-        "target_extraction",
-        TargetExtractionSystem(
-            TargetExtractionParams(
-                K,
-                target_label=int(target_body),
-                ignore_labels=robot_labels(plant, scenario),
-                gaussian_sigma=noise,
-                seed=seed,
-            )
-        ),
+        "target_extraction", TargetExtractionSystem(TargetExtractionParams(K, prompt_input=True))
     )
     gripper_spec = scenario.gripper.spec.spec
-    if estimator_params is not None:
-        estimator = EllipsoidGraspSystem(estimator_params)
-    else:
-        estimator = GraspEstimationSystem(make_method(method, gripper_spec))
-    estimator = builder.AddNamedSystem("grasp_estimator", estimator)
+    estimator = builder.AddNamedSystem("grasp_estimator", GraspEstimationSystem(method))
     a = scenario.arm
     X_WB = a.base_pose.GetDeterministicValue()
     wrist = cam.pose.GetDeterministicValue() if cam.mode == "wrist" else None
@@ -454,9 +445,6 @@ def make_pick_diagram(
     c, g = cam.name, scenario.gripper.name
     builder.Connect(
         station.GetOutputPort(f"{c}.depth_image"), extraction.GetInputPort("depth_image")
-    )
-    builder.Connect(
-        station.GetOutputPort(f"{c}.label_image"), extraction.GetInputPort("label_image")
     )
     builder.Connect(station.GetOutputPort(f"{c}.X_WC"), extraction.GetInputPort("X_WC"))
     builder.Connect(
@@ -504,21 +492,19 @@ def make_pick_diagram(
     builder.Connect(
         controller.GetOutputPort("gripper.position"), station.GetInputPort(f"{g}.position")
     )
+    builder.ExportInput(extraction.GetInputPort("target_prompt"), "target_prompt")
     builder.ExportOutput(controller.GetOutputPort("status"), "status")
-    builder.ExportOutput(station.GetOutputPort("body_poses"), "body_poses")
-    builder.ExportOutput(station.GetOutputPort(f"{c}.rgb_image"), "rgb_image")
+    # the station's other ports, for what only the caller's station has (see above)
+    wired = {f"{a.name}.position", f"{g}.position"}
+    for i in range(station.num_input_ports()):
+        port = station.get_input_port(i)
+        if port.get_name() not in wired:
+            builder.ExportInput(port, port.get_name())
+    for i in range(station.num_output_ports()):
+        port = station.get_output_port(i)
+        builder.ExportOutput(port, port.get_name())
     diagram = builder.Build()
     diagram.set_name("pick")
     return PickDiagram(
-        diagram,
-        station,
-        plant,
-        controller,
-        extraction,
-        estimator,
-        validator,
-        scenario,
-        target,
-        cam.name,
-        looker,
+        diagram, station, controller, extraction, estimator, validator, scenario, cam.name, looker
     )

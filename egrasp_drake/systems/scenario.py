@@ -45,6 +45,7 @@ from egrasp_drake.estimation.validation import (
     MAX_COORDINATE,
 )  # m: any pose's translation, any distance
 from egrasp_drake.systems import models as M
+from egrasp_drake.systems.robot_plant import model_frame_pose
 from egrasp_drake.yaml_io import YamlError, brief, compose_yaml
 
 __all__ = [
@@ -730,13 +731,8 @@ def _X(t: Transform) -> RigidTransform:
 @functools.cache
 def _surface_in_model(model: str) -> RigidTransform:
     """X_(model frame)(surface frame) of a support model, from its SDF."""
-    from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import MultibodyPlant
-
-    plant = MultibodyPlant(0.0)
-    inst = M.add_model(Parser(plant), model)
     # The support's single link sits at its model frame (the station welds the link there).
-    return plant.GetFrameByName(M.ENVIRONMENT[model].surface_frame, inst).GetFixedPoseInBodyFrame()
+    return model_frame_pose(model, M.ENVIRONMENT[model].surface_frame)
 
 
 #: Usable half extents (x, y) of each support's area, in its model frame

@@ -50,6 +50,7 @@ from pydrake.systems.sensors import ApplyCameraConfig, CameraConfig, ImageDepth3
 
 from egrasp_drake.estimation.camera import CameraIntrinsics
 from egrasp_drake.systems import models as M
+from egrasp_drake.systems.robot_plant import RobotCamera, add_robot_models
 from egrasp_drake.systems.scenario import (
     CameraMountConfig,
     Scenario,
@@ -67,6 +68,7 @@ __all__ = [
     "camera_intrinsics",
     "make_sim_station",
     "make_station",
+    "robot_labels",
     "set_object_poses",
     "station_port_sizes",
     "SIM_ONLY_PORTS",
@@ -232,12 +234,21 @@ def add_station_models(
     its grip force, the camera bodies, the supports, and the objects at
     :func:`sample_placements` (``scenario.random_seed``) as default poses."""
     parser = Parser(plant)
-    M.add_egrasp_models_package(parser)
     a, g = scenario.arm, scenario.gripper
-    arm = M.add_model(parser, a.model, model_name=a.name)
-    plant.WeldFrames(
-        plant.world_frame(), plant.GetFrameByName(a.spec.base_frame, arm), _X(a.base_pose)
+    robot = add_robot_models(
+        plant,
+        a.model,
+        g.model,
+        _X(a.base_pose),
+        [
+            RobotCamera(cam.model, _X(cam.pose), wrist=cam.mode == "wrist", name=cam.name)
+            for cam in (scenario.cameras if cameras else ())
+        ],
+        arm_name=a.name,
+        gripper_name=g.name,
+        parser=parser,
     )
+    arm, gripper, cams = robot.arm, robot.gripper, robot.cameras
     kp, kd = a.gains()
     for k, joint in enumerate(
         a.spec.joint_names
@@ -246,20 +257,9 @@ def add_station_models(
         plant.get_mutable_joint_actuator(index).set_controller_gains(
             PdControllerGains(p=float(kp[k]), d=float(kd[k]))
         )
-    flange = plant.GetFrameByName(a.spec.flange_frame, arm)
-    gripper = M.add_model(parser, g.model, model_name=g.name)
-    plant.WeldFrames(flange, plant.GetFrameByName(g.spec.mount_frame, gripper))
     for joint in g.spec.finger_joints:
         index = plant.GetJointActuatorByName(joint, gripper).index()
         plant.get_mutable_joint_actuator(index).set_effort_limit(g.force())
-    cams = {}
-    for cam in scenario.cameras if cameras else ():
-        inst = M.add_model(parser, cam.model, model_name=cam.name)
-        parent = flange if cam.mode == "wrist" else plant.world_frame()
-        plant.WeldFrames(
-            parent, plant.GetFrameByName(M.CAMERAS[cam.model].mount_frame, inst), _X(cam.pose)
-        )
-        cams[cam.name] = inst
     sups = {}
     for s in scenario.supports if supports else ():
         inst = M.add_model(parser, s.model, model_name=s.name)
@@ -439,6 +439,17 @@ def set_object_poses(station: Diagram, context, poses: dict) -> None:
         inst = plant.GetModelInstanceByName(name)
         (body_index,) = plant.GetBodyIndices(inst)
         plant.SetFreeBodyPose(pc, plant.get_body(body_index), X)
+
+
+def robot_labels(plant: MultibodyPlant, scenario: Scenario) -> tuple[int, ...]:
+    """Render labels (body indices) of the arm, gripper and camera bodies of a
+    simulated station's ``plant``."""
+    names = [scenario.arm.name, scenario.gripper.name] + [c.name for c in scenario.cameras]
+    labels = []
+    for n in names:
+        inst = plant.GetModelInstanceByName(n)
+        labels += [int(b) for b in plant.GetBodyIndices(inst)]
+    return tuple(labels)
 
 
 def station_port_sizes(station: Diagram) -> dict[str, tuple[str, int | str]]:

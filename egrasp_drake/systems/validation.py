@@ -39,7 +39,6 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.solvers import SnoptSolver, SolverOptions
 from pydrake.systems.framework import DiagramBuilder
@@ -49,6 +48,7 @@ from egrasp_drake.estimation.errors import PointCloudError
 from egrasp_drake.estimation.grasp import Grasp
 from egrasp_drake.estimation.hand import HandModel, Surroundings
 from egrasp_drake.systems import models as M
+from egrasp_drake.systems.robot_plant import RobotCamera, add_robot_models
 
 #: How far (m) :meth:`GraspValidator.look_at` puts the wrist camera from what it looks at.
 LOOK_DISTANCE = (0.45, 0.60)
@@ -150,12 +150,7 @@ class GraspValidator:
         wrist_camera: RigidTransform | None = None,
         params: GraspValidatorParams | None = None,
     ):
-        if arm not in M.ARMS:
-            raise ValueError(f"unknown arm {arm!r}; known: {sorted(M.ARMS)}")
-        if gripper not in M.GRIPPERS:
-            raise ValueError(f"unknown gripper {gripper!r}; known: {sorted(M.GRIPPERS)}")
         self.params = params or GraspValidatorParams()
-        self.arm_model, self.gripper_model = M.ARMS[arm], M.GRIPPERS[gripper]
         X_WB = (
             X_WB
             if isinstance(X_WB, RigidTransform)
@@ -165,20 +160,16 @@ class GraspValidator:
 
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
-        parser = Parser(plant)
-        self.arm = M.add_model(parser, arm)
-        self.hand = M.add_model(parser, gripper)
-        plant.WeldFrames(
-            plant.world_frame(), plant.GetFrameByName(self.arm_model.base_frame, self.arm), X_WB
+        robot = add_robot_models(
+            plant,
+            arm,
+            gripper,
+            X_WB,
+            [] if wrist_camera is None else [RobotCamera("d455", wrist_camera)],
         )
-        flange = plant.GetFrameByName(self.arm_model.flange_frame, self.arm)
-        plant.WeldFrames(flange, plant.GetFrameByName(self.gripper_model.mount_frame, self.hand))
-        self.camera = None
-        if wrist_camera is not None:
-            self.camera = M.add_model(parser, "d455")
-            plant.WeldFrames(
-                flange, plant.GetFrameByName(M.D455.mount_frame, self.camera), wrist_camera
-            )
+        self.arm, self.hand = robot.arm, robot.gripper
+        self.camera = robot.cameras.get("d455")
+        self.arm_model, self.gripper_model = M.ARMS[arm], M.GRIPPERS[gripper]
         plant.Finalize()
         self.plant, self.scene_graph = plant, scene_graph
         self.diagram = builder.Build()

@@ -81,14 +81,14 @@ def test_the_demo_picture_has_the_view_and_the_target_enlarged(demo_run):
 # -- one success criterion -----------------------------------------------------------------
 def test_one_success_criterion_for_the_demo_the_tests_and_the_grids():
     from egrasp_drake.apps.demo import run_demo
-    from egrasp_drake.apps.pick import SUCCESS_HEIGHT, default_pick_params, run_pick
+    from egrasp_drake.apps.pick import SUCCESS_HEIGHT, PickOptions, default_pick_params
 
     assert (
         success.SUCCESS_HEIGHT == 0.20 and success.LIFT_HEIGHT == 0.22
     )  # the paper's "lifted over 20 cm"
     assert SUCCESS_HEIGHT == success.SUCCESS_HEIGHT
-    for f in (run_pick, run_demo):
-        assert inspect.signature(f).parameters["success_height"].default == success.SUCCESS_HEIGHT
+    assert inspect.signature(run_demo).parameters["success_height"].default == SUCCESS_HEIGHT
+    assert PickOptions().success_height == success.SUCCESS_HEIGHT  # run_pick's default options
     p = default_pick_params()
     assert (p.lift_height, p.lift_peak_acceleration, p.hold_time) == (
         success.LIFT_HEIGHT,
@@ -126,9 +126,9 @@ def _demo_help() -> str:
 def test_the_pick_lifts_far_enough_for_the_criterion_and_judges_by_it():
     # by default the arm lifts 0.22 m, so a held can ends over 0.20 m up (with the old 0.20 m lift it
     # ended 0.197 m up, under the paper's 20 cm); the height asked for is the one judged
-    from egrasp_drake.apps.pick import run_pick
+    from egrasp_drake.apps.pick import PickOptions, TrialSetup, run_pick
 
-    r = run_pick("tabletop", "can", seed=0, success_height=0.30)
+    r = run_pick("tabletop", "can", TrialSetup(seed=0), PickOptions(success_height=0.30))
     assert r.outcome == "execution" and "needs 0.3 m" in r.reason
     assert success.SUCCESS_HEIGHT <= r.lifted_height < success.LIFT_HEIGHT + 0.01
 

@@ -6,30 +6,26 @@ changes; a grid without the key keeps its own)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from egrasp_drake.apps.bench import runner
 from egrasp_drake.apps.bench.grid import GridError, load_grid
-from egrasp_drake.apps.pick import run_pick
+from egrasp_drake.apps.pick import PickOptions, run_pick
 
 
 def _trial(grid_name: str, cell: int, index: int = 0):
     grid = load_grid(grid_name)
     settings = runner.TrialSettings.from_grid(grid)
     trial = grid.trial("adaptive", *grid.cells()[cell], index)
-    pp, vp = runner.pick_params(settings)
+    setup, options = runner.trial_pick(trial, settings)
     return settings, dict(
         scenario=runner.trial_scenario(settings, trial),
         obj=None,
-        noise=trial.noise,
-        seed=trial.noise_seed,
-        method="adaptive",
-        placement_seed=trial.placement_seed,
-        pick_params=pp,
-        validator_params=vp,
-        success_height=settings.success_height,
-        look_at=True,
+        trial=setup,
+        options=dataclasses.replace(options, look_at=True, free_space="simulated"),
     )
 
 
@@ -55,7 +51,8 @@ def test_a_kinematic_approach_skips_the_free_space_and_picks_alike():
     cache: dict = {}
     ref_steps, kin_steps = _Steps(), _Steps()
     ref = run_pick(**kw, cache=cache, monitor=ref_steps)
-    kin = run_pick(**kw, cache=cache, monitor=kin_steps, free_space="kinematic")
+    kw["options"] = dataclasses.replace(kw["options"], free_space="kinematic")
+    kin = run_pick(**kw, cache=cache, monitor=kin_steps)
     assert ref.outcome == kin.outcome == "success"
     assert abs(ref.lifted_height - kin.lifted_height) < 0.005
     # (kinematic: the steps to the next controller update on either side of the jump, 0.03 + 0.02 s at most)
@@ -72,7 +69,7 @@ def test_free_space_is_checked_and_kept_out_of_the_reference_fingerprint(tmp_pat
     with pytest.raises(
         ValueError, match="free_space must be one of simulated, kinematic, got 'teleport'"
     ):
-        run_pick(**kw, free_space="teleport")
+        run_pick(**kw, options=PickOptions(free_space="teleport"))
     ref = load_grid("paper_table1")
     kin = load_grid("paper_table1_kinematic")
     assert ref.free_space == "simulated" and kin.free_space == "kinematic"

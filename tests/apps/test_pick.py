@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from egrasp_drake.apps.cli import main
-from egrasp_drake.apps.pick import SUCCESS_HEIGHT, run_pick
+from egrasp_drake.apps.pick import SUCCESS_HEIGHT, PickOptions, TrialSetup, run_pick
 from egrasp_drake.systems.pick import PickParams
 from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.validation import LOOK_DISTANCE
@@ -36,13 +36,13 @@ def assert_picked(r):
 
 @pytest.mark.parametrize("obj,seed", [("can", 0), ("box", 1)])
 def test_full_pick_succeeds(obj, seed):
-    assert_picked(run_pick("tabletop", obj, noise=0.005, seed=seed))
+    assert_picked(run_pick("tabletop", obj, TrialSetup(0.005, seed)))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("obj", ["can", "box", "apple", "pen"])
 def test_four_of_five_seeds_succeed(obj):
-    results = [run_pick("tabletop", obj, noise=0.005, seed=s) for s in range(5)]
+    results = [run_pick("tabletop", obj, TrialSetup(0.005, s)) for s in range(5)]
     ok = [r.outcome == "success" for r in results]
     assert sum(ok) >= 4, [(r.seed, r.outcome, r.reason) for r in results]
 
@@ -73,7 +73,7 @@ supports:
 
 
 def test_unreachable_target_two_metres_away():
-    r = run_pick(_far_table_scenario(), "can", seed=0, camera="overview")
+    r = run_pick(_far_table_scenario(), "can", TrialSetup(seed=0), PickOptions(camera="overview"))
     assert r.outcome == "no_valid_candidate", (r.outcome, r.reason)
     assert "out of reach" in r.reason and r.distance > 1.9
     assert r.lifted_height < 0.01
@@ -83,7 +83,7 @@ def test_target_wider_than_the_gripper_is_held_by_a_part():
     # a 100 mm roll of tape lying flat is too wide across for the 85 mm stroke; its
     # 12 mm wall is not: the estimator's part search closes the pads across the wall
     # (one finger in the hole) and the simulated pick lifts it
-    r = run_pick("tabletop", "tape", seed=0)
+    r = run_pick("tabletop", "tape", TrialSetup(seed=0))
     assert r.outcome == "success", (r.outcome, r.reason)
     axis = r.X_WO_start[:2, 3]
     radial = np.linalg.norm(r.X_WG[:2, 3] - axis)
@@ -97,7 +97,7 @@ def test_empty_view():
     config.z_far = 0.2  # nothing within 20 cm: every depth pixel is out of range
     config.clipping_far = 0.25
     s = dataclasses.replace(s, cameras=[dataclasses.replace(cam, config=config)])
-    r = run_pick(s, "can", seed=0)
+    r = run_pick(s, "can", TrialSetup(seed=0))
     assert r.outcome == "perception", (r.outcome, r.reason)
     assert "target label" in r.reason or "empty view" in r.reason
 
@@ -147,20 +147,23 @@ def test_look_at_observes_a_farther_bin_then_looks_again_at_the_target():
             )
         ],
     )
-    first: dict = {}
-    run_pick(
-        far, "can", seed=1, look_at=True, keep=first, pick_params=PickParams(second_look=False)
-    )
+    first = run_pick(
+        far,
+        "can",
+        TrialSetup(seed=1),
+        PickOptions(look_at=True, pick_params=PickParams(second_look=False)),
+        details=True,
+    ).details.observation
     # the first look: the optical axis passes near the middle of the bin (1.1 m, bearing 0, table top)
-    assert _axis_miss(first["X_WC"], [1.1, 0.0, 0.0]) < 0.06
-    keep: dict = {}
-    r = run_pick(far, "can", seed=1, look_at=True, keep=keep)
+    assert _axis_miss(first.X_WC, [1.1, 0.0, 0.0]) < 0.06
+    r = run_pick(far, "can", TrialSetup(seed=1), PickOptions(look_at=True), details=True)
     assert r.outcome == "success", (r.outcome, r.reason)
-    assert keep["status"].looks == 2
+    keep = r.details.observation
+    assert r.details.status.looks == 2
     # the second look: the can's centre within a few cm of the axis, and closer than the first
     p_WO = r.X_WO_start[:3, 3]
-    assert _axis_miss(keep["X_WC"], p_WO) < 0.04
-    d1 = np.linalg.norm(p_WO - first["X_WC"].translation())
-    d2 = np.linalg.norm(p_WO - keep["X_WC"].translation())
+    assert _axis_miss(keep.X_WC, p_WO) < 0.04
+    d1 = np.linalg.norm(p_WO - first.X_WC.translation())
+    d2 = np.linalg.norm(p_WO - keep.X_WC.translation())
     assert d1 > LOOK_DISTANCE[1]  # why it looked again: the first view was too far
     assert d2 < d1 and d2 <= LOOK_DISTANCE[1] + 0.05

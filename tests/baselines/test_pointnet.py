@@ -223,7 +223,7 @@ def test_one_labelling_trial_and_picks_with_both_baselines():
     """The labelling trial (a full simulated pick of one drawn candidate) and the
     pick with each baseline by name."""
     from egrasp_drake.apps.cmd_train_pointnet import label_trial
-    from egrasp_drake.apps.pick import run_pick
+    from egrasp_drake.apps.pick import PickOptions, TrialSetup, run_pick
 
     res = label_trial(
         {"object": "apple", "seed": 1001, "noise": 0.005, "scenario": "tabletop", "num_points": 32}
@@ -232,7 +232,7 @@ def test_one_labelling_trial_and_picks_with_both_baselines():
     assert res["label"] in (-1, 0, 1) and res["meta"]["outcome"] != "error", res["meta"]
     assert (res["label"] == 1) == (res["meta"]["outcome"] == "success")
     for method in ("antipodal", "pointnet"):
-        r = run_pick("tabletop", "can", seed=0, method=method)
+        r = run_pick("tabletop", "can", TrialSetup(seed=0), PickOptions(method=method))
         assert r.method == method and r.outcome not in ("estimation", "error"), (
             method,
             r.outcome,

@@ -16,8 +16,8 @@ from egrasp_drake.systems.camera_sources import (
     ReplayCameraSource,
     load_rgbd_frame,
 )
-from egrasp_drake.systems.hardware import make_sim_driver
 from egrasp_drake.systems.scenario import load_scenario
+from egrasp_drake.systems.sim_driver import make_sim_driver
 from egrasp_drake.systems.station import SIM_ONLY_PORTS, make_station, station_port_sizes
 from tests.systems.conftest import REAL_RGBD, SIM, needs_real_rgbd, write_fake_frames
 

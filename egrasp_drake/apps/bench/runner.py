@@ -159,6 +159,21 @@ def pick_params(settings: TrialSettings):
     )
 
 
+def trial_pick(trial: Trial, settings: TrialSettings):
+    """``run_pick``'s ``(TrialSetup, PickOptions)`` for a trial of a grid with ``settings``."""
+    from egrasp_drake.apps.pick import PickOptions, TrialSetup
+
+    pp, vp = pick_params(settings)
+    return TrialSetup(trial.noise, trial.noise_seed, trial.placement_seed), PickOptions(
+        method=trial.method,
+        pick_params=pp,
+        validator_params=vp,
+        success_height=settings.success_height,
+        look_at=settings.observe == "look_at",
+        free_space=settings.free_space,
+    )
+
+
 def trial_json(trial: Trial, settings: TrialSettings) -> str:
     """Everything needed to re-run the trial (``egrasp demo --replay``)."""
     return json.dumps(
@@ -190,21 +205,8 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
     }
     try:
         scenario = trial_scenario(settings, trial)
-        pp, vp = pick_params(settings)
-        r = run_pick(
-            scenario,
-            None,
-            noise=trial.noise,
-            seed=trial.noise_seed,
-            method=trial.method,
-            placement_seed=trial.placement_seed,
-            pick_params=pp,
-            validator_params=vp,
-            success_height=settings.success_height,
-            cache=_DIAGRAMS if reuse else None,
-            look_at=settings.observe == "look_at",
-            free_space=settings.free_space,
-        )
+        setup, options = trial_pick(trial, settings)
+        r = run_pick(scenario, None, setup, options, cache=_DIAGRAMS if reuse else None)
     except (
         Exception
     ) as exc:  # a bug or a broken scene: stored, counted as a failure, shown in the report
