@@ -137,6 +137,14 @@ class TargetPrompt:
         if (self.mask is None) == (self.prompt is None):
             raise ValueError("a TargetPrompt needs a mask or a prompt (one of them)")
 
+    @classmethod
+    def from_labels(
+        cls, labels: np.ndarray, target_label: int, ignore_labels: tuple[int, ...] = ()
+    ) -> TargetPrompt:
+        """The ``target_label`` pixels of a label image, the ``ignore_labels`` ignored."""
+        ignore = np.isin(labels, ignore_labels) if ignore_labels else None
+        return cls(mask=labels == target_label, ignore=ignore, what=f"target label {target_label}")
+
 
 class TargetExtractionSystem(LeafSystem):
     """Depth image and camera pose in; target and environment clouds (W) out.
@@ -218,15 +226,13 @@ class TargetExtractionSystem(LeafSystem):
         ``labels``, or the ``prompt_pixel``/``prompt_box``; with ``labels``,
         ``ignore_labels`` become the ignored pixels."""
         p = self.params
-        ignore = (
-            np.isin(labels, p.ignore_labels) if labels is not None and p.ignore_labels else None
-        )
         if p.target_label is not None:
             if labels is None:
                 raise PointCloudError("target_label is set but no label image is connected")
-            return TargetPrompt(
-                mask=labels == p.target_label, ignore=ignore, what=f"target label {p.target_label}"
-            )
+            return TargetPrompt.from_labels(labels, p.target_label, p.ignore_labels)
+        ignore = (
+            np.isin(labels, p.ignore_labels) if labels is not None and p.ignore_labels else None
+        )
         if p.prompt_pixel is None and p.prompt_box is None:
             raise PointCloudError(
                 "no target named: the target_prompt input is not connected and the "
@@ -385,11 +391,4 @@ class LabelPrompt(LeafSystem):
 
     def _calc(self, context, output):
         labels = label_array(self.get_input_port().Eval(context))
-        ignore = np.isin(labels, self.ignore_labels) if self.ignore_labels else None
-        output.set_value(
-            TargetPrompt(
-                mask=labels == self.target_label,
-                ignore=ignore,
-                what=f"target label {self.target_label}",
-            )
-        )
+        output.set_value(TargetPrompt.from_labels(labels, self.target_label, self.ignore_labels))

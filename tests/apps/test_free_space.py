@@ -13,7 +13,7 @@ import pytest
 
 from egrasp_drake.apps.bench import runner
 from egrasp_drake.apps.bench.grid import GridError, load_grid
-from egrasp_drake.apps.pick import PickOptions, run_pick
+from egrasp_drake.apps.pick import run_pick
 
 
 def _trial(grid_name: str, cell: int, index: int = 0):
@@ -69,7 +69,13 @@ def test_free_space_is_checked_and_kept_out_of_the_reference_fingerprint(tmp_pat
     with pytest.raises(
         ValueError, match="free_space must be one of simulated, kinematic, got 'teleport'"
     ):
-        run_pick(**kw, options=PickOptions(free_space="teleport"))
+        # (the options refuse it, before any diagram is built)
+        run_pick(
+            kw["scenario"],
+            None,
+            kw["trial"],
+            dataclasses.replace(kw["options"], free_space="teleport"),
+        )
     ref = load_grid("paper_table1")
     kin = load_grid("paper_table1_kinematic")
     assert ref.free_space == "simulated" and kin.free_space == "kinematic"

@@ -20,7 +20,12 @@ from egrasp_drake.systems.drake_values import (
     to_point_cloud,
 )
 from egrasp_drake.systems.grasp_systems import EllipsoidGraspSystem, GraspOutcome
-from egrasp_drake.systems.perception import TargetExtractionParams, TargetExtractionSystem
+from egrasp_drake.systems.perception import (
+    LabelPrompt,
+    PointNoise,
+    TargetExtractionParams,
+    TargetExtractionSystem,
+)
 from tests.estimation.scenes import tabletop
 
 K = CameraIntrinsics.from_fov(160, 120, 87.0, 58.0)
@@ -125,6 +130,40 @@ def test_gaussian_noise_on_target_points_is_seeded():
     np.testing.assert_array_equal(ta, tb)
     # sigma within 15 % (about 1000 points per axis)
     assert 0.0085 < np.std(ta[:, 2]) < 0.0115
+
+
+def test_a_target_prompt_port_names_the_target_and_the_noise_is_a_context_parameter():
+    # the pick diagram's extraction: the target on the target_prompt input (here the label
+    # image's mask, as the simulation app makes it), the noise a parameter of each context
+    depth, labels, top = box_on_table_images()
+    by_label = TargetExtractionSystem(
+        TargetExtractionParams(K, target_label=BOX_LABEL, gaussian_sigma=0.01, seed=3)
+    )
+    by_prompt = TargetExtractionSystem(TargetExtractionParams(K, prompt_input=True))
+    assert by_prompt.num_numeric_parameter_groups() == 0  # (the noise is an abstract one)
+    ctx = extraction_context(by_prompt, depth)
+    prompt = LabelPrompt(BOX_LABEL).get_output_port()
+    prompt_ctx = prompt.get_system().CreateDefaultContext()
+    prompt.get_system().get_input_port().FixValue(prompt_ctx, label_image(labels))
+    by_prompt.GetInputPort("target_prompt").FixValue(ctx, prompt.Eval(prompt_ctx))
+    clean = from_point_cloud(by_prompt.GetOutputPort("target_cloud").Eval(ctx))
+    assert clean.shape[0] == top.sum()
+    np.testing.assert_allclose(clean[:, 2], 0.05, atol=1e-6)  # no noise by default
+    by_prompt.set_noise(ctx, PointNoise(0.01, 3))
+    noisy = from_point_cloud(by_prompt.GetOutputPort("target_cloud").Eval(ctx))
+    expect = from_point_cloud(
+        by_label.GetOutputPort("target_cloud").Eval(extraction_context(by_label, depth, labels))
+    )
+    np.testing.assert_array_equal(noisy, expect)  # the same draw as the parameters' noise
+    # a fresh context of the same system is untouched by the first one's trial
+    fresh = extraction_context(by_prompt, depth)
+    by_prompt.GetInputPort("target_prompt").FixValue(fresh, prompt.Eval(prompt_ctx))
+    np.testing.assert_array_equal(
+        from_point_cloud(by_prompt.GetOutputPort("target_cloud").Eval(fresh)), clean
+    )
+    # without a prompt on the port, it says the target is not named
+    unnamed = extraction_context(by_prompt, depth)
+    assert "no target named" in by_prompt.GetOutputPort("status").Eval(unnamed)
 
 
 def f32(x):

@@ -176,3 +176,17 @@ def test_missing_camera_source_is_a_clear_error(hw_scenario):
         CameraSourceError, match=r"camera 'camera' has no source: add hardware\.cameras\.camera"
     ):
         make_station(hw_scenario, hardware=True)
+
+
+def test_the_hardware_station_does_not_import_the_simulated_one():
+    # station.py builds the hardware station on request (make_station(hardware=True)); the
+    # simulated driver, which needs both, lives in sim_driver.py: no station <-> hardware cycle
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, egrasp_drake.systems.hardware\n"
+        "print('egrasp_drake.systems.station' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False", out.stderr
