@@ -19,16 +19,17 @@ approach, +x_G the closing axis)."""),
 import matplotlib.pyplot as plt
 
 from egrasp_drake import GraspEstimator, GraspEstimatorParams, fit_ellipsoid
-from egrasp_drake.systems.pick import make_pick_diagram
-from egrasp_drake.systems.scenario import load_scenario, sample_placements
-from egrasp_drake.systems.station import set_object_poses
+from egrasp_drake.apps.pick import TrialSetup, make_simulated_pick, set_trial
+from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.drake_values import rgb_array, depth_array, label_array
 
 # sim/tabletop.yaml: UR10-class arm, Robotiq 2F-85, wrist D455, a can
 scenario = load_scenario("tabletop")
-pick = make_pick_diagram(scenario, noise=0.005, seed=0)
+# the station, the pick diagram on it, the can's prompt from the labels
+pick = make_simulated_pick(scenario)
 context = pick.diagram.CreateDefaultContext()
-set_object_poses(pick.station, context, sample_placements(scenario, seed=0))
+# the trial's noise and placement
+set_trial(pick, context, scenario, TrialSetup(noise=0.005, seed=0), look_at=False)
 ports = range(pick.station.num_output_ports())
 print([pick.station.get_output_port(i).get_name() for i in ports])"""),
     new_markdown_cell("## What the wrist camera sees"),
@@ -83,15 +84,15 @@ print("joint targets (rad): pregrasp", np.round(result.q_pregrasp, 2),
         "(`egrasp_drake/apps/success.py`)."
     ),
     new_code_cell("""from egrasp_drake.apps.pick import run_pick
-keep = {}
-trial = run_pick("tabletop", "can", noise=0.005, seed=0, keep=keep)
+trial = run_pick("tabletop", "can", TrialSetup(noise=0.005, seed=0), details=True)
 print(trial.outcome, f"lifted {trial.lifted_height:.3f} m",
       {k: round(v, 3) for k, v in trial.timings.items()})
 from egrasp_drake.apps.visualize import demo_figure
 
-demo_figure(keep["camera_rgb"], keep["intrinsics"], keep["X_WC"].GetAsMatrix4(),
-            keep["status"].grasp, keep["target_cloud"], title=f"{trial.object}: {trial.outcome}",
-            near_mask=keep["camera_depth"] == 0)"""),
+seen = trial.details.observation
+demo_figure(seen.camera_rgb, seen.intrinsics, seen.X_WC.GetAsMatrix4(),
+            trial.details.status.grasp, seen.target_cloud, title=f"{trial.object}: {trial.outcome}",
+            near_mask=seen.camera_depth == 0)"""),
 ]
 nb = new_notebook(
     cells=cells,

@@ -16,8 +16,8 @@ from egrasp_drake.systems.camera_sources import (
     ReplayCameraSource,
     load_rgbd_frame,
 )
-from egrasp_drake.systems.hardware import make_sim_driver
 from egrasp_drake.systems.scenario import load_scenario
+from egrasp_drake.systems.sim_driver import make_sim_driver
 from egrasp_drake.systems.station import SIM_ONLY_PORTS, make_station, station_port_sizes
 from tests.systems.conftest import REAL_RGBD, SIM, needs_real_rgbd, write_fake_frames
 
@@ -176,3 +176,17 @@ def test_missing_camera_source_is_a_clear_error(hw_scenario):
         CameraSourceError, match=r"camera 'camera' has no source: add hardware\.cameras\.camera"
     ):
         make_station(hw_scenario, hardware=True)
+
+
+def test_the_hardware_station_does_not_import_the_simulated_one():
+    # station.py builds the hardware station on request (make_station(hardware=True)); the
+    # simulated driver, which needs both, lives in sim_driver.py: no station <-> hardware cycle
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, egrasp_drake.systems.hardware\n"
+        "print('egrasp_drake.systems.station' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False", out.stderr
