@@ -31,7 +31,7 @@ Pieces (all here, torch only in this module):
 * :class:`PointNetGraspMethod` / :func:`make_pointnet` -- the grasp method.
 
 Labels come from full simulated picks (``egrasp train-pointnet``, in
-``egrasp_drake.apps.cmd_train_pointnet``): each trial executes one sampled
+``egrasp_drake.apps.pointnet_labels``): each trial executes one sampled
 candidate and its outcome is the label.
 """
 

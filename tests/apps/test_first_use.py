@@ -16,7 +16,7 @@ import pytest
 from egrasp_drake.apps import success
 from egrasp_drake.apps.bench.grid import Grid, load_grid
 from egrasp_drake.apps.cli import main
-from egrasp_drake.apps.cmd_report import trial_key, trial_lines
+from egrasp_drake.apps.bench.store import trial_key, trial_lines
 from tests.apps.test_cli import _env
 
 REPO = Path(__file__).resolve().parents[2]

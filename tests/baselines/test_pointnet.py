@@ -222,7 +222,7 @@ def _can():
 def test_one_labelling_trial_and_picks_with_both_baselines():
     """The labelling trial (a full simulated pick of one drawn candidate) and the
     pick with each baseline by name."""
-    from egrasp_drake.apps.cmd_train_pointnet import label_trial
+    from egrasp_drake.apps.pointnet_labels import label_trial
     from egrasp_drake.apps.pick import run_pick
 
     res = label_trial(

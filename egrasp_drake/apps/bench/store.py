@@ -43,6 +43,8 @@ from egrasp_drake.estimation.errors import EgraspError
 __all__ = [
     "DatabaseError",
     "ResultStore",
+    "trial_key",
+    "trial_lines",
     "COLUMNS",
     "code_version",
     "APPLICATION_ID",
@@ -124,6 +126,29 @@ _KEY = ("grid", "method", "cell", "idx")
 
 class DatabaseError(EgraspError):
     """The results database cannot be opened, read or written; the message says why and what to do."""
+
+
+def trial_key(row: dict, with_grid: bool = False) -> str:
+    """A stored trial's key, ``METHOD/OBJECT/BIN/NOISE/INDEX`` (``adaptive/can/d2/5mm/0``),
+    prefixed ``GRID:`` when asked (a database holding several grids): what
+    :meth:`ResultStore.row` and ``egrasp demo --replay DB KEY`` take."""
+    key = f"{row['method']}/{row['cell']}/{row['idx']}"
+    return f"{row['grid']}:{key}" if with_grid else key
+
+
+def trial_lines(rows: list[dict]) -> list[str]:
+    """One line a trial: key, outcome, lifted height (m), and the failure's reason
+    (``egrasp report DB --trials``)."""
+    several = len({r["grid"] for r in rows}) > 1
+    keys = [trial_key(r, several) for r in rows]
+    width = max([len("key")] + [len(k) for k in keys])
+    lines = [f"{'key':<{width}}  {'outcome':<18}  lifted  reason"]
+    for k, r in zip(keys, rows, strict=True):
+        lifted = "-" if r["lifted_height"] is None else f"{r['lifted_height']:.3f}"
+        lines.append(
+            f"{k:<{width}}  {r['outcome']:<18}  {lifted:>6}  {(r['reason'] or '')[:100]}".rstrip()
+        )
+    return lines
 
 
 def code_version() -> str:
