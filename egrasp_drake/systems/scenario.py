@@ -11,10 +11,10 @@ driver channels.
 Loading goes through Drake's ``yaml_load_typed``, so the YAML syntax is
 Drake's (``!Rpy {deg: [...]}``, ``!FovDegrees {x: .., y: ..}``,
 ``!RenderEngineVtkParams {}``).  Before that, the raw YAML is checked against
-the schema here, so that a bad file fails with :class:`ScenarioError` naming
-the file, the line, the key path (``objects[1].placement.min_distance``) and
-what was expected; then the values are validated (model names, distances,
-ranges)::
+the dataclasses here (:func:`egrasp_drake.yaml_io.check_schema`), so that a
+bad file fails with :class:`ScenarioError` naming the file, the line, the key
+path (``objects[1].placement.min_distance``) and what was expected; then
+the values are validated (model names, distances, ranges)::
 
     scenario = load_scenario("sim/tabletop.yaml")
     poses = sample_placements(scenario, seed=3)   # {object name: RigidTransform}
@@ -22,16 +22,12 @@ ranges)::
 
 # (no "from __future__ import annotations": Drake's yaml needs real field types)
 
-import dataclasses
 import functools
 import math
-import types
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 from pydrake.common.schema import Rotation, Transform
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.geometry import RenderEngineVtkParams
@@ -45,7 +41,15 @@ from egrasp_drake.estimation.validation import (
     MAX_COORDINATE,
 )  # m: any pose's translation, any distance
 from egrasp_drake.systems import models as M
-from egrasp_drake.yaml_io import YamlError, brief, compose_yaml
+from egrasp_drake.yaml_io import (
+    SchemaError,
+    YamlError,
+    brief,
+    check_schema,
+    compose_yaml,
+    locate,
+    node_at,
+)
 
 __all__ = [
     "ArmConfig",
@@ -276,7 +280,7 @@ class Scenario:
     )
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
     #: Where the scenario came from (set by load_scenario; not a YAML key).
-    source: str = "<scenario>"
+    source: str = field(default="<scenario>", metadata={"yaml": False})
 
     def support(self, name: str = "") -> SupportConfig:
         if not self.supports:
@@ -300,134 +304,7 @@ class Scenario:
 
 
 # ---------------------------------------------------------------------------
-# Checking raw YAML against the schema (for error messages that name keys)
-
-
-def _fields(schema) -> dict[str, object] | None:
-    if dataclasses.is_dataclass(schema):
-        hints = typing.get_type_hints(schema)
-        return {f.name: hints[f.name] for f in dataclasses.fields(schema) if f.name != "source"}
-    fields = getattr(schema, "__fields__", None)
-    if fields is not None:
-        return {f.name: f.type for f in fields}
-    return None
-
-
-def _type_name(t) -> str:
-    origin = typing.get_origin(t)
-    if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(t) if a is not type(None)]
-        return " or ".join(_type_name(a) for a in args)
-    if origin in (list, list):
-        return f"a list of {_type_name(typing.get_args(t)[0])}"
-    if origin in (dict, dict, typing.Mapping):
-        return f"a mapping of names to {_type_name(typing.get_args(t)[1])}"
-    if t is float:
-        return "a number"
-    if t is int:
-        return "an integer"
-    if t is bool:
-        return "true or false"
-    if t is str:
-        return "a string"
-    return f"a {getattr(t, '__name__', str(t))} mapping"
-
-
-class _Problem(Exception):
-    def __init__(self, path: str, node, message: str):
-        super().__init__(message)
-        self.path, self.node, self.message = path, node, message
-
-
-def _check_scalar(path, node, t):
-    if not isinstance(node, yaml.ScalarNode):
-        raise _Problem(
-            path,
-            node,
-            f"expected {_type_name(t)}, got a {'list' if isinstance(node, yaml.SequenceNode) else 'mapping'}",
-        )
-    v = node.value
-    try:
-        if t is bool:
-            if v.lower() not in ("true", "false", "yes", "no", "on", "off"):
-                raise ValueError
-        elif t is int:
-            int(v)
-        elif t is float:
-            float(v.replace("_", ""))
-    except ValueError:
-        raise _Problem(path, node, f"expected {_type_name(t)}, got {brief(v)}") from None
-
-
-def _check(path: str, node, t):
-    origin = typing.get_origin(t)
-    if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(t) if a is not type(None)]
-        if (
-            isinstance(node, yaml.ScalarNode)
-            and node.value in ("", "null", "~")
-            and type(None) in typing.get_args(t)
-        ):
-            return
-        if len(args) == 1:
-            return _check(path, node, args[0])
-        tag = node.tag[1:] if node.tag.startswith("!") else None
-        if tag is not None:
-            for a in args:
-                if getattr(a, "__name__", "") == tag:
-                    return _check(path, node, a)
-            raise _Problem(
-                path,
-                node,
-                f"unknown tag !{tag}; expected one of "
-                f"{['!' + getattr(a, '__name__', str(a)) for a in args]}",
-            )
-        return _check(path, node, args[0])
-    if origin in (list, list):
-        if not isinstance(node, yaml.SequenceNode):
-            raise _Problem(path, node, f"expected {_type_name(t)}")
-        (item,) = typing.get_args(t)
-        for i, sub in enumerate(node.value):
-            _check(f"{path}[{i}]", sub, item)
-        return
-    if origin in (dict, dict, typing.Mapping):
-        if not isinstance(node, yaml.MappingNode):
-            raise _Problem(path, node, f"expected {_type_name(t)}")
-        _, value_t = typing.get_args(t)
-        for k, sub in node.value:
-            _check(f"{path}.{k.value}" if path else k.value, sub, value_t)
-        return
-    if t in (float, int, bool, str):
-        return _check_scalar(path, node, t)
-    if t in (np.ndarray,) or str(t).startswith("numpy"):
-        return
-    fields = _fields(t)
-    if fields is None:
-        return  # a type we do not look inside; Drake checks it
-    if t is Rotation:
-        return  # a variant spelled with tags (!Rpy, !AngleAxis, ...); Drake checks it
-    if isinstance(node, yaml.ScalarNode) and node.value in ("", "null", "~"):
-        return
-    if not isinstance(node, yaml.MappingNode):
-        raise _Problem(path, node, f"expected {_type_name(t)} with keys {sorted(fields)}")
-    for k, sub in node.value:
-        key = k.value
-        sub_path = f"{path}.{key}" if path else key
-        if key not in fields:
-            raise _Problem(
-                sub_path, k, f"unknown key {brief(key)}; expected one of {sorted(fields)}"
-            )
-        _check(sub_path, sub, fields[key])
-
-
-# ---------------------------------------------------------------------------
 # Loading and validation
-
-
-def _where(source: str, node) -> str:
-    if node is not None and getattr(node, "start_mark", None) is not None:
-        return f"{source}:{node.start_mark.line + 1}"
-    return source
 
 
 def load_scenario(path_or_text: str | Path, *, source: str | None = None) -> Scenario:
@@ -444,9 +321,9 @@ def load_scenario(path_or_text: str | Path, *, source: str | None = None) -> Sce
     if root is None:
         raise ScenarioError(f"{src}: empty scenario")
     try:
-        _check("", root, Scenario)
-    except _Problem as p:
-        raise ScenarioError(f"{_where(src, p.node)}: key '{p.path}': {p.message}") from None
+        check_schema(root, Scenario, opaque=(Rotation,))  # (a Rotation's variants: Drake's check)
+    except SchemaError as e:
+        raise ScenarioError(e.located(src)) from None
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except Exception as e:  # Drake's message lacks the file; add it (and may quote a whole value)
@@ -474,28 +351,6 @@ def _read(path_or_text, source) -> tuple[str, str]:
     return p.read_text(), source or str(p)
 
 
-def _node_at(root, path: str):
-    """The YAML node at ``a.b[2].c`` (for line numbers), or None."""
-    node = root
-    import re
-
-    for part in re.findall(r"[^.\[\]]+|\[\d+\]", path):
-        if node is None:
-            return None
-        if part.startswith("["):
-            i = int(part[1:-1])
-            node = (
-                node.value[i]
-                if isinstance(node, yaml.SequenceNode) and i < len(node.value)
-                else None
-            )
-        elif isinstance(node, yaml.MappingNode):
-            node = next((v for k, v in node.value if k.value == part), None)
-        else:
-            return None
-    return node
-
-
 def validate_scenario(scenario: Scenario, root=None) -> None:
     """Checks the values (model names, ranges, unique names); raises
     :class:`ScenarioError` naming the file and key."""
@@ -503,7 +358,7 @@ def validate_scenario(scenario: Scenario, root=None) -> None:
 
     def fail(key, message):
         raise ScenarioError(
-            f"{_where(src, _node_at(root, key) if root is not None else None)}: "
+            f"{locate(src, node_at(root, key) if root is not None else None)}: "
             f"key '{key}': {message}"
         )
 

@@ -6,26 +6,23 @@ from __future__ import annotations
 import pytest
 
 from egrasp_drake.apps.bench import runner
-from egrasp_drake.apps.bench.grid import GRID_DIR, grid_from_dict
+from egrasp_drake.apps.bench.grid import GRID_DIR, grid_from_text
 
 
 def test_reused_diagram_aims_the_camera_at_the_trials_own_bin():
     # d1 first, then d3: the second trial reuses the first one's diagram, whose
     # scenario holds the d1 annulus; the camera must look at d3's (a regression:
     # it looked at d1's, the can was out of view and the trial failed "perception")
-    grid = grid_from_dict(
-        {
-            "name": "reuse",
-            "scenario": "../tabletop.yaml",
-            "trials": 1,
-            "objects": ["can"],
-            "distances": [
-                {"name": "d1", "min": 0.6, "max": 0.8},
-                {"name": "d3", "min": 1.0, "max": 1.2},
-            ],
-            "noise_mm": [5],
-            "seed": 0,
-        },
+    grid = grid_from_text(
+        "name: reuse\n"
+        "scenario: ../tabletop.yaml\n"
+        "trials: 1\n"
+        "objects: [can]\n"
+        "distances:\n"
+        "  - {name: d1, min: 0.6, max: 0.8}\n"
+        "  - {name: d3, min: 1.0, max: 1.2}\n"
+        "noise_mm: [5]\n"
+        "seed: 0\n",
         base_dir=GRID_DIR,
     )
     settings = runner.TrialSettings.from_grid(grid)

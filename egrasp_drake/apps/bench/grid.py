@@ -33,7 +33,10 @@ the placement seed from (seed, object, bin, index), so the noise levels of
 one object and bin also share placements; the noise seed from (seed, cell,
 index).
 
-Errors are :class:`GridError` naming the file and the key (``distances[1].max``).
+The file's keys and types are :class:`GridFile` (checked and built by
+:func:`egrasp_drake.yaml_io.load_typed`, the loader the scenarios' schema
+check shares).  Errors are :class:`GridError` naming the file, the line and
+the key (``distances[1].max``).
 """
 
 from __future__ import annotations
@@ -47,9 +50,28 @@ from pathlib import Path
 
 from egrasp_drake.apps.success import HOLD_TIME, LIFT_HEIGHT, LIFT_PEAK_ACCELERATION, SUCCESS_HEIGHT
 from egrasp_drake.estimation.errors import EgraspError
-from egrasp_drake.yaml_io import YamlError, brief, load_yaml
+from egrasp_drake.yaml_io import (
+    SchemaError,
+    YamlError,
+    brief,
+    build_typed,
+    compose_yaml,
+    locate,
+    node_at,
+)
 
-__all__ = ["DistanceBin", "Grid", "GridError", "Trial", "load_grid", "derive_seed", "GRID_DIR"]
+__all__ = [
+    "DistanceBin",
+    "Grid",
+    "GridError",
+    "GridFile",
+    "GridSettings",
+    "Trial",
+    "load_grid",
+    "grid_from_text",
+    "derive_seed",
+    "GRID_DIR",
+]
 
 #: The repository's ``sim/benchmarks/`` folder of grids.
 GRID_DIR = Path(__file__).resolve().parents[3] / "sim" / "benchmarks"
@@ -109,16 +131,16 @@ def derive_seed(*parts) -> int:
     return int.from_bytes(h[:8], "little") % (2**31)
 
 
-@dataclass
-class Grid:
-    """A benchmark grid (see the module docstring)."""
+@dataclass(kw_only=True)
+class GridSettings:
+    """What a grid file and a :class:`Grid` both hold (see the module docstring),
+    with the defaults of the keys a file may leave out."""
 
     name: str
-    scenario: str  # resolved: a file path, or a name in sim/
+    scenario: str  # in a file: relative to it, or a name in sim/; in a Grid: resolved
     trials: int
     objects: list[str]
     distances: list[DistanceBin]
-    noise: list[float]  # sigmas, m
     methods: list[str] = field(default_factory=lambda: ["adaptive"])
     success_height: float = SUCCESS_HEIGHT  # (the defaults: egrasp_drake.apps.success)
     lift_height: float = LIFT_HEIGHT
@@ -128,6 +150,23 @@ class Grid:
     distractors_follow_bin: bool = True
     observe: str = "look_at"
     free_space: str = "simulated"
+
+
+@dataclass(kw_only=True)
+class GridFile(GridSettings):
+    """The keys of a grid file and their types: the schema
+    :func:`~egrasp_drake.yaml_io.build_typed` checks a file against and builds
+    (a field without a default is a required key)."""
+
+    noise_mm: list[float]  # sigmas, mm
+
+
+@dataclass(kw_only=True)
+class Grid(GridSettings):
+    """A benchmark grid, made from a :class:`GridFile` by :func:`load_grid`: the
+    noise in metres, the scenario resolved to a file path or a name in sim/."""
+
+    noise: list[float]  # sigmas, m
     source: str = "<grid>"
 
     # -- cells and trials -------------------------------------------------------
@@ -215,25 +254,6 @@ def _scenario_text(scenario: str) -> str:
 # ---------------------------------------------------------------------------
 # loading
 
-_KEYS = {
-    "name": str,
-    "scenario": str,
-    "trials": int,
-    "methods": list,
-    "objects": list,
-    "distances": list,
-    "noise_mm": list,
-    "success_height": float,
-    "lift_height": float,
-    "lift_peak_acceleration": float,
-    "hold_time": float,
-    "seed": int,
-    "distractors_follow_bin": bool,
-    "observe": str,
-    "free_space": str,
-}
-_REQUIRED = ("name", "scenario", "trials", "objects", "distances", "noise_mm")
-
 
 def resolve_grid_path(path_or_name: str | Path) -> Path:
     """A grid file, or the name of one in ``sim/benchmarks/`` (``quick``)."""
@@ -253,148 +273,91 @@ def load_grid(path_or_name: str | Path, *, check_names: bool = True) -> Grid:
     """Load and check a grid file (see the module docstring); raises
     :class:`GridError` naming the file and the key for every problem."""
     path = resolve_grid_path(path_or_name)
-    src = str(path)
     try:
-        raw = load_yaml(path.read_text())
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GridError(f"{path}: cannot be read: {exc}") from None
+    return grid_from_text(text, str(path), base_dir=path.parent, check_names=check_names)
+
+
+def grid_from_text(
+    text: str, src: str = "<grid>", base_dir: Path | None = None, check_names: bool = True
+) -> Grid:
+    """A :class:`Grid` from the YAML text of a grid file (``src`` names it in
+    errors; ``scenario`` is relative to ``base_dir``): the keys and types
+    checked by :func:`~egrasp_drake.yaml_io.load_typed` against
+    :class:`GridFile`, then the values here."""
+    try:
+        root = compose_yaml(text)
+        f = build_typed(root, GridFile)
+    except SchemaError as exc:
+        raise GridError(exc.located(src)) from None
     except YamlError as exc:
         raise GridError(f"{src}: {exc}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise GridError(f"{src}: cannot be read: {exc}") from None
-    return grid_from_dict(raw, src, base_dir=path.parent, check_names=check_names)
 
-
-def grid_from_dict(
-    raw, src: str = "<grid>", base_dir: Path | None = None, check_names: bool = True
-) -> Grid:
     def fail(key, msg):
-        raise GridError(f"{src}: key '{key}': {msg}")
+        raise GridError(f"{locate(src, node_at(root, key))}: key '{key}': {msg}")
 
-    if not isinstance(raw, dict):
-        raise GridError(
-            f"{src}: expected a mapping of grid keys ({', '.join(_KEYS)}), got {type(raw).__name__}"
-        )
-    for k in raw:
-        if k not in _KEYS:
-            fail(str(k)[:80], f"unknown key; known keys: {', '.join(_KEYS)}")
-    for k in _REQUIRED:
-        if k not in raw:
-            fail(k, "missing (required)")
-
-    def typed(key, value, t):
-        if t is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if t is int and isinstance(value, bool) or not isinstance(value, t):
-            fail(key, f"expected {t.__name__}, got {type(value).__name__} {brief(value)}")
-        return value
-
-    vals = {k: typed(k, v, _KEYS[k]) for k, v in raw.items()}
-    name = vals["name"].strip()
+    name = f.name.strip()
     if not name or "/" in name:
-        fail("name", f"must be a non-empty name without '/', got {brief(vals['name'])}")
-    if vals["trials"] < 1:
-        fail("trials", f"must be >= 1, got {vals['trials']}")
-
-    def str_list(key):
-        items = vals[key]
+        fail("name", f"must be a non-empty name without '/', got {brief(f.name)}")
+    if f.trials < 1:
+        fail("trials", f"must be >= 1, got {f.trials}")
+    for key in ("objects", "methods"):
+        items = getattr(f, key)
         if not items:
             fail(key, "must not be empty")
         for i, x in enumerate(items):
-            if not isinstance(x, str) or not x:
+            if not x:
                 fail(f"{key}[{i}]", f"expected a name, got {brief(x)}")
         if len(set(items)) != len(items):
             fail(key, f"has duplicates: {brief(items)}")
-        return list(items)
-
-    objects = str_list("objects")
-    methods = str_list("methods") if "methods" in vals else ["adaptive"]
     if check_names:
         from egrasp_drake.systems import models as M
 
-        for i, o in enumerate(objects):
+        for i, o in enumerate(f.objects):
             if o not in M.OBJECTS:
                 fail(
                     f"objects[{i}]",
                     f"unknown object {brief(o)}; known: {', '.join(sorted(M.OBJECTS))}",
                 )
-        check_methods(methods, f"{src}: key 'methods'")
-
-    bins = []
-    for i, b in enumerate(vals["distances"]):
-        k = f"distances[{i}]"
-        if not isinstance(b, dict):
-            fail(k, f"expected a mapping {{name, min, max}}, got {brief(b)}")
-        for kk in b:
-            if kk not in ("name", "min", "max"):
-                fail(f"{k}.{str(kk)[:80]}", "unknown key; known keys: name, min, max")
-        for kk in ("name", "min", "max"):
-            if kk not in b:
-                fail(f"{k}.{kk}", "missing (required)")
-        bname = typed(f"{k}.name", b["name"], str)
-        lo, hi = typed(f"{k}.min", b["min"], float), typed(f"{k}.max", b["max"], float)
-        if not 0 < lo < hi:
-            fail(k, f"needs 0 < min < max (m), got min {lo}, max {hi}")
-        if not bname or "/" in bname:
-            fail(f"{k}.name", f"must be a non-empty name without '/', got {brief(bname)}")
-        bins.append(DistanceBin(bname, lo, hi))
-    if not bins:
+        check_methods(f.methods, f"{src}: key 'methods'")
+    for i, b in enumerate(f.distances):
+        if not 0 < b.min < b.max:
+            fail(f"distances[{i}]", f"needs 0 < min < max (m), got min {b.min}, max {b.max}")
+        if not b.name or "/" in b.name:
+            fail(
+                f"distances[{i}].name", f"must be a non-empty name without '/', got {brief(b.name)}"
+            )
+    if not f.distances:
         fail("distances", "must not be empty")
-    if len({b.name for b in bins}) != len(bins):
+    if len({b.name for b in f.distances}) != len(f.distances):
         fail("distances", "bin names must be unique")
-
-    noise = []
-    for i, n in enumerate(vals["noise_mm"]):
-        n = typed(f"noise_mm[{i}]", n, float)
+    for i, n in enumerate(f.noise_mm):
         if not 0 <= n < 1000:
             fail(f"noise_mm[{i}]", f"must be a sigma in mm, 0 <= sigma < 1000, got {n}")
-        noise.append(n / 1e3)
+    noise = [n / 1e3 for n in f.noise_mm]
     if not noise:
         fail("noise_mm", "must not be empty")
     if len({_mm(n) for n in noise}) != len(noise):
         fail("noise_mm", "has duplicates")
-
     for k in ("success_height", "lift_height", "lift_peak_acceleration", "hold_time"):
-        if k in vals and not vals[k] > 0:
-            fail(k, f"must be > 0, got {vals[k]}")
-    grid = Grid(
-        name=name,
-        scenario=_resolve_scenario(vals["scenario"], base_dir, src),
-        trials=vals["trials"],
-        objects=objects,
-        distances=bins,
-        noise=noise,
-        methods=methods,
-        source=src,
-        **{
-            k: vals[k]
-            for k in (
-                "success_height",
-                "lift_height",
-                "lift_peak_acceleration",
-                "hold_time",
-                "seed",
-                "distractors_follow_bin",
-                "observe",
-                "free_space",
-            )
-            if k in vals
-        },
-    )
-    if grid.observe not in ("look_at", "fixed"):
-        fail("observe", f"must be 'look_at' or 'fixed', got {brief(grid.observe)}")
-    if "free_space" in vals:
-        from egrasp_drake.apps.pick import FREE_SPACE
+        if not getattr(f, k) > 0:
+            fail(k, f"must be > 0, got {getattr(f, k)}")
+    if f.observe not in ("look_at", "fixed"):
+        fail("observe", f"must be 'look_at' or 'fixed', got {brief(f.observe)}")
+    from egrasp_drake.apps.pick import FREE_SPACE
 
-        if grid.free_space not in FREE_SPACE:
-            fail(
-                "free_space",
-                f"must be one of {', '.join(FREE_SPACE)}, got {brief(grid.free_space)}",
-            )
-    if grid.success_height > grid.lift_height:
+    if f.free_space not in FREE_SPACE:
+        fail("free_space", f"must be one of {', '.join(FREE_SPACE)}, got {brief(f.free_space)}")
+    if f.success_height > f.lift_height:
         fail(
             "success_height",
-            f"{grid.success_height} m can never be reached with lift_height {grid.lift_height} m",
+            f"{f.success_height} m can never be reached with lift_height {f.lift_height} m",
         )
-    return grid
+    settings = {k.name: getattr(f, k.name) for k in dataclasses.fields(GridSettings)}
+    settings.update(name=name, scenario=_resolve_scenario(f.scenario, base_dir, src))
+    return Grid(**settings, noise=noise, source=src)
 
 
 def _resolve_scenario(text: str, base_dir: Path | None, src: str) -> str:
@@ -408,7 +371,8 @@ def _resolve_scenario(text: str, base_dir: Path | None, src: str) -> str:
     if (SIM_DIR / (text if text.endswith(".yaml") else text + ".yaml")).exists():
         return text
     raise GridError(
-        f"{src}: key 'scenario': no scenario {brief(text)} (relative to {base_dir}, or a name in {SIM_DIR})"
+        f"{src}: key 'scenario': no scenario {brief(text)} (relative to {base_dir}, or a name in "
+        f"{SIM_DIR})"
     )
 
 
