@@ -346,10 +346,11 @@ def grid_from_text(
             fail(k, f"must be > 0, got {getattr(f, k)}")
     if f.observe not in ("look_at", "fixed"):
         fail("observe", f"must be 'look_at' or 'fixed', got {brief(f.observe)}")
-    from egrasp_drake.apps.pick import FREE_SPACE
+    if f.free_space != "simulated":  # (the default needs no check, nor apps.pick's Drake imports)
+        from egrasp_drake.apps.pick import FREE_SPACE
 
-    if f.free_space not in FREE_SPACE:
-        fail("free_space", f"must be one of {', '.join(FREE_SPACE)}, got {brief(f.free_space)}")
+        if f.free_space not in FREE_SPACE:
+            fail("free_space", f"must be one of {', '.join(FREE_SPACE)}, got {brief(f.free_space)}")
     if f.success_height > f.lift_height:
         fail(
             "success_height",
