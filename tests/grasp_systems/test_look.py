@@ -11,7 +11,13 @@ from egrasp_drake.systems.grasp_systems import GraspOutcome, LookAtPlanner
 from egrasp_drake.systems.pick import PickController, PickParams
 from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.validation import LOOK_DISTANCE, GraspValidator
-from tests.grasp_systems.test_pick_controller import HOME, Runner, make
+from tests.grasp_systems.test_pick_controller import (  # noqa: F401 (the fixtures, used by name)
+    HOME,
+    Runner,
+    make,
+    scene_and_grasp,
+    validator,
+)
 
 
 @pytest.fixture(scope="module")
