@@ -223,8 +223,8 @@ def _can():
 def test_one_labelling_trial_and_picks_with_both_baselines():
     """The labelling trial (a full simulated pick of one drawn candidate) and the
     pick with each baseline by name."""
-    from egrasp_drake.apps.cmd_train_pointnet import label_trial
     from egrasp_drake.apps.pick import PickOptions, TrialSetup, run_pick
+    from egrasp_drake.apps.pointnet_labels import label_trial
 
     res = label_trial(
         {"object": "apple", "seed": 1001, "noise": 0.005, "scenario": "tabletop", "num_points": 32}
