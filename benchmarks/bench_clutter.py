@@ -16,7 +16,7 @@ with at least ``--min-pixels`` visible pixels:
   (docs/design.md; :class:`~egrasp_drake.estimation.hand.HandModel` ``.test``)
   against every valid pixel of the frame outside the target mask and its
   rim (the sensor's mixed depths at the target's silhouette, at most 2 px
-  from it and 1 cm from its points: ``rgbd._rim``), at full
+  from it and 1 cm from its points: ``pipeline._rim``), at full
   resolution (other objects, the table, the robot), each point tested
   exactly against the hand's boxes inflated by the clearance (but the
   support's own points, within 4 sigma of its noise, which the contract
@@ -147,7 +147,8 @@ def run(seeds, grasps: bool = False, min_pixels: int = 300, verbose: bool = True
     from egrasp_drake.estimation.errors import EgraspError
     from egrasp_drake.estimation.grasp import GraspEstimator, GraspEstimatorParams
     from egrasp_drake.estimation.gripper import ROBOTIQ_2F85
-    from egrasp_drake.estimation.rgbd import RGBDFrame, estimate_from_frame
+    from egrasp_drake.estimation.pipeline import estimate_from_frame
+    from egrasp_drake.estimation.rgbd import RGBDFrame
     from egrasp_drake.estimation.segmentation import Prompt, RegionGrowingSegmenter
     from egrasp_drake.systems.clutter import render_clutter_frame
 
@@ -293,7 +294,8 @@ def real_frames(folder: Path, out: Path | None = None, verbose: bool = True) -> 
     from egrasp_drake.estimation.frames import invert_transform, transform_points
     from egrasp_drake.estimation.gripper import AG95
     from egrasp_drake.estimation.hand import HandModel, Surroundings, fit_support
-    from egrasp_drake.estimation.rgbd import estimate_from_frame, load_rgbd
+    from egrasp_drake.estimation.pipeline import estimate_from_frame
+    from egrasp_drake.estimation.rgbd import load_rgbd
 
     rows = []
     for index, path, prompts in jobs:

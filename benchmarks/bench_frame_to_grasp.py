@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from egrasp_drake.estimation.rgbd import estimate_from_frame, load_rgbd
+from egrasp_drake.estimation.pipeline import estimate_from_frame
+from egrasp_drake.estimation.rgbd import load_rgbd
 
 REAL_RGBD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real_rgbd"
 #: frame, prompt (u, v): soup can, potted meat can, mustard bottle, cracker box

@@ -429,7 +429,8 @@ def _transform_file(text: str) -> np.ndarray:
 
 def _frame_grasp(args, method):
     """Run the RGB-D pipeline of ``--rgbd`` (frame -> mask -> clouds -> grasp)."""
-    from egrasp_drake.estimation.rgbd import estimate_from_frame, load_rgbd
+    from egrasp_drake.estimation.pipeline import estimate_from_frame
+    from egrasp_drake.estimation.rgbd import load_rgbd
     from egrasp_drake.estimation.segmentation import MaskSegmenter, make_segmenter
 
     frame = load_rgbd(args.rgbd)

@@ -252,7 +252,7 @@ def demo_figure(
 
 def save_frame_overlay(path, frame_grasp, frame, title: str | None = None, dpi: int = 100) -> None:
     """Write a PNG of :func:`grasp_overlay` for an
-    :class:`~egrasp_drake.estimation.rgbd.FrameGrasp` on its RGB-D frame, at
+    :class:`~egrasp_drake.estimation.pipeline.FrameGrasp` on its RGB-D frame, at
     the image's own resolution (with a one-line caption: width, approach)."""
     from matplotlib.figure import Figure  # no pyplot: no GUI backend, no global state
 

@@ -7,10 +7,12 @@ it finds nothing.  The Drake grasp system, the pick, the CLI and the
 benchmark harness take methods by name from here, so a new method is one
 ``register_method`` call.
 
-Built in: ``adaptive`` and ``paper`` (:class:`GraspEstimator`).  Registered
-lazily (imported on first use, so their dependencies stay optional):
-``antipodal`` (GPD-style sampler) and ``pointnet`` (PointNetGPD-style
-learned scorer, needs the ``learning`` extra).
+Built in: ``adaptive`` and ``paper`` (:class:`GraspEstimator`), and
+``antipodal`` (GPD-style sampler, imported on first use).  ``pointnet``
+(PointNetGPD-style learned scorer, needs the ``learning`` extra) lives in the
+learning layer, which registers it as an entry point
+(:mod:`~egrasp_drake.estimation.plugins`): it is loaded on first use, and this
+layer never imports it.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from typing import Protocol
 from egrasp_drake.estimation.errors import GraspEstimationError
 from egrasp_drake.estimation.grasp import Grasp, GraspEstimator, GraspEstimatorParams
 from egrasp_drake.estimation.gripper import GripperSpec
+from egrasp_drake.estimation.plugins import GRASP_METHODS, load_plugin, plugin_names
 
 
 class GraspMethod(Protocol):
@@ -39,12 +42,19 @@ def _ellipsoid(mode: str) -> Callable[..., GraspMethod]:
     return make
 
 
-#: name -> factory(gripper, **params), or "module:function" imported on first use
+def _antipodal(gripper: GripperSpec, **params) -> GraspMethod:
+    # imported on first use: the estimator's users need none of the sampler
+    from egrasp_drake.estimation.antipodal import make_antipodal
+
+    return make_antipodal(gripper, **params)
+
+
+#: name -> factory(gripper, **params), or "module:function" imported on first use; the
+#: entry points of GRASP_METHODS (the learning layer's methods) are looked up after these
 _REGISTRY: dict[str, Callable[..., GraspMethod] | str] = {
     "adaptive": _ellipsoid("adaptive"),
     "paper": _ellipsoid("paper"),
-    "antipodal": "egrasp_drake.estimation.antipodal:make_antipodal",
-    "pointnet": "egrasp_drake.learning.pointnet:make_pointnet",
+    "antipodal": _antipodal,
 }
 
 _EXTRA_HINT = {
@@ -59,20 +69,24 @@ def register_method(name: str, factory: Callable[..., GraspMethod] | str) -> Non
 
 def method_names() -> list[str]:
     """Every registered method name (some may need optional dependencies)."""
-    return list(_REGISTRY)
+    return list(_REGISTRY) + [n for n in plugin_names(GRASP_METHODS) if n not in _REGISTRY]
 
 
 def make_method(name: str, gripper: GripperSpec, **params) -> GraspMethod:
     """The method called ``name`` for ``gripper``; clear errors for unknown or unavailable ones."""
-    if name not in _REGISTRY:
-        raise GraspEstimationError(f"unknown grasp method {name!r}; known: {', '.join(_REGISTRY)}")
-    factory = _REGISTRY[name]
-    if isinstance(factory, str):
-        module, _, attr = factory.partition(":")
+    if name not in method_names():
+        known = ", ".join(method_names())
+        raise GraspEstimationError(f"unknown grasp method {name!r}; known: {known}")
+    factory = _REGISTRY.get(name)
+    if factory is None or isinstance(factory, str):
         try:
-            factory = getattr(importlib.import_module(module), attr)
+            if factory is None:
+                factory = load_plugin(GRASP_METHODS, name)
+            else:
+                module, _, attr = factory.partition(":")
+                factory = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as exc:
-            hint = _EXTRA_HINT.get(name, f"{module} is not available")
+            hint = _EXTRA_HINT.get(name, f"{factory} is not available")
             raise GraspEstimationError(
                 f"grasp method {name!r} cannot be loaded: {hint} ({exc})"
             ) from None

@@ -19,7 +19,9 @@ mask to the depth and clusters it, whatever segmenter made it.
 * :class:`MaskSegmenter` (``"mask"``): a mask given by the caller, as an array
   or a PNG (nonzero = target), for users with a segmenter of their own.
 * ``"mobilesam"``: :class:`egrasp_drake.learning.mobilesam.MobileSAMSegmenter`
-  (torch, the ``learning`` extra), which needs a local checkpoint.
+  (torch, the ``learning`` extra), which needs a local checkpoint; the
+  learning layer registers it as an entry point
+  (:mod:`~egrasp_drake.estimation.plugins`), this layer never imports it.
 
 Layer 1: no pydrake, no torch at import time.
 """
@@ -34,6 +36,8 @@ import numpy as np
 
 from egrasp_drake.estimation.cloud import SupportPlane
 from egrasp_drake.estimation.errors import PointCloudError
+from egrasp_drake.estimation.plugins import SEGMENTERS as SEGMENTER_PLUGINS
+from egrasp_drake.estimation.plugins import load_plugin, plugin_names
 from egrasp_drake.estimation.rgbd import ExtractionParams, RGBDFrame, _as_mask, _block_upsample
 
 __all__ = [
@@ -476,21 +480,11 @@ class MaskSegmenter(Segmenter):
         return Segmentation(m, prompt_point=point, backend=self.name)
 
 
-def _mobilesam(checkpoint=None, **kw):
-    from egrasp_drake.learning.mobilesam import MobileSAMSegmenter
-
-    if checkpoint is None:
-        raise SegmentationError(
-            "the mobilesam segmenter needs a local checkpoint path (mobile_sam.pt)"
-        )
-    return MobileSAMSegmenter(checkpoint, **kw)
-
-
+#: name -> factory(**kwargs); the entry points of SEGMENTER_PLUGINS (mobilesam) come after these
 SEGMENTERS = {
     "region": None,
     "plane": PlaneClusterSegmenter,
     "mask": MaskSegmenter,
-    "mobilesam": _mobilesam,
 }
 
 
@@ -498,9 +492,13 @@ def make_segmenter(name: str = "region", **kwargs) -> Segmenter:
     """A segmenter by name: ``region`` (default, :class:`RegionGrowingSegmenter`),
     ``plane`` (:class:`PlaneClusterSegmenter`), ``mask`` (``mask=``) or
     ``mobilesam`` (``checkpoint=``; needs torch)."""
-    if name not in SEGMENTERS:
-        raise SegmentationError(f"unknown segmenter {name!r}; choose one of {sorted(SEGMENTERS)}")
-    return SEGMENTERS[name](**kwargs)
+    factory = SEGMENTERS.get(name)
+    if factory is None:
+        known = sorted(set(SEGMENTERS) | set(plugin_names(SEGMENTER_PLUGINS)))
+        if name not in known:
+            raise SegmentationError(f"unknown segmenter {name!r}; choose one of {known}")
+        factory = load_plugin(SEGMENTER_PLUGINS, name)
+    return factory(**kwargs)
 
 
 # -- region growing on the organised cloud ------------------------------------------------------

@@ -46,6 +46,7 @@ __all__ = [
     "build_mobile_sam",
     "load_mobile_sam",
     "MobileSAMSegmenter",
+    "make_mobilesam_segmenter",
 ]
 
 
@@ -700,3 +701,13 @@ class MobileSAMSegmenter(Segmenter):
             if frame.depth[v, u] > 0:
                 point = frame.backproject(np.array([u]), np.array([v]))[0]
         return Segmentation(mask, prompt_point=point, score=float(iou[best]), backend=self.name)
+
+
+def make_mobilesam_segmenter(checkpoint=None, **kw) -> MobileSAMSegmenter:
+    """``make_segmenter("mobilesam", checkpoint=...)``: the entry point this layer registers
+    in pyproject.toml (group ``egrasp_drake.segmenters``) for layer 1's registry."""
+    if checkpoint is None:
+        raise SegmentationError(
+            "the mobilesam segmenter needs a local checkpoint path (mobile_sam.pt)"
+        )
+    return MobileSAMSegmenter(checkpoint, **kw)

@@ -18,6 +18,9 @@ poses or query object).  Its ``{camera}.X_WC`` is computed from
 ``{arm}.position_measured`` by forward kinematics for a wrist camera, or is
 the scenario's fixed pose.
 
+``make_station(scenario, hardware=...)`` builds either station (it lives here,
+above both: the hardware station is made of the simulated one's parts).
+
 ``make_sim_driver(scenario)`` wraps the simulated station: it subscribes to
 the commands, feeds them to the station and publishes the statuses, so a
 hardware station can be tested against it over the in-process ``memq://``
@@ -65,7 +68,14 @@ from egrasp_drake.systems.camera_sources import CameraSourceError, make_camera_s
 from egrasp_drake.systems.scenario import Scenario, load_scenario
 from egrasp_drake.systems.station import add_station_models, make_sim_station
 
-__all__ = ["ArmCameraPose", "Clock", "make_hardware_station", "make_sim_driver", "hardware_lcm"]
+__all__ = [
+    "ArmCameraPose",
+    "Clock",
+    "make_station",
+    "make_hardware_station",
+    "make_sim_driver",
+    "hardware_lcm",
+]
 
 
 class ArmCameraPose(LeafSystem):
@@ -139,6 +149,21 @@ def _pub(builder, name, channel, lcm_type, lcm, period):
             use_cpp_serializer=True,
         ),
     )
+
+
+def make_station(
+    scenario: Scenario | str, meshcat=None, hardware: bool = False, **kwargs
+) -> Diagram:
+    """The simulated station (:func:`~egrasp_drake.systems.station.make_sim_station`), or with
+    ``hardware=True`` the LCM hardware station of :func:`make_hardware_station` (``kwargs``:
+    ``lcm``, a DrakeLcmInterface to use instead of the scenario's bus; ``camera_sources``)."""
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    if hardware:
+        return make_hardware_station(scenario, meshcat=meshcat, **kwargs)
+    if kwargs:
+        raise TypeError(f"make_station(hardware=False) takes no {sorted(kwargs)}")
+    return make_sim_station(scenario, meshcat)
 
 
 def make_hardware_station(

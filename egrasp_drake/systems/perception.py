@@ -21,7 +21,8 @@ from egrasp_drake.estimation.cloud import (
 from egrasp_drake.estimation.errors import PointCloudError
 from egrasp_drake.estimation.frames import transform_points
 from egrasp_drake.estimation.noise import StereoDepthNoise, add_gaussian_noise
-from egrasp_drake.estimation.rgbd import ExtractionParams, RGBDFrame, extract_clouds
+from egrasp_drake.estimation.pipeline import extract_clouds
+from egrasp_drake.estimation.rgbd import ExtractionParams, RGBDFrame
 from egrasp_drake.estimation.segmentation import Prompt, RegionGrowingSegmenter, Segmenter
 from egrasp_drake.systems.drake_values import (
     depth_array,
@@ -42,7 +43,7 @@ class TargetExtractionParams:
         prompt_pixel: (u, v) on the target (real frames): ``segmenter`` (default
             :class:`RegionGrowingSegmenter`: the support's noise band removed,
             region growing on the organised cloud from the pixel) gives the mask, and
-            :func:`~egrasp_drake.estimation.rgbd.extract_clouds` the clouds --
+            :func:`~egrasp_drake.estimation.pipeline.extract_clouds` the clouds --
             the same code as ``egrasp estimate --rgbd``.
         prompt_box: (u0, v0, u1, v1) around the target, instead of prompt_pixel.
         segmenter: a :class:`Segmenter` for the prompt modes (a MobileSAM one

@@ -39,7 +39,8 @@ from egrasp_drake.systems.grasp_systems import (
 )
 from egrasp_drake.systems.perception import TargetExtractionParams, TargetExtractionSystem
 from egrasp_drake.systems.scenario import Scenario, load_scenario
-from egrasp_drake.systems.station import camera_intrinsics, make_station
+from egrasp_drake.systems.hardware import make_station
+from egrasp_drake.systems.station import camera_intrinsics
 from egrasp_drake.systems.validation import GraspValidator, GraspValidatorParams, ValidationResult
 
 FAILURE_STAGES = ("perception", "estimation", "no_valid_candidate", "execution", "slip")

@@ -66,7 +66,6 @@ __all__ = [
     "add_station_models",
     "camera_intrinsics",
     "make_sim_station",
-    "make_station",
     "set_object_poses",
     "station_port_sizes",
     "SIM_ONLY_PORTS",
@@ -411,23 +410,6 @@ def make_sim_station(scenario: Scenario | str, meshcat=None) -> Diagram:
     diagram = builder.Build()
     diagram.set_name("station")
     return diagram
-
-
-def make_station(
-    scenario: Scenario | str, meshcat=None, hardware: bool = False, **kwargs
-) -> Diagram:
-    """The simulated station, or with ``hardware=True`` the LCM hardware
-    station of :func:`.hardware.make_hardware_station` (``kwargs``: ``lcm``,
-    a DrakeLcmInterface to use instead of the scenario's bus; ``camera_sources``)."""
-    if not isinstance(scenario, Scenario):
-        scenario = load_scenario(scenario)
-    if hardware:
-        from egrasp_drake.systems.hardware import make_hardware_station
-
-        return make_hardware_station(scenario, meshcat=meshcat, **kwargs)
-    if kwargs:
-        raise TypeError(f"make_station(hardware=False) takes no {sorted(kwargs)}")
-    return make_sim_station(scenario, meshcat)
 
 
 def set_object_poses(station: Diagram, context, poses: dict) -> None:

@@ -16,7 +16,8 @@ import pytest
 from egrasp_drake.data import frame_info, frame_path
 from egrasp_drake.estimation.errors import PointCloudError
 from egrasp_drake.estimation.gripper import GRIPPERS
-from egrasp_drake.estimation.rgbd import ExtractionParams, RGBDFrame, extract_clouds, load_rgbd
+from egrasp_drake.estimation.pipeline import extract_clouds
+from egrasp_drake.estimation.rgbd import ExtractionParams, RGBDFrame, load_rgbd
 from egrasp_drake.estimation.segmentation import (
     MaskSegmenter,
     Prompt,

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from egrasp_drake.estimation.errors import PointCloudError
-from egrasp_drake.estimation.rgbd import FrameError, estimate_from_frame, load_rgbd
+from egrasp_drake.estimation.pipeline import estimate_from_frame
+from egrasp_drake.estimation.rgbd import FrameError, load_rgbd
 from egrasp_drake.estimation.segmentation import MaskSegmenter, Prompt
 from tests.real.conftest import frame_path
 

@@ -11,7 +11,8 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from egrasp_drake.estimation.errors import PointCloudError  # noqa: E402
-from egrasp_drake.estimation.rgbd import estimate_from_frame, load_rgbd  # noqa: E402
+from egrasp_drake.estimation.pipeline import estimate_from_frame  # noqa: E402
+from egrasp_drake.estimation.rgbd import load_rgbd  # noqa: E402
 from egrasp_drake.estimation.segmentation import (  # noqa: E402
     PlaneClusterSegmenter,
     Prompt,

@@ -16,7 +16,8 @@ import pytest
 
 from egrasp_drake import AG95
 from egrasp_drake.estimation.frames import invert_transform, transform_points
-from egrasp_drake.estimation.rgbd import estimate_from_frame, load_rgbd
+from egrasp_drake.estimation.pipeline import estimate_from_frame
+from egrasp_drake.estimation.rgbd import load_rgbd
 from egrasp_drake.estimation.segmentation import Prompt
 from tests.real.conftest import frame_path
 

@@ -9,7 +9,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
 from egrasp_drake import GraspEstimator
-from egrasp_drake.estimation.rgbd import estimate_from_frame, load_rgbd, table_frame_pose
+from egrasp_drake.estimation.pipeline import estimate_from_frame
+from egrasp_drake.estimation.rgbd import load_rgbd, table_frame_pose
 from egrasp_drake.estimation.segmentation import Prompt
 from egrasp_drake.systems.camera_sources import ReplayCameraSource
 from egrasp_drake.systems.drake_values import from_point_cloud

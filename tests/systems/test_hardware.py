@@ -18,7 +18,8 @@ from egrasp_drake.systems.camera_sources import (
 )
 from egrasp_drake.systems.hardware import make_sim_driver
 from egrasp_drake.systems.scenario import load_scenario
-from egrasp_drake.systems.station import SIM_ONLY_PORTS, make_station, station_port_sizes
+from egrasp_drake.systems.hardware import make_station
+from egrasp_drake.systems.station import SIM_ONLY_PORTS, station_port_sizes
 from tests.systems.conftest import REAL_RGBD, SIM, needs_real_rgbd, write_fake_frames
 
 

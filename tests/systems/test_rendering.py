@@ -8,7 +8,8 @@ import pytest
 
 from egrasp_drake.estimation.camera import backproject_depth
 from egrasp_drake.systems import models as M
-from egrasp_drake.systems.station import camera_intrinsics, make_station
+from egrasp_drake.systems.hardware import make_station
+from egrasp_drake.systems.station import camera_intrinsics
 from tests.systems.conftest import fixed_camera_scenario
 
 BOX = M.OBJECTS["box"]

@@ -12,7 +12,8 @@ from pydrake.systems.analysis import Simulator
 
 from egrasp_drake.systems import models as M
 from egrasp_drake.systems.scenario import load_scenario
-from egrasp_drake.systems.station import make_station, set_object_poses, station_port_sizes
+from egrasp_drake.systems.hardware import make_station
+from egrasp_drake.systems.station import set_object_poses, station_port_sizes
 from tests.systems.conftest import SIM
 
 

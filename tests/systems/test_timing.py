@@ -12,7 +12,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from egrasp_drake.systems.scenario import load_scenario
-from egrasp_drake.systems.station import make_station
+from egrasp_drake.systems.hardware import make_station
 from tests.systems.conftest import SIM
 
 
