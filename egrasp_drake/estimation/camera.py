@@ -36,6 +36,7 @@ __all__ = [
     "D455_DEPTH_1280x720",
     "D455_COLOR_1280x800",
     "D455_COLOR_1280x720",
+    "backproject_pixels",
     "backproject_depth",
     "project_points",
     "align_depth_to_color",
@@ -315,6 +316,19 @@ def _check_depth_range(depth_range) -> tuple[float, float]:
 # --- back-projection and projection -------------------------------------------
 
 
+def backproject_pixels(u, v, z, intrinsics: CameraIntrinsics) -> np.ndarray:
+    """(N, 3) float64 points in C of pixels ``(u, v)`` (columns, rows) at depths ``z`` (metres):
+    ``X = (u - cx) z / fx``, ``Y = (v - cy) z / fy``, ``Z = z`` (eqs. 2-4).  The one
+    back-projection of the package: :func:`backproject_depth` of whole images and
+    ``RGBDFrame.backproject`` of a frame's pixels use it.  No checks (callers validate)."""
+    z = np.asarray(z, dtype=np.float64)
+    pts = np.empty((z.size, 3))
+    pts[:, 0] = (u - intrinsics.cx) * (z / intrinsics.fx)
+    pts[:, 1] = (v - intrinsics.cy) * (z / intrinsics.fy)
+    pts[:, 2] = z
+    return pts
+
+
 def backproject_depth(
     depth,
     intrinsics,
@@ -376,11 +390,7 @@ def backproject_depth(
             )
         valid &= m2.astype(bool)
     v, u = np.nonzero(valid)
-    z = d[v, u]
-    points = np.empty((z.size, 3), dtype=np.float64)
-    points[:, 0] = (u - intr.cx) * z / intr.fx
-    points[:, 1] = (v - intr.cy) * z / intr.fy
-    points[:, 2] = z
+    points = backproject_pixels(u, v, d[v, u], intr)
     if return_pixels:
         return points, np.stack([u, v], axis=1).astype(np.int64)
     return points

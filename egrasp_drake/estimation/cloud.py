@@ -30,11 +30,17 @@ from egrasp_drake.estimation.validation import as_points
 __all__ = [
     "euclidean_clusters",
     "select_target_cluster",
+    "target_cluster_label",
     "extract_target",
     "neighbourhood_cloud",
     "voxel_downsample",
     "SupportPlane",
     "fit_support_plane",
+    "ransac_plane",
+    "tls_plane",
+    "refine_plane",
+    "PlaneRefit",
+    "support_noise",
 ]
 
 
@@ -121,6 +127,13 @@ def _prompt_point(prompt) -> np.ndarray:
     return p
 
 
+def target_cluster_label(points, labels, prompt=None) -> int:
+    """The label of the target cluster of :func:`select_target_cluster` (the same
+    arguments, checks and rule): the cluster of the clustered point nearest ``prompt``,
+    or the largest cluster (ties: the lowest label) without one."""
+    return _target_cluster(points, labels, prompt)[1]
+
+
 def select_target_cluster(points, labels, prompt=None) -> np.ndarray:
     """Boolean mask of the target cluster.
 
@@ -136,6 +149,13 @@ def select_target_cluster(points, labels, prompt=None) -> np.ndarray:
     Raises :class:`PointCloudError` when the shapes disagree or no point is in
     a cluster.
     """
+    member, target = _target_cluster(points, labels, prompt)
+    return member & (np.asarray(labels) == target)
+
+
+def _target_cluster(points, labels, prompt) -> tuple[np.ndarray, int]:
+    """(the (N,) mask of clustered finite rows, the target's label): see
+    :func:`select_target_cluster`."""
     _validated(points, "points")
     raw = np.asarray(points, dtype=np.float64)
     lab = np.asarray(labels)
@@ -159,7 +179,7 @@ def select_target_cluster(points, labels, prompt=None) -> np.ndarray:
         idx = np.flatnonzero(member)
         nearest = idx[np.argmin(np.einsum("ij,ij->i", raw[idx] - p, raw[idx] - p))]
         target = lab[nearest]
-    return member & (lab == target)
+    return member, int(target)
 
 
 def extract_target(points, eps: float, prompt=None, min_points: int = 10):
@@ -256,6 +276,102 @@ class SupportPlane:
     def point(self) -> np.ndarray:
         """The point of the plane nearest the origin, ``-d n``."""
         return -self.offset * self.normal
+
+
+def support_noise(h: np.ndarray, threshold: float) -> float:
+    """sigma of a support's points from their heights ``h`` above it: only its own noise lies
+    (a little) below it, so the half-normal median of the points within 3 cm below; the MAD
+    of the points within ``threshold`` when too few are below."""
+    below = -h[(h < 0) & (h > -0.03)]
+    if below.size >= 10:
+        return _median(below) / 0.6745
+    inl = h[np.abs(h) <= threshold]
+    return 1.4826 * _median(np.abs(inl - _median(inl))) if inl.size else 0.0
+
+
+def _median(x: np.ndarray) -> float:
+    k = x.size // 2
+    return float(np.partition(x, k)[k])
+
+
+def tls_plane(points: np.ndarray, toward: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """The total-least-squares plane of finite (N, 3) ``points`` (N >= 3): ``(normal, offset,
+    eigenvalues)``, the normal the smallest eigenvector of their covariance turned to
+    ``normal @ toward >= 0``, ``normal . x + offset = 0`` through their centroid, and the
+    covariance's eigenvalues (ascending; ``sqrt(eigenvalues[1] * N)`` is the second singular
+    value of the centred points: near 0, they are collinear and the normal is arbitrary)."""
+    centroid = points.mean(axis=0)
+    c = points - centroid
+    w, vecs = np.linalg.eigh(c.T @ c / points.shape[0])
+    n = vecs[:, 0] if vecs[:, 0] @ toward >= 0 else -vecs[:, 0]
+    return n, -float(n @ centroid), w
+
+
+@dataclass(frozen=True, eq=False)
+class PlaneRefit:
+    """What :func:`refine_plane` found: the plane ``normal . x + offset = 0``, ``heights``
+    (N,) of the points above it, ``n_fit`` the points of the last refit (0: none, the plane
+    is the one given), ``eigenvalues`` of their covariance (None without a refit) and
+    ``inliers`` (N,) bool, the points the last refit was taken from (None without one)."""
+
+    normal: np.ndarray
+    offset: float
+    heights: np.ndarray
+    n_fit: int
+    eigenvalues: np.ndarray | None
+    inliers: np.ndarray | None
+
+
+def refine_plane(
+    points: np.ndarray,
+    normal: np.ndarray,
+    offset: float,
+    width: float | None,
+    iterations: int,
+    min_points: int,
+    floor: float = 0.0,
+    noise_threshold: float | None = None,
+    max_fit_points: int | None = None,
+    min_spread: float | None = None,
+    tol: float | None = None,
+) -> PlaneRefit:
+    """A support plane refitted to its own points: the one refinement of every support fit.
+
+    ``iterations`` times: the plane (:func:`tls_plane`) of the finite (N, 3) ``points``
+    within ``width`` of the current plane (on an even stride of at most ``max_fit_points``
+    of them), oriented like it; then the next window is ``max(3 sigma, floor)``, sigma
+    the support's noise about the new plane (:func:`support_noise`, its MAD fallback
+    within ``noise_threshold``, or within the current window when None).  ``width`` None:
+    the first window is that noise band too.  Stops early when fewer than ``min_points``
+    lie in the window, when their second singular value is at most ``min_spread`` (m;
+    collinear points), or when a refit moved the plane less than ``tol`` (m: the change of
+    the offset plus the normal's over 0.3 m).
+    """
+    n, d = np.asarray(normal, dtype=float), float(offset)
+    h = points @ n + d
+    if width is None:
+        width = max(3.0 * support_noise(h, noise_threshold), floor)
+    n_fit, w, inliers = 0, None, None
+    for i in range(iterations):
+        on = np.abs(h) <= width
+        count = int(np.count_nonzero(on))
+        if count < min_points:
+            break
+        sel = points[on]
+        if max_fit_points is not None:
+            sel = sel[:: max(1, count // max_fit_points)]
+        n_new, d_new, w_new = tls_plane(sel, n)
+        if min_spread is not None and np.sqrt(max(w_new[1] * sel.shape[0], 0.0)) <= min_spread:
+            break
+        moved = abs(d_new - d) + 0.3 * float(np.abs(n_new - n).max())
+        n, d, w, n_fit, inliers = n_new, d_new, w_new, sel.shape[0], on
+        h = points @ n + d
+        if tol is not None and moved < tol:
+            break
+        if i + 1 < iterations:
+            fallback = width if noise_threshold is None else noise_threshold
+            width = max(3.0 * support_noise(h, fallback), floor)
+    return PlaneRefit(n, d, h, n_fit, w, inliers)
 
 
 def ransac_plane(
@@ -382,16 +498,9 @@ def fit_support_plane(
     )
     scale = max(float(np.ptp(scored, axis=0).max()), thr)
 
-    sel = pts[np.abs(pts @ n + d) <= thr]
-    centroid = sel.mean(axis=0)
-    centred = sel - centroid
-    # the smallest eigenvector of the inliers' scatter = the TLS normal (the SVD's last
-    # right-singular vector, from a 3 x 3 matrix)
-    w_in, v_in = np.linalg.eigh(centred.T @ centred)
-    if sel.shape[0] >= 3 and np.sqrt(max(w_in[1], 0.0)) > 1e-9 * scale:
-        n_ls = v_in[:, 0]
-        n = n_ls if n_ls @ n >= 0.0 else -n_ls
-        d = -float(n @ centroid)
+    # one total-least-squares refit on the best hypothesis' inliers (unless they are collinear)
+    refit = refine_plane(pts, n, d, thr, iterations=1, min_points=3, min_spread=1e-9 * scale)
+    n, d = refit.normal, refit.offset
     inlier_clean = np.abs(pts @ n + d) <= thr
     if n @ up_v < 0.0:
         n, d = -n, -d

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from egrasp_drake.estimation.cloud import ransac_plane
+from egrasp_drake.estimation.cloud import ransac_plane, refine_plane, support_noise
 from egrasp_drake.estimation.errors import PointCloudError
 from egrasp_drake.estimation.gripper import GripperSpec
 
@@ -70,17 +70,6 @@ def _plane_frame(n: np.ndarray) -> np.ndarray:
 def _median(x: np.ndarray) -> float:
     k = x.size // 2
     return float(np.partition(x, k)[k])
-
-
-def _support_noise(h: np.ndarray, threshold: float) -> float:
-    """sigma of a support's points from their heights ``h`` above it: only its own noise lies
-    (a little) below it, so the half-normal median of the points within 3 cm below; the MAD
-    of the points within ``threshold`` when too few are below."""
-    below = -h[(h < 0) & (h > -0.03)]
-    if below.size >= 10:
-        return _median(below) / 0.6745
-    inl = h[np.abs(h) <= threshold]
-    return 1.4826 * _median(np.abs(inl - _median(inl))) if inl.size else 0.0
 
 
 @dataclass(frozen=True)
@@ -148,27 +137,14 @@ def fit_support(
     if int((np.abs(cand @ n + d) <= threshold).sum()) < 30:
         return None
     sample = pts[:: max(1, -(-pts.shape[0] // max_points))]
-    n_fit, spread = 0, 1.0
-    # until the plane stops moving: RANSAC's plane can lie several millimetres off (a very noisy
-    # target's bottom lets only the support's lower tail through the filter above), and each
-    # refit on the window about it moves it only part of the way back
-    for _ in range(8):
-        h = sample @ n + d
-        sel = sample[np.abs(h) <= max(3.0 * _support_noise(h, threshold), 1e-3)]
-        if sel.shape[0] < 30:
-            break
-        mean = sel.mean(axis=0)
-        c = sel - mean
-        w, vecs = np.linalg.eigh(c.T @ c / sel.shape[0])
-        n_new = vecs[:, 0] if vecs[:, 0] @ n >= 0 else -vecs[:, 0]
-        d_new = -float(n_new @ mean)
-        # (the tilt's change counts over 0.3 m, as in the uncertainty below)
-        moved = abs(d_new - d) + 0.3 * float(np.abs(n_new - n).max())
-        n, d = n_new, d_new
-        n_fit, spread = sel.shape[0], float(np.sqrt(max(w[1], 1e-12)))
-        if moved < 5e-5:
-            break
-    sigma = _support_noise(sample @ n + d, threshold)
+    # refitted within 3 sigma until the plane stops moving (0.05 mm; the tilt's change counts
+    # over 0.3 m, as in the uncertainty below): RANSAC's plane can lie several millimetres off
+    # (a very noisy target's bottom lets only the support's lower tail through the filter
+    # above), and each refit on the window about it moves it only part of the way back
+    refit = refine_plane(sample, n, d, None, 8, 30, floor=1e-3, noise_threshold=threshold, tol=5e-5)
+    n, d, n_fit = refit.normal, refit.offset, refit.n_fit
+    spread = float(np.sqrt(max(refit.eigenvalues[1], 1e-12))) if n_fit else 1.0
+    sigma = support_noise(refit.heights, threshold)
     if target is not None and len(target):
         tgt_h = target[:: max(1, len(target) // 512)] @ n + d
         # the target's bulk lies above its support (its noisy lowest points may not)

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from egrasp_drake.estimation.cloud import SupportPlane
+from egrasp_drake.estimation.cloud import SupportPlane, target_cluster_label
 from egrasp_drake.estimation.errors import PointCloudError
 from egrasp_drake.estimation.frames import as_transform, transform_points
 from egrasp_drake.estimation.grasp import GraspEstimator
@@ -208,13 +208,8 @@ def extract_clouds(
             f"no Euclidean cluster of at least {p.min_cluster_points} points in the mask "
             f"(eps {p.cluster_eps} m): the masked depth is scattered noise"
         )
-    if prompt_point_C is None:
-        target_label = int(np.argmax(np.where(counts > 0, counts, 0)))  # the largest
-    else:
-        q = np.asarray(prompt_point_C, float)
-        idx = np.flatnonzero(member)
-        diff = pts[cand[idx]] - q
-        target_label = labels[idx[np.argmin(np.einsum("ij,ij->i", diff, diff))]]
+    # the cluster nearest the prompt's point, or the largest
+    target_label = target_cluster_label(pts[cand], labels, prompt_point_C)
     kept = _joined_parts(
         pts[cand], labels, target_label, np.column_stack((u[cand], v[cand])), mv, p.join_gap
     )

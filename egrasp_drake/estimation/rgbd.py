@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from egrasp_drake.estimation.camera import CameraIntrinsics, depth_to_metres
+from egrasp_drake.estimation.camera import CameraIntrinsics, backproject_pixels, depth_to_metres
 from egrasp_drake.estimation.cloud import SupportPlane, fit_support_plane
 from egrasp_drake.estimation.errors import EgraspError, PointCloudError
 from egrasp_drake.estimation.frames import (
@@ -175,13 +175,7 @@ class RGBDFrame:
 
     def backproject(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """(N, 3) float64 points in C of full-resolution pixels ``(u, v)`` (their depths)."""
-        k = self.intrinsics
-        z = self.depth[v, u].astype(np.float64)
-        pts = np.empty((z.size, 3))
-        pts[:, 0] = (u - k.cx) * (z / k.fx)
-        pts[:, 1] = (v - k.cy) * (z / k.fy)
-        pts[:, 2] = z
-        return pts
+        return backproject_pixels(u, v, self.depth[v, u], self.intrinsics)
 
     def support_plane(
         self,

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from egrasp_drake.estimation.cloud import SupportPlane
+from egrasp_drake.estimation.cloud import SupportPlane, refine_plane, support_noise
 from egrasp_drake.estimation.errors import PointCloudError
 from egrasp_drake.estimation.plugins import SEGMENTERS as SEGMENTER_PLUGINS
 from egrasp_drake.estimation.plugins import load_plugin, plugin_names
@@ -362,16 +362,18 @@ class PlaneClusterSegmenter(Segmenter):
         diff = g.points - center
         near = np.einsum("ij,ij->i", diff, diff) <= self.max_object_size**2
         pts = g.points[near]
-        on = np.abs(pts @ plane.normal + plane.offset) <= 2.0 * self.plane_threshold
-        if np.count_nonzero(on) < 50:
-            return plane
-        sel = pts[on][:: max(1, int(np.count_nonzero(on)) // 3000)]
-        c = sel.mean(axis=0)
-        _, sv, vt = np.linalg.svd(sel - c, full_matrices=False)
-        if sv[1] < 1e-6:
-            return plane
-        n = vt[-1] if vt[-1] @ plane.normal >= 0 else -vt[-1]
-        return SupportPlane(n, float(-n @ c), on)
+        thr = 2.0 * self.plane_threshold
+        r = refine_plane(
+            pts,
+            plane.normal,
+            plane.offset,
+            thr,
+            iterations=1,
+            min_points=50,
+            max_fit_points=3000,
+            min_spread=1e-6,
+        )
+        return SupportPlane(r.normal, r.offset, r.inliers) if r.n_fit else plane
 
     def _candidates(self, g, plane, center):
         """Grid points above the plane within max_object_size of ``center``, and their rows."""
@@ -536,33 +538,30 @@ def support_band(
     it; real tables are not flat
     to a centimetre over a metre, and a depth camera's error grows across the
     image); its noise sigma is measured on the refitted plane's points as the
-    hand model measures it (:func:`~egrasp_drake.estimation.hand._support_noise`:
+    hand model measures it (:func:`~egrasp_drake.estimation.cloud.support_noise`:
     only the support's own noise lies below it); ``band = max(k sigma,
     floor)``.  None without a plane.
     """
-    from egrasp_drake.estimation.hand import _support_noise
-
     if plane is None:
         return None
     diff = points - np.asarray(center, float)
     near = np.einsum("ij,ij->i", diff, diff) <= radius**2
     pts = points[near]
-    h = pts @ plane.normal + plane.offset
-    width = threshold
-    for _ in range(3):  # refit to the points within the slab, then narrow it to 3 sigma (>= 2 mm)
-        on = np.abs(h) <= width
-        if np.count_nonzero(on) < 50:
-            break
-        sel = pts[on][:: max(1, int(np.count_nonzero(on)) // 4000)]
-        c = sel.mean(axis=0)
-        _, sv, vt = np.linalg.svd(sel - c, full_matrices=False)
-        if sv[1] <= 1e-6:
-            break
-        n = vt[-1] if vt[-1] @ plane.normal >= 0 else -vt[-1]
-        plane = SupportPlane(n, float(-n @ c), on)
-        h = pts @ plane.normal + plane.offset
-        width = max(3.0 * _support_noise(h, width), 0.002)
-    sigma = _support_noise(h, threshold) if h.size else 0.0
+    # refit to the points within the slab, then narrow it to 3 sigma (>= 2 mm)
+    r = refine_plane(
+        pts,
+        plane.normal,
+        plane.offset,
+        threshold,
+        iterations=3,
+        min_points=50,
+        floor=0.002,
+        max_fit_points=4000,
+        min_spread=1e-6,
+    )
+    if r.n_fit:
+        plane = SupportPlane(r.normal, r.offset, r.inliers)
+    sigma = support_noise(r.heights, threshold) if r.heights.size else 0.0
     return SupportBand(plane, float(sigma), float(max(k * sigma, floor)))
 
 
