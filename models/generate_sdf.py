@@ -825,12 +825,12 @@ def all_files() -> dict[str, str]:
         "arms/elfin5.sdf": elfin5_sdf(),
         "arms/ur10_class.sdf": ur10_class_sdf(),
         "grippers/ag95.sdf": gripper_sdf(
-            M.AG95,
+            M.GRIPPERS["ag95"],
             "DH-Robotics AG-95-like parallel gripper (primitive shapes).\n"
             "     Frames: mount (back of the housing), grasp_frame (G of docs/design.md).",
         ),
         "grippers/robotiq_2f85.sdf": gripper_sdf(
-            M.ROBOTIQ_2F85,
+            M.GRIPPERS["robotiq_2f85"],
             "Robotiq 2F-85-like parallel gripper, modelled with two prismatic\n"
             "     fingers (the real one is a linkage). Frames: mount, grasp_frame (G).",
         ),

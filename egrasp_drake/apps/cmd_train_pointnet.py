@@ -344,7 +344,7 @@ def cmd_train_pointnet(args) -> int:
         from egrasp_drake.systems.scenario import load_scenario
 
         scenario = ds.info.get("scenario", args.scenario) if args.from_dataset else args.scenario
-        simulated = load_scenario(scenario).gripper.spec.spec
+        simulated = load_scenario(scenario).gripper.gripper_spec
         if args.gripper and simulated.name != gripper.name:
             raise GraspEstimationError(
                 f"--gripper {args.gripper}: the labels come from scenario {scenario!r}, "

@@ -130,7 +130,7 @@ def _between_fingers(pick: PickDiagram, context, X_WO: RigidTransform) -> bool:
     p_GO = G.CalcPoseInWorld(pc).inverse() @ X_WO.translation()
     size = np.array(M.OBJECTS[pick.scenario.objects[0].model].size)
     half = 0.5 * size.max()
-    spec = g.spec.spec
+    spec = g.gripper_spec
     return bool(
         abs(p_GO[0]) <= half + 0.5 * spec.max_opening
         and abs(p_GO[1]) <= half + 0.5 * spec.pad_width

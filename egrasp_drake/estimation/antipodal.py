@@ -59,7 +59,7 @@ from egrasp_drake.estimation.frames import as_transform
 from egrasp_drake.estimation.grasp import Grasp
 from egrasp_drake.estimation.gripper import AG95, GripperSpec
 from egrasp_drake.estimation.hand import HandModel, Surroundings
-from egrasp_drake.estimation.validation import as_points
+from egrasp_drake.estimation.validation import grasp_inputs
 
 __all__ = [
     "AntipodalParams",
@@ -237,13 +237,7 @@ class AntipodalSampler:
         """Every feasible hand for ``target`` among ``environment`` (both (N, 3) in W)."""
         p, g = self.params, self.params.gripper
         t0 = time.perf_counter()
-        tgt_raw = as_points(target, "target cloud", min_points=10, error=GraspEstimationError)
-        if environment is None:
-            env_raw = np.zeros((0, 3))
-        else:
-            env_raw = as_points(
-                environment, "environment cloud", min_points=0, error=GraspEstimationError
-            )
+        tgt_raw, env_raw = grasp_inputs(target, environment)
         ell = fit_ellipsoid(tgt_raw)
         tgt = voxel_downsample(tgt_raw, p.voxel_size)
         if tgt.shape[0] < 10:

@@ -62,7 +62,7 @@ from egrasp_drake.estimation.hand import (
     fit_support,
     segment_box_shifts,
 )
-from egrasp_drake.estimation.validation import as_points
+from egrasp_drake.estimation.validation import grasp_inputs
 
 _ROBUST_SAMPLE = 2048
 #: the single view's completed cloud is refitted on an even sample of at least this many points
@@ -414,13 +414,7 @@ class GraspEstimator:
         """
         p = self.params
         t0 = time.perf_counter()
-        tgt = as_points(target, "target cloud", min_points=10, error=GraspEstimationError)
-        if environment is None:
-            env = np.zeros((0, 3))
-        else:
-            env = as_points(
-                environment, "environment cloud", min_points=0, error=GraspEstimationError
-            )
+        tgt, env = grasp_inputs(target, environment)
         T_WB = as_rigid_transform(X_WB, "X_WB (the arm base pose)", error=GraspEstimationError)
         t1 = time.perf_counter()
         if p.mode == "paper":

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from egrasp_drake.estimation.errors import PointCloudError
+from egrasp_drake.estimation.errors import GraspEstimationError, PointCloudError
 
 #: The largest coordinate (m) a pose in W may have: a scene is a room, not a
 #: country (a base 10^10 m away still gives a "grasp", 1e308 overflows).
@@ -52,3 +52,14 @@ def as_points(
     if arr.shape[0] < min_points:
         raise error(f"{name} has {arr.shape[0]} finite points; at least {min_points} are needed")
     return arr
+
+
+def grasp_inputs(target, environment=None) -> tuple[np.ndarray, np.ndarray]:
+    """A grasp method's ``(target, environment)`` clouds as (N, 3) float64 arrays of finite
+    rows (:func:`as_points`): the target at least 10 points, the environment any number (None:
+    none).  Raises :class:`GraspEstimationError` naming the cloud and the problem."""
+    tgt = as_points(target, "target cloud", min_points=10, error=GraspEstimationError)
+    if environment is None:
+        return tgt, np.zeros((0, 3))
+    env = as_points(environment, "environment cloud", min_points=0, error=GraspEstimationError)
+    return tgt, env

@@ -31,6 +31,7 @@ from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 from egrasp_drake.estimation.camera import CameraIntrinsics, depth_to_metres
 from egrasp_drake.estimation.errors import EgraspError
 from egrasp_drake.estimation.rgbd import FrameError, load_rgbd
+from egrasp_drake.systems.drake_values import depth_image, rgb_image
 
 __all__ = [
     "CameraSourceError",
@@ -43,21 +44,6 @@ __all__ = [
 
 class CameraSourceError(EgraspError):
     """A camera source cannot start: missing files or package, no device."""
-
-
-def _rgba(rgb: np.ndarray) -> ImageRgba8U:
-    h, w = rgb.shape[:2]
-    image = ImageRgba8U(w, h)
-    image.mutable_data[:, :, :3] = rgb
-    image.mutable_data[:, :, 3] = 255
-    return image
-
-
-def _depth(depth: np.ndarray) -> ImageDepth32F:
-    h, w = depth.shape[:2]
-    image = ImageDepth32F(w, h)
-    image.mutable_data[:, :, 0] = depth
-    return image
 
 
 def load_rgbd_frame(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -116,8 +102,8 @@ class ReplayCameraSource(LeafSystem):
                     f"{p}: size {depth.shape} / K differ from {paths[0]}'s; "
                     f"a replay source plays one camera"
                 )
-            self._rgb.append(_rgba(rgb))
-            self._depth.append(_depth(depth))
+            self._rgb.append(rgb_image(rgb))
+            self._depth.append(depth_image(depth))
         self._X_WC = RigidTransform() if X_WC is None else X_WC
         self.DeclareAbstractOutputPort("rgb_image", lambda: Value(ImageRgba8U()), self._calc_rgb)
         self.DeclareAbstractOutputPort(
@@ -220,9 +206,9 @@ class RealSenseCameraSource(LeafSystem):
         frames = self._align.process(self._pipeline.wait_for_frames(self._timeout))
         depth = np.asanyarray(frames.get_depth_frame().get_data())
         rgb = np.asanyarray(frames.get_color_frame().get_data())
-        state.get_mutable_abstract_state(self._rgb_idx).set_value(_rgba(rgb))
+        state.get_mutable_abstract_state(self._rgb_idx).set_value(rgb_image(rgb))
         state.get_mutable_abstract_state(self._depth_idx).set_value(
-            _depth(depth_to_metres(depth, self._scale).astype(np.float32))
+            depth_image(depth_to_metres(depth, self._scale).astype(np.float32))
         )
 
     def __del__(self):

@@ -31,9 +31,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from egrasp_drake.estimation.gripper import AG95 as AG95_SPEC
-from egrasp_drake.estimation.gripper import ROBOTIQ_2F85 as ROBOTIQ_2F85_SPEC
-from egrasp_drake.estimation.gripper import GripperSpec
+from egrasp_drake.estimation.gripper import AG95, ROBOTIQ_2F85, GripperSpec
 
 PACKAGE_NAME = "egrasp_models"
 
@@ -212,33 +210,37 @@ class GripperModel:
         return self.housing[2] + self.finger_length
 
 
-# DH-Robotics AG-95: grip force 45-160 N, about 1 kg, opening or closing the
-# 95 mm stroke in 0.7 s (0.136 m/s of opening, 0.068 m/s a finger); geometry
-# in GripperSpec AG95.  Sources in docs/simulation.md.
-AG95 = GripperModel(
-    spec=AG95_SPEC,
-    path="grippers/ag95.sdf",
-    mass=1.0,
-    finger_mass=0.05,
-    force_range=(45.0, 160.0),
-    default_force=60.0,
-    finger_speed=0.068,
-)
-
-# Robotiq 2F-85: grip force 20-235 N, 0.925 kg, closing speed 20-150 mm/s
-# (read as the rate of the opening, the slower reading: 0.075 m/s a finger);
-# geometry in GripperSpec ROBOTIQ_2F85.  Sources in docs/simulation.md.
-ROBOTIQ_2F85 = GripperModel(
-    spec=ROBOTIQ_2F85_SPEC,
-    path="grippers/robotiq_2f85.sdf",
-    mass=0.925,
-    finger_mass=0.04,
-    force_range=(20.0, 235.0),
-    default_force=60.0,
-    finger_speed=0.075,
-)
-
-GRIPPERS: dict[str, GripperModel] = {g.name: g for g in (AG95, ROBOTIQ_2F85)}
+#: The simulated grippers by name: what simulation adds to the estimator's presets
+#: (estimation.gripper.AG95 and ROBOTIQ_2F85, the one definition of each gripper's geometry).
+GRIPPERS: dict[str, GripperModel] = {
+    g.name: g
+    for g in (
+        # DH-Robotics AG-95: grip force 45-160 N, about 1 kg, opening or closing the
+        # 95 mm stroke in 0.7 s (0.136 m/s of opening, 0.068 m/s a finger).  Sources in
+        # docs/simulation.md.
+        GripperModel(
+            spec=AG95,
+            path="grippers/ag95.sdf",
+            mass=1.0,
+            finger_mass=0.05,
+            force_range=(45.0, 160.0),
+            default_force=60.0,
+            finger_speed=0.068,
+        ),
+        # Robotiq 2F-85: grip force 20-235 N, 0.925 kg, closing speed 20-150 mm/s (read as
+        # the rate of the opening, the slower reading: 0.075 m/s a finger).  Sources in
+        # docs/simulation.md.
+        GripperModel(
+            spec=ROBOTIQ_2F85,
+            path="grippers/robotiq_2f85.sdf",
+            mass=0.925,
+            finger_mass=0.04,
+            force_range=(20.0, 235.0),
+            default_force=60.0,
+            finger_speed=0.075,
+        ),
+    )
+}
 
 
 # ---------------------------------------------------------------------------

@@ -415,7 +415,7 @@ def make_pick_diagram(
             )
         ),
     )
-    gripper_spec = scenario.gripper.spec.spec
+    gripper_spec = scenario.gripper.gripper_spec
     if estimator_params is not None:
         estimator = EllipsoidGraspSystem(estimator_params)
     else:

@@ -41,6 +41,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.sensors import CameraConfig
 
 from egrasp_drake.estimation.errors import EgraspError
+from egrasp_drake.estimation.gripper import GripperSpec
 from egrasp_drake.estimation.validation import (
     MAX_COORDINATE,
 )  # m: any pose's translation, any distance
@@ -144,7 +145,13 @@ class GripperConfig:
 
     @property
     def spec(self) -> M.GripperModel:
+        """The simulated gripper (Drake model, masses, gains) of ``model``."""
         return M.GRIPPERS[self.model]
+
+    @property
+    def gripper_spec(self) -> GripperSpec:
+        """The estimator's :class:`GripperSpec` of ``model`` (the one its model holds)."""
+        return self.spec.spec
 
     def force(self) -> float:
         return float(self.grip_force if self.grip_force is not None else self.spec.default_force)

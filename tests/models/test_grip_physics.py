@@ -28,8 +28,8 @@ SLOW = pytest.mark.slow
 
 @pytest.mark.parametrize(
     "g, width",
-    [(M.ROBOTIQ_2F85, w) for w in (0.003, 0.011, 0.030, 0.066)]
-    + [(M.AG95, 0.003), pytest.param(M.AG95, 0.066, marks=SLOW)],
+    [(M.GRIPPERS["robotiq_2f85"], w) for w in (0.003, 0.011, 0.030, 0.066)]
+    + [(M.GRIPPERS["ag95"], 0.003), pytest.param(M.GRIPPERS["ag95"], 0.066, marks=SLOW)],
 )
 def test_the_grip_force_is_the_set_force_at_any_width(g, width):
     # a scissors blade, the pen, a banana, the can: each pad presses with the
@@ -45,7 +45,7 @@ def test_the_grip_force_is_the_set_force_at_any_width(g, width):
 @pytest.mark.parametrize("force", [20.0, pytest.param(120.0, marks=SLOW), 235.0])
 def test_the_grip_force_follows_its_setting_over_the_2f85_range(force):
     r = hold_box(
-        M.ROBOTIQ_2F85, size=(0.02, 0.03, 0.03), gravity=False, height=1e-4, grip_force=force
+        M.GRIPPERS["robotiq_2f85"], size=(0.02, 0.03, 0.03), gravity=False, height=1e-4, grip_force=force
     )
     assert r["normal"] == pytest.approx(force, rel=0.02)
 
@@ -53,7 +53,7 @@ def test_the_grip_force_follows_its_setting_over_the_2f85_range(force):
 @pytest.mark.parametrize("time_step", [M.CONTACT["time_step"], pytest.param(0.01, marks=SLOW)])
 def test_the_issues_example_does_not_slide(time_step):
     # 0.2 kg, mu 0.5, 60 N, lifted 0.2 m at 4 m/s^2 and held: 2 mu F = 60 N against a load of 2.8 N
-    r = hold_box(M.ROBOTIQ_2F85, mass=0.2, mu=MU_BOX, time_step=time_step)
+    r = hold_box(M.GRIPPERS["robotiq_2f85"], mass=0.2, mu=MU_BOX, time_step=time_step)
     assert 2 * 0.5 * r["normal"] > 20 * r["load"]
     assert r["slide_max"] < 0.2e-3  # measured < 0.05 mm
 
@@ -67,7 +67,7 @@ def test_a_held_box_slides_only_beyond_the_coulomb_bound(ratio, slides, time_ste
     bound = m * (9.81 + a) / (2 * 0.5)
     force = ratio * bound
     assert 2 * 0.5 * force > m * 9.81
-    r = hold_box(M.ROBOTIQ_2F85, mass=m, mu=MU_BOX, grip_force=force, accel=a, time_step=time_step)
+    r = hold_box(M.GRIPPERS["robotiq_2f85"], mass=m, mu=MU_BOX, grip_force=force, accel=a, time_step=time_step)
     if slides:
         assert r["slide"] > 0.05  # it slid out of the pads (measured: it falls)
     else:
@@ -77,12 +77,12 @@ def test_a_held_box_slides_only_beyond_the_coulomb_bound(ratio, slides, time_ste
 @pytest.mark.parametrize("time_step", [M.CONTACT["time_step"], pytest.param(0.01, marks=SLOW)])
 def test_a_closing_axis_along_gravity_holds_the_box_where_it_was_grasped(time_step):
     # the hand on its side: the box's 2 kg (20 N) pull along the closing axis, on the lower finger
-    r = hold_box(M.ROBOTIQ_2F85, mass=2.0, mu=1.0, tilt_deg=90, time_step=time_step)
+    r = hold_box(M.GRIPPERS["robotiq_2f85"], mass=2.0, mu=1.0, tilt_deg=90, time_step=time_step)
     assert r["slide_max"] < 0.3e-3  # measured < 0.1 mm (the uncoupled fingers: 2.2 mm)
 
 
 @pytest.mark.parametrize(
-    "g", [M.ROBOTIQ_2F85, pytest.param(M.AG95, marks=SLOW)], ids=["robotiq_2f85", "ag95"]
+    "g", [M.GRIPPERS["robotiq_2f85"], pytest.param(M.GRIPPERS["ag95"], marks=SLOW)], ids=["robotiq_2f85", "ag95"]
 )
 def test_the_fingers_move_together(g):
     # a box fixed 8 mm off the centre: the fingers are one mechanism, so the first pad
@@ -132,7 +132,7 @@ def test_the_squeeze_is_the_models_compliance_whatever_the_mass_and_step(mass, t
     # an 11 mm box (the pen's width) at 60 N sinks ~0.5 mm into each pad, as the hydroelastic
     # models say; with SAP's default near-rigid threshold (1.0) a 20 g one sank 3 mm at 10 ms
     r = hold_box(
-        M.ROBOTIQ_2F85,
+        M.GRIPPERS["robotiq_2f85"],
         size=(0.011, 0.011, 0.03),
         mass=mass,
         gravity=False,

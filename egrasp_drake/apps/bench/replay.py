@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from egrasp_drake.apps.bench.grid import DistanceBin, Trial
-from egrasp_drake.apps.bench.runner import TrialSettings, pick_params, trial_scenario
+from egrasp_drake.apps.bench.runner import TrialSettings, pick_arguments
 from egrasp_drake.apps.bench.store import DatabaseError, ResultStore
 
 
@@ -28,19 +28,8 @@ def replay_arguments(db, trial_id: str) -> tuple[dict, dict]:
         raise DatabaseError(
             f"trial {trial_id!r} in {db}: its stored description cannot be read ({exc})"
         ) from None
-    pp, vp = pick_params(settings)
     kwargs = dict(
-        scenario=trial_scenario(settings, trial),
-        obj=None,
-        noise=trial.noise,
-        seed=trial.noise_seed,
-        method=trial.method,
-        placement_seed=trial.placement_seed,
-        pick_params=pp,
-        validator_params=vp,
-        success_height=settings.success_height,
-        look_at=settings.observe == "look_at",
-        free_space=settings.free_space,
+        **pick_arguments(settings, trial),
         extra={
             "replay": {
                 "db": str(db),

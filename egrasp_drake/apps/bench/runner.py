@@ -173,38 +173,13 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
 
     t0, c0 = time.perf_counter(), time.process_time()
     row = {
-        "grid": trial.grid,
-        "method": trial.method,
-        "cell": trial.cell,
-        "idx": trial.index,
-        "object": trial.object,
-        "bin": trial.bin.name,
-        "bin_min": trial.bin.min,
-        "bin_max": trial.bin.max,
-        "noise": trial.noise,
-        "placement_seed": trial.placement_seed,
-        "noise_seed": trial.noise_seed,
+        **_trial_key(trial),
         "code_version": settings.code_version,
         "worker": f"{socket.gethostname()}:{os.getpid()}",
         "trial_json": trial_json(trial, settings),
     }
     try:
-        scenario = trial_scenario(settings, trial)
-        pp, vp = pick_params(settings)
-        r = run_pick(
-            scenario,
-            None,
-            noise=trial.noise,
-            seed=trial.noise_seed,
-            method=trial.method,
-            placement_seed=trial.placement_seed,
-            pick_params=pp,
-            validator_params=vp,
-            success_height=settings.success_height,
-            cache=_DIAGRAMS if reuse else None,
-            look_at=settings.observe == "look_at",
-            free_space=settings.free_space,
-        )
+        r = run_pick(**pick_arguments(settings, trial), cache=_DIAGRAMS if reuse else None)
     except (
         Exception
     ) as exc:  # a bug or a broken scene: stored, counted as a failure, shown in the report
@@ -251,7 +226,8 @@ def run_trial_on_ray(trial: Trial, settings: TrialSettings, reuse: bool = True) 
     return row
 
 
-def error_row(trial: Trial, settings: TrialSettings, reason: str) -> dict:
+def _trial_key(trial: Trial) -> dict:
+    """The columns of a trial's row that say which trial it is (its key and its cell)."""
     return {
         "grid": trial.grid,
         "method": trial.method,
@@ -264,6 +240,32 @@ def error_row(trial: Trial, settings: TrialSettings, reason: str) -> dict:
         "noise": trial.noise,
         "placement_seed": trial.placement_seed,
         "noise_seed": trial.noise_seed,
+    }
+
+
+def pick_arguments(settings: TrialSettings, trial: Trial) -> dict:
+    """The keyword arguments of :func:`~egrasp_drake.apps.pick.run_pick` (and of
+    :func:`~egrasp_drake.apps.demo.run_demo`) that run ``trial``: the one place the
+    runner and the replay of a stored trial take them from."""
+    pp, vp = pick_params(settings)
+    return dict(
+        scenario=trial_scenario(settings, trial),
+        obj=None,
+        noise=trial.noise,
+        seed=trial.noise_seed,
+        method=trial.method,
+        placement_seed=trial.placement_seed,
+        pick_params=pp,
+        validator_params=vp,
+        success_height=settings.success_height,
+        look_at=settings.observe == "look_at",
+        free_space=settings.free_space,
+    )
+
+
+def error_row(trial: Trial, settings: TrialSettings, reason: str) -> dict:
+    return {
+        **_trial_key(trial),
         "outcome": "error",
         "success": 0,
         "failure_stage": "error",
@@ -324,7 +326,7 @@ def preflight(grid: Grid, methods: list[str]) -> None:
 
     check_methods(methods)
     sc = load_scenario(grid.scenario)
-    gripper = sc.gripper.spec.spec
+    gripper = sc.gripper.gripper_spec
     for m in methods:
         make_method(m, gripper)
     if not sc.objects or sc.objects[0].placement is None:
