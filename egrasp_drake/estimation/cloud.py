@@ -41,6 +41,7 @@ __all__ = [
     "refine_plane",
     "PlaneRefit",
     "support_noise",
+    "upper_median",
 ]
 
 
@@ -284,12 +285,14 @@ def support_noise(h: np.ndarray, threshold: float) -> float:
     of the points within ``threshold`` when too few are below."""
     below = -h[(h < 0) & (h > -0.03)]
     if below.size >= 10:
-        return _median(below) / 0.6745
+        return upper_median(below) / 0.6745
     inl = h[np.abs(h) <= threshold]
-    return 1.4826 * _median(np.abs(inl - _median(inl))) if inl.size else 0.0
+    return 1.4826 * upper_median(np.abs(inl - upper_median(inl))) if inl.size else 0.0
 
 
-def _median(x: np.ndarray) -> float:
+def upper_median(x: np.ndarray) -> float:
+    """The median of a non-empty 1-D array in linear time (a partition; of an even count the
+    upper of the middle two, no mean of them)."""
     k = x.size // 2
     return float(np.partition(x, k)[k])
 

@@ -50,6 +50,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from egrasp_drake.estimation.cloud import upper_median
 from egrasp_drake.estimation.ellipsoid import FIT_METHODS, Ellipsoid, fit_ellipsoid
 from egrasp_drake.estimation.errors import GraspEstimationError
 from egrasp_drake.estimation.frames import as_rigid_transform, make_transform, to_rigid_transform
@@ -321,18 +322,13 @@ def _local_coordinates(points: np.ndarray, ell: Ellipsoid) -> np.ndarray:
     return ell.R.T @ points.T - (ell.R.T @ ell.center)[:, None]
 
 
-def _median(x: np.ndarray) -> float:
-    k = x.size // 2
-    return float(np.partition(x, k)[k])
-
-
 def _surface_noise(local: np.ndarray, ell: Ellipsoid) -> float:
     """Robust (MAD) spread of the points' radial distances from the ellipsoid surface, metres.
     ``local`` is (3, N) from :func:`_local_coordinates`."""
     scaled = local / ell.radii[:, None]
     rho = np.sqrt(np.einsum("ij,ij->j", scaled, scaled))
     dist = np.sqrt(np.einsum("ij,ij->j", local, local)) * (1.0 - 1.0 / np.maximum(rho, 1e-9))
-    return 1.4826 * _median(np.abs(dist - _median(dist)))
+    return 1.4826 * upper_median(np.abs(dist - upper_median(dist)))
 
 
 def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from egrasp_drake.estimation.cloud import ransac_plane, refine_plane, support_noise
+from egrasp_drake.estimation.cloud import ransac_plane, refine_plane, support_noise, upper_median
 from egrasp_drake.estimation.errors import PointCloudError
 from egrasp_drake.estimation.gripper import GripperSpec
 
@@ -65,11 +65,6 @@ def _plane_frame(n: np.ndarray) -> np.ndarray:
     u /= np.sqrt(u @ u)
     v = np.array([y * u[2] - z * u[1], z * u[0] - x * u[2], x * u[1] - y * u[0]])
     return np.column_stack((u, v))
-
-
-def _median(x: np.ndarray) -> float:
-    k = x.size // 2
-    return float(np.partition(x, k)[k])
 
 
 @dataclass(frozen=True)
@@ -148,7 +143,10 @@ def fit_support(
     if target is not None and len(target):
         tgt_h = target[:: max(1, len(target) // 512)] @ n + d
         # the target's bulk lies above its support (its noisy lowest points may not)
-        if _median(tgt_h) < 0 or np.partition(tgt_h, len(tgt_h) // 50)[len(tgt_h) // 50] > max_gap:
+        if (
+            upper_median(tgt_h) < 0
+            or np.partition(tgt_h, len(tgt_h) // 50)[len(tgt_h) // 50] > max_gap
+        ):
             return None
     # three standard errors of the plane's height, offset and tilt (over 0.3 m)
     uncertainty = 3.0 * sigma / np.sqrt(max(n_fit, 1)) * (1.0 + 0.3 / spread) if n_fit else 0.0
