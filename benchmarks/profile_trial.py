@@ -147,29 +147,18 @@ def main(argv=None) -> int:
     profiles, outcomes = [], collections.Counter()
     warmed = set()
     for trial in trials:
-        scenario = runner.trial_scenario(settings, trial)
-        pp, vp = runner.pick_params(settings)
-        kw = dict(
-            noise=trial.noise,
-            seed=trial.noise_seed,
-            method=trial.method,
-            placement_seed=trial.placement_seed,
-            pick_params=pp,
-            validator_params=vp,
-            success_height=settings.success_height,
-            cache=cache,
-            look_at=settings.observe == "look_at",
-        )
+        # the trial's arguments as the runner gives them (its free-space setting too)
+        kw = dict(**runner.pick_arguments(settings, trial), cache=cache)
         if (
             trial.object not in warmed
         ):  # builds the object's diagram, as a worker's first trial does
-            run_pick(scenario, None, **kw)
+            run_pick(**kw)
             warmed.add(trial.object)
         prof = TrialProfile()
         current[:] = [prof]
         c0 = time.process_time()
         prof._c = c0
-        r = run_pick(scenario, None, monitor=prof.monitor, **kw)
+        r = run_pick(monitor=prof.monitor, **kw)
         prof.finish(time.process_time() - c0)
         profiles.append(prof)
         outcomes[r.outcome] += 1

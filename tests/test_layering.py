@@ -87,7 +87,8 @@ class _Imports(ast.NodeVisitor):
     def visit_Constant(self, node: ast.Constant):
         # "egrasp_drake.x.y" or "egrasp_drake.x.y:attr": a module named for importlib
         if isinstance(node.value, str) and MODULE_STRING.fullmatch(node.value):
-            self.strings.append((node.value.partition(":")[0], node.lineno))
+            if node.value.partition(":")[0] in MODULES:  # (not an entry-point group's name)
+                self.strings.append((node.value.partition(":")[0], node.lineno))
 
     def visit_ImportFrom(self, node: ast.ImportFrom):
         if node.level:  # relative: resolve against this module's package
@@ -154,7 +155,8 @@ def test_no_import_cycle():
     graph: dict[str, set[str]] = {m: set() for m in MODULES}
     lines: dict[tuple[str, str], int] = {}
     for mod, found in IMPORTS.items():
-        for name, line, _ in found:
+        # (a module named in a string for importlib is an import too)
+        for name, line, _ in found + [(n, ln, "") for n, ln in MODULE_STRINGS[mod]]:
             dep = _internal(name)
             if dep is None or dep == mod:
                 continue

@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from egrasp_drake.apps.arguments import nonnegative_float, positive_int
 from egrasp_drake.estimation.errors import EgraspError, PointCloudError
 from egrasp_drake.estimation.validation import MAX_COORDINATE, as_points
 
@@ -331,16 +332,6 @@ def _cone_angle(text: str) -> float:
     if not 0.0 < deg <= 180.0:
         raise argparse.ArgumentTypeError(f"from-above angle {text!r} must be in (0, 180] degrees")
     return deg
-
-
-def _positive_int(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
-    return n
 
 
 # -- estimate ----------------------------------------------------------------------------
@@ -840,7 +831,7 @@ def _add_estimate(sub) -> None:
     )
     p.add_argument(
         "--num-candidates",
-        type=_positive_int,
+        type=positive_int,
         default=5,
         metavar="N",
         help="ranked alternatives to keep (default 5)",
@@ -917,16 +908,6 @@ def _run_demo_command(args) -> int:
     return 0 if result.success else 1
 
 
-def _nonnegative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (np.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return value
-
-
 def _add_demo(sub) -> None:
     from egrasp_drake.apps.success import describe
     from egrasp_drake.estimation.methods import method_names
@@ -955,7 +936,7 @@ def _add_demo(sub) -> None:
     )
     p.add_argument(
         "--noise",
-        type=_nonnegative_float,
+        type=nonnegative_float,
         default=0.005,
         metavar="SIGMA",
         help="the paper's Gaussian noise on each target point, metres (default 0.005)",
@@ -1002,7 +983,12 @@ def _add_demo(sub) -> None:
 
 
 #: subcommands defined in egrasp_drake.apps.cmd_<name> (absent modules are skipped)
-COMMAND_MODULES = ("bench", "report", "train_pointnet")
+#: further commands, each a module with add_parser(subparsers) that sets ``func``
+COMMAND_MODULES = (
+    "egrasp_drake.apps.cmd_bench",
+    "egrasp_drake.apps.cmd_report",
+    "egrasp_drake.apps.cmd_train_pointnet",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -1019,15 +1005,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_estimate(sub)
     _add_demo(sub)
-    # further commands live in their own modules egrasp_drake.apps.cmd_<name>,
-    # each with add_parser(subparsers) that sets ``func``
+    # further commands live in their own modules (COMMAND_MODULES)
     import importlib
 
     for name in COMMAND_MODULES:
         try:
-            module = importlib.import_module(f"{__package__}.cmd_{name}")
+            module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
-            if exc.name != f"{__package__}.cmd_{name}":
+            if exc.name != name:
                 raise
             continue
         module.add_parser(sub)

@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import argparse
 
-from egrasp_drake.apps.cli import (
-    _positive_int,  # (cli imports this module only inside build_parser)
-)
+from egrasp_drake.apps.arguments import positive_int
 
 
 def _methods(text: str) -> list[str]:
@@ -52,7 +50,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--trials",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help="trials per cell (default the grid's; more later extends the same run)",
     )
@@ -64,7 +62,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--workers",
-        type=_positive_int,
+        type=positive_int,
         metavar="K",
         help="worker processes, or Ray CPUs with --ray auto (default all cores)",
     )
@@ -83,7 +81,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", metavar="DIR", help="write the report (egrasp report) here at the end")
     p.add_argument(
         "--max-new",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help="stop after N new trials (for measurements; the rest resume later)",
     )

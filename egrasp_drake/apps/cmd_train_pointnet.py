@@ -30,6 +30,8 @@ import time
 import zlib
 from pathlib import Path
 
+from egrasp_drake.apps.arguments import nonnegative_float, positive_int
+
 DEFAULT_OBJECTS = (
     "pen",
     "banana",
@@ -409,9 +411,6 @@ def cmd_train_pointnet(args) -> int:
 
 
 def add_parser(subparsers) -> None:
-
-    from egrasp_drake.apps.cli import _nonnegative_float, _positive_int
-
     p = subparsers.add_parser(
         "train-pointnet",
         help="label candidates by simulated picks and train the PointNetGPD-style scorer",
@@ -420,7 +419,7 @@ def add_parser(subparsers) -> None:
     sim = p.add_argument_group("labelling: one simulated pick per trial")
     sim.add_argument(
         "--trials",
-        type=_positive_int,
+        type=positive_int,
         default=480,
         metavar="N",
         help="simulated trials, one labelled candidate each (default 480)",
@@ -440,7 +439,7 @@ def add_parser(subparsers) -> None:
     )
     sim.add_argument(
         "--noise",
-        type=_nonnegative_float,
+        type=nonnegative_float,
         default=0.005,
         metavar="SIGMA",
         help="Gaussian noise on each target point, metres (default 0.005)",
@@ -453,14 +452,14 @@ def add_parser(subparsers) -> None:
     )
     sim.add_argument(
         "--workers",
-        type=_positive_int,
+        type=positive_int,
         default=max(1, min(2, os.cpu_count() or 1)),
         metavar="K",
         help="worker processes (default: up to 2, the cores available)",
     )
     sim.add_argument(
         "--num-points",
-        type=_positive_int,
+        type=positive_int,
         default=128,
         metavar="N",
         help="points per candidate region (default 128)",
@@ -486,7 +485,7 @@ def add_parser(subparsers) -> None:
         help="gripper preset of the weights (default: the scenario's, tabletop: robotiq_2f85)",
     )
     tr.add_argument(
-        "--epochs", type=_positive_int, default=60, metavar="N", help="training epochs (default 60)"
+        "--epochs", type=positive_int, default=60, metavar="N", help="training epochs (default 60)"
     )
     tr.add_argument(
         "--held-out",

@@ -273,8 +273,17 @@ class AntipodalSampler:
         O, F = int(p.num_orientations), int(p.num_finger_placements)
         theta = np.linspace(-0.5 * np.pi, 0.5 * np.pi, O)
         half_open = 0.5 * g.max_opening
-        t, pl, pw, fl = g.finger_thickness, g.pad_length, g.pad_width, g.finger_length
-        hx, hy, hz = g.housing
+        # the hand's boxes (GripperSpec.hand_boxes, the one definition of the hand's shape) in
+        # the hand frame H (z from the fingertips): the fingers span z in [f_lo, 0], the housing
+        # [h_lo, h_hi] behind them; half sizes (t / 2, pw / 2, .) and (hx / 2, hy / 2, .)
+        box_c, box_h = g.hand_boxes([g.max_opening])
+        f_lo = box_c[0, 0, 2] - box_h[0, 0, 2] - g.tip_offset
+        h_lo = box_c[0, 2, 2] - box_h[0, 2, 2] - g.tip_offset
+        h_hi = box_c[0, 2, 2] + box_h[0, 2, 2] - g.tip_offset
+        t, half_pw = 2.0 * box_h[0, 0, 0], box_h[0, 0, 1]
+        half_hx, half_hy = box_h[0, 2, 0], box_h[0, 2, 1]
+        # the closing region between the pads reaches a pad length back from the tips
+        pl, fl = g.pad_length, g.finger_length
         c, k_out = p.collision_clearance, p.collision_outliers
         ox = np.linspace(-1.0, 1.0, F) * max(half_open - 0.005, 0.0) if F > 1 else np.zeros(1)
         n_depth = int(np.floor((fl - p.init_bite) / p.depth_step + 1e-9)) + 1
@@ -282,7 +291,7 @@ class AntipodalSampler:
         D = bites.size
         cos_fc = np.cos(np.radians(p.friction_deg))
         # nothing beyond this along y_G touches any hand box (with clearance)
-        y_keep = max(0.5 * hy, 0.5 * pw) + c + 1e-9
+        y_keep = max(half_hy, half_pw) + c + 1e-9
 
         out_T, out_w, out_anti, out_enc, out_L, out_R = [], [], [], [], [], []
         reasons = {
@@ -316,7 +325,7 @@ class AntipodalSampler:
                 "oi,mi->om", x_G, normals[near_y]
             )  # normals along the closing axis (O, m)
             Xp = X[:, None, :] - ox[None, :, None]  # (O, F, m)
-            band_t = (np.abs(Y) <= 0.5 * pw)[:, None, :]
+            band_t = (np.abs(Y) <= half_pw)[:, None, :]
             col = band_t & (np.abs(Xp) <= half_open)
             has = col.any(axis=2)
             z_top = np.where(col, Z[:, None, :], np.inf).min(axis=2)  # (O, F)
@@ -330,20 +339,22 @@ class AntipodalSampler:
             Xa4 = np.abs(Xp)[:, :, None, :]
             # target against the fingers: points in the finger span must stay inside the opening
             in_span = (
-                band_t[:, :, None, :] & (Xa4 <= half_open + t) & (Z4 <= tip4) & (Z4 >= tip4 - fl)
+                band_t[:, :, None, :] & (Xa4 <= half_open + t) & (Z4 <= tip4) & (Z4 >= tip4 + f_lo)
             )
             reach_x = np.where(in_span, Xa4, 0.0).max(axis=3)  # (O, F, D)
             opening = np.minimum(g.max_opening, 2.0 * reach_x + g.width_margin)
-            in_finger = (
-                in_span & (Xa4 > 0.5 * opening[..., None]) & (Xa4 <= 0.5 * opening[..., None] + t)
-            )
+            # the fingers at these openings: |x| from their inner to their outer faces
+            oc, oh = g.hand_boxes(opening.reshape(-1))
+            inner = (oc[:, 1, 0] - oh[:, 1, 0]).reshape(opening.shape)[..., None]
+            outer = (oc[:, 1, 0] + oh[:, 1, 0]).reshape(opening.shape)[..., None]
+            in_finger = in_span & (Xa4 > inner) & (Xa4 <= outer)
             bad_target_finger = in_finger.sum(axis=3) > k_out
             # the housing behind the fingers: neither target nor environment in it
-            foot_t = ((np.abs(Y) <= 0.5 * hy + c)[:, None, :] & (np.abs(Xp) <= 0.5 * hx + c))[
+            foot_t = ((np.abs(Y) <= half_hy + c)[:, None, :] & (np.abs(Xp) <= half_hx + c))[
                 :, :, None, :
             ]
-            back = tip4 - fl
-            bad_housing = (foot_t & (Z4 <= back + c) & (Z4 >= back - hz)).sum(axis=3) > k_out
+            in_housing = foot_t & (Z4 <= tip4 + h_hi + c) & (Z4 >= tip4 + h_lo)
+            bad_housing = in_housing.sum(axis=3) > k_out
             # pads: target points between them
             in_pads = in_span & (Xa4 < 0.5 * opening[..., None]) & (Z4 >= tip4 - pl)
             enclosed = in_pads.sum(axis=3)
