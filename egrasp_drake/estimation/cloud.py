@@ -341,11 +341,12 @@ def refine_plane(
     """A support plane refitted to its own points: the one refinement of every support fit.
 
     ``iterations`` times: the plane (:func:`tls_plane`) of the finite (N, 3) ``points``
-    within ``width`` of the current plane (on an even stride of at most ``max_fit_points``
-    of them), oriented like it; then the next window is ``max(3 sigma, floor)``, sigma
-    the support's noise about the new plane (:func:`support_noise`, its MAD fallback
-    within ``noise_threshold``, or within the current window when None).  ``width`` None:
-    the first window is that noise band too.  Stops early when fewer than ``min_points``
+    within ``width`` of the current plane (every ``count // max_fit_points``-th of the
+    ``count`` of them, when given), oriented like it; then the next window is
+    ``max(3 sigma, floor)``, sigma the support's noise about the new plane
+    (:func:`support_noise`, its MAD fallback within ``noise_threshold``, or within the
+    current window when None).  ``width`` None: the first window is that noise band too
+    (then ``noise_threshold`` is needed).  Stops early when fewer than ``min_points``
     lie in the window, when their second singular value is at most ``min_spread`` (m;
     collinear points), or when a refit moved the plane less than ``tol`` (m: the change of
     the offset plus the normal's over 0.3 m).
@@ -353,6 +354,8 @@ def refine_plane(
     n, d = np.asarray(normal, dtype=float), float(offset)
     h = points @ n + d
     if width is None:
+        if noise_threshold is None:
+            raise EgraspError("refine_plane: width=None (from the noise) needs a noise_threshold")
         width = max(3.0 * support_noise(h, noise_threshold), floor)
     n_fit, w, inliers = 0, None, None
     for i in range(iterations):
