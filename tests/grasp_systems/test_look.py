@@ -11,7 +11,13 @@ from egrasp_drake.systems.grasp_systems import GraspOutcome, LookAtPlanner
 from egrasp_drake.systems.pick import PickController, PickParams
 from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.validation import LOOK_DISTANCE, GraspValidator
-from tests.grasp_systems.test_pick_controller import HOME, Runner, make
+from tests.grasp_systems.test_pick_controller import (  # fixtures: the import makes them ours
+    HOME,
+    Runner,
+    make,
+    scene_and_grasp,  # noqa: F401
+    validator,  # noqa: F401
+)
 
 
 @pytest.fixture(scope="module")
