@@ -67,7 +67,7 @@ ax.set_box_aspect(np.ptp(surface.reshape(-1, 3), axis=0))
 ax.set_xlabel("x (m)"); ax.set_ylabel("y (m)")
 ax.legend(loc="upper left");"""),
     new_markdown_cell("## Estimate and validate the grasp"),
-    new_code_cell("""params = GraspEstimatorParams(gripper=scenario.gripper.spec.spec)
+    new_code_cell("""params = GraspEstimatorParams(gripper=scenario.gripper.gripper_spec)
 grasp = GraspEstimator(params).estimate(target, environment, X_WB=np.eye(4))
 print("grasp position", np.round(grasp.position, 3), "approach", np.round(grasp.approach, 2),
       "closing", np.round(grasp.closing, 2), f"width {1e3 * grasp.width:.0f} mm",

@@ -170,7 +170,7 @@ def make_simulated_pick(
     the camera's label image."""
     o = (options or PickOptions()).resolved()
     station = make_sim_station(scenario, meshcat=meshcat)
-    method = make_method(o.method, scenario.gripper.spec.spec)
+    method = make_method(o.method, scenario.gripper.gripper_spec)
     pick = make_pick_diagram(
         station,
         scenario,
@@ -317,7 +317,7 @@ def _between_fingers(pick: SimulatedPick, context, X_WO: RigidTransform) -> bool
     p_GO = G.CalcPoseInWorld(pc).inverse() @ X_WO.translation()
     size = np.array(models.OBJECTS[pick.scenario.objects[0].model].size)
     half = 0.5 * size.max()
-    spec = g.spec.spec
+    spec = g.gripper_spec
     return bool(
         abs(p_GO[0]) <= half + 0.5 * spec.max_opening
         and abs(p_GO[1]) <= half + 0.5 * spec.pad_width

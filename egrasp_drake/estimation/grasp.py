@@ -35,7 +35,7 @@ from egrasp_drake.estimation.gripper import GripperSpec
 from egrasp_drake.estimation.hand import HandModel, SupportFit, Surroundings, fit_support
 from egrasp_drake.estimation.paper import paper_grasp
 from egrasp_drake.estimation.params import MODES, GraspEstimatorParams
-from egrasp_drake.estimation.validation import as_points
+from egrasp_drake.estimation.validation import grasp_inputs
 
 # (the public names of the estimator, whose pieces live in the modules above)
 __all__ = ["MODES", "ApproachCone", "Grasp", "GraspEstimator", "GraspEstimatorParams"]
@@ -120,13 +120,7 @@ class GraspEstimator:
         """
         p = self.params
         t0 = time.perf_counter()
-        tgt = as_points(target, "target cloud", min_points=10, error=GraspEstimationError)
-        if environment is None:
-            env = np.zeros((0, 3))
-        else:
-            env = as_points(
-                environment, "environment cloud", min_points=0, error=GraspEstimationError
-            )
+        tgt, env = grasp_inputs(target, environment)
         T_WB = as_rigid_transform(X_WB, "X_WB (the arm base pose)", error=GraspEstimationError)
         t1 = time.perf_counter()
         if p.mode == "paper":

@@ -410,7 +410,7 @@ def make_pick_diagram(
     extraction = builder.AddNamedSystem(
         "target_extraction", TargetExtractionSystem(TargetExtractionParams(K, prompt_input=True))
     )
-    gripper_spec = scenario.gripper.spec.spec
+    gripper_spec = scenario.gripper.gripper_spec
     estimator = builder.AddNamedSystem("grasp_estimator", GraspEstimationSystem(method))
     a = scenario.arm
     X_WB = a.base_pose.GetDeterministicValue()

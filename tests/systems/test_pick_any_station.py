@@ -39,7 +39,7 @@ def _pick_over_the_hardware_station(scenario, options: PickOptions):
     hardware = make_hardware_station(
         s, lcm=lcm, camera_sources={"camera": InputCameraSource(camera_intrinsics(s, "camera"))}
     )
-    method = make_method(o.method, s.gripper.spec.spec)
+    method = make_method(o.method, s.gripper.gripper_spec)
     pick = make_pick_diagram(
         hardware, s, method, pick_params=o.pick_params, validator_params=o.validator_params
     )

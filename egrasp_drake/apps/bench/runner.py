@@ -188,17 +188,7 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
 
     t0, c0 = time.perf_counter(), time.process_time()
     row = {
-        "grid": trial.grid,
-        "method": trial.method,
-        "cell": trial.cell,
-        "idx": trial.index,
-        "object": trial.object,
-        "bin": trial.bin.name,
-        "bin_min": trial.bin.min,
-        "bin_max": trial.bin.max,
-        "noise": trial.noise,
-        "placement_seed": trial.placement_seed,
-        "noise_seed": trial.noise_seed,
+        **_trial_key(trial),
         "code_version": settings.code_version,
         "worker": f"{socket.gethostname()}:{os.getpid()}",
         "trial_json": trial_json(trial, settings),
@@ -253,7 +243,8 @@ def run_trial_on_ray(trial: Trial, settings: TrialSettings, reuse: bool = True) 
     return row
 
 
-def error_row(trial: Trial, settings: TrialSettings, reason: str) -> dict:
+def _trial_key(trial: Trial) -> dict:
+    """The columns of a trial's row that say which trial it is (its key and its cell)."""
     return {
         "grid": trial.grid,
         "method": trial.method,
@@ -266,6 +257,31 @@ def error_row(trial: Trial, settings: TrialSettings, reason: str) -> dict:
         "noise": trial.noise,
         "placement_seed": trial.placement_seed,
         "noise_seed": trial.noise_seed,
+    }
+
+
+def pick_arguments(settings: TrialSettings, trial: Trial) -> dict:
+    """The keyword arguments of :func:`~egrasp_drake.apps.demo.run_demo` that run ``trial``
+    (the replay of a stored trial): :func:`trial_pick`'s values, spelled out."""
+    setup, o = trial_pick(trial, settings)
+    return dict(
+        scenario=trial_scenario(settings, trial),
+        obj=None,
+        noise=setup.noise,
+        seed=setup.seed,
+        method=o.method,
+        placement_seed=setup.placement_seed,
+        pick_params=o.pick_params,
+        validator_params=o.validator_params,
+        success_height=o.success_height,
+        look_at=o.look_at,
+        free_space=o.free_space,
+    )
+
+
+def error_row(trial: Trial, settings: TrialSettings, reason: str) -> dict:
+    return {
+        **_trial_key(trial),
         "outcome": "error",
         "success": 0,
         "failure_stage": "error",
@@ -326,7 +342,7 @@ def preflight(grid: Grid, methods: list[str]) -> None:
 
     check_methods(methods)
     sc = load_scenario(grid.scenario)
-    gripper = sc.gripper.spec.spec
+    gripper = sc.gripper.gripper_spec
     for m in methods:
         make_method(m, gripper)
     if not sc.objects or sc.objects[0].placement is None:

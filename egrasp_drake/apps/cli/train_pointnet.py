@@ -255,7 +255,7 @@ def run(options: TrainPointnetOptions) -> int:
         from egrasp_drake.systems.scenario import load_scenario
 
         scenario = ds.info.get("scenario", o.scenario) if o.from_dataset else o.scenario
-        simulated = load_scenario(scenario).gripper.spec.spec
+        simulated = load_scenario(scenario).gripper.gripper_spec
         if o.gripper and simulated.name != gripper.name:
             raise GraspEstimationError(
                 f"--gripper {o.gripper}: the labels come from scenario {scenario!r}, "
