@@ -616,6 +616,61 @@ def _chroma(rgb: np.ndarray, s: int, shape) -> np.ndarray:
     return np.concatenate((chroma, total / 3.0), axis=2)
 
 
+@dataclass(frozen=True)
+class _PartStats:
+    """What :meth:`RegionGrowingSegmenter._merge_parts` compares of two components:
+    ``top``/``bottom`` (m above the support: their 98th/2nd percentile heights),
+    ``colour`` (median chromaticity of the lit pixels, or None), ``open_share``
+    (:func:`_open_share`) and ``hull`` ((F, 4) facets ``n . x + c <= 0`` of the
+    points' convex hull, or None)."""
+
+    top: float
+    bottom: float
+    colour: np.ndarray | None
+    open_share: float
+    hull: np.ndarray | None
+
+
+def _part_stats(points, heights, colours, sigma_at, dark: float = 0.12) -> _PartStats:
+    lit = colours[:, 3] >= dark
+    share, hull = _open_share(points, sigma_at)
+    return _PartStats(
+        float(np.percentile(heights, 98)),
+        float(np.percentile(heights, 2)),
+        np.median(colours[lit, :3], axis=0) if np.count_nonzero(lit) >= 3 else None,
+        share,
+        hull,
+    )
+
+
+def _open_share(points: np.ndarray, sigma_at, max_points: int = 400):
+    """(share, hull facets (F, 4) or None): the share of a surface's points (N, 3) in C that lie behind its own convex hull
+    seen from the camera (the origin): farther along their ray than where the ray enters
+    the hull, by more than 4 sigma of the sensor's noise, 5 mm and a tenth of the
+    surface's size.  About 0 for a convex body facing the camera (a can, a box), large
+    for a surface seen from its open side (a cup's inside through its mouth).  The
+    facets are ``hull.equations`` (``n . x + c <= 0`` inside)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = points[:: max(1, points.shape[0] // max_points)]
+    if pts.shape[0] < 8:
+        return 0.0, None
+    try:
+        hull = ConvexHull(pts)
+    except (QhullError, ValueError):
+        return 0.0, None  # flat or degenerate: no inside to see
+    n, c = hull.equations[:, :3], hull.equations[:, 3]  # n . x + c <= 0 inside
+    r = np.linalg.norm(pts, axis=1)
+    d = pts / r[:, None]
+    nd = d @ n.T  # (N, F)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -c[None, :] / nd
+    t_in = np.where(nd < 0, t, -np.inf).max(axis=1)  # the ray enters through the facets facing it
+    size = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+    margin = np.maximum(np.maximum(4.0 * sigma_at(pts[:, 2]), 0.005), 0.1 * size)
+    return float(np.mean(r - t_in > margin)), hull.equations
+
+
 class RegionGrowingSegmenter(Segmenter):
     """Touching objects apart on one RGB-D frame: region growing on the organised cloud.
 
@@ -690,8 +745,12 @@ class RegionGrowingSegmenter(Segmenter):
         weak_deg: float = 10.0,
         weak_step: float = 0.5,
         lifted_support: float = 0.02,
+        open_share: float = 0.3,
+        float_height: float = 0.03,
         seed: int = 0,
     ):
+        self.open_share = float(open_share)
+        self.float_height = float(float_height)
         self.dark = float(dark)
         self.lifted_support = float(lifted_support)
         self.weak_deg = float(weak_deg)
@@ -840,6 +899,11 @@ class RegionGrowingSegmenter(Segmenter):
         (a point in C; default the frame's median point).  ``window``
         ``(v0, v1, u0, u1)`` in grid pixels: grow regions there only (-1
         elsewhere)."""
+        return self._components(frame, center, plane, window)[:4]
+
+    def _components(self, frame: RGBDFrame, center=None, plane=None, window=None):
+        """:meth:`components` and the grid's colour (h, w, 4) (:func:`_chroma`, NaN outside
+        the window) and the sensor noise model ``sigma_at(z)``."""
         s = self._stride(frame)
         g = frame.grid(s, self.depth_range)
         P_all, valid_all = _dense(frame, s, self.depth_range)
@@ -903,7 +967,9 @@ class RegionGrowingSegmenter(Segmenter):
         a, b, joined, step1 = self._edges(P, obj, N, C, sigma_at, spacing, support_colour)
         labels = np.full(valid_all.shape, -1, dtype=np.int64)
         labels[v0:v1, u0:u1] = self._label(obj, a, b, joined, step1)
-        return labels, s, P_all, band
+        C_all = np.full(valid_all.shape + (4,), np.nan)
+        C_all[v0:v1, u0:u1] = C
+        return labels, s, P_all, band, C_all, sigma_at
 
     def _window(self, frame: RGBDFrame, s: int, prompt: Prompt, q=None):
         """(v0, v1, u0, u1) grid pixels: where the target can be.  Around a point whose
@@ -943,7 +1009,7 @@ class RegionGrowingSegmenter(Segmenter):
             center = (
                 np.median(g.points[inbox], axis=0) if inbox.any() else np.median(g.points, axis=0)
             )
-        labels, s, P, band = self.components(
+        labels, s, P, band, C, sigma_at = self._components(
             frame,
             center,
             plane,
@@ -977,6 +1043,8 @@ class RegionGrowingSegmenter(Segmenter):
                 if cand.size:
                     target = int(cand[np.argmax(counts[cand])])
             mine = labels == target if target >= 0 else np.zeros(labels.shape, bool)
+            if target >= 0:
+                mine = self._merge_parts(labels, mine, P, C, band, sigma_at)
             what = f"prompt pixel ({u}, {v})"
         else:
             u0, v0, u1, v1 = prompt.box
@@ -992,14 +1060,18 @@ class RegionGrowingSegmenter(Segmenter):
                 )
             n_all = np.bincount(labels[labels >= 0])
             n_in = np.bincount(lab_in, minlength=n_all.size)
-            main = int(np.argmax(n_in))
+            frac = n_in / np.maximum(n_all, 1)
+            # the component with the most pixels in the box, weighed by the share of it that is
+            # inside (a neighbour that only crosses the box, a pen across a pair of scissors'
+            # box, has many pixels in it but most of it outside)
+            main = int(np.argmax(n_in * frac**2))
             mine = labels == main
             grown = ndimage.binary_dilation(mine, structure=np.ones((3, 3), bool), iterations=2)
-            frac = n_in / np.maximum(n_all, 1)
             extra = np.flatnonzero((frac >= self.box_inside) & (n_all >= self.min_cluster_points))
             touching = np.unique(labels[grown & np.isin(labels, extra)])
             if touching.size:
                 mine |= np.isin(labels, touching)
+            mine = self._merge_parts(labels, mine, P, C, band, sigma_at)
             q = None
         q = _checked_object(
             P[mine],
@@ -1028,6 +1100,95 @@ class RegionGrowingSegmenter(Segmenter):
             support=band,
             claimed=claimed,
         )
+
+    def _merge_parts(self, labels, mine, P, C, band, sigma_at, rounds: int = 4):
+        """The target ``mine`` joined by the neighbouring components that are parts of the
+        same object although a cue separated them.  A neighbour of the target's colour
+        (median chromaticity within ``colour_edge``) joins it when
+
+        * one of the two is open towards the camera (a cup's inside, seen through its mouth:
+          :func:`_open_share` of its points at least ``open_share``) and their tops are at
+          one height (within 1 cm: the rim), or
+        * one of the two stands clear of the support (its lowest point ``float_height``
+          above the band) and rests on the other: at least half of the pixel pairs of their
+          common border are within 1 cm in 3-D (a contact, not an occlusion) and at that
+          one's bottom (a bottle's neck on its shoulder, a handle on a body).
+        Without a support band nothing is joined."""
+        if band is None:
+            return mine
+        H = band.height(P)
+        h, w = labels.shape
+        for _ in range(rounds):
+            lab = np.where(mine, -2, labels)
+            # the pixel pairs of the target's border: (its pixel, the neighbour's pixel)
+            ta, tb = [], []
+            for dy, dx in ((0, 1), (1, -1), (1, 0), (1, 1)):
+                x0, x1 = max(0, -dx), w - max(0, dx)
+                a = lab[: h - dy, x0:x1]
+                b = lab[dy:, x0 + dx : x1 + dx]
+                ia = np.flatnonzero(((a == -2) & (b >= 0)).reshape(-1))
+                ib = np.flatnonzero(((b == -2) & (a >= 0)).reshape(-1))
+                va, ua = np.divmod(ia, x1 - x0)
+                vb, ub = np.divmod(ib, x1 - x0)
+                ta.append(np.stack((va, ua + x0), 1))
+                tb.append(np.stack((va + dy, ua + x0 + dx), 1))
+                ta.append(np.stack((vb + dy, ub + x0 + dx), 1))
+                tb.append(np.stack((vb, ub + x0), 1))
+            ta, tb = np.concatenate(ta), np.concatenate(tb)
+            if ta.shape[0] == 0:
+                return mine
+            nb = labels[tb[:, 0], tb[:, 1]]
+            merged = False
+            t_stats = _part_stats(P[mine], H[mine], C[mine], sigma_at)
+            for lb in np.unique(nb):
+                part = labels == lb
+                if np.count_nonzero(part) < 3:
+                    continue
+                b_stats = _part_stats(P[part], H[part], C[part], sigma_at)
+                if (
+                    t_stats.colour is None
+                    or b_stats.colour is None
+                    or np.linalg.norm(t_stats.colour - b_stats.colour) > self.colour_edge
+                ):
+                    continue
+                on = nb == lb
+                pa, pb = P[ta[on, 0], ta[on, 1]], P[tb[on, 0], tb[on, 1]]
+                close = np.linalg.norm(pa - pb, axis=1) <= 0.01
+                rim = (
+                    abs(t_stats.top - b_stats.top) <= 0.01
+                    and max(t_stats.open_share, b_stats.open_share) >= self.open_share
+                )
+                # (or one lies inside the other, which is open: a cup's floor inside its walls)
+                for x, py in ((t_stats, P[part]), (b_stats, P[mine])):
+                    if x.open_share >= self.open_share and x.hull is not None:
+                        out = py @ x.hull[:, :3].T + x.hull[:, 3]
+                        rim |= bool(np.mean(out.max(axis=1) <= 0.005) >= 0.8)
+                rests = False
+                contact = np.count_nonzero(close) >= 3 and np.mean(close) >= 0.5
+                if (
+                    contact
+                    and not rim
+                    and max(t_stats.open_share, b_stats.open_share) >= self.open_share
+                ):
+                    # (a part in contact with an open one that leaves their union open: the floor
+                    # of a cup and its inner wall)
+                    union = np.concatenate((P[mine], P[part]))
+                    rim = _open_share(union, sigma_at)[0] >= self.open_share
+                if contact:
+                    for x, hx in (
+                        (t_stats, H[ta[on, 0], ta[on, 1]]),
+                        (b_stats, H[tb[on, 0], tb[on, 1]]),
+                    ):
+                        if x.bottom >= band.band + self.float_height and (
+                            np.median(hx[close]) <= x.bottom + 0.02
+                        ):
+                            rests = True
+                if rim or rests:
+                    mine = mine | part
+                    merged = True
+            if not merged:
+                break
+        return mine
 
     def _full_resolution(self, frame, mine, s, P, band, others=None):
         """The target's pixels at full resolution: every valid pixel of a block
@@ -1070,10 +1231,19 @@ class RegionGrowingSegmenter(Segmenter):
             pts = frame.backproject(sel_u + U0, sel_v + V0)
             low = band.height(pts) <= band.band
             mask_sub[sel_v[low], sel_u[low]] = False
-        mask = np.zeros(frame.shape, bool)
-        mask[V0:V1, U0:U1] = ndimage.binary_fill_holes(
+        filled = ndimage.binary_fill_holes(
             mask_sub | (ndimage.binary_fill_holes(sub)[gv, gu] & ~valid)
         )
+        if band is not None:
+            # (but not where the hole shows the support: the table through a tape roll's core
+            # or a pair of scissors' finger loops is not the object's)
+            sel_v, sel_u = np.nonzero(filled & ~mask_sub & valid)
+            if sel_v.size:
+                pts = frame.backproject(sel_u + U0, sel_v + V0)
+                low = band.height(pts) <= band.band
+                filled[sel_v[low], sel_u[low]] = False
+        mask = np.zeros(frame.shape, bool)
+        mask[V0:V1, U0:U1] = filled
         return mask
 
 
