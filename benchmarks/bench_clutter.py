@@ -26,9 +26,16 @@ with at least ``--min-pixels`` visible pixels:
   fingers or the housing at the pre-grasp opening, and the closing line
   within 1 cm of at least 3 points of the prompted object.
 
+Each mask's confidence (``Segmentation.score``, the region segmenter's
+:class:`~egrasp_drake.estimation.segmentation.SegmentationConfidence`) is
+recorded, and the summary says how well it separates good masks (IoU >= 0.8)
+from bad: the rate among the top and the bottom half of the prompts by score,
+and the ROC AUC.  ``--overlays DIR`` writes a picture of every prompt whose
+IoU is below 0.8.
+
 Rates come with their counts and Wilson 95 % intervals.  The segmenter was
-tuned on seeds 0-7 (``--seeds 0-7``); the README reports seeds 100-129,
-which were not looked at while tuning::
+tuned on seeds 0-7 (``--seeds 0-7``) and checked on seeds 8-29; the README
+reports seeds 100-129, which were not looked at while tuning::
 
     python benchmarks/bench_clutter.py --seeds 100-129 --grasps --json out/clutter.json
 
@@ -143,7 +150,16 @@ def grasp_checks(fg, cf, label: int, frame, gripper) -> dict:
     }
 
 
-def run(seeds, grasps: bool = False, min_pixels: int = 300, verbose: bool = True) -> dict:
+def run(
+    seeds,
+    grasps: bool = False,
+    min_pixels: int = 300,
+    verbose: bool = True,
+    overlays: Path | None = None,
+) -> dict:
+    """The rows and summary of the module docstring on scenes ``seeds``; with
+    ``overlays``, a picture of each prompt whose mask IoU is below 0.8 there
+    (:func:`_save_failure`)."""
     from egrasp_drake.estimation.errors import EgraspError
     from egrasp_drake.estimation.grasp import GraspEstimator, GraspEstimatorParams
     from egrasp_drake.estimation.gripper import ROBOTIQ_2F85
@@ -175,12 +191,22 @@ def run(seeds, grasps: bool = False, min_pixels: int = 300, verbose: bool = True
             }
             for kind, prompt in (("point", Prompt(point=(u, v))), ("box", Prompt(box=box))):
                 t0 = time.perf_counter()
+                mask = None
                 try:
-                    row[f"iou_{kind}"] = iou(seg.segment(frame, prompt).mask, truth)
+                    sg = seg.segment(frame, prompt)
+                    mask = sg.mask
+                    row[f"iou_{kind}"] = iou(mask, truth)
                     row[f"error_{kind}"] = ""
+                    row[f"score_{kind}"] = sg.score
+                    row[f"confidence_{kind}"] = sg.confidence.to_dict()
                 except EgraspError as exc:
                     row[f"iou_{kind}"], row[f"error_{kind}"] = 0.0, str(exc)
+                    row[f"score_{kind}"], row[f"confidence_{kind}"] = None, None
                 row[f"seconds_{kind}"] = time.perf_counter() - t0
+                if overlays is not None and row[f"iou_{kind}"] < 0.8:
+                    _save_failure(
+                        overlays / f"clutter_{seed}_{name}_{kind}.png", cf.rgb, truth, mask, prompt
+                    )
             if grasps:
                 try:
                     fg = estimate_from_frame(
@@ -203,11 +229,54 @@ def run(seeds, grasps: bool = False, min_pixels: int = 300, verbose: bool = True
                             else ""
                         )
                     )
+                sc = row["score_point"]
                 print(
-                    f"seed {seed} {name:16s} iou point {row['iou_point']:.2f} box {row['iou_box']:.2f}{extra}",
+                    f"seed {seed} {name:16s} iou point {row['iou_point']:.2f} box "
+                    f"{row['iou_box']:.2f} score {'-' if sc is None else f'{sc:.2f}'}{extra}",
                     flush=True,
                 )
     return {"seeds": list(seeds), "rows": rows, "summary": summarise(rows, grasps)}
+
+
+def roc_auc(scores, good) -> float:
+    """The probability that a good case scores above a bad one (ties count half); NaN
+    without both."""
+    scores, good = np.asarray(scores, float), np.asarray(good, bool)
+    pos, neg = scores[good], scores[~good]
+    if pos.size == 0 or neg.size == 0:
+        return float("nan")
+    above = (pos[:, None] > neg[None, :]).mean()
+    ties = (pos[:, None] == neg[None, :]).mean()
+    return float(above + 0.5 * ties)
+
+
+def _save_failure(path: Path, rgb, truth, mask, prompt) -> None:
+    """A crop of the frame about a prompt's object: the mask's pixels on the object
+    blue, its pixels off the object red, the object's pixels it missed green, the
+    prompt (pixel or box) yellow."""
+    from PIL import Image
+
+    img = rgb.astype(np.float64).copy()
+    mask = np.zeros_like(truth) if mask is None else mask
+    for sel, colour in (
+        (truth & ~mask, (0, 255, 0)),
+        (mask & ~truth, (255, 0, 0)),
+        (mask & truth, (0, 0, 255)),
+    ):
+        img[sel] = 0.4 * img[sel] + 0.6 * np.array(colour, float)
+    h, w = truth.shape
+    if prompt.point is not None:
+        u, v = prompt.point
+        img[max(0, v - 4) : v + 5, u] = img[v, max(0, u - 4) : u + 5] = (255, 255, 0)
+    else:
+        u0, v0, u1, v1 = prompt.box
+        img[v0 : v1 + 1, [u0, u1]] = (255, 255, 0)
+        img[[v0, v1], u0 : u1 + 1] = (255, 255, 0)
+    vs, us = np.nonzero(truth | mask)
+    r0, r1 = max(0, vs.min() - 40), min(h, vs.max() + 41)
+    c0, c1 = max(0, us.min() - 40), min(w, us.max() + 41)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(img[r0:r1, c0:c1].astype(np.uint8)).save(path)
 
 
 def summarise(rows, grasps: bool) -> dict:
@@ -229,6 +298,20 @@ def summarise(rows, grasps: bool) -> dict:
             )
         out[f"median iou {kind}"] = (
             float(np.median([r[f"iou_{kind}"] for r in rows])) if rows else 0.0
+        )
+        # the confidence score: how well it ranks the good masks (IoU >= 0.8) above the bad
+        scored = [r for r in rows if r.get(f"score_{kind}") is not None]
+        if scored:
+            sc = np.array([r[f"score_{kind}"] for r in scored])
+            good = np.array([r[f"iou_{kind}"] >= 0.8 for r in scored])
+            order = np.argsort(-sc, kind="stable")
+            half = len(order) // 2
+            top, bottom = good[order[:half]], good[order[half:]]
+            out[f"iou>=0.8 {kind} top half by score"] = rate(top.sum(), top.size)
+            out[f"iou>=0.8 {kind} bottom half by score"] = rate(bottom.sum(), bottom.size)
+            out[f"score roc auc {kind}"] = roc_auc(sc, good)
+        out[f"median seconds {kind}"] = (
+            float(np.median([r[f"seconds_{kind}"] for r in rows])) if rows else 0.0
         )
     if grasps:
         found = [r for r in rows if r.get("grasp")]
@@ -436,7 +519,7 @@ def main(argv=None) -> int:
         "--overlays",
         type=Path,
         metavar="DIR",
-        help="with --real: write one overlay PNG per frame here",
+        help="write overlays here: with --real one per frame, else one per prompt with IoU < 0.8",
     )
     args = ap.parse_args(argv)
     if args.real is not None:
@@ -456,6 +539,7 @@ def main(argv=None) -> int:
         grasps=args.grasps,
         min_pixels=args.min_pixels,
         verbose=not args.quiet,
+        overlays=args.overlays,
     )
     for key, val in result["summary"].items():
         if isinstance(val, dict):

@@ -583,12 +583,25 @@ def cmd_estimate(args) -> int:
                 }
             )
             out["T_WC"] = fg.T_WC.tolist()
+            out["segmentation"] = _segmentation_json(fg.segmentation)
             out["extraction"] = dict(fg.clouds.stats)
             out["frame_timings"] = {k: float(v) for k, v in fg.timings.items()}
         print(json.dumps(out, indent=2))
     else:
         print(_summary(grasp, params, target, target_label, env, env_label, args))
     return 0
+
+
+def _segmentation_json(seg) -> dict:
+    """The segmentation's confidence for ``--json``: ``score`` (the backend's, 1.0 when it
+    has none) and, for the region segmenter, the parts of its
+    :class:`~egrasp_drake.estimation.segmentation.SegmentationConfidence`."""
+    conf = getattr(seg, "confidence", None)
+    return {
+        "score": float(seg.score),
+        "confidence": None if conf is None else conf.to_dict(),
+        "mask_pixels": int(seg.mask.sum()),
+    }
 
 
 def _vec(v, fmt="{:+.3f}") -> str:

@@ -778,6 +778,7 @@ class FrameGrasp:
         out["T_WC"] = self.T_WC.tolist()
         out["camera_pose"] = self.pose_source
         out["segmenter"] = getattr(self.segmentation, "backend", "")
+        out["segmentation_score"] = float(getattr(self.segmentation, "score", 1.0))
         out["extraction"] = dict(self.clouds.stats)
         out["frame_timings"] = {k: float(v) for k, v in self.timings.items()}
         return out

@@ -46,6 +46,7 @@ __all__ = [
     "RegionGrowingSegmenter",
     "SupportBand",
     "support_band",
+    "SegmentationConfidence",
     "MaskSegmenter",
     "load_mask_png",
     "make_segmenter",
@@ -130,8 +131,10 @@ class Segmentation:
     ``prompt_point`` (3,) in C or None, ``plane`` (the support plane in C) or
     None, ``score`` (the backend's confidence, 1.0 when it has none),
     ``backend`` (the segmenter's name), ``support`` (the
-    :class:`SupportBand` it measured, or None) and ``claimed`` ((H, W) bool
-    pixels it gave to other objects, or None)."""
+    :class:`SupportBand` it measured, or None), ``claimed`` ((H, W) bool
+    pixels it gave to other objects, or None) and ``confidence`` (the region
+    segmenter's :class:`SegmentationConfidence`, whose ``score`` is ``score``;
+    None for the other backends)."""
 
     mask: np.ndarray
     prompt_point: np.ndarray | None = None
@@ -140,6 +143,7 @@ class Segmentation:
     backend: str = ""
     support: SupportBand | None = None
     claimed: np.ndarray | None = None
+    confidence: SegmentationConfidence | None = None
 
 
 class Segmenter:
@@ -616,6 +620,53 @@ def _chroma(rgb: np.ndarray, s: int, shape) -> np.ndarray:
     return np.concatenate((chroma, total / 3.0), axis=2)
 
 
+def _border_pairs(mine: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The 8-neighbour pixel pairs across the border of the grid mask ``mine``:
+    ``(inside (K, 2), outside (K, 2))`` (row, column) of each pair."""
+    h, w = mine.shape
+    ta, tb = [], []
+    for dy, dx in ((0, 1), (1, -1), (1, 0), (1, 1)):
+        x0, x1 = max(0, -dx), w - max(0, dx)
+        a = mine[: h - dy, x0:x1]
+        b = mine[dy:, x0 + dx : x1 + dx]
+        va, ua = np.nonzero(a & ~b)
+        vb, ub = np.nonzero(b & ~a)
+        ta += [np.stack((va, ua + x0), 1), np.stack((vb + dy, ub + x0 + dx), 1)]
+        tb += [np.stack((va + dy, ua + x0 + dx), 1), np.stack((vb, ub + x0), 1)]
+    return np.concatenate(ta), np.concatenate(tb)
+
+
+@dataclass(frozen=True)
+class SegmentationConfidence:
+    """How sure the region segmenter is of its mask, each in [0, 1] (higher: surer).
+
+    * ``boundary``: the share of the mask's border (pixel pairs across it on the
+      grid) where the outside is the support, a hole, or a step of more than 1 cm
+      in depth -- a border the geometry draws.  The rest is a contact with another
+      object's pixels, where only a crease or a colour edge cut.
+    * ``solidity``: the mask's area over its convex hull's (on the grid): low for a
+      mask that took in part of a neighbour, or lost a part of a convex object.
+    * ``stability``: the mean IoU of the target with the masks that prompts a few
+      grid pixels away (within the mask) would give, on the same regions.
+    * ``score``: ``solidity * stability``, what :attr:`Segmentation.score` reports
+      (``boundary`` is reported but not scored: on the development scenes it did not
+      separate good masks from bad).
+    """
+
+    score: float
+    boundary: float
+    solidity: float
+    stability: float
+
+    def to_dict(self) -> dict:
+        return {
+            "score": self.score,
+            "boundary": self.boundary,
+            "solidity": self.solidity,
+            "stability": self.stability,
+        }
+
+
 @dataclass(frozen=True)
 class _PartStats:
     """What :meth:`RegionGrowingSegmenter._merge_parts` compares of two components:
@@ -701,8 +752,12 @@ class RegionGrowingSegmenter(Segmenter):
          shading of one body changes brightness, not chromaticity) where the
          surface also folds inwards by ``weak_deg`` or steps by half the
          depth tolerance, or where one side has the support's colour (a
-         shadow the sensor lifts off the table beside an object); printing on
-         one body, a can's rim between lid and label, stay joined;
+         shadow the sensor lifts off the table beside an object), or where
+         both sides are vivid (chromaticity ``vivid`` from grey), differ by
+         ``strong_colour_edge`` and keep their colour one pixel farther on
+         (two bodies side by side, their tops level); printing in white,
+         grey or black on one body, a can's rim between lid and label, stay
+         joined;
 
        before that, object pixels lower than ``lifted_support`` that face up
        (normal within 30 degrees of the plane's, or unknown), have the support's
@@ -712,13 +767,19 @@ class RegionGrowingSegmenter(Segmenter):
 
     3. the target is the connected component of the prompt pixel (the nearest
        object pixel within ``search_px``), or for a box the component with the
-       most pixels in the box, joined by every other component that lies
-       ``box_inside`` inside the box and touches it; holes enclosed by the
-       target are filled.
+       most pixels in the box weighed by the square of the share of it inside
+       the box, joined by every other component that lies ``box_inside``
+       inside the box and touches it;
+    4. parts of one object that a cue cut apart are joined again
+       (:meth:`_merge_parts`: a cup's inside and floor, seen through its
+       mouth, with its walls; a bottle's neck with the body it stands on);
+       holes enclosed by the target are filled, but not where they show the
+       support (a tape roll's core, a pair of scissors' finger loops).
 
     The mask is at full resolution: each valid pixel of a target block (and
     of the blocks around it) that stands above the band and lies within the
-    depth tolerance of its block's point.  Errors as for
+    depth tolerance of its block's point.  ``Segmentation.confidence`` is its
+    :class:`SegmentationConfidence` (``score`` also in ``Segmentation.score``).  Errors as for
     :class:`PlaneClusterSegmenter` (outside the image, a hole or empty space,
     on the support with the measured height and band, too small, or
     background reaching past ``max_object_size``).
@@ -745,10 +806,14 @@ class RegionGrowingSegmenter(Segmenter):
         weak_deg: float = 10.0,
         weak_step: float = 0.5,
         lifted_support: float = 0.02,
+        strong_colour_edge: float = 0.2,
+        vivid: float = 0.08,
         open_share: float = 0.3,
         float_height: float = 0.03,
         seed: int = 0,
     ):
+        self.strong_colour_edge = float(strong_colour_edge)
+        self.vivid = float(vivid)
         self.open_share = float(open_share)
         self.float_height = float(float_height)
         self.dark = float(dark)
@@ -803,6 +868,8 @@ class RegionGrowingSegmenter(Segmenter):
         slack = 3.0 * math.sqrt(2.0) * sigma_at(zc)  # the noise of a difference, 3 sigma
         lateral = spacing * zc * math.sqrt(1.0 + tan_slope**2)
         lit = Cc[:, 3] >= self.dark
+        grey = Cc[:, :3] - 1.0 / 3.0
+        vivid = lit & (np.einsum("ij,ij->i", grey, grey) > self.vivid**2)
         like_support = np.zeros(flat.size, bool)
         if support_colour is not None:
             dcs = Cc[:, :3] - support_colour[:3]
@@ -841,6 +908,27 @@ class RegionGrowingSegmenter(Segmenter):
                     # (a step to the support's colour is the support: a shadow the sensor lifts off
                     # the table beside an object, the table seen between two objects)
                     weak |= like_support[ia] != like_support[ib]
+                    # (and a step between two strong colours of different hue is two bodies
+                    # wherever it is: two boxes side by side, their tops level; printing in
+                    # white, grey or black on a coloured body stays joined)
+                    # (each side's colour the same one pixel farther on: a step, not the
+                    # mixed colours across a pen two pixels wide)
+                    if self.strong_colour_edge > 0:
+                        yy, xx = np.nonzero(both)
+                        xx = xx + x0
+                        ya, xa = np.clip(yy - dy, 0, h - 1), np.clip(xx - dx, 0, w - 1)
+                        yb, xb = np.clip(yy + 2 * dy, 0, h - 1), np.clip(xx + 2 * dx, 0, w - 1)
+                        da = C[ya, xa, :3] - Cc[ia, :3]
+                        db = C[yb, xb, :3] - Cc[ib, :3]
+                        steady = (np.einsum("ij,ij->i", da, da) <= self.colour_edge**2) & (
+                            np.einsum("ij,ij->i", db, db) <= self.colour_edge**2
+                        )
+                        weak |= (
+                            vivid[ia]
+                            & vivid[ib]
+                            & (np.einsum("ij,ij->i", dc, dc) > self.strong_colour_edge**2)
+                            & steady
+                        )
                     ok &= ~(
                         (lit[ia] | lit[ib])
                         & weak
@@ -1092,14 +1180,74 @@ class RegionGrowingSegmenter(Segmenter):
         mask = self._full_resolution(frame, mine, s, P, band, others=others)
         H, W = frame.shape
         claimed = np.repeat(np.repeat(others, s, axis=0), s, axis=1)[:H, :W] & ~mask
+        confidence = self._confidence(
+            labels, mine, P, C, band, sigma_at, (gv, gu) if prompt.kind == "point" else None
+        )
         return Segmentation(
             mask,
             prompt_point=np.asarray(q, float).copy(),
             plane=band.plane if band is not None else plane,
+            score=confidence.score,
             backend=self.name,
             support=band,
             claimed=claimed,
+            confidence=confidence,
         )
+
+    def _confidence(
+        self, labels, mine, P, C, band, sigma_at, seed_px=None, samples: int = 8, radius=3
+    ):
+        """The :class:`SegmentationConfidence` of the grid target ``mine`` among the
+        components ``labels``; ``seed_px`` (row, column) the prompt's grid pixel, the
+        other prompts ``radius`` and 2 ``radius`` grid pixels from it."""
+        from scipy import ndimage
+        from scipy.spatial import ConvexHull, QhullError
+
+        ta, tb = _border_pairs(mine)
+        if ta.shape[0]:
+            outside = labels[tb[:, 0], tb[:, 1]] < 0
+            with np.errstate(invalid="ignore"):
+                step = np.linalg.norm(P[ta[:, 0], ta[:, 1]] - P[tb[:, 0], tb[:, 1]], axis=1) > 0.01
+            boundary = float(np.mean(outside | step))
+        else:
+            boundary = 1.0  # the target fills the window
+        vv, uu = np.nonzero(mine)
+        solidity = 1.0
+        if vv.size >= 3:
+            try:
+                hull = ConvexHull(np.stack((vv, uu), 1).astype(float))
+                # (a hull of pixel centres misses half a pixel all round: its perimeter / 2 + 1;
+                # the holes of a ring, a tape roll's core, count as its own)
+                area = np.count_nonzero(ndimage.binary_fill_holes(mine))
+                solidity = float(min(1.0, area / (hull.volume + hull.area / 2.0 + 1.0)))
+            except QhullError:
+                pass  # a line of pixels: as solid as it can be
+        # prompts a few pixels from the prompt's (for a box: from the target's innermost
+        # pixel), on whichever object is there: the regions under them, joined as the
+        # target's were
+        if seed_px is None:
+            dt = ndimage.distance_transform_edt(np.pad(mine, 1))[1:-1, 1:-1]
+            seed_px = np.unravel_index(int(np.argmax(dt)), mine.shape)
+        cv, cu = seed_px
+        ious, seen = [], {}
+        for k in range(samples):
+            a = 2.0 * math.pi * k / samples
+            r = radius * (1 + k % 2)
+            v, u = int(round(cv + r * math.sin(a))), int(round(cu + r * math.cos(a)))
+            if not (0 <= v < mine.shape[0] and 0 <= u < mine.shape[1]) or labels[v, u] < 0:
+                continue
+            lb = int(labels[v, u])
+            if lb not in seen:
+                if mine[v, u]:
+                    seen[lb] = 1.0
+                else:
+                    other = self._merge_parts(labels, labels == lb, P, C, band, sigma_at)
+                    seen[lb] = np.count_nonzero(other & mine) / np.count_nonzero(other | mine)
+            ious.append(seen[lb])
+        stability = float(np.mean(ious)) if ious else 1.0
+        # (the boundary's share did not separate good masks from bad on the development
+        # scenes, seeds 0-29, ROC AUC 0.5: it is reported, not scored)
+        return SegmentationConfidence(solidity * stability, boundary, solidity, stability)
 
     def _merge_parts(self, labels, mine, P, C, band, sigma_at, rounds: int = 4):
         """The target ``mine`` joined by the neighbouring components that are parts of the
@@ -1117,24 +1265,10 @@ class RegionGrowingSegmenter(Segmenter):
         if band is None:
             return mine
         H = band.height(P)
-        h, w = labels.shape
         for _ in range(rounds):
-            lab = np.where(mine, -2, labels)
-            # the pixel pairs of the target's border: (its pixel, the neighbour's pixel)
-            ta, tb = [], []
-            for dy, dx in ((0, 1), (1, -1), (1, 0), (1, 1)):
-                x0, x1 = max(0, -dx), w - max(0, dx)
-                a = lab[: h - dy, x0:x1]
-                b = lab[dy:, x0 + dx : x1 + dx]
-                ia = np.flatnonzero(((a == -2) & (b >= 0)).reshape(-1))
-                ib = np.flatnonzero(((b == -2) & (a >= 0)).reshape(-1))
-                va, ua = np.divmod(ia, x1 - x0)
-                vb, ub = np.divmod(ib, x1 - x0)
-                ta.append(np.stack((va, ua + x0), 1))
-                tb.append(np.stack((va + dy, ua + x0 + dx), 1))
-                ta.append(np.stack((vb + dy, ub + x0 + dx), 1))
-                tb.append(np.stack((vb, ub + x0), 1))
-            ta, tb = np.concatenate(ta), np.concatenate(tb)
+            ta, tb = _border_pairs(mine)
+            keep = labels[tb[:, 0], tb[:, 1]] >= 0
+            ta, tb = ta[keep], tb[keep]
             if ta.shape[0] == 0:
                 return mine
             nb = labels[tb[:, 0], tb[:, 1]]
