@@ -15,26 +15,16 @@ import math
 import numpy as np
 import pytest
 
-from egrasp_drake.data import frame_info, frame_path
-from egrasp_drake.estimation.rgbd import load_rgbd
+from egrasp_drake.data import frame_info
 from egrasp_drake.estimation.segmentation import (
     Prompt,
     RegionGrowingSegmenter,
     SegmentationConfidence,
     _open_share,
 )
+from tests.estimation import test_clutter_frames as frames
 
-
-@pytest.fixture(scope="module")
-def clutter():
-    path = frame_path("clutter")
-    with np.load(path) as f:
-        labels = f["labels"]
-    return load_rgbd(path), labels, frame_info("clutter")["objects"]
-
-
-def iou(a, b):
-    return np.count_nonzero(a & b) / np.count_nonzero(a | b)
+clutter, iou = frames.clutter, frames.iou  # the bundled frame's fixture, and mask IoU
 
 
 def test_a_prompt_in_a_cup_s_mouth_gets_the_whole_cup(clutter):
