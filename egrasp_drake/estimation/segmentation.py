@@ -602,6 +602,40 @@ def _normals(P: np.ndarray, r: int) -> np.ndarray:
     return N
 
 
+def _normals_filled(P: np.ndarray, r: int) -> tuple[np.ndarray, np.ndarray]:
+    """(normals (h, w, 3), rough (h, w) bool): :func:`_normals` ``r`` pixels wide, and where
+    a neighbour is missing (beside a hole: the stereo sensor leaves holes where two objects
+    meet) the normal one pixel wide, or of the first of the four one-sided pixel triangles
+    around the pixel that has all three (``rough``: those two, noisier)."""
+    N = _normals(P, r)
+    rough = np.isnan(N[:, :, 0])
+    if r > 1:
+        N = np.where(np.isnan(N), _normals(P, 1), N)
+    h, w, _ = P.shape
+    for sv, su in ((1, 1), (-1, -1), (1, -1), (-1, 1)):
+        gap = np.isnan(N[:, :, 0])
+        if not gap.any():
+            break
+        # (the pixel and its neighbours su columns and sv rows away; the cross product's order
+        # keeps the turn of the central differences')
+        Pu = np.full(P.shape, np.nan)
+        Pv = np.full(P.shape, np.nan)
+        if su > 0:
+            Pu[:, :-1] = P[:, 1:] - P[:, :-1]
+        else:
+            Pu[:, 1:] = P[:, 1:] - P[:, :-1]
+        if sv > 0:
+            Pv[:-1] = P[1:] - P[:-1]
+        else:
+            Pv[1:] = P[1:] - P[:-1]
+        n = np.cross(Pu, Pv)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            n = n / np.linalg.norm(n, axis=2, keepdims=True)
+            n[np.einsum("ijk,ijk->ij", n, P) > 0] *= -1.0
+        N[gap] = n[gap]
+    return N, rough & ~np.isnan(N[:, :, 0])
+
+
 def _chroma(rgb: np.ndarray, s: int, shape) -> np.ndarray:
     """(h, w, 4) colour at each ``s``-grid pixel (the mean of the 3 x 3 pixels
     around it): chromaticity (r, g, b) / (r + g + b), which shading does not
@@ -746,7 +780,13 @@ class RegionGrowingSegmenter(Segmenter):
          ``normal_px`` grid pixels wide) differ by more than
          ``concave_deg`` and fold inwards, ``(n_i - n_j) . (p_i - p_j) < 0``
          -- where two objects meet, or an object meets the table (convex edges,
-         the rim of a can, stay joined);
+         the rim of a can, stay joined); where the smoothing of the normals
+         spreads a crease over a few pixels, the normals ``normal_px`` beyond
+         each pixel of the pair that differ by ``wide_concave_deg`` and fold
+         inwards cut it too; beside a hole (where two objects meet, a stereo
+         sensor loses pixels) a pixel's normal is the one-sided one, which
+         cuts only at ``wide_concave_deg`` and only where 7 of the pixel's
+         8 neighbours are object pixels (not on a pen two pixels wide);
        * a *colour edge*: their chromaticity differs by more than
          ``colour_edge`` (a step between two differently coloured bodies; the
          shading of one body changes brightness, not chromaticity) where the
@@ -807,15 +847,21 @@ class RegionGrowingSegmenter(Segmenter):
         weak_step: float = 0.5,
         lifted_support: float = 0.02,
         strong_colour_edge: float = 0.2,
+        wide_concave_deg: float = 45.0,
         vivid: float = 0.08,
         open_share: float = 0.3,
-        float_height: float = 0.03,
+        float_height: float = 0.025,
+        rim_step: float = 0.02,
+        contact_share: float = 0.3,
         seed: int = 0,
     ):
         self.strong_colour_edge = float(strong_colour_edge)
+        self.wide_concave_deg = float(wide_concave_deg)
         self.vivid = float(vivid)
         self.open_share = float(open_share)
         self.float_height = float(float_height)
+        self.rim_step = float(rim_step)
+        self.contact_share = float(contact_share)
         self.dark = float(dark)
         self.lifted_support = float(lifted_support)
         self.weak_deg = float(weak_deg)
@@ -853,17 +899,20 @@ class RegionGrowingSegmenter(Segmenter):
         return max(1, int(round(0.005 * min(k.fx, k.fy))))
 
     # -- the steps ------------------------------------------------------------------------
-    def _edges(self, P, obj, N, C, sigma_at, spacing, support_colour=None):
+    def _edges(self, P, obj, N, C, sigma_at, spacing, support_colour=None, rough=None):
         """The neighbour pairs of object pixels: ``(a, b, joined, step1)`` -- flat
         indices, whether no cue separates them, and whether they are 8-neighbours.
-        ``support_colour`` (4,): the support's colour (see :meth:`components`)."""
+        ``support_colour`` (4,): the support's colour (see :meth:`components`); ``rough``
+        (h, w) bool: normals from one side only, which cut a crease of ``wide_concave_deg``."""
         h, w = obj.shape
         tan_slope = math.tan(math.radians(self.max_slope_deg))
         cos_concave = math.cos(math.radians(self.concave_deg))
+        cos_wide = math.cos(math.radians(self.wide_concave_deg))
         flat = np.flatnonzero(obj.reshape(-1))
         node = np.full((h, w), -1, dtype=np.int64)
         node.reshape(-1)[flat] = np.arange(flat.size)
         Pc, Nc, Cc = P.reshape(-1, 3)[flat], N.reshape(-1, 3)[flat], C.reshape(-1, 4)[flat]
+        rough_c = None if rough is None else rough.reshape(-1)[flat]
         zc = Pc[:, 2]
         slack = 3.0 * math.sqrt(2.0) * sigma_at(zc)  # the noise of a difference, 3 sigma
         lateral = spacing * zc * math.sqrt(1.0 + tan_slope**2)
@@ -895,7 +944,26 @@ class RegionGrowingSegmenter(Segmenter):
                 cosang = np.einsum("ij,ij->i", na, nb)
                 with np.errstate(invalid="ignore"):
                     folds_in = np.einsum("ij,ij->i", na - nb, d) < 0
-                    ok &= ~((cosang < cos_concave) & folds_in)
+                    crease = cosang < cos_concave
+                    if rough_c is not None:
+                        crease &= ~(rough_c[ia] | rough_c[ib]) | (cosang < cos_wide)
+                    ok &= ~(crease & folds_in)
+                yy, xx = np.nonzero(both)
+                xx = xx + x0
+                if self.wide_concave_deg > 0:
+                    # (a crease the normals' differences smooth over a few pixels, where a thin
+                    # object meets its neighbour's side: the normals ``normal_px`` beyond each
+                    # pixel of the pair, where the smoothing ends, fold inwards)
+                    r = max(1, self.normal_px)
+                    ya, xa = np.clip(yy - r * dy, 0, h - 1), np.clip(xx - r * dx, 0, w - 1)
+                    yb = np.clip(yy + (r + 1) * dy, 0, h - 1)
+                    xb = np.clip(xx + (r + 1) * dx, 0, w - 1)
+                    n2a, n2b = N[ya, xa], N[yb, xb]
+                    with np.errstate(invalid="ignore"):
+                        wide = (np.einsum("ij,ij->i", n2a, n2b) < cos_wide) & (
+                            np.einsum("ij,ij->i", n2a - n2b, P[ya, xa] - P[yb, xb]) < 0
+                        )
+                        ok &= ~(wide & (cosang < self._cos_weak) & folds_in)
                 if self.colour_edge > 0:
                     dc = Cc[ia, :3] - Cc[ib, :3]
                     # (the hue of dark pixels is noise: no colour edge between two of them; printing
@@ -914,8 +982,6 @@ class RegionGrowingSegmenter(Segmenter):
                     # (each side's colour the same one pixel farther on: a step, not the
                     # mixed colours across a pen two pixels wide)
                     if self.strong_colour_edge > 0:
-                        yy, xx = np.nonzero(both)
-                        xx = xx + x0
                         ya, xa = np.clip(yy - dy, 0, h - 1), np.clip(xx - dx, 0, w - 1)
                         yb, xb = np.clip(yy + 2 * dy, 0, h - 1), np.clip(xx + 2 * dx, 0, w - 1)
                         da = C[ya, xa, :3] - Cc[ia, :3]
@@ -1021,7 +1087,13 @@ class RegionGrowingSegmenter(Segmenter):
 
         k = frame.intrinsics
         spacing = s / math.sqrt(k.fx * k.fy)  # metres between grid neighbours per metre of depth
-        N = _normals(np.where(obj[:, :, None], P, np.nan), max(1, self.normal_px))
+        N, rough = _normals_filled(np.where(obj[:, :, None], P, np.nan), max(1, self.normal_px))
+        # (a rough normal only cuts where the pixel is no part of a thin thing: a pen's, a pair of
+        # scissors' blades, whose one-sided normals are noise; 7 of its 8 neighbours on objects)
+        from scipy import ndimage
+
+        full = ndimage.convolve(obj.astype(np.int8), np.ones((3, 3), np.int8), mode="constant") >= 8
+        N[rough & ~full] = np.nan
         C = _chroma(frame.rgb[v0 * s : v1 * s + 2, u0 * s : u1 * s + 2], s, obj.shape)
         support_colour = None
         if band is not None:
@@ -1052,7 +1124,9 @@ class RegionGrowingSegmenter(Segmenter):
                     ~valid, structure=np.ones((3, 3), bool), iterations=3
                 )
                 obj &= ~flat
-        a, b, joined, step1 = self._edges(P, obj, N, C, sigma_at, spacing, support_colour)
+        a, b, joined, step1 = self._edges(
+            P, obj, N, C, sigma_at, spacing, support_colour, rough=rough & full
+        )
         labels = np.full(valid_all.shape, -1, dtype=np.int64)
         labels[v0:v1, u0:u1] = self._label(obj, a, b, joined, step1)
         C_all = np.full(valid_all.shape + (4,), np.nan)
@@ -1256,11 +1330,15 @@ class RegionGrowingSegmenter(Segmenter):
 
         * one of the two is open towards the camera (a cup's inside, seen through its mouth:
           :func:`_open_share` of its points at least ``open_share``) and their tops are at
-          one height (within 1 cm: the rim), or
+          one height (the rim), or
         * one of the two stands clear of the support (its lowest point ``float_height``
-          above the band) and rests on the other: at least half of the pixel pairs of their
-          common border are within 1 cm in 3-D (a contact, not an occlusion) and at that
-          one's bottom (a bottle's neck on its shoulder, a handle on a body).
+          above the band) and rests on the other: a share ``contact_share`` of the pixel
+          pairs of their common border are within 1 cm in 3-D (a contact, not an
+          occlusion) and at that one's bottom (a bottle's neck on its shoulder), or
+        * one of the two is open and the other lies inside its hull, or in contact with
+          it leaves their union open (a cup's floor and its inner wall).
+
+        "At one height": within ``rim_step``.
         Without a support band nothing is joined."""
         if band is None:
             return mine
@@ -1289,7 +1367,7 @@ class RegionGrowingSegmenter(Segmenter):
                 pa, pb = P[ta[on, 0], ta[on, 1]], P[tb[on, 0], tb[on, 1]]
                 close = np.linalg.norm(pa - pb, axis=1) <= 0.01
                 rim = (
-                    abs(t_stats.top - b_stats.top) <= 0.01
+                    abs(t_stats.top - b_stats.top) <= self.rim_step
                     and max(t_stats.open_share, b_stats.open_share) >= self.open_share
                 )
                 # (or one lies inside the other, which is open: a cup's floor inside its walls)
@@ -1298,7 +1376,7 @@ class RegionGrowingSegmenter(Segmenter):
                         out = py @ x.hull[:, :3].T + x.hull[:, 3]
                         rim |= bool(np.mean(out.max(axis=1) <= 0.005) >= 0.8)
                 rests = False
-                contact = np.count_nonzero(close) >= 3 and np.mean(close) >= 0.5
+                contact = np.count_nonzero(close) >= 3 and np.mean(close) >= self.contact_share
                 if (
                     contact
                     and not rim

@@ -54,16 +54,19 @@ def test_a_tape_roll_s_core_shows_the_table_and_is_not_filled(clutter):
 
 
 def test_the_confidence_ranks_a_good_mask_above_a_merged_one(clutter):
-    """Without the crease and colour cues the tape roll's mask takes the can touching it:
-    its confidence (less compact) is lower than that of the tape alone."""
+    """Without the crease and colour cues, and with steeper surfaces allowed, the cup's mask
+    takes the can touching it and more: its confidence (a less compact mask) is lower than
+    that of the cup alone."""
     frame, labels, objects = clutter
-    tape = objects["tape_6"]
-    truth = labels == tape["label"]
-    prompt = Prompt(point=tape["centre_pixel"])
+    cup = objects["cup_2"]
+    truth = labels == cup["label"]
+    prompt = Prompt(point=cup["centre_pixel"])
     good = RegionGrowingSegmenter().segment(frame, prompt)
-    merged = RegionGrowingSegmenter(concave_deg=180.0, colour_edge=0.0).segment(frame, prompt)
+    merged = RegionGrowingSegmenter(
+        concave_deg=180.0, colour_edge=0.0, wide_concave_deg=180.0, max_slope_deg=85.0
+    ).segment(frame, prompt)
     assert iou(good.mask, truth) >= 0.8 > 0.5 > iou(merged.mask, truth)
-    assert np.count_nonzero(merged.mask & (labels == objects["can_5"]["label"])) > 200
+    assert np.count_nonzero(merged.mask & (labels == objects["can_3"]["label"])) > 200
     for seg in (good, merged):
         c = seg.confidence
         assert isinstance(c, SegmentationConfidence)
