@@ -851,7 +851,7 @@ class RegionGrowingSegmenter(Segmenter):
         vivid: float = 0.08,
         open_share: float = 0.3,
         float_height: float = 0.025,
-        rim_step: float = 0.02,
+        rim_step: float = 0.01,
         contact_share: float = 0.3,
         seed: int = 0,
     ):
@@ -1326,7 +1326,7 @@ class RegionGrowingSegmenter(Segmenter):
     def _merge_parts(self, labels, mine, P, C, band, sigma_at, rounds: int = 4):
         """The target ``mine`` joined by the neighbouring components that are parts of the
         same object although a cue separated them.  A neighbour of the target's colour
-        (median chromaticity within ``colour_edge``) joins it when
+        (median chromaticity within ``colour_edge``, or too dark to tell) joins it when
 
         * one of the two is open towards the camera (a cup's inside, seen through its mouth:
           :func:`_open_share` of its points at least ``open_share``) and their tops are at
@@ -1357,10 +1357,12 @@ class RegionGrowingSegmenter(Segmenter):
                 if np.count_nonzero(part) < 3:
                     continue
                 b_stats = _part_stats(P[part], H[part], C[part], sigma_at)
+                # (a part too dark to have a colour, a mug's inside in its own shadow, is not
+                # told apart by colour)
                 if (
-                    t_stats.colour is None
-                    or b_stats.colour is None
-                    or np.linalg.norm(t_stats.colour - b_stats.colour) > self.colour_edge
+                    t_stats.colour is not None
+                    and b_stats.colour is not None
+                    and np.linalg.norm(t_stats.colour - b_stats.colour) > self.colour_edge
                 ):
                     continue
                 on = nb == lb
@@ -1446,6 +1448,9 @@ class RegionGrowingSegmenter(Segmenter):
         filled = ndimage.binary_fill_holes(
             mask_sub | (ndimage.binary_fill_holes(sub)[gv, gu] & ~valid)
         )
+        if others is not None:
+            # (nor another object the target surrounds in the image: a can in a bowl)
+            filled &= ~(others[g0:g1, h0:h1][gv, gu] & valid) | mask_sub
         if band is not None:
             # (but not where the hole shows the support: the table through a tape roll's core
             # or a pair of scissors' finger loops is not the object's)
