@@ -609,30 +609,33 @@ def _normals_filled(P: np.ndarray, r: int) -> tuple[np.ndarray, np.ndarray]:
     around the pixel that has all three (``rough``: those two, noisier)."""
     N = _normals(P, r)
     rough = np.isnan(N[:, :, 0])
-    if r > 1:
-        N = np.where(np.isnan(N), _normals(P, 1), N)
     h, w, _ = P.shape
-    for sv, su in ((1, 1), (-1, -1), (1, -1), (-1, 1)):
-        gap = np.isnan(N[:, :, 0])
-        if not gap.any():
-            break
-        # (the pixel and its neighbours su columns and sv rows away; the cross product's order
-        # keeps the turn of the central differences')
-        Pu = np.full(P.shape, np.nan)
-        Pv = np.full(P.shape, np.nan)
-        if su > 0:
-            Pu[:, :-1] = P[:, 1:] - P[:, :-1]
-        else:
-            Pu[:, 1:] = P[:, 1:] - P[:, :-1]
-        if sv > 0:
-            Pv[:-1] = P[1:] - P[:-1]
-        else:
-            Pv[1:] = P[1:] - P[:-1]
-        n = np.cross(Pu, Pv)
+    gv, gu = np.nonzero(rough & ~np.isnan(P[:, :, 0]))
+    if r > 1 and gv.size:
+        # (central differences one pixel wide, at those pixels only)
+        inner = (gv > 0) & (gv < h - 1) & (gu > 0) & (gu < w - 1)
+        iv, iu = gv[inner], gu[inner]
+        n = np.cross(P[iv, iu + 1] - P[iv, iu - 1], P[iv + 1, iu] - P[iv - 1, iu])
         with np.errstate(invalid="ignore", divide="ignore"):
-            n = n / np.linalg.norm(n, axis=2, keepdims=True)
-            n[np.einsum("ijk,ijk->ij", n, P) > 0] *= -1.0
-        N[gap] = n[gap]
+            n = n / np.linalg.norm(n, axis=1, keepdims=True)
+        n[np.einsum("ij,ij->i", n, P[iv, iu]) > 0] *= -1.0
+        N[iv, iu] = n
+        gv, gu = np.nonzero(np.isnan(N[:, :, 0]) & ~np.isnan(P[:, :, 0]))
+    for sv, su in ((1, 1), (-1, -1), (1, -1), (-1, 1)):
+        if gv.size == 0:
+            break
+        # (the pixel and its neighbours su columns and sv rows away, differences taken along +u
+        # and +v so that the cross product turns as the central differences' does)
+        ua, va = np.clip(gu + su, 0, w - 1), np.clip(gv + sv, 0, h - 1)
+        du = (P[gv, ua] - P[gv, gu]) * su
+        dv = (P[va, gu] - P[gv, gu]) * sv
+        n = np.cross(du, dv)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            n = n / np.linalg.norm(n, axis=1, keepdims=True)
+        n[np.einsum("ij,ij->i", n, P[gv, gu]) > 0] *= -1.0
+        got = np.isfinite(n[:, 0]) & (ua != gu) & (va != gv)
+        N[gv[got], gu[got]] = n[got]
+        gv, gu = gv[~got], gu[~got]
     return N, rough & ~np.isnan(N[:, :, 0])
 
 
@@ -657,6 +660,19 @@ def _chroma(rgb: np.ndarray, s: int, shape) -> np.ndarray:
 def _border_pairs(mine: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The 8-neighbour pixel pairs across the border of the grid mask ``mine``:
     ``(inside (K, 2), outside (K, 2))`` (row, column) of each pair."""
+    vv, uu = np.nonzero(mine)
+    if vv.size == 0:
+        z = np.zeros((0, 2), np.int64)
+        return z, z
+    # (on the target's bounding box grown by a pixel: the pairs are there)
+    v0, u0 = max(0, vv.min() - 1), max(0, uu.min() - 1)
+    sub = mine[v0 : vv.max() + 2, u0 : uu.max() + 2]
+    ta, tb = _border_pairs_full(sub)
+    off = np.array([v0, u0])
+    return ta + off, tb + off
+
+
+def _border_pairs_full(mine: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     h, w = mine.shape
     ta, tb = [], []
     for dy, dx in ((0, 1), (1, -1), (1, 0), (1, 1)):
@@ -1178,6 +1194,7 @@ class RegionGrowingSegmenter(Segmenter):
             self._window(frame, s, prompt, q if prompt.kind == "point" else None),
         )
         what = f"prompt {prompt}"
+        stats = {}  # the components' _PartStats, measured once
         if prompt.kind == "point":
             u, v = prompt.point
             if band is not None:
@@ -1206,7 +1223,7 @@ class RegionGrowingSegmenter(Segmenter):
                     target = int(cand[np.argmax(counts[cand])])
             mine = labels == target if target >= 0 else np.zeros(labels.shape, bool)
             if target >= 0:
-                mine = self._merge_parts(labels, mine, P, C, band, sigma_at)
+                mine = self._merge_parts(labels, mine, P, C, band, sigma_at, stats=stats)
             what = f"prompt pixel ({u}, {v})"
         else:
             u0, v0, u1, v1 = prompt.box
@@ -1233,7 +1250,7 @@ class RegionGrowingSegmenter(Segmenter):
             touching = np.unique(labels[grown & np.isin(labels, extra)])
             if touching.size:
                 mine |= np.isin(labels, touching)
-            mine = self._merge_parts(labels, mine, P, C, band, sigma_at)
+            mine = self._merge_parts(labels, mine, P, C, band, sigma_at, stats=stats)
             q = None
         q = _checked_object(
             P[mine],
@@ -1255,7 +1272,14 @@ class RegionGrowingSegmenter(Segmenter):
         H, W = frame.shape
         claimed = np.repeat(np.repeat(others, s, axis=0), s, axis=1)[:H, :W] & ~mask
         confidence = self._confidence(
-            labels, mine, P, C, band, sigma_at, (gv, gu) if prompt.kind == "point" else None
+            labels,
+            mine,
+            P,
+            C,
+            band,
+            sigma_at,
+            (gv, gu) if prompt.kind == "point" else None,
+            stats=stats,
         )
         return Segmentation(
             mask,
@@ -1269,7 +1293,17 @@ class RegionGrowingSegmenter(Segmenter):
         )
 
     def _confidence(
-        self, labels, mine, P, C, band, sigma_at, seed_px=None, samples: int = 8, radius=3
+        self,
+        labels,
+        mine,
+        P,
+        C,
+        band,
+        sigma_at,
+        seed_px=None,
+        samples: int = 8,
+        radius=3,
+        stats=None,
     ):
         """The :class:`SegmentationConfidence` of the grid target ``mine`` among the
         components ``labels``; ``seed_px`` (row, column) the prompt's grid pixel, the
@@ -1315,7 +1349,9 @@ class RegionGrowingSegmenter(Segmenter):
                 if mine[v, u]:
                     seen[lb] = 1.0
                 else:
-                    other = self._merge_parts(labels, labels == lb, P, C, band, sigma_at)
+                    other = self._merge_parts(
+                        labels, labels == lb, P, C, band, sigma_at, stats=stats
+                    )
                     seen[lb] = np.count_nonzero(other & mine) / np.count_nonzero(other | mine)
             ious.append(seen[lb])
         stability = float(np.mean(ious)) if ious else 1.0
@@ -1323,7 +1359,7 @@ class RegionGrowingSegmenter(Segmenter):
         # scenes, seeds 0-29, ROC AUC 0.5: it is reported, not scored)
         return SegmentationConfidence(solidity * stability, boundary, solidity, stability)
 
-    def _merge_parts(self, labels, mine, P, C, band, sigma_at, rounds: int = 4):
+    def _merge_parts(self, labels, mine, P, C, band, sigma_at, rounds: int = 4, stats=None):
         """The target ``mine`` joined by the neighbouring components that are parts of the
         same object although a cue separated them.  A neighbour of the target's colour
         (median chromaticity within ``colour_edge``, or too dark to tell) joins it when
@@ -1338,11 +1374,16 @@ class RegionGrowingSegmenter(Segmenter):
         * one of the two is open and the other lies inside its hull, or in contact with
           it leaves their union open (a cup's floor and its inner wall).
 
-        "At one height": within ``rim_step``.
-        Without a support band nothing is joined."""
+        "At one height": within ``rim_step``.  Without a support band nothing is joined.
+        ``stats``: a dict of the components' :class:`_PartStats` by label, filled as they
+        are measured (shared between the calls on one frame's labels)."""
         if band is None:
             return mine
+        from scipy import ndimage
+
         H = band.height(P)
+        stats = {} if stats is None else stats  # (a part's do not change as the target grows)
+        boxes = ndimage.find_objects(labels + 1)  # label lb's bounding box: boxes[lb]
         for _ in range(rounds):
             ta, tb = _border_pairs(mine)
             keep = labels[tb[:, 0], tb[:, 1]] >= 0
@@ -1353,10 +1394,13 @@ class RegionGrowingSegmenter(Segmenter):
             merged = False
             t_stats = _part_stats(P[mine], H[mine], C[mine], sigma_at)
             for lb in np.unique(nb):
-                part = labels == lb
+                part = np.zeros(labels.shape, bool)
+                part[boxes[lb]] = labels[boxes[lb]] == lb
                 if np.count_nonzero(part) < 3:
                     continue
-                b_stats = _part_stats(P[part], H[part], C[part], sigma_at)
+                if lb not in stats:
+                    stats[lb] = _part_stats(P[part], H[part], C[part], sigma_at)
+                b_stats = stats[lb]
                 # (a part too dark to have a colour, a mug's inside in its own shadow, is not
                 # told apart by colour)
                 if (
