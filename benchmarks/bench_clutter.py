@@ -119,7 +119,8 @@ def grasp_checks(fg, cf, label: int, frame, gripper) -> dict:
             Surroundings(np.zeros((0, 3)), np.zeros(0), support.normal, support.offset),
         )
         ok_plane = bool(ok_plane[0])
-    # (b) on the truth: other bodies' points (clean depth) in the hand, the closing line on the object
+    # (b) on the truth: other bodies' points (clean depth) in the hand, the closing line on the
+    # object
     K = frame.intrinsics
     body_labels = {o["label"] for o in cf.objects.values()} | set(cf.robot_labels)
     others = (cf.labels != label) & (cf.depth_clean > 0) & np.isin(cf.labels, list(body_labels))
@@ -161,8 +162,9 @@ def run(
     ``overlays``, a picture of each prompt whose mask IoU is below 0.8 there
     (:func:`_save_failure`)."""
     from egrasp_drake.estimation.errors import EgraspError
-    from egrasp_drake.estimation.grasp import GraspEstimator, GraspEstimatorParams
+    from egrasp_drake.estimation.grasp import GraspEstimator
     from egrasp_drake.estimation.gripper import ROBOTIQ_2F85
+    from egrasp_drake.estimation.params import GraspEstimatorParams
     from egrasp_drake.estimation.rgbd import RGBDFrame, estimate_from_frame
     from egrasp_drake.estimation.segmentation import Prompt, RegionGrowingSegmenter
     from egrasp_drake.systems.clutter import render_clutter_frame
@@ -221,13 +223,15 @@ def run(
             if verbose:
                 extra = ""
                 if grasps:
-                    extra = (
-                        f" grasp {'-' if not row['grasp'] else ('contract ok' if row['contract'] else 'CONTRACT')}"
-                        + (
-                            f" others-in-hand {row['others_in_hand']} on-object {row['closing_on_object']}"
-                            if row.get("grasp")
-                            else ""
-                        )
+                    if not row["grasp"]:
+                        verdict = "-"
+                    else:
+                        verdict = "contract ok" if row["contract"] else "CONTRACT"
+                    extra = f" grasp {verdict}" + (
+                        f" others-in-hand {row['others_in_hand']} on-object "
+                        f"{row['closing_on_object']}"
+                        if row.get("grasp")
+                        else ""
                     )
                 sc = row["score_point"]
                 print(
@@ -464,9 +468,10 @@ def real_frames(folder: Path, out: Path | None = None, verbose: bool = True) -> 
             lines.append(uv)
             if verbose:
                 print(
-                    f"frame {index} {name:18s} mask {row['mask_pixels']:6d} px, width {1e3 * g.width:.0f} mm, "
-                    f"contract {'ok' if ok else 'FAILS'}, closing on target {row['closing_on_target']}, "
-                    f"from the camera's side {row['from_camera_side']}"
+                    f"frame {index} {name:18s} mask {row['mask_pixels']:6d} px, width "
+                    f"{1e3 * g.width:.0f} mm, contract {'ok' if ok else 'FAILS'}, closing on "
+                    f"target {row['closing_on_target']}, from the camera's side "
+                    f"{row['from_camera_side']}"
                 )
         if out is not None:
             _save_overlay(out / f"clutter_frame_{index}.jpg", picture, lines, prompts)
@@ -486,7 +491,7 @@ def _save_overlay(path: Path, picture: np.ndarray, lines, prompts) -> None:
     for uv in lines:
         ax.plot(uv[:, 0], uv[:, 1], "-", color="red", lw=2)
         ax.plot(uv[:, 0], uv[:, 1], "o", mfc="white", mec="red", ms=5)
-    for name, (u, v) in prompts.items():
+    for u, v in prompts.values():
         ax.plot([u], [v], "+", color="black", ms=9, mew=2)
     ax.set_axis_off()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -513,7 +518,8 @@ def main(argv=None) -> int:
         metavar="DIR",
         nargs="?",
         const=REAL_RGBD,
-        help=f"instead: the real frames 02 and 03 of DIR (default {REAL_RGBD}) and the bundled frame",
+        help=f"instead: the real frames 02 and 03 of DIR (default {REAL_RGBD}) and the bundled "
+        "frame",
     )
     ap.add_argument(
         "--overlays",
@@ -545,7 +551,8 @@ def main(argv=None) -> int:
         if isinstance(val, dict):
             lo, hi = val["wilson95"]
             print(
-                f"{key}: {val['k']}/{val['n']} = {100 * val['rate']:.0f} % [{100 * lo:.0f}-{100 * hi:.0f}]"
+                f"{key}: {val['k']}/{val['n']} = {100 * val['rate']:.0f} % "
+                f"[{100 * lo:.0f}-{100 * hi:.0f}]"
             )
         else:
             print(f"{key}: {val:.3f}")

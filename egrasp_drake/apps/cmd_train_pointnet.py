@@ -52,7 +52,7 @@ class _LabelMethod:
     name = LABEL_METHOD
 
     def __init__(self, gripper, rng, num_points: int, top_fraction: float = 0.5):
-        from egrasp_drake.estimation.antipodal import AntipodalSampler
+        from egrasp_drake.methods.antipodal import AntipodalSampler
 
         self.sampler = AntipodalSampler(gripper)
         self.rng = rng
@@ -63,7 +63,7 @@ class _LabelMethod:
     def estimate(self, target, environment=None, X_WB=None):
         import numpy as np
 
-        from egrasp_drake.learning.pointnet import candidate_features
+        from egrasp_drake.methods.pointnet import candidate_features
 
         cs = self.sampler.candidates(target, environment)
         if self.rng.random() < self.top_fraction:
@@ -77,7 +77,7 @@ class _LabelMethod:
         self.record = {
             "points": pts[0],
             "globals": glob[0],
-            "heuristic_score": float(cs.score[i]),
+            "heuristic_score": float(cs.heuristic[i]),
             "antipodal": int(cs.antipodal[i]),
             "candidates": len(cs),
             "rank": i,
@@ -89,8 +89,8 @@ def label_trial(job: dict) -> dict:
     """One labelled trial (runs in a worker process)."""
     import numpy as np
 
-    from egrasp_drake.apps.pick import run_pick
-    from egrasp_drake.estimation.methods import register_method
+    from egrasp_drake.apps.pick import PickOptions, TrialSetup, run_pick
+    from egrasp_drake.methods.registry import register_method
 
     rng = np.random.default_rng([job["seed"], zlib.crc32(job["object"].encode())])
     holder = {}
@@ -105,9 +105,8 @@ def label_trial(job: dict) -> dict:
         r = run_pick(
             job["scenario"],
             job["object"],
-            noise=job["noise"],
-            seed=job["seed"],
-            method=LABEL_METHOD,
+            TrialSetup(job["noise"], job["seed"]),
+            PickOptions(method=LABEL_METHOD),
         )
         outcome, reason = r.outcome, r.reason
     except Exception as exc:  # a broken trial must not end a long labelling run
@@ -167,7 +166,7 @@ def generate(jobs: list[dict], workers: int = 2, dataset_path=None, log=print, e
 
     import numpy as np
 
-    from egrasp_drake.learning.pointnet import GraspDataset
+    from egrasp_drake.methods.pointnet import GraspDataset
 
     rows_p, rows_g, rows_y, meta = [], [], [], []
     if existing is not None and len(existing):
@@ -284,7 +283,7 @@ def provenance_of(ds, metrics: dict, args_dict: dict, dataset_sha: str | None) -
 def cmd_train_pointnet(args) -> int:
 
     from egrasp_drake.estimation.errors import GraspEstimationError
-    from egrasp_drake.learning.pointnet import (
+    from egrasp_drake.methods.pointnet import (
         GraspDataset,
         ModelConfig,
         save_checkpoint,
@@ -300,11 +299,11 @@ def cmd_train_pointnet(args) -> int:
         log(f"loaded {len(ds)} trials from {args.from_dataset}")
     else:
         objects = [o for o in args.objects.split(",") if o]
-        from egrasp_drake.systems import models as M
+        from egrasp_drake.systems import models
 
-        bad = [o for o in objects if o not in M.OBJECTS]
+        bad = [o for o in objects if o not in models.OBJECTS]
         if bad:
-            raise GraspEstimationError(f"unknown object(s) {bad}; known: {sorted(M.OBJECTS)}")
+            raise GraspEstimationError(f"unknown object(s) {bad}; known: {sorted(models.OBJECTS)}")
         existing = (
             GraspDataset.load(dataset_path)
             if (dataset_path and dataset_path.exists() and args.resume)
@@ -358,8 +357,9 @@ def cmd_train_pointnet(args) -> int:
     if "held_out" in metrics:
         h = metrics["held_out"]
         log(
-            f"held-out: n {h['n']}, accuracy {h['accuracy']:.3f} (majority {h['majority_baseline']:.3f}), "
-            f"balanced {h['balanced_accuracy']:.3f}, AUC {h['auc']:.3f}"
+            f"held-out: n {h['n']}, accuracy {h['accuracy']:.3f} (majority "
+            f"{h['majority_baseline']:.3f}), balanced {h['balanced_accuracy']:.3f}, AUC "
+            f"{h['auc']:.3f}"
             + (
                 f" (antipodal heuristic AUC {h['heuristic_auc']:.3f})"
                 if "heuristic_auc" in h
@@ -391,7 +391,7 @@ def cmd_train_pointnet(args) -> int:
             args_dict.pop(k, None)
     dataset_sha = sha256(dataset_path) if dataset_path and dataset_path.exists() else None
     if args.export_held_out and args.held_out > 0:
-        from egrasp_drake.learning.pointnet import split_indices
+        from egrasp_drake.methods.pointnet import split_indices
 
         _, te_idx = split_indices(len(lab), args.held_out, args.train_seed)
         held = lab.subset(te_idx)
@@ -517,7 +517,8 @@ def add_parser(subparsers) -> None:
         "--export-held-out",
         default=None,
         metavar="HELD.npz",
-        help="also write the held-out rows for later evaluation of these weights (default: not written)",
+        help="also write the held-out rows for later evaluation of these weights (default: not "
+        "written)",
     )
     tr.add_argument(
         "--out",

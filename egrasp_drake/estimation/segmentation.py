@@ -18,7 +18,7 @@ mask to the depth and clusters it, whatever segmenter made it.
   the prompt box).
 * :class:`MaskSegmenter` (``"mask"``): a mask given by the caller, as an array
   or a PNG (nonzero = target), for users with a segmenter of their own.
-* ``"mobilesam"``: :class:`egrasp_drake.learning.mobilesam.MobileSAMSegmenter`
+* ``"mobilesam"``: :class:`egrasp_drake.methods.mobilesam.MobileSAMSegmenter`
   (torch, the ``learning`` extra), which needs a local checkpoint.
 
 Layer 1: no pydrake, no torch at import time.
@@ -481,7 +481,7 @@ class MaskSegmenter(Segmenter):
 
 
 def _mobilesam(checkpoint=None, **kw):
-    from egrasp_drake.learning.mobilesam import MobileSAMSegmenter
+    from egrasp_drake.methods.mobilesam import MobileSAMSegmenter
 
     if checkpoint is None:
         raise SegmentationError(
@@ -745,8 +745,9 @@ def _part_stats(points, heights, colours, sigma_at, dark: float = 0.12) -> _Part
 
 
 def _open_share(points: np.ndarray, sigma_at, max_points: int = 400):
-    """(share, hull facets (F, 4) or None): the share of a surface's points (N, 3) in C that lie behind its own convex hull
-    seen from the camera (the origin): farther along their ray than where the ray enters
+    """(share, hull facets (F, 4) or None): the share of a surface's points (N, 3) in C
+    that lie behind its own convex hull seen from the camera (the origin): farther along
+    their ray than where the ray enters
     the hull, by more than 4 sigma of the sensor's noise, 5 mm and a tenth of the
     surface's size.  About 0 for a convex body facing the camera (a can, a box), large
     for a surface seen from its open side (a cup's inside through its mouth).  The
@@ -1132,8 +1133,9 @@ class RegionGrowingSegmenter(Segmenter):
                             < math.cos(math.radians(30.0))
                         )
                     )
-                # (only beside the holes a stereo sensor leaves at an occlusion, where it lifts them: a
-                # low flat part of the support's colour elsewhere, a mallet's handle, is an object's)
+                # (only beside the holes a stereo sensor leaves at an occlusion, where it lifts
+                # them: a low flat part of the support's colour elsewhere, a mallet's handle, is
+                # an object's)
                 from scipy import ndimage
 
                 flat &= ndimage.binary_dilation(
@@ -1206,8 +1208,9 @@ class RegionGrowingSegmenter(Segmenter):
                         else "lies below the support plane"
                     )
                     raise SegmentationError(
-                        f"prompt pixel ({u}, {v}) {where} ({1e3 * hq:+.1f} mm from it; its points scatter by "
-                        f"{1e3 * band.noise:.1f} mm, so heights within {1e3 * band.band:.1f} mm are the support's), "
+                        f"prompt pixel ({u}, {v}) {where} ({1e3 * hq:+.1f} mm from it; its "
+                        f"points scatter by {1e3 * band.noise:.1f} mm, so heights within "
+                        f"{1e3 * band.band:.1f} mm are the support's), "
                         f"not on an object; put the prompt on the object"
                     )
             gv, gu = g.uv[seed_row, 1] // s, g.uv[seed_row, 0] // s

@@ -49,7 +49,8 @@ from pydrake.systems.primitives import MatrixGain, StateInterpolatorWithDiscrete
 from pydrake.systems.sensors import ApplyCameraConfig, CameraConfig, ImageDepth32F, RgbdSensor
 
 from egrasp_drake.estimation.camera import CameraIntrinsics
-from egrasp_drake.systems import models as M
+from egrasp_drake.systems import models
+from egrasp_drake.systems.robot_plant import RobotCamera, add_robot_models
 from egrasp_drake.systems.scenario import (
     CameraMountConfig,
     Scenario,
@@ -67,6 +68,7 @@ __all__ = [
     "camera_intrinsics",
     "make_sim_station",
     "make_station",
+    "robot_labels",
     "set_object_poses",
     "station_port_sizes",
     "SIM_ONLY_PORTS",
@@ -232,12 +234,21 @@ def add_station_models(
     its grip force, the camera bodies, the supports, and the objects at
     :func:`sample_placements` (``scenario.random_seed``) as default poses."""
     parser = Parser(plant)
-    M.add_egrasp_models_package(parser)
     a, g = scenario.arm, scenario.gripper
-    arm = M.add_model(parser, a.model, model_name=a.name)
-    plant.WeldFrames(
-        plant.world_frame(), plant.GetFrameByName(a.spec.base_frame, arm), _X(a.base_pose)
+    robot = add_robot_models(
+        plant,
+        a.model,
+        g.model,
+        _X(a.base_pose),
+        [
+            RobotCamera(cam.model, _X(cam.pose), wrist=cam.mode == "wrist", name=cam.name)
+            for cam in (scenario.cameras if cameras else ())
+        ],
+        arm_name=a.name,
+        gripper_name=g.name,
+        parser=parser,
     )
+    arm, gripper, cams = robot.arm, robot.gripper, robot.cameras
     kp, kd = a.gains()
     for k, joint in enumerate(
         a.spec.joint_names
@@ -246,23 +257,12 @@ def add_station_models(
         plant.get_mutable_joint_actuator(index).set_controller_gains(
             PdControllerGains(p=float(kp[k]), d=float(kd[k]))
         )
-    flange = plant.GetFrameByName(a.spec.flange_frame, arm)
-    gripper = M.add_model(parser, g.model, model_name=g.name)
-    plant.WeldFrames(flange, plant.GetFrameByName(g.spec.mount_frame, gripper))
     for joint in g.spec.finger_joints:
         index = plant.GetJointActuatorByName(joint, gripper).index()
         plant.get_mutable_joint_actuator(index).set_effort_limit(g.force())
-    cams = {}
-    for cam in scenario.cameras if cameras else ():
-        inst = M.add_model(parser, cam.model, model_name=cam.name)
-        parent = flange if cam.mode == "wrist" else plant.world_frame()
-        plant.WeldFrames(
-            parent, plant.GetFrameByName(M.CAMERAS[cam.model].mount_frame, inst), _X(cam.pose)
-        )
-        cams[cam.name] = inst
     sups = {}
     for s in scenario.supports if supports else ():
-        inst = M.add_model(parser, s.model, model_name=s.name)
+        inst = models.add_model(parser, s.model, model_name=s.name)
         plant.WeldFrames(
             plant.world_frame(), plant.GetBodyByName(s.model, inst).body_frame(), _X(s.pose)
         )
@@ -271,7 +271,7 @@ def add_station_models(
     if objects and scenario.objects:
         poses = sample_placements(scenario)
         for o in scenario.objects:
-            inst = M.add_model(parser, o.model, model_name=o.name)
+            inst = models.add_model(parser, o.model, model_name=o.name)
             objs[o.name] = inst
             plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName(o.model, inst), poses[o.name])
     return StationParts(
@@ -294,7 +294,7 @@ def _set_defaults(parts: StationParts):
 
 def _sensor_config(cam: CameraMountConfig) -> CameraConfig:
     cfg = CameraConfig(**{f.name: getattr(cam.config, f.name) for f in CameraConfig.__fields__})
-    cfg.X_PB = Transform(base_frame=f"{cam.name}::{M.CAMERAS[cam.model].depth_frame}")
+    cfg.X_PB = Transform(base_frame=f"{cam.name}::{models.CAMERAS[cam.model].depth_frame}")
     cfg.lcm_bus = "station_null_lcm"
     return cfg
 
@@ -389,7 +389,7 @@ def make_sim_station(scenario: Scenario | str, meshcat=None) -> Diagram:
             builder.ExportOutput(depth_port, f"{c}.depth_image")
         if cfg.label:
             builder.ExportOutput(sensor.label_image_output_port(), f"{c}.label_image")
-        frame = plant.GetFrameByName(M.CAMERAS[cam.model].depth_frame, parts.cameras[c])
+        frame = plant.GetFrameByName(models.CAMERAS[cam.model].depth_frame, parts.cameras[c])
         pose = builder.AddNamedSystem(f"{c}.pose", FramePoseInWorld(plant, frame))
         builder.Connect(plant.get_body_poses_output_port(), pose.get_input_port())
         builder.ExportOutput(pose.get_output_port(), f"{c}.X_WC")
@@ -439,6 +439,17 @@ def set_object_poses(station: Diagram, context, poses: dict) -> None:
         inst = plant.GetModelInstanceByName(name)
         (body_index,) = plant.GetBodyIndices(inst)
         plant.SetFreeBodyPose(pc, plant.get_body(body_index), X)
+
+
+def robot_labels(plant: MultibodyPlant, scenario: Scenario) -> tuple[int, ...]:
+    """Render labels (body indices) of the arm, gripper and camera bodies of a
+    simulated station's ``plant``."""
+    names = [scenario.arm.name, scenario.gripper.name] + [c.name for c in scenario.cameras]
+    labels = []
+    for n in names:
+        inst = plant.GetModelInstanceByName(n)
+        labels += [int(b) for b in plant.GetBodyIndices(inst)]
+    return tuple(labels)
 
 
 def station_port_sizes(station: Diagram) -> dict[str, tuple[str, int | str]]:

@@ -6,6 +6,8 @@ changes; a grid without the key keeps its own)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -18,23 +20,18 @@ def _trial(grid_name: str, cell: int, index: int = 0):
     grid = load_grid(grid_name)
     settings = runner.TrialSettings.from_grid(grid)
     trial = grid.trial("adaptive", *grid.cells()[cell], index)
-    pp, vp = runner.pick_params(settings)
+    setup, options = runner.trial_pick(trial, settings)
     return settings, dict(
         scenario=runner.trial_scenario(settings, trial),
         obj=None,
-        noise=trial.noise,
-        seed=trial.noise_seed,
-        method="adaptive",
-        placement_seed=trial.placement_seed,
-        pick_params=pp,
-        validator_params=vp,
-        success_height=settings.success_height,
-        look_at=True,
+        trial=setup,
+        options=dataclasses.replace(options, look_at=True, free_space="simulated"),
     )
 
 
 class _Steps:
-    """Per controller stage: the simulator's steps, and the arm's joints at the first step of ``descend``."""
+    """Per controller stage: the simulator's steps, and the arm's joints at the first step of
+    ``descend``."""
 
     def __init__(self):
         self.steps = {}
@@ -55,14 +52,17 @@ def test_a_kinematic_approach_skips_the_free_space_and_picks_alike():
     cache: dict = {}
     ref_steps, kin_steps = _Steps(), _Steps()
     ref = run_pick(**kw, cache=cache, monitor=ref_steps)
-    kin = run_pick(**kw, cache=cache, monitor=kin_steps, free_space="kinematic")
+    kw["options"] = dataclasses.replace(kw["options"], free_space="kinematic")
+    kin = run_pick(**kw, cache=cache, monitor=kin_steps)
     assert ref.outcome == kin.outcome == "success"
     assert abs(ref.lifted_height - kin.lifted_height) < 0.005
-    # (kinematic: the steps to the next controller update on either side of the jump, 0.03 + 0.02 s at most)
+    # (kinematic: the steps to the next controller update on either side of the jump, 0.03 + 0.02 s
+    # at most)
     assert ref_steps.steps["approach"] > 100 and kin_steps.steps.get("approach", 0) <= 11
     for stage in ("descend", "close", "lift", "hold"):  # simulated alike
         assert abs(ref_steps.steps[stage] - kin_steps.steps[stage]) <= 1, stage
-    # the descent starts from the validated pregrasp, at rest, in both (the reference within its tracking error)
+    # the descent starts from the validated pregrasp, at rest, in both (the reference within its
+    # tracking error)
     assert np.max(np.abs(kin_steps.q_descend - ref_steps.q_descend)) < 0.01
     assert ref.stage_times["descend"] == pytest.approx(kin.stage_times["descend"])
 
@@ -72,7 +72,13 @@ def test_free_space_is_checked_and_kept_out_of_the_reference_fingerprint(tmp_pat
     with pytest.raises(
         ValueError, match="free_space must be one of simulated, kinematic, got 'teleport'"
     ):
-        run_pick(**kw, free_space="teleport")
+        # (the options refuse it, before any diagram is built)
+        run_pick(
+            kw["scenario"],
+            None,
+            kw["trial"],
+            dataclasses.replace(kw["options"], free_space="teleport"),
+        )
     ref = load_grid("paper_table1")
     kin = load_grid("paper_table1_kinematic")
     assert ref.free_space == "simulated" and kin.free_space == "kinematic"

@@ -60,7 +60,8 @@ def contact_normals(grasp, points: np.ndarray, normals: np.ndarray, band: float 
 
 
 def hand_hits(grasp, environment: np.ndarray, opening: float | None = None) -> dict[str, int]:
-    """Environment points inside each of the hand's boxes at ``opening`` (default the grasp's width)."""
+    """Environment points inside each of the hand's boxes at ``opening`` (default the grasp's
+    width)."""
     T = grasp.T_WG
     P_G = (environment - T[:3, 3]) @ T[:3, :3]
     boxes = grasp.gripper.collision_boxes(grasp.width if opening is None else opening, 0.0)
@@ -76,9 +77,9 @@ def tiny_dataset(
     """A small labelled set from synthetic scenes: antipodal candidates, labelled
     1 when the target between the pads is centred on the hand (|mean x_G| < 8 mm):
     a rule the points alone decide, so a working train loop must learn it."""
-    from egrasp_drake.estimation.antipodal import AntipodalSampler
     from egrasp_drake.estimation.gripper import ROBOTIQ_2F85
-    from egrasp_drake.learning.pointnet import GraspDataset, candidate_features
+    from egrasp_drake.methods.antipodal import AntipodalSampler
+    from egrasp_drake.methods.pointnet import GraspDataset, candidate_features
     from tests.estimation.scenes import tabletop
 
     rng = np.random.default_rng(seed)
@@ -107,7 +108,7 @@ def tiny_dataset(
                     "seed": s,
                     "noise": 0.002,
                     "outcome": "synthetic",
-                    "heuristic_score": float(cs.score[i]),
+                    "heuristic_score": float(cs.heuristic[i]),
                 }
             )
     return GraspDataset(

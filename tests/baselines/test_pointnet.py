@@ -7,15 +7,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+# Skip the module without torch before importing the modules that need it.
 torch = pytest.importorskip("torch")
 
 from egrasp_drake import GraspEstimationError  # noqa: E402
 from egrasp_drake.estimation.gripper import AG95, ROBOTIQ_2F85  # noqa: E402
-from egrasp_drake.estimation.methods import make_method  # noqa: E402
-from egrasp_drake.learning.pointnet import (
+from egrasp_drake.methods.pointnet import (  # noqa: E402
     CheckpointError,
     GraspDataset,
-    ModelConfig,  # noqa: E402
+    ModelConfig,
     PointNetGraspMethod,
     default_checkpoint,
     evaluate,
@@ -25,6 +25,7 @@ from egrasp_drake.learning.pointnet import (
     save_checkpoint,
     train,
 )
+from egrasp_drake.methods.registry import make_method  # noqa: E402
 from tests.baselines.helpers import hand_hits, tiny_dataset  # noqa: E402
 from tests.estimation.scenes import tabletop  # noqa: E402
 
@@ -223,7 +224,7 @@ def test_one_labelling_trial_and_picks_with_both_baselines():
     """The labelling trial (a full simulated pick of one drawn candidate) and the
     pick with each baseline by name."""
     from egrasp_drake.apps.cmd_train_pointnet import label_trial
-    from egrasp_drake.apps.pick import run_pick
+    from egrasp_drake.apps.pick import PickOptions, TrialSetup, run_pick
 
     res = label_trial(
         {"object": "apple", "seed": 1001, "noise": 0.005, "scenario": "tabletop", "num_points": 32}
@@ -232,7 +233,7 @@ def test_one_labelling_trial_and_picks_with_both_baselines():
     assert res["label"] in (-1, 0, 1) and res["meta"]["outcome"] != "error", res["meta"]
     assert (res["label"] == 1) == (res["meta"]["outcome"] == "success")
     for method in ("antipodal", "pointnet"):
-        r = run_pick("tabletop", "can", seed=0, method=method)
+        r = run_pick("tabletop", "can", TrialSetup(seed=0), PickOptions(method=method))
         assert r.method == method and r.outcome not in ("estimation", "error"), (
             method,
             r.outcome,

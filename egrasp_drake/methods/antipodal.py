@@ -53,10 +53,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from egrasp_drake.estimation.cloud import voxel_downsample
-from egrasp_drake.estimation.ellipsoid import Ellipsoid, fit_ellipsoid
+from egrasp_drake.estimation.ellipsoid import fit_ellipsoid
 from egrasp_drake.estimation.errors import GraspEstimationError
 from egrasp_drake.estimation.frames import as_transform
-from egrasp_drake.estimation.grasp import Grasp
+from egrasp_drake.estimation.grasp_types import Grasp, GraspGroup
 from egrasp_drake.estimation.gripper import AG95, GripperSpec
 from egrasp_drake.estimation.hand import HandModel, Surroundings
 from egrasp_drake.estimation.validation import as_points
@@ -154,43 +154,26 @@ def estimate_normals(
 
 
 @dataclass
-class CandidateSet:
-    """Every hand that passed the collision and enclosure tests, best first by
-    the antipodal score; arrays over K candidates.
-
-    ``T_WG`` (K, 4, 4); ``width`` (K,) the opening used; ``score`` (K,) the
-    heuristic score (higher is better); ``antipodal`` (K,) 2 full, 1 half,
-    0 not antipodal; ``enclosed`` (K,) target points between the pads.
-    ``target`` / ``normals`` (the voxelised target and its normals) and
+class CandidateSet(GraspGroup):
+    """Every hand that passed the collision and enclosure tests, best first by the antipodal
+    score: a :class:`~egrasp_drake.estimation.grasp_types.GraspGroup` (``T_WG``, ``width`` the
+    opening used, ``cost`` = max(2.75 - heuristic, 0), lower is better) with the sampler's own
+    per-candidate arrays: ``heuristic`` (K,) the antipodal score (higher is better),
+    ``antipodal`` (K,) 2 full, 1 half, 0 not antipodal, ``enclosed`` (K,) target points between
+    the pads.  ``target`` / ``normals`` (the voxelised target and its normals) and
     ``environment`` (voxelised) are what the hands were tested against, in W.
     """
 
-    T_WG: np.ndarray
-    width: np.ndarray
-    score: np.ndarray
-    antipodal: np.ndarray
-    enclosed: np.ndarray
-    target: np.ndarray
-    normals: np.ndarray
-    environment: np.ndarray
-    ellipsoid: Ellipsoid
-    gripper: GripperSpec
+    heuristic: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    antipodal: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    enclosed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    target: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    normals: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    environment: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     reasons: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
 
-    def __len__(self) -> int:
-        return int(self.T_WG.shape[0])
-
-    def subset(self, idx) -> CandidateSet:
-        idx = np.asarray(idx)
-        return replace(
-            self,
-            T_WG=self.T_WG[idx],
-            width=self.width[idx],
-            score=self.score[idx],
-            antipodal=self.antipodal[idx],
-            enclosed=self.enclosed[idx],
-        )
+    ARRAY_FIELDS = (*GraspGroup.ARRAY_FIELDS, "heuristic", "antipodal", "enclosed")
 
 
 def _darboux(normals_nb: np.ndarray, normal: np.ndarray):
@@ -276,8 +259,9 @@ class AntipodalSampler:
         S = min(int(p.num_samples), tgt.shape[0])
         samples = rng.choice(tgt.shape[0], size=S, replace=False)
 
-        O, F = int(p.num_orientations), int(p.num_finger_placements)
-        theta = np.linspace(-0.5 * np.pi, 0.5 * np.pi, O)
+        # O orientations x F finger placements: the (O, F, ...) of the shapes below
+        n_orient, F = int(p.num_orientations), int(p.num_finger_placements)
+        theta = np.linspace(-0.5 * np.pi, 0.5 * np.pi, n_orient)
         half_open = 0.5 * g.max_opening
         t, pl, pw, fl = g.finger_thickness, g.pad_length, g.pad_width, g.finger_length
         hx, hy, hz = g.housing
@@ -360,7 +344,11 @@ class AntipodalSampler:
                 "oij,ofj->ofi",
                 R,
                 np.stack(
-                    (np.broadcast_to(ox, (O, F)), np.zeros((O, F)), tip[:, :, 0] - g.tip_offset),
+                    (
+                        np.broadcast_to(ox, (n_orient, F)),
+                        np.zeros((n_orient, F)),
+                        tip[:, :, 0] - g.tip_offset,
+                    ),
                     axis=2,
                 ),
             )
@@ -370,7 +358,7 @@ class AntipodalSampler:
                 open_of.reshape(-1),
                 surroundings,
                 float(bites[-1] - bites[0]),
-            ).reshape(O, F)
+            ).reshape(n_orient, F)
             d_env = np.where(np.isfinite(run), np.floor(run / p.depth_step + 1e-9), -1).astype(int)
             env_free = np.arange(D)[None, None, :] <= d_env[:, :, None]
             free = ~(bad_housing | bad_target_finger) & env_free
@@ -424,8 +412,8 @@ class AntipodalSampler:
                 f"{k}: {v}" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1]) if v
             )
             raise GraspEstimationError(
-                f"antipodal: no collision-free hand among {S} samples x {O} orientations x {F} finger "
-                f"placements ({detail or 'no sample had neighbours within nn_radius'}); "
+                f"antipodal: no collision-free hand among {S} samples x {n_orient} orientations x "
+                f"{F} finger placements ({detail or 'no sample had neighbours within nn_radius'}); "
                 f"{env.shape[0]} environment voxels within {reach:.2f} m of the target"
             )
         T = np.concatenate(out_T)
@@ -433,25 +421,33 @@ class AntipodalSampler:
         anti = np.concatenate(out_anti)
         enc = np.concatenate(out_enc)
         support = np.minimum(np.concatenate(out_L), np.concatenate(out_R))
-        # full antipodal first, then half; within a class, balanced contacts and more points between the pads
+        # full antipodal first, then half; within a class, balanced contacts and more points between
+        # the pads
         score = (
             anti
             + 0.5 * np.minimum(support, 3 * p.min_viable) / (3 * p.min_viable)
             + 0.25 * enc / max(enc.max(), 1)
         )
         order = np.argsort(-score, kind="stable")
+        K = order.size
         cs = CandidateSet(
-            T[order],
-            width[order],
-            score[order],
-            anti[order],
-            enc[order],
-            tgt,
-            normals,
-            env,
-            ell,
-            g,
-            reasons,
+            T_WG=T[order],
+            width=width[order],
+            cost=np.maximum(2.75 - score[order], 0.0),
+            pitch=np.zeros(K),
+            yaw=np.zeros(K),
+            closing_axis=np.zeros(K, dtype=int),
+            depth_shift=np.zeros(K),
+            ellipsoid=ell,
+            mode=self.name,
+            gripper=g,
+            heuristic=score[order],
+            antipodal=anti[order],
+            enclosed=enc[order],
+            target=tgt,
+            normals=normals,
+            environment=env,
+            reasons=reasons,
         )
         cs.timings = {"normals": t1 - t0, "candidates": t2 - t1}
         return cs
@@ -460,7 +456,8 @@ class AntipodalSampler:
     def select(
         self, cs: CandidateSet, order: np.ndarray | None = None, k: int | None = None
     ) -> np.ndarray:
-        """Indices of up to ``k`` candidates in ``order`` (default: as ranked), near-duplicates skipped."""
+        """Indices of up to ``k`` candidates in ``order`` (default: as ranked), near-duplicates
+        skipped."""
         p = self.params
         k = int(p.num_selected if k is None else k)
         order = np.arange(len(cs)) if order is None else np.asarray(order)
@@ -474,7 +471,8 @@ class AntipodalSampler:
             for j in chosen:
                 Tj = cs.T_WG[j]
                 if np.linalg.norm(Ti[:3, 3] - Tj[:3, 3]) < p.nms_distance:
-                    # same approach and the closing axis the same up to sign (a parallel hand's symmetry)
+                    # same approach and the closing axis the same up to sign (a parallel hand's
+                    # symmetry)
                     if Ti[:3, 2] @ Tj[:3, 2] >= cos_a and abs(Ti[:3, 0] @ Tj[:3, 0]) >= cos_a:
                         dup = True
                         break
@@ -497,7 +495,7 @@ class AntipodalSampler:
         up = T_WB[:3, 2]
         ell = cs.ellipsoid
         found = []
-        for i, cst in zip(idx, cost):
+        for i, cst in zip(idx, cost, strict=True):
             T = cs.T_WG[i].copy()
             approach, closing = T[:3, 2], T[:3, 0]
             elevation = float(np.arcsin(np.clip(-approach @ up, -1.0, 1.0)))
@@ -517,7 +515,7 @@ class AntipodalSampler:
                 )
             )
         best = replace(found[0])
-        best.candidates = found
+        best.candidates = GraspGroup.from_grasps(found)
         return best
 
     def estimate(self, target, environment=None, X_WB=None) -> Grasp:
@@ -526,7 +524,7 @@ class AntipodalSampler:
         cs = self.candidates(target, environment)
         idx = self.select(cs)
         # cost: 0 for a perfect full-antipodal hand, lower is better
-        grasp = self.grasps(cs, idx, np.maximum(2.75 - cs.score[idx], 0.0), X_WB)
+        grasp = self.grasps(cs, idx, cs.cost[idx], X_WB)
         grasp.timings = {**cs.timings, "total": time.perf_counter() - t0}
         return grasp
 

@@ -4,7 +4,7 @@ After Liang et al., "PointNetGPD: Detecting Grasp Configurations from Point
 Sets" (ICRA 2019): a small PointNet classifies a hand candidate from the
 points inside its closing region, expressed in the grasp frame G.  The
 candidates come from the GPD-style sampler
-(:mod:`egrasp_drake.estimation.antipodal`); the method returns the ones the
+(:mod:`egrasp_drake.methods.antipodal`); the method returns the ones the
 network rates most likely to succeed.  It is named for what it is: a
 re-implementation of the idea, trained on this project's own simulator, not
 the authors' network or weights.
@@ -47,11 +47,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from egrasp_drake.estimation.antipodal import AntipodalSampler, CandidateSet
 from egrasp_drake.estimation.errors import GraspEstimationError
 from egrasp_drake.estimation.frames import as_transform
-from egrasp_drake.estimation.grasp import Grasp
+from egrasp_drake.estimation.grasp_types import Grasp
 from egrasp_drake.estimation.gripper import GripperSpec
+from egrasp_drake.methods.antipodal import AntipodalSampler, CandidateSet
 
 __all__ = [
     "CheckpointError",
@@ -208,7 +208,8 @@ class GraspDataset:
             self.points[keep],
             self.globals[keep],
             self.labels[keep],
-            [m for m, k in zip(self.meta, keep) if k],
+            # meta may be empty (a dataset made without it): then it stays empty
+            [m for m, k in zip(self.meta, keep, strict=False) if k],
             dict(self.info),
         )
 
@@ -542,9 +543,10 @@ class PointNetGraspMethod:
                 shipped = sorted(p.stem[len("pointnet_") :] for p in DATA_DIR.glob("pointnet_*.pt"))
                 raise CheckpointError(
                     f"no shipped PointNet weights for gripper {gripper.name!r} (shipped: "
-                    f"{', '.join(shipped) or 'none'}); use one of those grippers (egrasp estimate --gripper ...), "
-                    f"pass checkpoint=<path>, or train weights for it with `egrasp train-pointnet --gripper "
-                    f"{gripper.name} --out {self.checkpoint}` (on a scenario with that gripper)"
+                    f"{', '.join(shipped) or 'none'}); use one of those grippers (egrasp estimate "
+                    "--gripper ...), pass checkpoint=<path>, or train weights for it with `egrasp "
+                    f"train-pointnet --gripper {gripper.name} --out {self.checkpoint}` (on a "
+                    "scenario with that gripper)"
                 )
             self.model, self.provenance = load_checkpoint(self.checkpoint)
             trained_for = self.provenance.get("gripper")
@@ -568,7 +570,7 @@ class PointNetGraspMethod:
         t2 = time.perf_counter()
         order = idx[np.argsort(-prob, kind="stable")]
         chosen = self.sampler.select(cs, order)
-        p_of = dict(zip(idx.tolist(), prob.tolist()))
+        p_of = dict(zip(idx.tolist(), prob.tolist(), strict=True))
         grasp = self.sampler.grasps(
             cs, chosen, np.array([1.0 - p_of[int(i)] for i in chosen]), X_WB, mode=self.name
         )
