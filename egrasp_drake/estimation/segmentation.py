@@ -50,6 +50,7 @@ __all__ = [
     "RegionGrowingSegmenter",
     "SupportBand",
     "support_band",
+    "SegmentationConfidence",
     "MaskSegmenter",
     "load_mask_png",
     "make_segmenter",
@@ -134,8 +135,10 @@ class Segmentation:
     ``prompt_point`` (3,) in C or None, ``plane`` (the support plane in C) or
     None, ``score`` (the backend's confidence, 1.0 when it has none),
     ``backend`` (the segmenter's name), ``support`` (the
-    :class:`SupportBand` it measured, or None) and ``claimed`` ((H, W) bool
-    pixels it gave to other objects, or None)."""
+    :class:`SupportBand` it measured, or None), ``claimed`` ((H, W) bool
+    pixels it gave to other objects, or None) and ``confidence`` (the region
+    segmenter's :class:`SegmentationConfidence`, whose ``score`` is ``score``;
+    None for the other backends)."""
 
     mask: np.ndarray
     prompt_point: np.ndarray | None = None
@@ -144,6 +147,7 @@ class Segmentation:
     backend: str = ""
     support: SupportBand | None = None
     claimed: np.ndarray | None = None
+    confidence: SegmentationConfidence | None = None
 
 
 class Segmenter:
@@ -595,6 +599,43 @@ def _normals(P: np.ndarray, r: int) -> np.ndarray:
     return N
 
 
+def _normals_filled(P: np.ndarray, r: int) -> tuple[np.ndarray, np.ndarray]:
+    """(normals (h, w, 3), rough (h, w) bool): :func:`_normals` ``r`` pixels wide, and where
+    a neighbour is missing (beside a hole: the stereo sensor leaves holes where two objects
+    meet) the normal one pixel wide, or of the first of the four one-sided pixel triangles
+    around the pixel that has all three (``rough``: those two, noisier)."""
+    N = _normals(P, r)
+    rough = np.isnan(N[:, :, 0])
+    h, w, _ = P.shape
+    gv, gu = np.nonzero(rough & ~np.isnan(P[:, :, 0]))
+    if r > 1 and gv.size:
+        # (central differences one pixel wide, at those pixels only)
+        inner = (gv > 0) & (gv < h - 1) & (gu > 0) & (gu < w - 1)
+        iv, iu = gv[inner], gu[inner]
+        n = np.cross(P[iv, iu + 1] - P[iv, iu - 1], P[iv + 1, iu] - P[iv - 1, iu])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            n = n / np.linalg.norm(n, axis=1, keepdims=True)
+        n[np.einsum("ij,ij->i", n, P[iv, iu]) > 0] *= -1.0
+        N[iv, iu] = n
+        gv, gu = np.nonzero(np.isnan(N[:, :, 0]) & ~np.isnan(P[:, :, 0]))
+    for sv, su in ((1, 1), (-1, -1), (1, -1), (-1, 1)):
+        if gv.size == 0:
+            break
+        # (the pixel and its neighbours su columns and sv rows away, differences taken along +u
+        # and +v so that the cross product turns as the central differences' does)
+        ua, va = np.clip(gu + su, 0, w - 1), np.clip(gv + sv, 0, h - 1)
+        du = (P[gv, ua] - P[gv, gu]) * su
+        dv = (P[va, gu] - P[gv, gu]) * sv
+        n = np.cross(du, dv)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            n = n / np.linalg.norm(n, axis=1, keepdims=True)
+        n[np.einsum("ij,ij->i", n, P[gv, gu]) > 0] *= -1.0
+        got = np.isfinite(n[:, 0]) & (ua != gu) & (va != gv)
+        N[gv[got], gu[got]] = n[got]
+        gv, gu = gv[~got], gu[~got]
+    return N, rough & ~np.isnan(N[:, :, 0])
+
+
 def _chroma(rgb: np.ndarray, s: int, shape) -> np.ndarray:
     """(h, w, 4) colour at each ``s``-grid pixel (the mean of the 3 x 3 pixels
     around it): chromaticity (r, g, b) / (r + g + b), which shading does not
@@ -611,6 +652,122 @@ def _chroma(rgb: np.ndarray, s: int, shape) -> np.ndarray:
     total = img.sum(axis=2, keepdims=True)
     chroma = img / np.maximum(total, 1e-6)
     return np.concatenate((chroma, total / 3.0), axis=2)
+
+
+def _border_pairs(mine: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The 8-neighbour pixel pairs across the border of the grid mask ``mine``:
+    ``(inside (K, 2), outside (K, 2))`` (row, column) of each pair."""
+    vv, uu = np.nonzero(mine)
+    if vv.size == 0:
+        z = np.zeros((0, 2), np.int64)
+        return z, z
+    # (on the target's bounding box grown by a pixel: the pairs are there)
+    v0, u0 = max(0, vv.min() - 1), max(0, uu.min() - 1)
+    sub = mine[v0 : vv.max() + 2, u0 : uu.max() + 2]
+    ta, tb = _border_pairs_full(sub)
+    off = np.array([v0, u0])
+    return ta + off, tb + off
+
+
+def _border_pairs_full(mine: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    h, w = mine.shape
+    ta, tb = [], []
+    for dy, dx in ((0, 1), (1, -1), (1, 0), (1, 1)):
+        x0, x1 = max(0, -dx), w - max(0, dx)
+        a = mine[: h - dy, x0:x1]
+        b = mine[dy:, x0 + dx : x1 + dx]
+        va, ua = np.nonzero(a & ~b)
+        vb, ub = np.nonzero(b & ~a)
+        ta += [np.stack((va, ua + x0), 1), np.stack((vb + dy, ub + x0 + dx), 1)]
+        tb += [np.stack((va + dy, ua + x0 + dx), 1), np.stack((vb, ub + x0), 1)]
+    return np.concatenate(ta), np.concatenate(tb)
+
+
+@dataclass(frozen=True)
+class SegmentationConfidence:
+    """How sure the region segmenter is of its mask, each in [0, 1] (higher: surer).
+
+    * ``boundary``: the share of the mask's border (pixel pairs across it on the
+      grid) where the outside is the support, a hole, or a step of more than 1 cm
+      in depth -- a border the geometry draws.  The rest is a contact with another
+      object's pixels, where only a crease or a colour edge cut.
+    * ``solidity``: the mask's area over its convex hull's (on the grid): low for a
+      mask that took in part of a neighbour, or lost a part of a convex object.
+    * ``stability``: the mean IoU of the target with the masks that prompts a few
+      grid pixels away (within the mask) would give, on the same regions.
+    * ``score``: ``solidity * stability``, what :attr:`Segmentation.score` reports
+      (``boundary`` is reported but not scored: on the development scenes it did not
+      separate good masks from bad).
+    """
+
+    score: float
+    boundary: float
+    solidity: float
+    stability: float
+
+    def to_dict(self) -> dict:
+        return {
+            "score": self.score,
+            "boundary": self.boundary,
+            "solidity": self.solidity,
+            "stability": self.stability,
+        }
+
+
+@dataclass(frozen=True)
+class _PartStats:
+    """What :meth:`RegionGrowingSegmenter._merge_parts` compares of two components:
+    ``top``/``bottom`` (m above the support: their 98th/2nd percentile heights),
+    ``colour`` (median chromaticity of the lit pixels, or None), ``open_share``
+    (:func:`_open_share`) and ``hull`` ((F, 4) facets ``n . x + c <= 0`` of the
+    points' convex hull, or None)."""
+
+    top: float
+    bottom: float
+    colour: np.ndarray | None
+    open_share: float
+    hull: np.ndarray | None
+
+
+def _part_stats(points, heights, colours, sigma_at, dark: float = 0.12) -> _PartStats:
+    lit = colours[:, 3] >= dark
+    share, hull = _open_share(points, sigma_at)
+    return _PartStats(
+        float(np.percentile(heights, 98)),
+        float(np.percentile(heights, 2)),
+        np.median(colours[lit, :3], axis=0) if np.count_nonzero(lit) >= 3 else None,
+        share,
+        hull,
+    )
+
+
+def _open_share(points: np.ndarray, sigma_at, max_points: int = 400):
+    """(share, hull facets (F, 4) or None): the share of a surface's points (N, 3) in C
+    that lie behind its own convex hull seen from the camera (the origin): farther along
+    their ray than where the ray enters
+    the hull, by more than 4 sigma of the sensor's noise, 5 mm and a tenth of the
+    surface's size.  About 0 for a convex body facing the camera (a can, a box), large
+    for a surface seen from its open side (a cup's inside through its mouth).  The
+    facets are ``hull.equations`` (``n . x + c <= 0`` inside)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = points[:: max(1, points.shape[0] // max_points)]
+    if pts.shape[0] < 8:
+        return 0.0, None
+    try:
+        hull = ConvexHull(pts)
+    except (QhullError, ValueError):
+        return 0.0, None  # flat or degenerate: no inside to see
+    n, c = hull.equations[:, :3], hull.equations[:, 3]  # n . x + c <= 0 inside
+    r = np.linalg.norm(pts, axis=1)
+    d = pts / r[:, None]
+    nd = d @ n.T  # (N, F)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -c[None, :] / nd
+    t_in = np.where(nd < 0, t, -np.inf).max(axis=1)  # the ray enters through the facets facing it
+    size = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+    margin = np.maximum(np.maximum(4.0 * sigma_at(pts[:, 2]), 0.005), 0.1 * size)
+    return float(np.mean(r - t_in > margin)), hull.equations
 
 
 class RegionGrowingSegmenter(Segmenter):
@@ -637,14 +794,24 @@ class RegionGrowingSegmenter(Segmenter):
          ``normal_px`` grid pixels wide) differ by more than
          ``concave_deg`` and fold inwards, ``(n_i - n_j) . (p_i - p_j) < 0``
          -- where two objects meet, or an object meets the table (convex edges,
-         the rim of a can, stay joined);
+         the rim of a can, stay joined); where the smoothing of the normals
+         spreads a crease over a few pixels, the normals ``normal_px`` beyond
+         each pixel of the pair that differ by ``wide_concave_deg`` and fold
+         inwards cut it too; beside a hole (where two objects meet, a stereo
+         sensor loses pixels) a pixel's normal is the one-sided one, which
+         cuts only at ``wide_concave_deg`` and only where 7 of the pixel's
+         8 neighbours are object pixels (not on a pen two pixels wide);
        * a *colour edge*: their chromaticity differs by more than
          ``colour_edge`` (a step between two differently coloured bodies; the
          shading of one body changes brightness, not chromaticity) where the
          surface also folds inwards by ``weak_deg`` or steps by half the
          depth tolerance, or where one side has the support's colour (a
-         shadow the sensor lifts off the table beside an object); printing on
-         one body, a can's rim between lid and label, stay joined;
+         shadow the sensor lifts off the table beside an object), or where
+         both sides are vivid (chromaticity ``vivid`` from grey), differ by
+         ``strong_colour_edge`` and keep their colour one pixel farther on
+         (two bodies side by side, their tops level); printing in white,
+         grey or black on one body, a can's rim between lid and label, stay
+         joined;
 
        before that, object pixels lower than ``lifted_support`` that face up
        (normal within 30 degrees of the plane's, or unknown), have the support's
@@ -654,13 +821,19 @@ class RegionGrowingSegmenter(Segmenter):
 
     3. the target is the connected component of the prompt pixel (the nearest
        object pixel within ``search_px``), or for a box the component with the
-       most pixels in the box, joined by every other component that lies
-       ``box_inside`` inside the box and touches it; holes enclosed by the
-       target are filled.
+       most pixels in the box weighed by the square of the share of it inside
+       the box, joined by every other component that lies ``box_inside``
+       inside the box and touches it;
+    4. parts of one object that a cue cut apart are joined again
+       (:meth:`_merge_parts`: a cup's inside and floor, seen through its
+       mouth, with its walls; a bottle's neck with the body it stands on);
+       holes enclosed by the target are filled, but not where they show the
+       support (a tape roll's core, a pair of scissors' finger loops).
 
     The mask is at full resolution: each valid pixel of a target block (and
     of the blocks around it) that stands above the band and lies within the
-    depth tolerance of its block's point.  Errors as for
+    depth tolerance of its block's point.  ``Segmentation.confidence`` is its
+    :class:`SegmentationConfidence` (``score`` also in ``Segmentation.score``).  Errors as for
     :class:`PlaneClusterSegmenter` (outside the image, a hole or empty space,
     on the support with the measured height and band, too small, or
     background reaching past ``max_object_size``).
@@ -687,8 +860,22 @@ class RegionGrowingSegmenter(Segmenter):
         weak_deg: float = 10.0,
         weak_step: float = 0.5,
         lifted_support: float = 0.02,
+        strong_colour_edge: float = 0.2,
+        wide_concave_deg: float = 45.0,
+        vivid: float = 0.08,
+        open_share: float = 0.3,
+        float_height: float = 0.025,
+        rim_step: float = 0.01,
+        contact_share: float = 0.3,
         seed: int = 0,
     ):
+        self.strong_colour_edge = float(strong_colour_edge)
+        self.wide_concave_deg = float(wide_concave_deg)
+        self.vivid = float(vivid)
+        self.open_share = float(open_share)
+        self.float_height = float(float_height)
+        self.rim_step = float(rim_step)
+        self.contact_share = float(contact_share)
         self.dark = float(dark)
         self.lifted_support = float(lifted_support)
         self.weak_deg = float(weak_deg)
@@ -726,21 +913,26 @@ class RegionGrowingSegmenter(Segmenter):
         return max(1, int(round(0.005 * min(k.fx, k.fy))))
 
     # -- the steps ------------------------------------------------------------------------
-    def _edges(self, P, obj, N, C, sigma_at, spacing, support_colour=None):
+    def _edges(self, P, obj, N, C, sigma_at, spacing, support_colour=None, rough=None):
         """The neighbour pairs of object pixels: ``(a, b, joined, step1)`` -- flat
         indices, whether no cue separates them, and whether they are 8-neighbours.
-        ``support_colour`` (4,): the support's colour (see :meth:`components`)."""
+        ``support_colour`` (4,): the support's colour (see :meth:`components`); ``rough``
+        (h, w) bool: normals from one side only, which cut a crease of ``wide_concave_deg``."""
         h, w = obj.shape
         tan_slope = math.tan(math.radians(self.max_slope_deg))
         cos_concave = math.cos(math.radians(self.concave_deg))
+        cos_wide = math.cos(math.radians(self.wide_concave_deg))
         flat = np.flatnonzero(obj.reshape(-1))
         node = np.full((h, w), -1, dtype=np.int64)
         node.reshape(-1)[flat] = np.arange(flat.size)
         Pc, Nc, Cc = P.reshape(-1, 3)[flat], N.reshape(-1, 3)[flat], C.reshape(-1, 4)[flat]
+        rough_c = None if rough is None else rough.reshape(-1)[flat]
         zc = Pc[:, 2]
         slack = 3.0 * math.sqrt(2.0) * sigma_at(zc)  # the noise of a difference, 3 sigma
         lateral = spacing * zc * math.sqrt(1.0 + tan_slope**2)
         lit = Cc[:, 3] >= self.dark
+        grey = Cc[:, :3] - 1.0 / 3.0
+        vivid = lit & (np.einsum("ij,ij->i", grey, grey) > self.vivid**2)
         like_support = np.zeros(flat.size, bool)
         if support_colour is not None:
             dcs = Cc[:, :3] - support_colour[:3]
@@ -766,7 +958,26 @@ class RegionGrowingSegmenter(Segmenter):
                 cosang = np.einsum("ij,ij->i", na, nb)
                 with np.errstate(invalid="ignore"):
                     folds_in = np.einsum("ij,ij->i", na - nb, d) < 0
-                    ok &= ~((cosang < cos_concave) & folds_in)
+                    crease = cosang < cos_concave
+                    if rough_c is not None:
+                        crease &= ~(rough_c[ia] | rough_c[ib]) | (cosang < cos_wide)
+                    ok &= ~(crease & folds_in)
+                yy, xx = np.nonzero(both)
+                xx = xx + x0
+                if self.wide_concave_deg > 0:
+                    # (a crease the normals' differences smooth over a few pixels, where a thin
+                    # object meets its neighbour's side: the normals ``normal_px`` beyond each
+                    # pixel of the pair, where the smoothing ends, fold inwards)
+                    r = max(1, self.normal_px)
+                    ya, xa = np.clip(yy - r * dy, 0, h - 1), np.clip(xx - r * dx, 0, w - 1)
+                    yb = np.clip(yy + (r + 1) * dy, 0, h - 1)
+                    xb = np.clip(xx + (r + 1) * dx, 0, w - 1)
+                    n2a, n2b = N[ya, xa], N[yb, xb]
+                    with np.errstate(invalid="ignore"):
+                        wide = (np.einsum("ij,ij->i", n2a, n2b) < cos_wide) & (
+                            np.einsum("ij,ij->i", n2a - n2b, P[ya, xa] - P[yb, xb]) < 0
+                        )
+                        ok &= ~(wide & (cosang < self._cos_weak) & folds_in)
                 if self.colour_edge > 0:
                     dc = Cc[ia, :3] - Cc[ib, :3]
                     # (the hue of dark pixels is noise: no colour edge between two of them; printing
@@ -779,6 +990,25 @@ class RegionGrowingSegmenter(Segmenter):
                     # (a step to the support's colour is the support: a shadow the sensor lifts off
                     # the table beside an object, the table seen between two objects)
                     weak |= like_support[ia] != like_support[ib]
+                    # (and a step between two strong colours of different hue is two bodies
+                    # wherever it is: two boxes side by side, their tops level; printing in
+                    # white, grey or black on a coloured body stays joined)
+                    # (each side's colour the same one pixel farther on: a step, not the
+                    # mixed colours across a pen two pixels wide)
+                    if self.strong_colour_edge > 0:
+                        ya, xa = np.clip(yy - dy, 0, h - 1), np.clip(xx - dx, 0, w - 1)
+                        yb, xb = np.clip(yy + 2 * dy, 0, h - 1), np.clip(xx + 2 * dx, 0, w - 1)
+                        da = C[ya, xa, :3] - Cc[ia, :3]
+                        db = C[yb, xb, :3] - Cc[ib, :3]
+                        steady = (np.einsum("ij,ij->i", da, da) <= self.colour_edge**2) & (
+                            np.einsum("ij,ij->i", db, db) <= self.colour_edge**2
+                        )
+                        weak |= (
+                            vivid[ia]
+                            & vivid[ib]
+                            & (np.einsum("ij,ij->i", dc, dc) > self.strong_colour_edge**2)
+                            & steady
+                        )
                     ok &= ~(
                         (lit[ia] | lit[ib])
                         & weak
@@ -837,6 +1067,11 @@ class RegionGrowingSegmenter(Segmenter):
         (a point in C; default the frame's median point).  ``window``
         ``(v0, v1, u0, u1)`` in grid pixels: grow regions there only (-1
         elsewhere)."""
+        return self._components(frame, center, plane, window)[:4]
+
+    def _components(self, frame: RGBDFrame, center=None, plane=None, window=None):
+        """:meth:`components` and the grid's colour (h, w, 4) (:func:`_chroma`, NaN outside
+        the window) and the sensor noise model ``sigma_at(z)``."""
         s = self._stride(frame)
         g = frame.grid(s, self.depth_range)
         P_all, valid_all = _dense(frame, s, self.depth_range)
@@ -866,7 +1101,13 @@ class RegionGrowingSegmenter(Segmenter):
 
         k = frame.intrinsics
         spacing = s / math.sqrt(k.fx * k.fy)  # metres between grid neighbours per metre of depth
-        N = _normals(np.where(obj[:, :, None], P, np.nan), max(1, self.normal_px))
+        N, rough = _normals_filled(np.where(obj[:, :, None], P, np.nan), max(1, self.normal_px))
+        # (a rough normal only cuts where the pixel is no part of a thin thing: a pen's, a pair of
+        # scissors' blades, whose one-sided normals are noise; 7 of its 8 neighbours on objects)
+        from scipy import ndimage
+
+        full = ndimage.convolve(obj.astype(np.int8), np.ones((3, 3), np.int8), mode="constant") >= 8
+        N[rough & ~full] = np.nan
         C = _chroma(frame.rgb[v0 * s : v1 * s + 2, u0 * s : u1 * s + 2], s, obj.shape)
         support_colour = None
         if band is not None:
@@ -898,10 +1139,14 @@ class RegionGrowingSegmenter(Segmenter):
                     ~valid, structure=np.ones((3, 3), bool), iterations=3
                 )
                 obj &= ~flat
-        a, b, joined, step1 = self._edges(P, obj, N, C, sigma_at, spacing, support_colour)
+        a, b, joined, step1 = self._edges(
+            P, obj, N, C, sigma_at, spacing, support_colour, rough=rough & full
+        )
         labels = np.full(valid_all.shape, -1, dtype=np.int64)
         labels[v0:v1, u0:u1] = self._label(obj, a, b, joined, step1)
-        return labels, s, P_all, band
+        C_all = np.full(valid_all.shape + (4,), np.nan)
+        C_all[v0:v1, u0:u1] = C
+        return labels, s, P_all, band, C_all, sigma_at
 
     def _window(self, frame: RGBDFrame, s: int, prompt: Prompt, q=None):
         """(v0, v1, u0, u1) grid pixels: where the target can be.  Around a point whose
@@ -941,13 +1186,14 @@ class RegionGrowingSegmenter(Segmenter):
             center = (
                 np.median(g.points[inbox], axis=0) if inbox.any() else np.median(g.points, axis=0)
             )
-        labels, s, P, band = self.components(
+        labels, s, P, band, C, sigma_at = self._components(
             frame,
             center,
             plane,
             self._window(frame, s, prompt, q if prompt.kind == "point" else None),
         )
         what = f"prompt {prompt}"
+        stats = {}  # the components' _PartStats, measured once
         if prompt.kind == "point":
             u, v = prompt.point
             if band is not None:
@@ -976,6 +1222,8 @@ class RegionGrowingSegmenter(Segmenter):
                 if cand.size:
                     target = int(cand[np.argmax(counts[cand])])
             mine = labels == target if target >= 0 else np.zeros(labels.shape, bool)
+            if target >= 0:
+                mine = self._merge_parts(labels, mine, P, C, band, sigma_at, stats=stats)
             what = f"prompt pixel ({u}, {v})"
         else:
             u0, v0, u1, v1 = prompt.box
@@ -991,14 +1239,18 @@ class RegionGrowingSegmenter(Segmenter):
                 )
             n_all = np.bincount(labels[labels >= 0])
             n_in = np.bincount(lab_in, minlength=n_all.size)
-            main = int(np.argmax(n_in))
+            frac = n_in / np.maximum(n_all, 1)
+            # the component with the most pixels in the box, weighed by the share of it that is
+            # inside (a neighbour that only crosses the box, a pen across a pair of scissors'
+            # box, has many pixels in it but most of it outside)
+            main = int(np.argmax(n_in * frac**2))
             mine = labels == main
             grown = ndimage.binary_dilation(mine, structure=np.ones((3, 3), bool), iterations=2)
-            frac = n_in / np.maximum(n_all, 1)
             extra = np.flatnonzero((frac >= self.box_inside) & (n_all >= self.min_cluster_points))
             touching = np.unique(labels[grown & np.isin(labels, extra)])
             if touching.size:
                 mine |= np.isin(labels, touching)
+            mine = self._merge_parts(labels, mine, P, C, band, sigma_at, stats=stats)
             q = None
         q = _checked_object(
             P[mine],
@@ -1019,14 +1271,182 @@ class RegionGrowingSegmenter(Segmenter):
         mask = self._full_resolution(frame, mine, s, P, band, others=others)
         H, W = frame.shape
         claimed = np.repeat(np.repeat(others, s, axis=0), s, axis=1)[:H, :W] & ~mask
+        confidence = self._confidence(
+            labels,
+            mine,
+            P,
+            C,
+            band,
+            sigma_at,
+            (gv, gu) if prompt.kind == "point" else None,
+            stats=stats,
+        )
         return Segmentation(
             mask,
             prompt_point=np.asarray(q, float).copy(),
             plane=band.plane if band is not None else plane,
+            score=confidence.score,
             backend=self.name,
             support=band,
             claimed=claimed,
+            confidence=confidence,
         )
+
+    def _confidence(
+        self,
+        labels,
+        mine,
+        P,
+        C,
+        band,
+        sigma_at,
+        seed_px=None,
+        samples: int = 8,
+        radius=3,
+        stats=None,
+    ):
+        """The :class:`SegmentationConfidence` of the grid target ``mine`` among the
+        components ``labels``; ``seed_px`` (row, column) the prompt's grid pixel, the
+        other prompts ``radius`` and 2 ``radius`` grid pixels from it."""
+        from scipy import ndimage
+        from scipy.spatial import ConvexHull, QhullError
+
+        ta, tb = _border_pairs(mine)
+        if ta.shape[0]:
+            outside = labels[tb[:, 0], tb[:, 1]] < 0
+            with np.errstate(invalid="ignore"):
+                step = np.linalg.norm(P[ta[:, 0], ta[:, 1]] - P[tb[:, 0], tb[:, 1]], axis=1) > 0.01
+            boundary = float(np.mean(outside | step))
+        else:
+            boundary = 1.0  # the target fills the window
+        vv, uu = np.nonzero(mine)
+        solidity = 1.0
+        if vv.size >= 3:
+            try:
+                hull = ConvexHull(np.stack((vv, uu), 1).astype(float))
+                # (a hull of pixel centres misses half a pixel all round: its perimeter / 2 + 1;
+                # the holes of a ring, a tape roll's core, count as its own)
+                area = np.count_nonzero(ndimage.binary_fill_holes(mine))
+                solidity = float(min(1.0, area / (hull.volume + hull.area / 2.0 + 1.0)))
+            except QhullError:
+                pass  # a line of pixels: as solid as it can be
+        # prompts a few pixels from the prompt's (for a box: from the target's innermost
+        # pixel), on whichever object is there: the regions under them, joined as the
+        # target's were
+        if seed_px is None:
+            dt = ndimage.distance_transform_edt(np.pad(mine, 1))[1:-1, 1:-1]
+            seed_px = np.unravel_index(int(np.argmax(dt)), mine.shape)
+        cv, cu = seed_px
+        ious, seen = [], {}
+        for k in range(samples):
+            a = 2.0 * math.pi * k / samples
+            r = radius * (1 + k % 2)
+            v, u = int(round(cv + r * math.sin(a))), int(round(cu + r * math.cos(a)))
+            if not (0 <= v < mine.shape[0] and 0 <= u < mine.shape[1]) or labels[v, u] < 0:
+                continue
+            lb = int(labels[v, u])
+            if lb not in seen:
+                if mine[v, u]:
+                    seen[lb] = 1.0
+                else:
+                    other = self._merge_parts(
+                        labels, labels == lb, P, C, band, sigma_at, stats=stats
+                    )
+                    seen[lb] = np.count_nonzero(other & mine) / np.count_nonzero(other | mine)
+            ious.append(seen[lb])
+        stability = float(np.mean(ious)) if ious else 1.0
+        # (the boundary's share did not separate good masks from bad on the development
+        # scenes, seeds 0-29, ROC AUC 0.5: it is reported, not scored)
+        return SegmentationConfidence(solidity * stability, boundary, solidity, stability)
+
+    def _merge_parts(self, labels, mine, P, C, band, sigma_at, rounds: int = 4, stats=None):
+        """The target ``mine`` joined by the neighbouring components that are parts of the
+        same object although a cue separated them.  A neighbour of the target's colour
+        (median chromaticity within ``colour_edge``, or too dark to tell) joins it when
+
+        * one of the two is open towards the camera (a cup's inside, seen through its mouth:
+          :func:`_open_share` of its points at least ``open_share``) and their tops are at
+          one height (the rim), or
+        * one of the two stands clear of the support (its lowest point ``float_height``
+          above the band) and rests on the other: a share ``contact_share`` of the pixel
+          pairs of their common border are within 1 cm in 3-D (a contact, not an
+          occlusion) and at that one's bottom (a bottle's neck on its shoulder), or
+        * one of the two is open and the other lies inside its hull, or in contact with
+          it leaves their union open (a cup's floor and its inner wall).
+
+        "At one height": within ``rim_step``.  Without a support band nothing is joined.
+        ``stats``: a dict of the components' :class:`_PartStats` by label, filled as they
+        are measured (shared between the calls on one frame's labels)."""
+        if band is None:
+            return mine
+        from scipy import ndimage
+
+        H = band.height(P)
+        stats = {} if stats is None else stats  # (a part's do not change as the target grows)
+        boxes = ndimage.find_objects(labels + 1)  # label lb's bounding box: boxes[lb]
+        for _ in range(rounds):
+            ta, tb = _border_pairs(mine)
+            keep = labels[tb[:, 0], tb[:, 1]] >= 0
+            ta, tb = ta[keep], tb[keep]
+            if ta.shape[0] == 0:
+                return mine
+            nb = labels[tb[:, 0], tb[:, 1]]
+            merged = False
+            t_stats = _part_stats(P[mine], H[mine], C[mine], sigma_at)
+            for lb in np.unique(nb):
+                part = np.zeros(labels.shape, bool)
+                part[boxes[lb]] = labels[boxes[lb]] == lb
+                if np.count_nonzero(part) < 3:
+                    continue
+                if lb not in stats:
+                    stats[lb] = _part_stats(P[part], H[part], C[part], sigma_at)
+                b_stats = stats[lb]
+                # (a part too dark to have a colour, a mug's inside in its own shadow, is not
+                # told apart by colour)
+                if (
+                    t_stats.colour is not None
+                    and b_stats.colour is not None
+                    and np.linalg.norm(t_stats.colour - b_stats.colour) > self.colour_edge
+                ):
+                    continue
+                on = nb == lb
+                pa, pb = P[ta[on, 0], ta[on, 1]], P[tb[on, 0], tb[on, 1]]
+                close = np.linalg.norm(pa - pb, axis=1) <= 0.01
+                rim = (
+                    abs(t_stats.top - b_stats.top) <= self.rim_step
+                    and max(t_stats.open_share, b_stats.open_share) >= self.open_share
+                )
+                # (or one lies inside the other, which is open: a cup's floor inside its walls)
+                for x, py in ((t_stats, P[part]), (b_stats, P[mine])):
+                    if x.open_share >= self.open_share and x.hull is not None:
+                        out = py @ x.hull[:, :3].T + x.hull[:, 3]
+                        rim |= bool(np.mean(out.max(axis=1) <= 0.005) >= 0.8)
+                rests = False
+                contact = np.count_nonzero(close) >= 3 and np.mean(close) >= self.contact_share
+                if (
+                    contact
+                    and not rim
+                    and max(t_stats.open_share, b_stats.open_share) >= self.open_share
+                ):
+                    # (a part in contact with an open one that leaves their union open: the floor
+                    # of a cup and its inner wall)
+                    union = np.concatenate((P[mine], P[part]))
+                    rim = _open_share(union, sigma_at)[0] >= self.open_share
+                if contact:
+                    for x, hx in (
+                        (t_stats, H[ta[on, 0], ta[on, 1]]),
+                        (b_stats, H[tb[on, 0], tb[on, 1]]),
+                    ):
+                        if x.bottom >= band.band + self.float_height and (
+                            np.median(hx[close]) <= x.bottom + 0.02
+                        ):
+                            rests = True
+                if rim or rests:
+                    mine = mine | part
+                    merged = True
+            if not merged:
+                break
+        return mine
 
     def _full_resolution(self, frame, mine, s, P, band, others=None):
         """The target's pixels at full resolution: every valid pixel of a block
@@ -1069,10 +1489,22 @@ class RegionGrowingSegmenter(Segmenter):
             pts = frame.backproject(sel_u + U0, sel_v + V0)
             low = band.height(pts) <= band.band
             mask_sub[sel_v[low], sel_u[low]] = False
-        mask = np.zeros(frame.shape, bool)
-        mask[V0:V1, U0:U1] = ndimage.binary_fill_holes(
+        filled = ndimage.binary_fill_holes(
             mask_sub | (ndimage.binary_fill_holes(sub)[gv, gu] & ~valid)
         )
+        if others is not None:
+            # (nor another object the target surrounds in the image: a can in a bowl)
+            filled &= ~(others[g0:g1, h0:h1][gv, gu] & valid) | mask_sub
+        if band is not None:
+            # (but not where the hole shows the support: the table through a tape roll's core
+            # or a pair of scissors' finger loops is not the object's)
+            sel_v, sel_u = np.nonzero(filled & ~mask_sub & valid)
+            if sel_v.size:
+                pts = frame.backproject(sel_u + U0, sel_v + V0)
+                low = band.height(pts) <= band.band
+                filled[sel_v[low], sel_u[low]] = False
+        mask = np.zeros(frame.shape, bool)
+        mask[V0:V1, U0:U1] = filled
         return mask
 
 

@@ -140,6 +140,7 @@ class EstimateResult:
                 }
             )
             out["T_WC"] = fg.T_WC.tolist()
+            out["segmentation"] = _segmentation_json(fg.segmentation)
             out["extraction"] = dict(fg.clouds.stats)
             out["frame_timings"] = {k: float(v) for k, v in fg.timings.items()}
         return out
@@ -206,6 +207,18 @@ class EstimateResult:
                 rows.append(("overlay", str(o.overlay)))
         width = max(len(k) for k, _ in rows)
         return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def _segmentation_json(seg) -> dict:
+    """The segmentation's confidence for ``--json``: ``score`` (the backend's, 1.0 when it
+    has none) and, for the region segmenter, the parts of its
+    :class:`~egrasp_drake.estimation.segmentation.SegmentationConfidence`."""
+    conf = getattr(seg, "confidence", None)
+    return {
+        "score": float(seg.score),
+        "confidence": None if conf is None else conf.to_dict(),
+        "mask_pixels": int(seg.mask.sum()),
+    }
 
 
 def _vec(v, fmt="{:+.3f}") -> str:
