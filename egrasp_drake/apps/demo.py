@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from egrasp_drake.apps.pick import SUCCESS_HEIGHT, PickOptions, TrialResult, TrialSetup, run_pick
+from egrasp_drake.apps.pick import PickOptions, TrialResult, TrialSetup, run_pick
 
 #: what run_demo writes into its folder
 DEMO_FILES = ("summary.json", "recording.html", "camera.png", "grasp.png", "frame.npz")
@@ -69,29 +69,22 @@ def write_images(out: Path, result: TrialResult) -> None:
 def run_demo(
     scenario="tabletop",
     obj=None,
-    noise=0.005,
-    seed=0,
-    method="adaptive",
+    trial: TrialSetup | None = None,
+    options: PickOptions | None = None,
     out="demo_out",
     serve_meshcat=False,
     stream=None,
-    placement_seed=None,
-    pick_params=None,
-    validator_params=None,
-    success_height=SUCCESS_HEIGHT,
     extra: dict | None = None,
-    look_at: bool = False,
-    free_space: str = "simulated",
 ) -> TrialResult:
-    """Run one pick and write the files above; returns the trial result.
-
-    ``placement_seed``, ``pick_params``, ``validator_params``,
-    ``success_height`` and ``free_space`` go to :func:`run_pick` (a benchmark
-    trial's replay sets them); ``extra`` is added to summary.json.  It prints to ``stream``
-    (default: ``sys.stdout`` when called)."""
+    """Run one pick (:func:`run_pick` with ``trial`` and ``options``: the defaults, or a
+    benchmark trial's for its replay) and write the files above; returns the trial result.
+    ``extra`` is added to summary.json.  It prints to ``stream`` (default: ``sys.stdout`` when
+    called)."""
     from pydrake.geometry import Meshcat, MeshcatParams
 
     stream = sys.stdout if stream is None else stream
+    trial = TrialSetup() if trial is None else trial
+    options = PickOptions() if options is None else options
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -104,15 +97,8 @@ def run_demo(
     result = run_pick(
         scenario,
         obj,
-        TrialSetup(noise, seed, placement_seed),
-        PickOptions(
-            method=method,
-            pick_params=pick_params,
-            validator_params=validator_params,
-            success_height=success_height,
-            look_at=look_at,
-            free_space=free_space,
-        ),
+        trial,
+        options,
         meshcat=meshcat,
         record=True,
         details=True,
@@ -123,7 +109,7 @@ def run_demo(
     summary = {
         **result.to_dict(),
         "scenario": str(getattr(scenario, "source", scenario)),
-        "seeds": {"placement": seed if placement_seed is None else placement_seed, "noise": seed},
+        "seeds": {"placement": trial.placement, "noise": trial.seed},
         **(extra or {}),
         "wall_time": wall,
         "files": list(DEMO_FILES),
@@ -131,9 +117,9 @@ def run_demo(
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     t = result.timings
     print(
-        f"object {result.object} at {result.distance:.2f} m, method {method}, noise "
-        f"{1e3 * noise:.1f} mm, seed {seed}"
-        + (f", placement seed {placement_seed}" if placement_seed is not None else ""),
+        f"object {result.object} at {result.distance:.2f} m, method {options.method}, noise "
+        f"{1e3 * trial.noise:.1f} mm, seed {trial.seed}"
+        + (f", placement seed {trial.placement_seed}" if trial.placement_seed is not None else ""),
         file=stream,
     )
     print(

@@ -87,7 +87,8 @@ def test_one_success_criterion_for_the_demo_the_tests_and_the_grids():
         success.SUCCESS_HEIGHT == 0.20 and success.LIFT_HEIGHT == 0.22
     )  # the paper's "lifted over 20 cm"
     assert SUCCESS_HEIGHT == success.SUCCESS_HEIGHT
-    assert inspect.signature(run_demo).parameters["success_height"].default == SUCCESS_HEIGHT
+    # the demo runs with run_pick's default options unless given others
+    assert inspect.signature(run_demo).parameters["options"].default is None
     assert PickOptions().success_height == success.SUCCESS_HEIGHT  # run_pick's default options
     p = default_pick_params()
     assert (p.lift_height, p.lift_peak_acceleration, p.hold_time) == (

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from egrasp_drake.apps.bench.grid import DistanceBin, Trial
-from egrasp_drake.apps.bench.runner import TrialSettings, pick_arguments
+from egrasp_drake.apps.bench.runner import TrialSettings, trial_pick, trial_scenario
 from egrasp_drake.apps.bench.store import DatabaseError, ResultStore
 
 
@@ -28,8 +28,12 @@ def replay_arguments(db, trial_id: str) -> tuple[dict, dict]:
         raise DatabaseError(
             f"trial {trial_id!r} in {db}: its stored description cannot be read ({exc})"
         ) from None
+    setup, options = trial_pick(trial, settings)
     kwargs = dict(
-        **pick_arguments(settings, trial),
+        scenario=trial_scenario(settings, trial),
+        obj=None,
+        trial=setup,
+        options=options,
         extra={
             "replay": {
                 "db": str(db),

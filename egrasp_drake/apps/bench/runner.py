@@ -260,25 +260,6 @@ def _trial_key(trial: Trial) -> dict:
     }
 
 
-def pick_arguments(settings: TrialSettings, trial: Trial) -> dict:
-    """The keyword arguments of :func:`~egrasp_drake.apps.demo.run_demo` that run ``trial``
-    (the replay of a stored trial): :func:`trial_pick`'s values, spelled out."""
-    setup, o = trial_pick(trial, settings)
-    return dict(
-        scenario=trial_scenario(settings, trial),
-        obj=None,
-        noise=setup.noise,
-        seed=setup.seed,
-        method=o.method,
-        placement_seed=setup.placement_seed,
-        pick_params=o.pick_params,
-        validator_params=o.validator_params,
-        success_height=o.success_height,
-        look_at=o.look_at,
-        free_space=o.free_space,
-    )
-
-
 def error_row(trial: Trial, settings: TrialSettings, reason: str) -> dict:
     return {
         **_trial_key(trial),

@@ -68,16 +68,15 @@ def run(options: DemoOptions) -> int:
         if options.replay is not None:
             return _replay(options)
         from egrasp_drake.apps.demo import run_demo
+        from egrasp_drake.apps.pick import PickOptions, TrialSetup
 
         result = run_demo(
             options.scenario,
             options.object,
-            noise=options.noise,
-            seed=options.seed,
-            method=options.method,
+            TrialSetup(options.noise, options.seed),
+            PickOptions(method=options.method, look_at=options.look_at),
             out=options.out,
             serve_meshcat=options.meshcat,
-            look_at=options.look_at,
         )
         return 0 if result.success else 1
 
