@@ -42,6 +42,12 @@ def test_wilson_known_values():
     lo, hi = wilson(8, 10)
     assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
     assert wilson(0, 5)[0] == 0.0 and wilson(5, 5)[1] == 1.0
+    # exactly at every n (in floating point 14/14 gave an upper bound 1 ulp below the rate,
+    # and the report's plot refused the negative error bar)
+    for n in range(1, 200):
+        assert wilson(n, n)[1] == 1.0 and wilson(0, n)[0] == 0.0
+        lo, hi = wilson(n // 3, n)
+        assert lo <= (n // 3) / n <= hi
 
 
 def test_paired_difference_agrees_with_the_large_sample_interval_and_is_symmetric():
