@@ -69,7 +69,9 @@ def method_names() -> list[str]:
 
 def make_method(name: str, gripper: GripperSpec, **params) -> GraspMethod:
     """The method called ``name`` for ``gripper``; clear errors for unknown or unavailable ones."""
-    if name not in method_names():
+    # the own registry first: reading the installed entry points costs milliseconds, and the
+    # pick asks for its method on every trial
+    if name not in _REGISTRY and name not in plugin_names(GRASP_METHODS):
         known = ", ".join(method_names())
         raise GraspEstimationError(f"unknown grasp method {name!r}; known: {known}")
     factory = _REGISTRY.get(name)

@@ -400,13 +400,14 @@ def make_sim_station(scenario: Scenario | str, meshcat=None) -> Diagram:
         from pydrake.visualization import ApplyVisualizationConfig, VisualizationConfig
 
         # contact forces are drawn at 10 N per metre: a 60 N grip would cross the room.  The LCM
-        # visualizer messages go to the in-process null bus: without lcm_buses Drake would make a
-        # default DrakeLcm, which multicasts on the LAN (LCM_DEFAULT_URL: on a robot, its own bus)
+        # visualizer messages go to the in-process null bus (memq://null), given explicitly:
+        # without it Drake would make a default DrakeLcm, which multicasts on the LAN
+        # (LCM_DEFAULT_URL: on a robot, its own bus)
         ApplyVisualizationConfig(
             VisualizationConfig(lcm_bus="station_null_lcm", publish_contacts=False),
             builder=builder,
-            lcm_buses=buses,
             meshcat=meshcat,
+            lcm=buses.Find("the station's visualization", "station_null_lcm"),
         )
     diagram = builder.Build()
     diagram.set_name("station")
