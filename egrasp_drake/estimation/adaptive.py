@@ -114,7 +114,10 @@ class AdaptivePlanner:
         return (
             dl @ ell.R.T,
             widths,
-            pregrasp_opening(self.params.gripper, widths, extents),
+            np.minimum(
+                g.max_opening,
+                pregrasp_opening(g, widths, extents) + (0.0 if part else self.params.extra_opening),
+            ),
             nearest,
             u @ ell.R.T,
             smallest,
@@ -285,12 +288,22 @@ class AdaptivePlanner:
         part: bool = False,
         noise: float = 0.0,
         observed: np.ndarray | None = None,
+        sensor_noise: float = 0.0,
+        beyond_centre: float = 0.0,
     ) -> None:
         """Test ``cand`` in cost order with the hand model; append distinct free grasps to ``found``
         (up to ``num_candidates``) and count the reasons of the rejected ones."""
         p, g = self.params, self.params.gripper
         placer = HandPlacer(
-            self.hand, surroundings, tgt, p, part=part, noise=noise, observed=observed
+            self.hand,
+            surroundings,
+            tgt,
+            p,
+            part=part,
+            noise=noise,
+            observed=observed,
+            sensor_noise=sensor_noise,
+            beyond_centre=beyond_centre,
         )
         n = len(cand["A"])
         bounds = [0, p.num_candidates + _FIRST_CHUNK_EXTRA]
@@ -367,17 +380,26 @@ class AdaptivePlanner:
         )
         n_tried, closest = 0, np.inf
         whole = ""
+        # the sensor's noise on the target, apart from the ellipsoid's misfit (on an even sample:
+        # 2k points tell it as well as all)
+        sensor_noise = (
+            surroundings.height_noise(observed[:: max(1, observed.shape[0] // 2048)])
+            if observed is not None and p.noise_aware
+            else 0.0
+        )
         if closings.shape[0]:
             # a low object (lower than a pad is long: a pen, a phone, scissors) is held with the
             # pads across its height, closing parallel to its support: a tilted hand would pinch
             # it above its middle, where the fingertips cannot reach lower than the clearance
             # (both fingertips as low: the closing direction parallel to the support, within 3 deg)
+            # (the top of the points lies about two noise widths above the object's)
             low = False
             if surroundings.has_plane:
                 h = surroundings.height(tgt[:: max(1, tgt.shape[0] // 512)])
                 low = (
                     float(np.partition(h, int(0.98 * (h.size - 1)))[int(0.98 * (h.size - 1))])
-                    < g.pad_length
+                    - 2.0 * sensor_noise
+                    < p.low_object_pads * g.pad_length
                 )
             if low:
                 level = np.abs(closings @ surroundings.normal) <= np.sin(np.radians(3.0))
@@ -408,7 +430,18 @@ class AdaptivePlanner:
             # about the ellipsoid (which also holds the ellipsoid's misfit: the whole-object check
             # in the placement is a veto of gross errors, not a fine one)
             noise = max(surroundings.noise, sigma)
-            self.place(cand, tgt, ell, surroundings, found, reasons, noise=noise, observed=observed)
+            self.place(
+                cand,
+                tgt,
+                ell,
+                surroundings,
+                found,
+                reasons,
+                noise=noise,
+                observed=observed,
+                sensor_noise=sensor_noise,
+                beyond_centre=g.pad_length if low and p.noise_aware else 0.0,
+            )
         else:
             whole = (
                 f"object too wide for the gripper: smallest width {smallest:.3g} m + margin "
@@ -449,22 +482,29 @@ class AdaptivePlanner:
                             part_pts, part_centre, closing, surroundings
                         )
                     if pc.shape[0]:
-                        cands.append(
-                            self.candidates(
-                                pc,
-                                pw,
-                                po,
-                                pn,
-                                pu,
-                                ell,
-                                part_centre,
-                                nbr,
-                                T_WB,
-                                surroundings,
-                                preferred,
-                                max_tilt=p.part_max_tilt,
-                            )
+                        part_cand = self.candidates(
+                            pc,
+                            pw,
+                            po,
+                            pn,
+                            pu,
+                            ell,
+                            part_centre,
+                            nbr,
+                            T_WB,
+                            surroundings,
+                            preferred,
+                            max_tilt=p.part_max_tilt,
                         )
+                        if closing is not None and p.weight_low_part > 0:
+                            # a footprint part's centre is at half its height: a low part (a
+                            # blade's tip) leaves the pads little to squeeze above the
+                            # fingertips' clearance, a taller one (a ring, the pivot) more
+                            part_h = 2.0 * float(surroundings.height(part_centre[None])[0])
+                            part_cand["cost"] = part_cand["cost"] + p.weight_low_part * max(
+                                0.0, 1.0 - part_h / _LOW_PART_HEIGHT
+                            )
+                        cands.append(part_cand)
                 if not cands:
                     continue
                 cand = _merge_candidates(cands)
@@ -527,6 +567,10 @@ def _spacing(points: np.ndarray, sample: int = 600) -> float:
     sub = points[::stride]
     d, _ = cKDTree(sub).query(sub, k=2)
     return float(np.median(d[:, 1]) / np.sqrt(stride))
+
+
+#: footprint parts lower than this are ranked down by ``weight_low_part`` (m)
+_LOW_PART_HEIGHT = 0.010
 
 
 def _merge_candidates(cands: list[dict]) -> dict:

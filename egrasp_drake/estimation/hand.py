@@ -185,6 +185,37 @@ class Surroundings:
         """Signed heights of (N, 3) points above the support plane."""
         return points @ self.normal + self.offset
 
+    def height_noise(self, points: np.ndarray, cell: float = 0.02, min_points: int = 12) -> float:
+        """The sensor's noise on ``points`` (N, 3) of an object resting on the support, in m
+        (0 without a plane or with too few points to tell).
+
+        The spread of the points about a fitted shape also holds the shape's misfit (an
+        ellipsoid's about a can or a bottle is 8-10 mm at 5 mm of noise); their heights above
+        the support within a ``cell``-wide column vary by little more than the noise where
+        the surface faces up (a lid, a cap, a box's face: a sphere's of 37 mm radius varies
+        by 1.4 mm over 2 cm).  Side walls spread their columns' heights widely, so the noise
+        is the lower quartile of the columns' robust (MAD) spreads, over the columns holding
+        at least ``min_points`` points."""
+        if not self.has_plane or points.shape[0] < 4 * min_points:
+            return 0.0
+        h = self.height(points)
+        ij = np.floor(points @ _plane_frame(self.normal) / cell).astype(np.int64)
+        ij -= ij.min(axis=0)
+        key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]
+        # each column's median and MAD from two sorts by (column, value), no loop over columns
+        order = np.lexsort((h, key))
+        key, h = key[order], h[order]
+        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        counts = np.diff(np.r_[starts, key.size])
+        group = np.repeat(np.arange(starts.size), counts)
+        dev = np.abs(h - h[starts + counts // 2][group])
+        dev = dev[np.lexsort((dev, group))]
+        mad = 1.4826 * dev[starts + counts // 2]
+        spreads = mad[counts >= min_points]
+        if spreads.size < 3:
+            return 0.0
+        return float(np.quantile(spreads, 0.1))
+
     @classmethod
     def from_cloud(
         cls,

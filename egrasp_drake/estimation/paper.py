@@ -5,7 +5,9 @@ One function a step, in the paper's order (``mode="paper"`` of
 
 1. :func:`initial_frame` (2.3.1): the gripper frame from the ellipsoid frame C_t: closing
    (prismatic) axis along the short axis, approach along -y of C_t (the middle axis), tilt axis
-   along the long axis (a quarter turn about x of C_t);
+   along the long axis (a quarter turn about x of C_t); where that ends with the fingers
+   closing steeper than 45 degrees on the support, across the middle axis (our reading,
+   ``paper_level_closing``);
 2. :func:`pitch` (2.3.2): the rotation by theta(d, h) (the 2-D Gaussian,
    :meth:`~egrasp_drake.estimation.params.GraspEstimatorParams.pitch_angle`) about the tilt
    axis, d and h measured in the arm base frame B;
@@ -33,12 +35,20 @@ from egrasp_drake.estimation.params import GraspEstimatorParams
 from egrasp_drake.estimation.shape import base_geometry, pregrasp_opening, unit, widths_along
 
 
-def initial_frame(ell: Ellipsoid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def initial_frame(ell: Ellipsoid, across: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Section 2.3.1: (closing, approach, tilt) axes in W of the initial gripper frame, G = C_t
     turned a quarter about its x axis: closing along the short axis z_t, approach along -y_t,
-    tilt along the long axis x_t."""
+    tilt along the long axis x_t.  ``across=1`` (our reading, where the paper is silent, see
+    :func:`paper_grasp`): the same quarter turn with the two short axes' roles exchanged,
+    closing along the middle axis y_t, approach along z_t."""
     x_t, y_t, z_t = ell.R[:, 0], ell.R[:, 1], ell.R[:, 2]
+    if across == 1:
+        return y_t, z_t, x_t
     return z_t, -y_t, x_t
+
+
+#: a closing axis within this of the support's plane is level (rad)
+LEVEL_TILT = np.radians(45.0)
 
 
 def pitch(
@@ -98,13 +108,33 @@ def paper_grasp(
             f"+ margin {g.width_margin:.3g} m > opening {g.max_opening:.3g} m of {g.name} "
             "(paper mode closes across the short axis only)"
         )
-    closing, approach, tilt = initial_frame(ell)
     d, h, up_W, _ = base_geometry(ell.center, T_WB)
     theta = p.pitch_angle(d, h)
-    closing, approach = pitch(closing, approach, tilt, theta)
-    approach, yaw, J = yaw_minimising_variance(nbr, closing, approach, ell.center)
-    approach = unit(approach)
-    closing = unit(closing - (closing @ approach) * approach)
+
+    def steps(across: int):
+        closing, approach, tilt = initial_frame(ell, across)
+        closing, approach = pitch(closing, approach, tilt, theta)
+        approach, yaw, J = yaw_minimising_variance(nbr, closing, approach, ell.center)
+        approach = unit(approach)
+        closing = unit(closing - (closing @ approach) * approach)
+        return closing, approach, yaw, J
+
+    closing, approach, yaw, J = steps(2)
+    # our reading where the paper is silent: its three steps leave the closing axis where the
+    # pitch turned the short axis, and its yaw (about that axis) cannot level it.  Where that
+    # closing stands steeper than LEVEL_TILT on the support (a lying pen, banana or box, whose
+    # short axis is near the table's normal), one finger would go under the object; the same
+    # steps from the frame with the two short axes exchanged are taken when they end level
+    # and the middle axis fits the gripper
+    if (
+        p.paper_level_closing
+        and surroundings.has_plane
+        and abs(closing @ surroundings.normal) > np.sin(LEVEL_TILT)
+        and widths[1] + g.width_margin <= g.max_opening
+    ):
+        alt = steps(1)
+        if abs(alt[0] @ surroundings.normal) <= np.sin(LEVEL_TILT):
+            closing, approach, yaw, J = alt
     R = np.column_stack((closing, np.cross(approach, closing), approach))
     elevation = float(np.arcsin(np.clip(-approach @ up_W, -1, 1)))
     yaw = float((yaw + np.pi) % (2 * np.pi) - np.pi)

@@ -69,6 +69,28 @@ class GraspEstimatorParams:
     part_max_tilt: float = np.radians(30.0)
     # near the support, the pads reach at least this far up the object above the fingertips
     min_contact_height: float = 0.003
+    # adaptive: an object standing lower than this many pad lengths above its support is held
+    # with a level closing direction (and an approach within part_max_tilt of the support's
+    # normal): a closing tilted across a low object puts one pad above it
+    low_object_pads: float = 1.5
+    # adaptive, the whole object: its points scatter about its surface by the sensor's noise
+    # (Surroundings.height_noise), so the outermost lie beyond it; the fingers' sweep may take
+    # in this many noise widths of them (at least the points' spread about the ellipsoid)
+    target_noise_sweep: float = 2.0
+    # adaptive: measure the sensor's noise on the target (Surroundings.height_noise) and allow
+    # for it (in the sweep above, the low-object test and how deep a low object is held);
+    # False: take the points as they are
+    noise_aware: bool = True
+    # adaptive, the whole object: open the pre-grasp this much wider than the width and margin
+    # ask (within the stroke), for a centre a single view puts off the object's axis
+    extra_opening: float = 0.02
+    # adaptive, parts of the footprint (no grasp of the whole): the cost of a part lower than
+    # 1 cm grows by this times the fraction of the centimetre it lacks
+    weight_low_part: float = 1.0
+    # paper mode: where the paper's steps end with the fingers closing steeper than 45 deg on
+    # the support, take them from the frame closing across the middle axis (paper.paper_grasp);
+    # False: the paper's frame always
+    paper_level_closing: bool = True
 
     def validate(self) -> None:
         """Raise :class:`GraspEstimationError` naming the first parameter out of range."""
@@ -104,6 +126,10 @@ class GraspEstimatorParams:
             "min_pad_overlap": (0.0, 1.0, True),
             "part_max_tilt": (0.0, np.pi, True),
             "min_contact_height": (0.0, 0.05, True),
+            "low_object_pads": (0.0, 10.0, True),
+            "target_noise_sweep": (0.0, 5.0, True),
+            "extra_opening": (0.0, 0.2, True),
+            "weight_low_part": (0.0, 1e3, True),
         }
         for key, (lo, hi, closed) in ranges.items():
             v = getattr(self, key)
@@ -117,6 +143,10 @@ class GraspEstimatorParams:
                     f"{key} = {v!r} is out of range: expected a finite number in "
                     f"{'[' if closed else '('}{lo:.4g}, {hi:.4g}]"
                 )
+        for key in ("complete_to_support", "recentre_pads", "paper_level_closing", "noise_aware"):
+            v = getattr(self, key)
+            if not isinstance(v, (bool, np.bool_)):
+                raise GraspEstimationError(f"{key} = {v!r} must be True or False")
         for key, lo, hi in (("yaw_samples", 4, 720), ("num_candidates", 1, 100)):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:

@@ -45,6 +45,8 @@ class HandPlacer:
         part: bool = False,
         noise: float = 0.0,
         observed: np.ndarray | None = None,
+        sensor_noise: float = 0.0,
+        beyond_centre: float = 0.0,
     ):
         self.hand, self.g, self.p, self.surroundings = hand, hand.gripper, p, surroundings
         self.part = part
@@ -59,6 +61,13 @@ class HandPlacer:
         # beyond it); a part: ``noise`` is the points' spacing, and the rest of the object beside
         # the part must stay out of the fingers even between the points seen of it
         self.noise = -0.5 * float(noise) if part else float(noise)
+        # the sensor's noise (``noise`` also holds the ellipsoid's misfit): the outermost of the
+        # whole object's points lie a few of it beyond its surface
+        self.sensor_noise = 0.0 if part else min(float(noise), float(sensor_noise))
+        # how far beyond the centres along the approach the hand may go (the support and the
+        # housing permitting): a low object's ellipsoid centre lies high, where its top's many
+        # points pull it, and pads stopped there pinch it by its upper edge
+        self.beyond_centre = float(beyond_centre)
         # a part is judged against the rest of the object: on a denser sample, whose spacing
         # (not the cloud's) the sweep is widened by
         cap = self.max_part_points if part else self.max_target_points
@@ -88,7 +97,7 @@ class HandPlacer:
             (top - g.housing[2], top),
             self.p.collision_clearance,
         )
-        return np.minimum(0.0, lo.min(axis=1) - 1e-7)
+        return np.minimum(self.beyond_centre, lo.min(axis=1) - 1e-7)
 
     def _across(self, T: np.ndarray, shifts: np.ndarray, openings: np.ndarray) -> np.ndarray:
         """Where along y_G to move each hand so its pads sit across what they will
@@ -180,7 +189,9 @@ class HandPlacer:
                     T[idx], D[idx], self.target_columns, at, openings[idx], grow=self.grow
                 )
             x_lo, x_hi = hand.sweep_extent(T[idx], D[idx], self.target_columns, at)
-            half = np.fmax(np.abs(x_lo), np.abs(x_hi)) - self.noise
+            half = np.fmax(np.abs(x_lo), np.abs(x_hi)) - max(
+                self.noise, p.target_noise_sweep * self.sensor_noise
+            )
             # the margin is what the opening should leave; the fingers need only the clearance
             need = np.where(np.isfinite(half), 2.0 * half + g.width_margin, 0.0)
             return np.where(
