@@ -1,6 +1,7 @@
 """Where a benchmark trial's CPU goes: per stage and per simulated phase.
 
-``python benchmarks/profile_trial.py [--grid paper_table1] [--trials 20] [--method adaptive]``
+``python benchmarks/profile_trial.py [--grid paper_table1] [--trials 20] [--method adaptive]
+[--physics reference|fast]``
 
 Runs ``--trials`` trials of the grid exactly as a harness worker does (one
 thread, the pick diagram of an object built once and reused: a first,
@@ -111,6 +112,11 @@ def main(argv=None) -> int:
         "--trials", type=int, default=20, help="trials to profile (spread over the grid's cells)"
     )
     ap.add_argument("--method", default="adaptive")
+    ap.add_argument(
+        "--physics",
+        default="reference",
+        help="run_pick's physics: reference (every motion simulated; the default) or fast",
+    )
     args = ap.parse_args(argv)
 
     from egrasp_drake.apps.bench import runner
@@ -152,8 +158,8 @@ def main(argv=None) -> int:
     for trial in trials:
         scenario = runner.trial_scenario(settings, trial)
         setup, options = runner.trial_pick(trial, settings)
-        # (the reference free-space motion, whatever the grid says: the profile is of that)
-        options = dataclasses.replace(options, free_space="simulated")
+        # (the reference free-space motion, whatever the grid says, or the fast physics)
+        options = dataclasses.replace(options, free_space="simulated", physics=args.physics)
         kw = dict(trial=setup, options=options, cache=cache)
         if (
             trial.object not in warmed

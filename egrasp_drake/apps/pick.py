@@ -34,6 +34,8 @@ from egrasp_drake.systems.validation import GraspValidatorParams
 
 __all__ = [
     "FREE_SPACE",
+    "PHYSICS",
+    "SETTLED_SPEED",
     "SUCCESS_HEIGHT",
     "Observation",
     "PickOptions",
@@ -42,6 +44,7 @@ __all__ = [
     "TrialResult",
     "TrialSetup",
     "default_pick_params",
+    "drop_renderers",
     "make_simulated_pick",
     "run_pick",
     "scenario_with_object",
@@ -58,6 +61,16 @@ def default_pick_params() -> PickParams:
 
 #: How a trial moves the arm through free space (``PickOptions.free_space``).
 FREE_SPACE = ("simulated", "kinematic")
+
+#: How much of a trial is simulated (``PickOptions.physics``).
+PHYSICS = ("reference", "fast")
+
+#: ``physics="fast"``: the hold ends once every point of the object has moved slower than this
+#: (m/s) at ``_SETTLED_SAMPLES`` controller periods in a row and the outcome is decided with
+#: ``_SETTLED_MARGIN`` to spare (m) beyond what the rest of the hold could move it at that speed.
+SETTLED_SPEED = 5e-4
+_SETTLED_SAMPLES = 5
+_SETTLED_MARGIN = 0.002
 
 
 @dataclass(frozen=True)
@@ -83,6 +96,17 @@ class PickOptions:
             fingers are put where the controller commands them at the move's end,
             at rest (:func:`skip_free_space`); the descent, closing, lift and hold
             are simulated as in the reference.
+        physics: ``"reference"`` (everything below as the options say) or
+            ``"fast"``: the free-space moves are kinematic (whatever
+            ``free_space`` says), the cameras' render engines are dropped from
+            the trial's context after the last observation (nothing renders
+            after it; their poses are no longer updated at every step), and the
+            hold ends as soon as the outcome is settled (:data:`SETTLED_SPEED`):
+            the object at rest (held, or dropped) with its height and its place
+            between the fingers decided by more than the rest of the hold could
+            move it at that speed.  The contact phases (descent, closing, lift,
+            hold until settled) are simulated at the scenario's step as in the
+            reference.
     """
 
     method: str = "adaptive"
@@ -92,12 +116,15 @@ class PickOptions:
     success_height: float = SUCCESS_HEIGHT
     look_at: bool = False
     free_space: str = "simulated"
+    physics: str = "reference"
 
     def __post_init__(self):
         if self.free_space not in FREE_SPACE:
             raise ValueError(
                 f"free_space must be one of {', '.join(FREE_SPACE)}, got {self.free_space!r}"
             )
+        if self.physics not in PHYSICS:
+            raise ValueError(f"physics must be one of {', '.join(PHYSICS)}, got {self.physics!r}")
 
     def resolved(self) -> PickOptions:
         """These options with the defaults of ``pick_params`` and ``validator_params`` filled in."""
@@ -306,17 +333,20 @@ def _object_pose(pick: SimulatedPick, context) -> RigidTransform:
     return plant.get_body(b).EvalPoseInWorld(pc)
 
 
-def _between_fingers(pick: SimulatedPick, context, X_WO: RigidTransform) -> bool:
+def _between_fingers(
+    pick: SimulatedPick, context, X_WO: RigidTransform, margin: float = 0.0
+) -> bool:
     """Whether the object (its bounding sphere about its origin) still reaches between the
-    pads: its origin lies within its own half size of the closing region.  A part held (a
-    tape's wall, a mug's handle) has the origin beside the pads, not between them."""
+    pads: its origin lies within its own half size of the closing region (grown by ``margin``,
+    m; negative shrinks it).  A part held (a tape's wall, a mug's handle) has the origin beside
+    the pads, not between them."""
     plant = pick.plant
     pc = plant.GetMyContextFromRoot(context)
     g = pick.scenario.gripper
     G = plant.GetFrameByName(g.spec.grasp_frame, plant.GetModelInstanceByName(g.name))
     p_GO = G.CalcPoseInWorld(pc).inverse() @ X_WO.translation()
     size = np.array(models.OBJECTS[pick.scenario.objects[0].model].size)
-    half = 0.5 * size.max()
+    half = 0.5 * size.max() + margin
     spec = g.gripper_spec
     return bool(
         abs(p_GO[0]) <= half + 0.5 * spec.max_opening
@@ -379,6 +409,101 @@ def skip_free_space(pick: PickDiagram, simulator: Simulator, t_end: float) -> No
     simulator.Initialize(InitializeParams(suppress_initialization_events=True))
 
 
+def drop_renderers(pick: SimulatedPick, context) -> None:
+    """Removes the cameras' render engines from a trial's root ``context`` (not from the
+    diagram: the next trial's context has them): nothing can render in it afterwards, and the
+    scene graph stops updating the engines' geometry poses at every step.  The physics is
+    unchanged (rendering has no part in it)."""
+    scene_graph = pick.station.GetSubsystemByName("scene_graph")
+    sg_context = scene_graph.GetMyMutableContextFromRoot(context)
+    for name in {c.config.renderer_name for c in pick.scenario.cameras}:
+        if scene_graph.HasRenderer(sg_context, name):
+            scene_graph.RemoveRenderer(sg_context, name)
+
+
+def _object_speed(pick: SimulatedPick, context) -> float:
+    """The fastest speed of a point of the target within its bounding sphere (m/s)."""
+    plant = pick.plant
+    pc = plant.GetMyContextFromRoot(context)
+    (b,) = plant.GetBodyIndices(plant.GetModelInstanceByName(pick.target))
+    V = plant.get_body(b).EvalSpatialVelocityInWorld(pc)
+    r = 0.5 * float(np.linalg.norm(models.OBJECTS[pick.scenario.objects[0].model].size))
+    return float(np.linalg.norm(V.translational()) + r * np.linalg.norm(V.rotational()))
+
+
+def _hand_above(pick: SimulatedPick, context, X_WO: RigidTransform, margin: float) -> bool:
+    """Whether the whole hand (a box about the grasp frame G holding the fingers at full
+    opening, the housing and the wrist camera, generously) is above the object's bounding
+    sphere by ``margin`` (m): lifting or holding, it can no longer touch the object."""
+    plant = pick.plant
+    pc = plant.GetMyContextFromRoot(context)
+    g = pick.scenario.gripper
+    spec = g.gripper_spec
+    X_WG = plant.GetFrameByName(
+        g.spec.grasp_frame, plant.GetModelInstanceByName(g.name)
+    ).CalcPoseInWorld(pc)
+    hx = 0.5 * spec.max_opening + spec.finger_thickness + 0.02
+    hy = 0.5 * max(spec.pad_width, spec.housing[1]) + 0.1  # (the camera beside the housing)
+    z_tip, z_back = spec.tip_offset, spec.tip_offset - spec.length - 0.05
+    corners = np.array([[x, y, z] for x in (-hx, hx) for y in (-hy, hy) for z in (z_tip, z_back)])
+    lowest = float(np.min((X_WG.rotation().matrix() @ corners.T)[2]) + X_WG.translation()[2])
+    r = 0.5 * float(np.linalg.norm(models.OBJECTS[pick.scenario.objects[0].model].size))
+    return lowest > X_WO.translation()[2] + r + margin
+
+
+def _settled_outcome(
+    pick: SimulatedPick, context, z0: float, t_end: float, o: PickOptions, holding: bool
+):
+    """With the object at rest now: whether the pick's outcome is settled as it would be
+    judged at ``t_end`` (True: a success, False: not; None: not settled), with the margin the
+    object could move by at :data:`SETTLED_SPEED` until then.  A miss (the object below the
+    success height) is settled once the hand is above it (:func:`_hand_above`), in the lift
+    or the hold; a success only in the hold (``holding``: the arm at the top, still)."""
+    X_WO = _object_pose(pick, context)
+    margin = _SETTLED_MARGIN + SETTLED_SPEED * max(0.0, t_end - context.get_time())
+    lifted = X_WO.translation()[2] - z0
+    if lifted < o.success_height - margin:
+        return False if _hand_above(pick, context, X_WO, margin) else None
+    if not holding:
+        return None
+    inside = _between_fingers(pick, context, X_WO, -margin)
+    if inside != _between_fingers(pick, context, X_WO, margin):
+        return None  # (on the edge)
+    if lifted >= o.success_height + margin:
+        return inside
+    return None
+
+
+def _lift_until_settled(pick: SimulatedPick, simulator: Simulator, z0: float, o: PickOptions):
+    """From the end of the closing, steps the lift and the hold a controller period at a time
+    until the outcome is settled (:func:`_settled_outcome`, the object slower than
+    :data:`SETTLED_SPEED` for ``_SETTLED_SAMPLES`` periods in a row), the controller stops, or
+    the hold ends.  Returns (the time it settled or None, the lifted height at the top of the
+    lift or None if the lift did not end)."""
+    context = simulator.get_mutable_context()
+    status_port = pick.diagram.GetOutputPort("status")
+    status: PickStatus = status_port.Eval(context)
+    period = o.pick_params.period
+    t_top, t_end = status.times["hold"], status.end_time()
+    lifted_at_top = None
+    quiet = 0
+    while context.get_time() + period < t_end:
+        t = context.get_time()
+        simulator.AdvanceTo(t_top if t < t_top < t + period else t + period)
+        if lifted_at_top is None and context.get_time() >= t_top:
+            lifted_at_top = _object_pose(pick, context).translation()[2] - z0
+        if status_port.Eval(context).finished:  # (the controller failed: the outcome is its)
+            return None, lifted_at_top
+        quiet = quiet + 1 if _object_speed(pick, context) < SETTLED_SPEED else 0
+        holding = context.get_time() >= t_top
+        if (
+            quiet >= _SETTLED_SAMPLES
+            and _settled_outcome(pick, context, z0, t_end, o, holding) is not None
+        ):
+            return context.get_time(), lifted_at_top
+    return None, lifted_at_top
+
+
 def set_trial(pick: SimulatedPick, context, scenario: Scenario, setup: TrialSetup, look_at: bool):
     """Sets a trial's values on a root ``context`` of ``pick``: the noise draw
     (the extraction's parameter), the objects' seeded placement in
@@ -434,7 +559,8 @@ def run_pick(
     """
     setup = trial or TrialSetup()
     o = (options or PickOptions()).resolved()
-    kinematic = o.free_space == "kinematic"
+    fast = o.physics == "fast"
+    kinematic = fast or o.free_space == "kinematic"
     t0 = time.perf_counter()
     scenario = scenario_with_object(scenario, obj)
     key = None
@@ -483,14 +609,22 @@ def run_pick(
     observation = None
     if details or (meshcat is not None and record):
         observation = _observed(pick, context, status, meshcat)
+    if fast and status.stage not in ("wait", "observe", "look"):  # (the last observation made)
+        drop_renderers(pick, context)
     lifted_at_top = None
+    settled_at = None
+    z0 = X_WO0.translation()[2]
     if not status.finished:
         t_top = status.times.get("hold", np.inf)
-        if np.isfinite(t_top):
+        if fast and np.isfinite(t_top):  # (the controller's timings are planned)
+            simulator.AdvanceTo(status.times["lift"])
+            if not status_port.Eval(context).finished:
+                settled_at, lifted_at_top = _lift_until_settled(pick, simulator, z0, o)
+        elif np.isfinite(t_top):
             simulator.AdvanceTo(t_top)
-            lifted_at_top = _object_pose(pick, context).translation()[2] - X_WO0.translation()[2]
-            status = status_port.Eval(context)
-        if not status.finished:
+            lifted_at_top = _object_pose(pick, context).translation()[2] - z0
+        status = status_port.Eval(context)
+        if settled_at is None and not status.finished:
             simulator.AdvanceTo(status.end_time() + 2 * p.period)
             status = status_port.Eval(context)
     t_sim = time.perf_counter() - t1
@@ -515,6 +649,9 @@ def run_pick(
             "execution",
             f"the object came up {lifted:.3f} m (needs {o.success_height} m)",
         )
+    stage_times = dict(status.times)
+    if settled_at is not None:
+        stage_times["settled"] = settled_at
     g = status.grasp
     timings = {
         **status.timings,
@@ -536,6 +673,6 @@ def run_pick(
         None if g is None else float(g.width),
         None if g is None else g.ellipsoid.to_dict(),
         timings,
-        dict(status.times),
+        stage_times,
         TrialDetails(pick, simulator, context, status, poses, observation) if details else None,
     )

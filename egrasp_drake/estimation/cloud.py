@@ -76,17 +76,98 @@ def _o3d_cloud(points: np.ndarray):
     return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
 
 
+#: the voxel offsets (half of the 5 x 5 x 5 block about a voxel) whose points can lie within eps
+_NEIGHBOUR_VOXELS = np.array(
+    [
+        (i, j, k)
+        for i in range(-2, 3)
+        for j in range(-2, 3)
+        for k in range(-2, 3)
+        if (i, j, k) > (0, 0, 0)
+    ],
+    dtype=np.int64,
+)
+
+
+def _eps_components(pts: np.ndarray, eps: float, chunk: int = 1 << 20) -> np.ndarray:
+    """The connected components of the graph joining finite points ``pts`` (N, 3) closer than
+    ``eps`` (squared distances below ``eps**2``, open3d's radius test): a component id a point.
+
+    Exact, without listing the millions of pairs of a dense cloud: points in one voxel of
+    side ``eps / sqrt(3)`` are all joined; two voxels at most two apart along each axis are
+    joined when their first points are within ``eps`` (sufficient), and the pairs of voxels
+    still in different components after that are tested point by point (``chunk`` point
+    pairs at a time)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = pts.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    eps2 = eps * eps
+    side = eps / math.sqrt(3.0) * (1.0 - 1e-9)  # (a voxel's diagonal is shorter than eps)
+    keys = np.floor((pts - pts.min(axis=0)) / side).astype(np.int64) + 2
+    dims = keys.max(axis=0) + 3
+    lin = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
+    voxels, first, inverse, counts = np.unique(
+        lin, return_index=True, return_inverse=True, return_counts=True
+    )
+    inverse = inverse.reshape(-1)
+    nv = voxels.size
+    vkeys = keys[first]
+    a_list, b_list = [], []
+    for off in _NEIGHBOUR_VOXELS:
+        k = vkeys + off
+        target = (k[:, 0] * dims[1] + k[:, 1]) * dims[2] + k[:, 2]
+        j = np.searchsorted(voxels, target)
+        j[j == nv] = 0
+        hit = voxels[j] == target
+        a_list.append(np.flatnonzero(hit))
+        b_list.append(j[hit])
+    a, b = np.concatenate(a_list), np.concatenate(b_list)
+
+    def components(ea, eb):
+        graph = coo_matrix((np.ones(ea.size, dtype=bool), (ea, eb)), shape=(nv, nv))
+        return connected_components(graph, directed=False)[1]
+
+    near = ((pts[first[a]] - pts[first[b]]) ** 2).sum(axis=1) < eps2
+    comp = components(a[near], b[near])
+    open_ = ~near & (comp[a] != comp[b])
+    ua, ub = a[open_], b[open_]
+    if ua.size:
+        order = np.argsort(inverse, kind="stable")  # the points voxel by voxel
+        starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+        sizes = counts[ua] * counts[ub]
+        joined = np.zeros(ua.size, dtype=bool)
+        lo = 0
+        while lo < ua.size:  # chunks of voxel pairs holding about ``chunk`` point pairs
+            hi = lo + max(1, int(np.searchsorted(np.cumsum(sizes[lo:]), chunk)))
+            sz = sizes[lo:hi]
+            pair = np.repeat(np.arange(lo, hi), sz)
+            within = np.arange(sz.sum()) - np.repeat(np.cumsum(sz) - sz, sz)
+            cb = counts[ub[pair]]
+            pa = order[starts[ua[pair]] + within // cb]
+            pb = order[starts[ub[pair]] + within % cb]
+            close = ((pts[pa] - pts[pb]) ** 2).sum(axis=1) < eps2
+            joined[np.unique(pair[close])] = True
+            lo = hi
+        comp = components(
+            np.concatenate((a[near], ua[joined])), np.concatenate((b[near], ub[joined]))
+        )
+    return comp[inverse].astype(np.int64)
+
+
 def euclidean_clusters(points, eps: float, min_points: int = 10) -> np.ndarray:
     """Euclidean clustering: label each point with its cluster, -1 for noise.
 
     Two points are in the same cluster when a chain of points, each closer
     than ``eps`` metres to the next, joins them (the connected components of
     the ``eps``-neighbourhood graph, the paper's clustering with threshold
-    epsilon).  Implemented as open3d's DBSCAN with ``min_points=1``: then every
-    point is a core point and DBSCAN reduces exactly to these connected
-    components (DBSCAN's own ``min_points`` would instead demote sparse
-    border points to noise and could split thin parts).  Afterwards clusters
-    with fewer than ``min_points`` points are relabelled -1.
+    epsilon; open3d's DBSCAN with ``min_points=1``, where every point is a core
+    point, gives the same partition, computed here by :func:`_eps_components`
+    several times faster; DBSCAN's own ``min_points`` would instead demote
+    sparse border points to noise and could split thin parts).  Afterwards
+    clusters with fewer than ``min_points`` points are relabelled -1.
 
     Labels are renumbered by decreasing cluster size (0 = largest; ties by the
     first point's index) so they do not depend on open3d's thread scheduling.
@@ -98,12 +179,7 @@ def euclidean_clusters(points, eps: float, min_points: int = 10) -> np.ndarray:
     pts, finite = _validated(points, "points")
     eps = _positive(eps, "eps")
     min_points = _count(min_points, "min_points", 1)
-    import open3d as o3d
-
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        raw = np.asarray(
-            _o3d_cloud(pts).cluster_dbscan(eps, 1, print_progress=False), dtype=np.int64
-        )
+    raw = _eps_components(pts, eps)
 
     labels = np.full(pts.shape[0], -1, dtype=np.int64)
     clustered = raw >= 0  # always all of them with min_points=1; kept for safety

@@ -26,12 +26,12 @@ the same arm, gripper and camera ports.
 Control: the arm's actuators get PD gains (``ArmConfig.kp``/``kd``), which
 SAP applies implicitly, on the desired state made from ``a.position`` by a
 ``StateInterpolatorWithDiscreteDerivative``, plus a gravity-compensation
-feed-forward from the plant's state.  The fingers (coupled, one mimicking the
-other) are velocity servos with the grip force as their effort limit (set to
-``GripperConfig.grip_force`` before Finalize); :class:`GripperOpeningCommand`,
-the gripper's controller, moves them at the model's ``finger_speed`` to the
-commanded opening, and a closed gripper squeezes with the grip force at any
-width.
+feed-forward from the plant's state (:func:`add_gravity_compensation`).  The
+fingers (coupled, one mimicking the other) are velocity servos with the grip
+force as their effort limit (set to ``GripperConfig.grip_force`` before
+Finalize); :class:`GripperOpeningCommand`, the gripper's controller, moves them
+at the model's ``finger_speed`` to the commanded opening, and a closed gripper
+squeezes with the grip force at any width.
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains
+from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.lcm import ApplyLcmBusConfig
 from pydrake.systems.primitives import MatrixGain, StateInterpolatorWithDiscreteDerivative
@@ -59,11 +60,11 @@ from egrasp_drake.systems.scenario import (
 )
 
 __all__ = [
-    "ArmGravityCompensation",
     "DepthNoise",
     "FramePoseInWorld",
     "GripperOpeningCommand",
     "StationParts",
+    "add_gravity_compensation",
     "add_station_models",
     "camera_intrinsics",
     "make_sim_station",
@@ -113,54 +114,39 @@ class GripperOpeningCommand(LeafSystem):
 
     def target(self, opening: float) -> float:
         """Where each finger is sent for a commanded ``opening`` (m)."""
-        o = float(np.clip(opening, 0.0, self._max))
+        o = min(max(float(opening), 0.0), self._max)
         return 0.5 * o if o > 0.0 else -self._v / self._k
 
     def _calc(self, context, output):
-        x = self.get_input_port(1).Eval(context)
-        q = 0.5 * (x[0] + x[1])
-        v = float(
-            np.clip(
-                self._k * (self.target(self.get_input_port(0).Eval(context)[0]) - q),
-                -self._v,
-                self._v,
-            )
-        )
-        output.SetFromVector([x[0], x[1], v, v])
+        # (evaluated at every step: plain floats, the arithmetic of np.clip)
+        x0, x1 = self.get_input_port(1).Eval(context)[:2].tolist()
+        u = float(self.get_input_port(0).Eval(context)[0])
+        v = min(max(self._k * (self.target(u) - 0.5 * (x0 + x1)), -self._v), self._v)
+        output.SetFromVector([x0, x1, v, v])
 
 
-class ArmGravityCompensation(LeafSystem):
-    """Generalized-force feed-forward ``-tau_g(q)`` for the arm's actuators,
-    computed on its own context of ``plant`` from the arm's and the
-    gripper's state (the objects, which hang on no arm joint, do not enter).
-    Input ``arm_state`` (2n), optional ``gripper_state``; output
-    ``actuation`` (n)."""
-
-    def __init__(self, plant: MultibodyPlant, arm, gripper=None):
-        super().__init__()
-        self._plant, self._arm, self._gripper = plant, arm, gripper
-        self._ctx = plant.CreateDefaultContext()
-        n = plant.num_positions(arm)
-        self._n = n
-        self.DeclareVectorInputPort("arm_state", 2 * n)
-        if gripper is not None:
-            self.DeclareVectorInputPort("gripper_state", plant.num_multibody_states(gripper))
-        # actuator order of the arm -> its velocity indices within the arm
-        v0 = {}
-        for i in plant.GetJointActuatorIndices(arm):
-            act = plant.get_joint_actuator(i)
-            v0[int(i)] = act.joint().velocity_start()
-        self._v_idx = [v0[k] for k in sorted(v0)]
-        self.DeclareVectorOutputPort("actuation", n, self._calc)
-
-    def _calc(self, context, output):
-        p = self._plant
-        p.SetPositions(self._ctx, self._arm, self.get_input_port(0).Eval(context)[: self._n])
-        if self._gripper is not None:
-            xg = self.get_input_port(1).Eval(context)
-            p.SetPositions(self._ctx, self._gripper, xg[: p.num_positions(self._gripper)])
-        tau_g = p.CalcGravityGeneralizedForces(self._ctx)
-        output.SetFromVector(-tau_g[self._v_idx])
+def add_gravity_compensation(builder: DiagramBuilder, plant: MultibodyPlant, arm, name: str):
+    """Adds the arm's gravity-compensation feed-forward, ``-tau_g(q)`` at the arm's actuators,
+    to ``builder`` (C++ systems only, evaluated at every step): Drake's ``InverseDynamics`` in
+    gravity-compensation mode on the plant's whole state, then the arm's rows.  The arm's rows
+    of ``tau_g`` hold the weight of every body the arm carries (its links, the gripper, the
+    camera), never the free objects (no arm joint carries them).  Returns the system whose
+    output is the feed-forward (size: the arm's actuators)."""
+    gravity = builder.AddNamedSystem(
+        f"{name}.gravity",
+        InverseDynamics(plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation),
+    )
+    builder.Connect(plant.get_state_output_port(), gravity.get_input_port_estimated_state())
+    # actuator order of the arm -> the plant's velocity indices
+    rows = [
+        plant.get_joint_actuator(i).joint().velocity_start()
+        for i in sorted(plant.GetJointActuatorIndices(arm), key=int)
+    ]
+    select = np.zeros((len(rows), plant.num_velocities()))
+    select[np.arange(len(rows)), rows] = 1.0
+    arm_rows = builder.AddNamedSystem(name, MatrixGain(select))
+    builder.Connect(gravity.get_output_port_generalized_force(), arm_rows.get_input_port())
+    return arm_rows
 
 
 class FramePoseInWorld(LeafSystem):
@@ -335,12 +321,7 @@ def make_sim_station(scenario: Scenario | str, meshcat=None) -> Diagram:
     builder.Connect(interp.get_output_port(), plant.get_desired_state_input_port(parts.arm))
     builder.ExportInput(interp.get_input_port(), f"{a.name}.position")
     if a.gravity_compensation:
-        grav = builder.AddNamedSystem(
-            f"{a.name}.gravity_compensation",
-            ArmGravityCompensation(plant, parts.arm, parts.gripper),
-        )
-        builder.Connect(plant.get_state_output_port(parts.arm), grav.get_input_port(0))
-        builder.Connect(plant.get_state_output_port(parts.gripper), grav.get_input_port(1))
+        grav = add_gravity_compensation(builder, plant, parts.arm, f"{a.name}.gravity_compensation")
         builder.Connect(grav.get_output_port(), plant.get_actuation_input_port(parts.arm))
     q_of_x = builder.AddNamedSystem(
         f"{a.name}.position_from_state", MatrixGain(np.hstack([np.eye(n), np.zeros((n, n))]))
