@@ -24,6 +24,8 @@ the number of trials per cell and the pick's success criterion::
                                       # scenario's own observation pose)
     free_space: simulated             # or kinematic: the arm's free-space moves are not simulated
                                       # (apps/pick.py, run_pick's free_space)
+    physics: reference                # or fast: kinematic free space, no rendering after the
+                                      # last look, the hold ended once settled (PickOptions)
 
 A *cell* is one (object, distance bin, noise level), named
 ``"<object>/<bin>/<noise mm>mm"`` (``can/d2/10mm``).  Trial ``index`` of a cell
@@ -150,6 +152,7 @@ class GridSettings:
     distractors_follow_bin: bool = True
     observe: str = "look_at"
     free_space: str = "simulated"
+    physics: str = "reference"
 
 
 @dataclass(kw_only=True)
@@ -232,6 +235,8 @@ class Grid(GridSettings):
             d["free_space"] == "simulated"
         ):  # (the reference: the fingerprints of grids of before the key)
             d.pop("free_space")
+        if d["physics"] == "reference":  # (likewise)
+            d.pop("physics")
         d["scenario_text"] = _scenario_text(self.scenario)
         return d
 
@@ -351,6 +356,11 @@ def grid_from_text(
 
         if f.free_space not in FREE_SPACE:
             fail("free_space", f"must be one of {', '.join(FREE_SPACE)}, got {brief(f.free_space)}")
+    if f.physics != "reference":
+        from egrasp_drake.apps.pick import PHYSICS
+
+        if f.physics not in PHYSICS:
+            fail("physics", f"must be one of {', '.join(PHYSICS)}, got {brief(f.physics)}")
     if f.success_height > f.lift_height:
         fail(
             "success_height",

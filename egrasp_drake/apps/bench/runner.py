@@ -80,6 +80,7 @@ class TrialSettings:
     free_space: str = (
         "simulated"  # run_pick's free_space (rows stored before this field: "simulated")
     )
+    physics: str = "reference"  # run_pick's physics (rows stored before this field: "reference")
 
     @classmethod
     def from_grid(cls, grid: Grid, version: str | None = None) -> TrialSettings:
@@ -93,6 +94,7 @@ class TrialSettings:
             version or code_version(),
             grid.observe,
             grid.free_space,
+            grid.physics,
         )
 
 
@@ -171,6 +173,7 @@ def trial_pick(trial: Trial, settings: TrialSettings):
         success_height=settings.success_height,
         look_at=settings.observe == "look_at",
         free_space=settings.free_space,
+        physics=settings.physics,
     )
 
 

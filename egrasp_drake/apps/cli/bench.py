@@ -4,7 +4,7 @@ Usage::
 
     egrasp bench --grid sim/benchmarks/paper_table1.yaml [--trials N]
                  [--methods adaptive,paper,...] [--workers K] [--ray auto|ADDRESS]
-                 [--db results.sqlite] [--out DIR]
+                 [--db results.sqlite] [--out DIR] [--physics reference|fast]
 
 Re-running the same command resumes (finished trials are skipped); two runs
 on one database share its trials (each says so).  With ``--out`` the report
@@ -16,6 +16,7 @@ written at the end.  Exit status 0 when the run completed, 2 on bad input
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from dataclasses import dataclass
 
 from egrasp_drake.apps.cli.common import positive_int
@@ -39,6 +40,7 @@ class BenchOptions:
     no_reuse: bool
     busy_timeout: float
     quiet: bool
+    physics: str | None = None  # None: the grid's
 
 
 Options = BenchOptions
@@ -126,6 +128,14 @@ def add_parser(sub) -> argparse.ArgumentParser:
         help="how long to wait for a database locked by another program (default 10)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--physics",
+        choices=("reference", "fast"),
+        help="how much of a trial is simulated (default the grid's, 'reference' unless it says): "
+        "'fast' moves the arm through free space kinematically, renders nothing after the last "
+        "look and ends the hold once the outcome is settled (apps/pick.py, PickOptions); the grid "
+        "becomes another one (its fingerprint changes), so a database holds one or the other",
+    )
     return p
 
 
@@ -139,6 +149,8 @@ def run(options: BenchOptions) -> int:
 
     o = options
     grid = load_grid(o.grid)
+    if o.physics is not None:
+        grid = dataclasses.replace(grid, physics=o.physics)
     methods = o.methods or grid.methods
     check_methods(methods)
     store = ResultStore(o.db, busy_timeout=o.busy_timeout)
