@@ -269,3 +269,29 @@ def test_bad_environment_raises(key):
     bad, word = BAD[key]
     with pytest.raises(PointCloudError, match=word):
         neighbourhood_cloud(np.zeros((3, 3)), bad, 0.1)
+
+
+def test_the_voxel_components_are_open3d_dbscans_partition():
+    # euclidean_clusters' components (cloud._eps_components) against open3d's DBSCAN with
+    # min_points=1, which joins exactly the points closer than eps: the same partition on
+    # sparse, dense, chained and flat clouds, at several eps
+    import open3d as o3d
+
+    from egrasp_drake.estimation.cloud import _eps_components
+
+    rng = np.random.default_rng(3)
+    clouds = [np.c_[np.arange(40) * 0.005, np.zeros(40), np.zeros(40)]]  # a chain
+    clouds += [rng.uniform(-0.1, 0.1, (n, 3)) * rng.uniform(0.05, 1.0, 3) for n in (1, 2, 300)]
+    clouds += [rng.normal(0, 0.02, (4000, 3)) + rng.integers(0, 3, (4000, 1)) * 0.05]
+    clouds += [np.c_[rng.uniform(0, 0.3, (3000, 2)), np.zeros(3000)]]  # a flat patch
+    for pts in clouds:
+        for eps in (0.002, 0.005, 0.01, 0.03):
+            mine = _eps_components(pts, eps, chunk=1000)  # (small chunks: the loop runs)
+            theirs = np.asarray(
+                o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).cluster_dbscan(eps, 1)
+            )
+            pairs = set(zip(mine.tolist(), theirs.tolist(), strict=True))
+            assert len(pairs) == len(set(mine.tolist())) == len(set(theirs.tolist())), (
+                len(pts),
+                eps,
+            )

@@ -86,6 +86,27 @@ def test_arm_holds_its_initial_pose_under_gravity(tabletop):
     assert np.abs(q - s.arm.q0()).max() < 1e-4
 
 
+def test_gravity_compensation_is_the_weight_the_arm_carries(tabletop):
+    # the feed-forward (C++: InverseDynamics on the whole state, the arm's rows) is -tau_g of
+    # the arm, the gripper and the camera at the arm's joints, whatever the object does
+    s, station = tabletop
+    plant = station.GetSubsystemByName("plant")
+    ff = station.GetSubsystemByName(f"{s.arm.name}.gravity_compensation")
+    ctx = station.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(ctx)
+    arm = plant.GetModelInstanceByName(s.arm.name)
+    q = s.arm.q0() + np.array([0.3, -0.2, 0.4, 0.1, -0.5, 0.7])
+    plant.SetPositions(pc, arm, q)
+    tau = ff.get_output_port().Eval(ff.GetMyContextFromRoot(ctx))
+    rows = [plant.GetJointByName(j, arm).velocity_start() for j in s.arm.spec.joint_names]
+    expected = -plant.CalcGravityGeneralizedForces(pc)[rows]
+    assert np.abs(expected).max() > 10  # (the shoulder carries the arm: tens of N m)
+    np.testing.assert_array_equal(tau, expected)
+    (target,) = plant.GetBodyIndices(plant.GetModelInstanceByName(s.objects[0].name))
+    plant.SetFreeBodyPose(pc, plant.get_body(target), RigidTransform([0.5, 0.3, 0.4]))
+    np.testing.assert_array_equal(ff.get_output_port().Eval(ff.GetMyContextFromRoot(ctx)), tau)
+
+
 @pytest.mark.parametrize("name", ["tabletop", "elfin5_tabletop"])
 def test_gripper_state_reports_the_commanded_opening(name, tabletop):
     """The opening range of the finger models themselves is tested in
