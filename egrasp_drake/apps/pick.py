@@ -36,6 +36,7 @@ __all__ = [
     "FREE_SPACE",
     "PHYSICS",
     "SETTLED_SPEED",
+    "SETTLE_SPEED",
     "SUCCESS_HEIGHT",
     "Observation",
     "PickOptions",
@@ -69,6 +70,10 @@ PHYSICS = ("reference", "fast")
 #: (m/s) at ``_SETTLED_SAMPLES`` controller periods in a row and the outcome is decided with
 #: ``_SETTLED_MARGIN`` to spare (m) beyond what the rest of the hold could move it at that speed.
 SETTLED_SPEED = 5e-4
+#: ``physics="fast"``: a move through free space is simulated until every object is slower than
+#: this (m/s) at ``_SETTLED_SAMPLES`` controller periods in a row, then skipped
+#: (:func:`skip_free_space`'s ``settle``).
+SETTLE_SPEED = 1e-4
 _SETTLED_SAMPLES = 5
 _SETTLED_MARGIN = 0.002
 
@@ -97,7 +102,8 @@ class PickOptions:
             at rest (:func:`skip_free_space`); the descent, closing, lift and hold
             are simulated as in the reference.
         physics: ``"reference"`` (everything below as the options say) or
-            ``"fast"``: the free-space moves are kinematic (whatever
+            ``"fast"``: the free-space moves are kinematic once the objects have
+            settled (:func:`skip_free_space` with ``settle``; whatever
             ``free_space`` says), the cameras' render engines are dropped from
             the trial's context after the last observation (nothing renders
             after it; their poses are no longer updated at every step), and the
@@ -381,15 +387,34 @@ def _observed(pick: SimulatedPick, context, status: PickStatus, meshcat) -> Obse
     return seen
 
 
-def skip_free_space(pick: PickDiagram, simulator: Simulator, t_end: float) -> None:
+def skip_free_space(
+    pick: SimulatedPick, simulator: Simulator, t_end: float, settle: bool = False
+) -> None:
     """Jump the simulation to ``t_end``, the end of a move through free space:
     the arm's joints and the fingers are set to what the controller commands
     at ``t_end`` (the move's goal), at rest, the arm's desired-state
     interpolator to the same joints (no derivative kick), and the simulator
     is re-initialised there (without the initialisation events, so the
     controller keeps its plan).  The objects keep their state.  Does nothing
-    when ``t_end`` is not ahead."""
+    when ``t_end`` is not ahead.
+
+    With ``settle``, the move is first simulated a controller period at a time
+    until every object is coming to rest (all its points slower than
+    :data:`SETTLE_SPEED`, and no faster than a period before, for
+    ``_SETTLED_SAMPLES`` periods in a row: a growing speed is an object leaving
+    an unstable rest), so that the
+    objects settle as they would during the move (a pen placed on an edge of its
+    facets rolls onto a facet within a second; frozen by the jump, it would roll
+    under the descending fingers instead), and jumps from there."""
     context = simulator.get_mutable_context()
+    if settle:
+        period = pick.controller.params.period
+        quiet, last = 0, np.inf
+        while quiet < _SETTLED_SAMPLES and context.get_time() < t_end:
+            simulator.AdvanceTo(min(context.get_time() + period, t_end))
+            speed = _objects_speed(pick, context)
+            quiet = quiet + 1 if speed < SETTLE_SPEED and speed <= last else 0
+            last = speed
     if not t_end > context.get_time():
         return
     context.SetTime(t_end)
@@ -421,14 +446,21 @@ def drop_renderers(pick: SimulatedPick, context) -> None:
             scene_graph.RemoveRenderer(sg_context, name)
 
 
-def _object_speed(pick: SimulatedPick, context) -> float:
-    """The fastest speed of a point of the target within its bounding sphere (m/s)."""
+def _object_speed(pick: SimulatedPick, context, index: int = 0) -> float:
+    """The fastest speed of a point of the scenario's object ``index`` (0: the target) within
+    its bounding sphere (m/s)."""
     plant = pick.plant
     pc = plant.GetMyContextFromRoot(context)
-    (b,) = plant.GetBodyIndices(plant.GetModelInstanceByName(pick.target))
+    o = pick.scenario.objects[index]
+    (b,) = plant.GetBodyIndices(plant.GetModelInstanceByName(o.name))
     V = plant.get_body(b).EvalSpatialVelocityInWorld(pc)
-    r = 0.5 * float(np.linalg.norm(models.OBJECTS[pick.scenario.objects[0].model].size))
+    r = 0.5 * float(np.linalg.norm(models.OBJECTS[o.model].size))
     return float(np.linalg.norm(V.translational()) + r * np.linalg.norm(V.rotational()))
+
+
+def _objects_speed(pick: SimulatedPick, context) -> float:
+    """The fastest of :func:`_object_speed` over the scenario's objects (m/s)."""
+    return max(_object_speed(pick, context, i) for i in range(len(pick.scenario.objects)))
 
 
 def _hand_above(pick: SimulatedPick, context, X_WO: RigidTransform, margin: float) -> bool:
@@ -601,11 +633,13 @@ def run_pick(
     status: PickStatus = status_port.Eval(context)
     if status.stage == "look":  # to the second observation
         if kinematic:  # (the settling before it is simulated)
-            skip_free_space(pick, simulator, status.times["relook"] - p.look_settle_time)
+            skip_free_space(
+                pick, simulator, status.times["relook"] - p.look_settle_time, settle=fast
+            )
         simulator.AdvanceTo(status.times["relook"] + 2 * p.period)
         status = status_port.Eval(context)
     if kinematic and status.stage == "approach":
-        skip_free_space(pick, simulator, status.times["descend"])
+        skip_free_space(pick, simulator, status.times["descend"], settle=fast)
     observation = None
     if details or (meshcat is not None and record):
         observation = _observed(pick, context, status, meshcat)
