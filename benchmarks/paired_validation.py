@@ -6,12 +6,13 @@
 
 The two databases are ``egrasp bench`` results of two grids that differ only
 in how a trial is run (e.g. ``paper_table1`` and ``paper_table1_kinematic``,
-whose seeds are the same), for example, 7 trials a cell (504 pairs), both
-runs at once so that they share the machine's load alike::
+whose seeds are the same, or one grid run with ``--physics reference`` and
+``--physics fast``), for example, 7 trials a cell (504 pairs), both runs at
+once so that they share the machine's load alike::
 
     egrasp bench --grid paper_table1 --trials 7 --methods adaptive --workers 1 --db ref.sqlite &
-    egrasp bench --grid paper_table1_kinematic --trials 7 --methods adaptive --workers 1 \\
-        --db kin.sqlite &
+    egrasp bench --grid paper_table1 --physics fast --trials 7 --methods adaptive --workers 1 \\
+        --db fast.sqlite &
 
 It prints the pairs (trials stored in both, matched by method, cell and index,
 with the same seeds), each TGSR with its Wilson 95 % interval, the

@@ -1,7 +1,8 @@
-"""``PickOptions(physics="fast")``: the free space kinematic, no render engine after the
-last look, the lift and hold stepped only until the outcome is settled; the contact phases
-simulated as in the reference, which stays the default.  A grid chooses it with
-``physics: fast`` or ``egrasp bench --physics fast`` (its fingerprint changes)."""
+"""``PickOptions(physics="fast")``: the free space kinematic once the objects are at rest,
+no render engine after the last look, the lift and hold stepped only until the outcome is
+settled; the contact phases simulated as in the reference, which stays the default.  A
+grid chooses it with ``physics: fast`` or ``egrasp bench --physics fast`` (its fingerprint
+changes)."""
 
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ class _Steps:
 
 
 def test_a_fast_pick_ends_its_hold_once_settled_and_lifts_alike():
-    kw, options = _trial(cell=0, index=1)  # pen, 0.6-0.8 m, 5 mm
+    kw, options = _trial(cell=9 * 7 + 1, index=1)  # glasses case, 0.6-0.8 m, 10 mm
     cache: dict = {}
     ref_steps, fast_steps = _Steps(), _Steps()
     ref = run_pick(**kw, options=options, cache=cache, monitor=ref_steps)
@@ -51,11 +52,12 @@ def test_a_fast_pick_ends_its_hold_once_settled_and_lifts_alike():
     )
     assert ref.outcome == fast.outcome == "success"
     assert abs(ref.lifted_height - fast.lifted_height) < 0.002
-    # the same plan; the hold ended when the pen was at rest in the grip, well before its end
+    # the same plan; the hold ended when the case was at rest in the grip, well before its end
     assert fast.stage_times["hold"] == pytest.approx(ref.stage_times["hold"], abs=0.03)
     assert fast.stage_times["hold"] < fast.stage_times["settled"] < fast.stage_times["end"] - 0.3
     assert fast_steps.steps["hold"] < ref_steps.steps["hold"] - 60
-    assert ref_steps.steps["approach"] > 100 and fast_steps.steps.get("approach", 0) <= 11
+    # the approach simulated only until the case came to rest, then skipped
+    assert fast_steps.steps.get("approach", 0) < ref_steps.steps["approach"] - 20
     for stage in ("descend", "close", "lift"):  # simulated alike
         assert abs(ref_steps.steps[stage] - fast_steps.steps[stage]) <= 1, stage
     # nothing renders after the last look: the trial's context holds no render engine, the
