@@ -27,7 +27,9 @@ per simulated second.  Nothing of the trial changes (a simulator monitor reads
 the controller's status after each step, the controller's stage timings are
 taken in CPU time instead of wall time, and the extraction is timed; this
 costs ~1 %).  The machine's load
-shows in the numbers: compare items measured in one run.
+shows in the numbers: compare items measured in one run.  ``--physics fast``
+profiles the fast trial (``PickOptions.physics``); its ``steps`` also count the
+controller periods at which it stops to look at the objects (no plant step).
 """
 
 from __future__ import annotations
