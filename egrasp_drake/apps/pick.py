@@ -402,10 +402,10 @@ def skip_free_space(
     until every object is coming to rest (all its points slower than
     :data:`SETTLE_SPEED`, and no faster than a period before, for
     ``_SETTLED_SAMPLES`` periods in a row: a growing speed is an object leaving
-    an unstable rest), so that the
-    objects settle as they would during the move (a pen placed on an edge of its
-    facets rolls onto a facet within a second; frozen by the jump, it would roll
-    under the descending fingers instead), and jumps from there."""
+    an unstable rest), so that the objects settle as they would during the move
+    (a pen placed on an edge of its facets rolls onto a facet within a second;
+    frozen by the jump, it would roll under the descending fingers instead), and
+    jumps from there."""
     context = simulator.get_mutable_context()
     if settle:
         period = pick.controller.params.period
