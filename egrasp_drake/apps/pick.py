@@ -41,9 +41,12 @@ __all__ = [
     "TrialDetails",
     "TrialResult",
     "TrialSetup",
+    "cached_pick",
     "default_pick_params",
     "make_simulated_pick",
+    "object_pose",
     "run_pick",
+    "simulate_pick",
     "scenario_with_object",
     "skip_free_space",
 ]
@@ -160,6 +163,17 @@ class SimulatedPick:
     @property
     def camera(self) -> str:
         return self.pick.camera
+
+    def body(self, name: str):
+        """The body of the free object ``name`` (a model instance of one body)."""
+        (b,) = self.plant.GetBodyIndices(self.plant.GetModelInstanceByName(name))
+        return self.plant.get_body(b)
+
+    def set_target(self, context, name: str) -> None:
+        """Make the object ``name`` the target in the root ``context`` (its label prompted)."""
+        self.prompt.set_target(
+            self.prompt.GetMyMutableContextFromRoot(context), int(self.body(name).index())
+        )
 
 
 def make_simulated_pick(
@@ -279,12 +293,14 @@ def scenario_with_object(scenario: Scenario | str, obj: str | None) -> Scenario:
     return dataclasses.replace(scenario, objects=[first] + list(scenario.objects[1:]))
 
 
-def _observation_positions(pick: SimulatedPick, s: Scenario):
+def _observation_positions(pick: SimulatedPick, s: Scenario, aim=None):
     """Joints that aim the wrist camera at the middle of the target's placement
     region in ``s``, the trial's scenario (a reused diagram's ``pick.scenario``
-    may hold another distance bin)."""
+    may hold another distance bin), or at the point ``aim`` (in W)."""
     from egrasp_drake.systems.scenario import support_surface_pose
 
+    if aim is not None:
+        return pick.validator.validator.look_at(np.asarray(aim, float), q_seed=s.arm.q0())
     target = next(o for o in s.objects if o.name == pick.target)
     if target.placement is None:
         return None
@@ -299,14 +315,13 @@ def _observation_positions(pick: SimulatedPick, s: Scenario):
     return pick.validator.validator.look_at(p, q_seed=s.arm.q0())
 
 
-def _object_pose(pick: SimulatedPick, context) -> RigidTransform:
-    plant = pick.plant
-    pc = plant.GetMyContextFromRoot(context)
-    (b,) = plant.GetBodyIndices(plant.GetModelInstanceByName(pick.target))
-    return plant.get_body(b).EvalPoseInWorld(pc)
+def object_pose(pick: SimulatedPick, context, name: str | None = None) -> RigidTransform:
+    """X_WO of the free object ``name`` (default the pick's target) in the root ``context``:
+    the simulated truth."""
+    return pick.body(name or pick.target).EvalPoseInWorld(pick.plant.GetMyContextFromRoot(context))
 
 
-def _between_fingers(pick: SimulatedPick, context, X_WO: RigidTransform) -> bool:
+def _between_fingers(pick: SimulatedPick, context, X_WO: RigidTransform, model: str) -> bool:
     """Whether the object (its bounding sphere about its origin) still reaches between the
     pads: its origin lies within its own half size of the closing region.  A part held (a
     tape's wall, a mug's handle) has the origin beside the pads, not between them."""
@@ -315,7 +330,7 @@ def _between_fingers(pick: SimulatedPick, context, X_WO: RigidTransform) -> bool
     g = pick.scenario.gripper
     G = plant.GetFrameByName(g.spec.grasp_frame, plant.GetModelInstanceByName(g.name))
     p_GO = G.CalcPoseInWorld(pc).inverse() @ X_WO.translation()
-    size = np.array(models.OBJECTS[pick.scenario.objects[0].model].size)
+    size = np.array(models.OBJECTS[model].size)
     half = 0.5 * size.max()
     spec = g.gripper_spec
     return bool(
@@ -379,20 +394,34 @@ def skip_free_space(pick: PickDiagram, simulator: Simulator, t_end: float) -> No
     simulator.Initialize(InitializeParams(suppress_initialization_events=True))
 
 
-def set_trial(pick: SimulatedPick, context, scenario: Scenario, setup: TrialSetup, look_at: bool):
+def set_trial(
+    pick: SimulatedPick,
+    context,
+    scenario: Scenario,
+    setup: TrialSetup,
+    look_at: bool,
+    poses: dict | None = None,
+    target: str | None = None,
+    aim=None,
+):
     """Sets a trial's values on a root ``context`` of ``pick``: the noise draw
     (the extraction's parameter), the objects' seeded placement in
     ``scenario`` (the trial's: a reused diagram's ``pick.scenario`` may hold
-    another distance bin) and, with ``look_at``, the arm's starting joints.
-    Returns the placement (name -> RigidTransform)."""
+    another distance bin), or the given ``poses`` (name -> RigidTransform,
+    every object), the ``target`` (default the scenario's first object) and,
+    with ``look_at``, the arm's starting joints: the wrist camera aimed at the
+    placement region's middle, or at the point ``aim`` (W).  Returns the
+    placement."""
     pick.extraction.set_noise(
         pick.extraction.GetMyMutableContextFromRoot(context),
         PointNoise(float(setup.noise), int(setup.seed)),
     )
-    poses = sample_placements(scenario, setup.placement)
+    pick.set_target(context, target or pick.target)
+    if poses is None:
+        poses = sample_placements(scenario, setup.placement)
     set_object_poses(pick.station, context, poses)  # (any root context holding the station)
     if look_at:
-        q_obs = _observation_positions(pick, scenario)
+        q_obs = _observation_positions(pick, scenario, aim)
         if q_obs is not None:
             plant = pick.plant
             plant.SetPositions(
@@ -401,6 +430,32 @@ def set_trial(pick: SimulatedPick, context, scenario: Scenario, setup: TrialSetu
                 q_obs,
             )
     return poses
+
+
+def cached_pick(
+    scenario: Scenario, options: PickOptions, cache: dict | None = None, meshcat=None
+) -> SimulatedPick:
+    """The pick of ``scenario`` with ``options``: from ``cache`` (a dict the
+    caller keeps across trials) when one was built for the same scenario
+    source, objects, arm base and options, else built (and kept there)."""
+    o = options.resolved()
+    key = None
+    if cache is not None:
+        key = (
+            scenario.source,
+            tuple((x.name, x.model) for x in scenario.objects),
+            tuple(scenario.arm.base_pose.GetDeterministicValue().GetAsMatrix34().ravel()),
+            o.method,
+            o.camera,
+            repr(o.pick_params),
+            repr(o.validator_params),
+        )
+    pick = cache.get(key) if key is not None else None
+    if pick is None:
+        pick = make_simulated_pick(scenario, o, meshcat=meshcat)
+        if key is not None:
+            cache[key] = pick
+    return pick
 
 
 def run_pick(
@@ -434,24 +489,49 @@ def run_pick(
     """
     setup = trial or TrialSetup()
     o = (options or PickOptions()).resolved()
-    kinematic = o.free_space == "kinematic"
     t0 = time.perf_counter()
     scenario = scenario_with_object(scenario, obj)
-    key = None
-    if cache is not None and meshcat is None:
-        key = (
-            scenario.source,
-            tuple((x.name, x.model) for x in scenario.objects),
-            o.method,
-            o.camera,
-            repr(o.pick_params),
-            repr(o.validator_params),
-        )
-    pick = cache.get(key) if key is not None else None
-    if pick is None:
-        pick = make_simulated_pick(scenario, o, meshcat=meshcat)
-        if key is not None:
-            cache[key] = pick
+    pick = cached_pick(scenario, o, cache if meshcat is None else None, meshcat)
+    return simulate_pick(
+        pick,
+        scenario,
+        setup,
+        o,
+        t0=t0,
+        meshcat=meshcat,
+        record=record,
+        monitor=monitor,
+        details=details,
+    )
+
+
+def simulate_pick(
+    pick: SimulatedPick,
+    scenario: Scenario,
+    setup: TrialSetup,
+    options: PickOptions,
+    *,
+    poses: dict | None = None,
+    target: str | None = None,
+    aim=None,
+    t0: float | None = None,
+    meshcat=None,
+    record: bool = False,
+    monitor=None,
+    details: bool = False,
+    observe: bool | None = None,
+) -> TrialResult:
+    """Run one pick on a built ``pick`` (of ``scenario``, the trial's) from a
+    fresh context and judge it on the simulated object (see :func:`run_pick`):
+    the objects placed by ``setup``'s seed, or at ``poses`` (every object), the
+    target the scenario's first object or ``target``, the camera aimed (with
+    ``look_at``) at the placement region or at ``aim``.  ``observe`` (default
+    ``details``): the details hold the :class:`Observation` (a second render)."""
+    o = options.resolved()
+    kinematic = o.free_space == "kinematic"
+    t0 = time.perf_counter() if t0 is None else t0
+    target = target or pick.target
+    model = next(x.model for x in scenario.objects if x.name == target)
     simulator = Simulator(pick.diagram)
     if monitor is not None:
 
@@ -461,8 +541,8 @@ def run_pick(
 
         simulator.set_monitor(_watch)
     context = simulator.get_mutable_context()
-    poses = set_trial(pick, context, scenario, setup, o.look_at)
-    X_WO0 = _object_pose(pick, context)
+    poses = set_trial(pick, context, scenario, setup, o.look_at, poses, target, aim)
+    X_WO0 = object_pose(pick, context, target)
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()
     simulator.Initialize()
@@ -481,14 +561,16 @@ def run_pick(
     if kinematic and status.stage == "approach":
         skip_free_space(pick, simulator, status.times["descend"])
     observation = None
-    if details or (meshcat is not None and record):
+    if (details if observe is None else observe) or (meshcat is not None and record):
         observation = _observed(pick, context, status, meshcat)
     lifted_at_top = None
     if not status.finished:
         t_top = status.times.get("hold", np.inf)
         if np.isfinite(t_top):
             simulator.AdvanceTo(t_top)
-            lifted_at_top = _object_pose(pick, context).translation()[2] - X_WO0.translation()[2]
+            lifted_at_top = (
+                object_pose(pick, context, target).translation()[2] - X_WO0.translation()[2]
+            )
             status = status_port.Eval(context)
         if not status.finished:
             simulator.AdvanceTo(status.end_time() + 2 * p.period)
@@ -497,13 +579,13 @@ def run_pick(
     if meshcat is not None and record:
         meshcat.StopRecording()
         meshcat.PublishRecording()
-    X_WO = _object_pose(pick, context)
+    X_WO = object_pose(pick, context, target)
     lifted = float(X_WO.translation()[2] - X_WO0.translation()[2])
     base = scenario.arm.base_pose.GetDeterministicValue().translation()
     distance = float(np.hypot(*(X_WO0.translation()[:2] - base[:2])))
     if status.stage == "failed":
         outcome, reason = status.failed_stage, status.reason
-    elif lifted >= o.success_height and _between_fingers(pick, context, X_WO):
+    elif lifted >= o.success_height and _between_fingers(pick, context, X_WO, model):
         outcome, reason = "success", ""
     elif lifted_at_top is not None and lifted_at_top >= o.success_height:
         outcome, reason = (
@@ -525,7 +607,7 @@ def run_pick(
     return TrialResult(
         outcome,
         reason,
-        scenario.objects[0].model,
+        model,
         o.method,
         float(setup.noise),
         int(setup.seed),

@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.perception import PointCloud
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
 
 from egrasp_drake.estimation.camera import CameraIntrinsics, backproject_depth
@@ -380,17 +380,31 @@ class LabelPrompt(LeafSystem):
     """A simulated camera's perfect segmenter: ``label_image`` (ImageLabel16I)
     -> ``target_prompt`` (:class:`TargetPrompt`): the mask of ``target_label``
     (the target body's render label: ground truth, which only a simulation
-    has), with the ``ignore_labels`` pixels (the robot's own bodies) ignored."""
+    has), with the ``ignore_labels`` pixels (the robot's own bodies) ignored.
+    ``target_label`` is the default of a parameter: :meth:`set_target` names
+    another target in one context (the attempts of a clearing run, one
+    diagram)."""
 
     def __init__(self, target_label: int, ignore_labels: tuple[int, ...] = ()):
         super().__init__()
         self.target_label = int(target_label)
         self.ignore_labels = tuple(int(i) for i in ignore_labels)
+        self._target = self.DeclareNumericParameter(BasicVector([float(self.target_label)]))
         self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
         self.DeclareAbstractOutputPort(
             "target_prompt", lambda: AbstractValue.Make(TargetPrompt(prompt=Prompt())), self._calc
         )
 
+    def set_target(self, context, target_label: int) -> None:
+        """Name the target by its render label in this system's ``context``."""
+        if int(target_label) in self.ignore_labels:
+            raise ValueError(f"target label {target_label} is one of the robot's own bodies")
+        context.get_mutable_numeric_parameter(self._target).SetAtIndex(0, float(target_label))
+
+    def target(self, context) -> int:
+        """The target's render label in ``context``."""
+        return int(context.get_numeric_parameter(self._target).GetAtIndex(0))
+
     def _calc(self, context, output):
         labels = label_array(self.get_input_port().Eval(context))
-        output.set_value(TargetPrompt.from_labels(labels, self.target_label, self.ignore_labels))
+        output.set_value(TargetPrompt.from_labels(labels, self.target(context), self.ignore_labels))

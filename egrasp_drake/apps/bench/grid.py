@@ -25,6 +25,22 @@ the number of trials per cell and the pick's success criterion::
     free_space: simulated             # or kinematic: the arm's free-space moves are not simulated
                                       # (apps/pick.py, run_pick's free_space)
 
+A *clearing* grid (the paper's Table 3, ``paper_table3.yaml``) has a
+``clearing`` section instead of ``objects``: one trial is a whole clearing
+run of the scenario's objects (:mod:`egrasp_drake.apps.clearing`), and its
+cells are the experiments (the arm base's side of the table) x distance bin
+(the objects' placement region) x noise::
+
+    clearing:
+      targets: 20                     # the scenario's first 20 objects (0: all of them)
+      attempts: 3                     # per target
+      experiments:                    # the arm base, moved from the scenario's (where the
+        - {name: front}               # objects are placed) to base_xyz, turned base_yaw_deg
+        - {name: back, base_xyz: [1.4, 0, 0], base_yaw_deg: 180}
+
+Every experiment of one index clears the same arrangement (its placement
+seed leaves the experiment out).
+
 A *cell* is one (object, distance bin, noise level), named
 ``"<object>/<bin>/<noise mm>mm"`` (``can/d2/10mm``).  Trial ``index`` of a cell
 has seeds derived from the grid seed, the cell and the index only -- never
@@ -61,6 +77,8 @@ from egrasp_drake.yaml_io import (
 )
 
 __all__ = [
+    "ClearingExperiment",
+    "ClearingSettings",
     "DistanceBin",
     "Grid",
     "GridError",
@@ -88,6 +106,25 @@ class DistanceBin:
     name: str
     min: float
     max: float
+
+
+@dataclass
+class ClearingExperiment:
+    """A clearing grid's experiment: the arm base at ``base_xyz`` (m, in W), turned
+    ``base_yaw_deg`` about z (the objects stay placed from the scenario's base)."""
+
+    name: str
+    base_xyz: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    base_yaw_deg: float = 0.0
+
+
+@dataclass
+class ClearingSettings:
+    """A clearing grid's ``clearing`` section (the module docstring)."""
+
+    experiments: list[ClearingExperiment]
+    targets: int = 0  # the scenario's first ``targets`` objects; 0: all
+    attempts: int = 3  # per target
 
 
 @dataclass(frozen=True)
@@ -139,8 +176,9 @@ class GridSettings:
     name: str
     scenario: str  # in a file: relative to it, or a name in sim/; in a Grid: resolved
     trials: int
-    objects: list[str]
     distances: list[DistanceBin]
+    # in a clearing grid's file: left out; in its Grid: the experiments' names
+    objects: list[str] = field(default_factory=list)
     methods: list[str] = field(default_factory=lambda: ["adaptive"])
     success_height: float = SUCCESS_HEIGHT  # (the defaults: egrasp_drake.apps.success)
     lift_height: float = LIFT_HEIGHT
@@ -150,6 +188,7 @@ class GridSettings:
     distractors_follow_bin: bool = True
     observe: str = "look_at"
     free_space: str = "simulated"
+    clearing: ClearingSettings | None = None
 
 
 @dataclass(kw_only=True)
@@ -181,7 +220,10 @@ class Grid(GridSettings):
             bin,
             noise,
             index,
-            placement_seed=derive_seed(self.seed, "placement", obj, bin.name, index),
+            # (a clearing grid's experiments share their arrangements)
+            placement_seed=derive_seed(
+                self.seed, "placement", "clearing" if self.clearing else obj, bin.name, index
+            ),
             noise_seed=derive_seed(self.seed, "noise", cell_name(obj, bin.name, noise), index),
         )
 
@@ -232,6 +274,8 @@ class Grid(GridSettings):
             d["free_space"] == "simulated"
         ):  # (the reference: the fingerprints of grids of before the key)
             d.pop("free_space")
+        if d["clearing"] is None:  # (nor does a grid that clears no table)
+            d.pop("clearing")
         d["scenario_text"] = _scenario_text(self.scenario)
         return d
 
@@ -303,8 +347,37 @@ def grid_from_text(
         fail("name", f"must be a non-empty name without '/', got {brief(f.name)}")
     if f.trials < 1:
         fail("trials", f"must be >= 1, got {f.trials}")
-    for key in ("objects", "methods"):
-        items = getattr(f, key)
+    objects = list(f.objects)
+    if f.clearing is not None:
+        if f.objects:
+            fail("objects", "a clearing grid's cells are its clearing.experiments: leave it out")
+        c = f.clearing
+        if not c.experiments:
+            fail("clearing.experiments", "must not be empty")
+        for i, e in enumerate(c.experiments):
+            if not e.name or "/" in e.name:
+                fail(
+                    f"clearing.experiments[{i}].name",
+                    f"must be a non-empty name without '/', got {brief(e.name)}",
+                )
+            if len(e.base_xyz) != 3 or not all(abs(v) < 100 for v in e.base_xyz):
+                fail(
+                    f"clearing.experiments[{i}].base_xyz",
+                    f"must be 3 coordinates within 100 m, got {brief(e.base_xyz)}",
+                )
+            if not -360 <= e.base_yaw_deg <= 360:
+                fail(
+                    f"clearing.experiments[{i}].base_yaw_deg",
+                    f"must be within +-360 deg, got {e.base_yaw_deg}",
+                )
+        objects = [e.name for e in c.experiments]
+        if len(set(objects)) != len(objects):
+            fail("clearing.experiments", f"names must be unique, got {brief(objects)}")
+        if c.attempts < 1:
+            fail("clearing.attempts", f"must be >= 1, got {c.attempts}")
+        if c.targets < 0:
+            fail("clearing.targets", f"must be >= 0 (0: every object), got {c.targets}")
+    for key, items in (("objects", objects), ("methods", f.methods)):
         if not items:
             fail(key, "must not be empty")
         for i, x in enumerate(items):
@@ -315,7 +388,7 @@ def grid_from_text(
     if check_names:
         from egrasp_drake.systems import models
 
-        for i, o in enumerate(f.objects):
+        for i, o in enumerate(f.objects if f.clearing is None else ()):
             if o not in models.OBJECTS:
                 fail(
                     f"objects[{i}]",
@@ -357,7 +430,9 @@ def grid_from_text(
             f"{f.success_height} m can never be reached with lift_height {f.lift_height} m",
         )
     settings = {k.name: getattr(f, k.name) for k in dataclasses.fields(GridSettings)}
-    settings.update(name=name, scenario=_resolve_scenario(f.scenario, base_dir, src))
+    settings.update(
+        name=name, scenario=_resolve_scenario(f.scenario, base_dir, src), objects=objects
+    )
     return Grid(**settings, noise=noise, source=src)
 
 

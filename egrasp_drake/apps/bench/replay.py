@@ -9,9 +9,8 @@ from egrasp_drake.apps.bench.runner import TrialSettings, trial_pick, trial_scen
 from egrasp_drake.apps.bench.store import DatabaseError, ResultStore
 
 
-def replay_arguments(db, trial_id: str) -> tuple[dict, dict]:
-    """(keyword arguments of :func:`~egrasp_drake.apps.demo.run_demo` that re-run the
-    trial exactly, its stored row)."""
+def stored_trial(db, trial_id: str) -> tuple[Trial, TrialSettings, dict]:
+    """A stored trial's :class:`Trial`, its :class:`TrialSettings` and its row."""
     store = ResultStore(db, readonly=True)
     try:
         row = store.row(trial_id)
@@ -28,6 +27,19 @@ def replay_arguments(db, trial_id: str) -> tuple[dict, dict]:
         raise DatabaseError(
             f"trial {trial_id!r} in {db}: its stored description cannot be read ({exc})"
         ) from None
+    return trial, settings, row
+
+
+def replay_arguments(db, trial_id: str) -> tuple[dict, dict]:
+    """(keyword arguments of :func:`~egrasp_drake.apps.demo.run_demo` that re-run the
+    trial exactly, its stored row)."""
+    trial, settings, row = stored_trial(db, trial_id)
+    if settings.clearing:
+        raise DatabaseError(
+            f"trial {trial_id!r} in {db} is a whole clearing run (grid {row['grid']!r}), which "
+            "egrasp demo does not replay; re-run it with pictures of every attempt: "
+            f"python benchmarks/clearing_pictures.py {db} {trial_id} --out DIR"
+        )
     setup, options = trial_pick(trial, settings)
     kwargs = dict(
         scenario=trial_scenario(settings, trial),

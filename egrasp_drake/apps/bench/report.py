@@ -27,6 +27,8 @@ __all__ = [
     "PAPER_TABLE1",
     "PAPER_MEANS",
     "PAPER_TABLE2",
+    "PAPER_TABLE3",
+    "clearing_table",
 ]
 
 OUTCOMES = (
@@ -66,6 +68,17 @@ PAPER_TABLE2 = {
     "GPD": (50.0, 45.0, 45.0, 50.0, 30.0, 55.0),
     "PointNetGPD": (60.0, 65.0, 75.0, 55.0, 50.0, 75.0),
 }
+#: The paper's Table 3 (its real clearing of 20 targets, Robotiq 2F-85): (attempts, success %) of
+#: experiment 1 (from the front) and experiment 2 (from the back).
+PAPER_TABLE3 = {
+    "paper's method": ((27, 100.0), (30, 95.0)),
+    "GPD": ((51, 50.0), (47, 60.0)),
+    "PointNetGPD": ((45, 80.0), (41, 75.0)),
+}
+#: Our methods beside the paper's rows they stand for.
+PAPER_COUNTERPART = {"adaptive": "paper's method", "paper": "paper's method"}
+PAPER_COUNTERPART.update(antipodal="GPD", pointnet="PointNetGPD")
+
 #: The paper's "Avg." column (as printed; docs/paper_notes.md).
 PAPER_MEANS = {
     "paper's method": {"d1": 85.6, "d2": 87.1, "d3": 85.8},
@@ -213,11 +226,14 @@ def write_report(db, out, grid: str | None = None) -> list[Path]:
         "Trials with outcome `error` count as failures.",
         "",
     ]
-    csv_rows, fail_rows = [], []
+    csv_rows, fail_rows, clearing_rows, attempt_rows = [], [], [], []
     for g in grids:
         g_rows, objects, bins, noises, methods = orders[g]
         spec = specs[g]
         md += [f"## Grid `{g}`", ""]
+        if spec.get("clearing"):
+            md += _clearing_section(g, g_rows, objects, methods, spec, clearing_rows, attempt_rows)
+            continue
         if spec:
             md += [
                 f"Scenario `{Path(spec.get('scenario', '?')).name}`, success height "
@@ -301,10 +317,198 @@ def write_report(db, out, grid: str | None = None) -> list[Path]:
         p, fail_rows, ["grid", "method", "bin", "noise_mm", "object"] + list(OUTCOMES) + ["trials"]
     )
     files.append(p)
-    if rows:
-        files += plot_tgsr(out / "tgsr_by_object.png", grids, orders, table)
-        files += plot_times(out / "estimation_time.png", rows, grids, orders)
+    if clearing_rows:
+        p = out / "clearing.csv"
+        _write_csv(p, clearing_rows, list(clearing_rows[0]))
+        files.append(p)
+        p = out / "attempts.csv"
+        _write_csv(p, attempt_rows, list(attempt_rows[0]))
+        files.append(p)
+    picked = [g for g in grids if not specs[g].get("clearing")]
+    if picked:
+        g_rows = [r for r in rows if r["grid"] in picked]
+        files += plot_tgsr(out / "tgsr_by_object.png", picked, orders, table)
+        files += plot_times(out / "estimation_time.png", g_rows, picked, orders)
     return files
+
+
+def clearing_table(g_rows: list[dict]) -> dict:
+    """A clearing grid's counts: {(method, experiment or None): {runs, targets, cleared,
+    attempts, stages (Counter of the attempts' outcomes), cpu, wall (lists, s a run)}}
+    from its trials' stored attempts (``result_json``); None pools the experiments."""
+    import json
+
+    t: dict = {}
+    for r in g_rows:
+        res = json.loads(r["result_json"] or "{}")
+        for key in ((r["method"], r["object"]), (r["method"], None)):
+            c = t.setdefault(
+                key,
+                dict(
+                    runs=0,
+                    targets=0,
+                    cleared=0,
+                    attempts=0,
+                    stages=collections.Counter(),
+                    cpu=[],
+                    wall=[],
+                    errors=0,
+                ),
+            )
+            c["runs"] += 1
+            if r["outcome"] == "error":  # (a run that raised: its targets are unknown)
+                c["errors"] += 1
+                continue
+            c["targets"] += res["n_targets"]
+            c["cleared"] += res["n_cleared"]
+            c["attempts"] += res["n_attempts"]
+            c["stages"].update(a["outcome"] for a in res["attempts"])
+            c["cpu"].append(r["t_cpu"])
+            c["wall"].append(r["t_total"])
+    return t
+
+
+def _clearing_section(g, g_rows, experiments, methods, spec, clearing_rows, attempt_rows):
+    """The paper's Table 3 layout for a clearing grid, beside the paper's numbers; the attempts'
+    stages and the cost of a run."""
+    import json
+
+    import numpy as np
+
+    t = clearing_table(g_rows)
+    c = spec["clearing"]
+    bases = {e["name"]: e for e in c["experiments"]}
+    md = [
+        f"Scenario `{Path(spec.get('scenario', '?')).name}`: clearing runs of "
+        f"{c['targets'] or 'all the'} targets, up to {c['attempts']} attempts a target; "
+        "experiments "
+        + ", ".join(
+            f"`{n}` (arm base at {bases[n]['base_xyz']} m, yaw {bases[n]['base_yaw_deg']:g} deg)"
+            for n in experiments
+        )
+        + ".  A target succeeds when an attempt lifts it over the success height "
+        f"({spec.get('success_height')} m, judged on the simulated object); the success rate is "
+        "successes / targets (Wilson 95 % interval), the attempts are summed over the runs (per "
+        "run in brackets).",
+        "",
+        "### Beside the paper's Table 3 (the paper's real robot, not ours)",
+        "",
+    ]
+    header = ["Method"]
+    for e in experiments:
+        header += [f"{e}: attempts", f"{e}: success rate"]
+    body = []
+    for m in methods:
+        row = [f"ours: `{m}`"]
+        for e in experiments:
+            x = t.get((m, e))
+            if not x or not x["targets"]:
+                row += ["-", "-"]
+                continue
+            lo, hi = wilson(x["cleared"], x["targets"])
+            per = x["attempts"] / max(1, x["runs"] - x["errors"])
+            row += [
+                f"{x['attempts']} ({per:.1f} a run of {x['targets'] // max(1, x['runs'])})",
+                f"{x['cleared']}/{x['targets']} = {100 * x['cleared'] / x['targets']:.0f} % "
+                f"[{100 * lo:.0f}-{100 * hi:.0f}]",
+            ]
+        body.append(row)
+    for k, values in PAPER_TABLE3.items():
+        row = [f"paper (real): {k}"]
+        for i, _ in enumerate(experiments):
+            row += [f"{values[i][0]}", f"{values[i][1]:.0f} %"] if i < 2 else ["-", "-"]
+        body.append(row)
+    md += _md_table(header, body) + [""]
+    md += [
+        "Our `adaptive` and `paper` rows stand beside the paper's method, `antipodal` beside GPD "
+        "and `pointnet` beside PointNetGPD (re-implementations, docs/baselines.md).",
+        "",
+        "### Attempts per stage",
+        "",
+        "Where each attempt ended (counts of attempts): `success`, or the stage that failed "
+        "(as in the pick: `perception`, `estimation`, `no_valid_candidate`, `execution`, `slip`).",
+        "",
+    ]
+    stages = list(OUTCOMES[:-1])
+    header = ["Method", "Experiment"] + stages + ["attempts", "runs"]
+    body = []
+    for m in methods:
+        for e in experiments + [None]:
+            x = t.get((m, e))
+            if not x:
+                continue
+            body.append(
+                [m, e or "all"] + [x["stages"][s] for s in stages] + [x["attempts"], x["runs"]]
+            )
+            lo, hi = wilson(x["cleared"], x["targets"]) if x["targets"] else (0.0, 0.0)
+            clearing_rows.append(
+                {
+                    "grid": g,
+                    "method": m,
+                    "experiment": e or "all",
+                    "runs": x["runs"],
+                    "errors": x["errors"],
+                    "targets": x["targets"],
+                    "cleared": x["cleared"],
+                    "attempts": x["attempts"],
+                    "success_pct": round(100 * x["cleared"] / x["targets"], 2)
+                    if x["targets"]
+                    else "",
+                    "wilson_lo_pct": round(100 * lo, 2),
+                    "wilson_hi_pct": round(100 * hi, 2),
+                    **{f"attempts_{s}": x["stages"][s] for s in stages},
+                    "cpu_s_per_run": round(float(np.mean(x["cpu"])), 2) if x["cpu"] else "",
+                    "wall_s_per_run": round(float(np.mean(x["wall"])), 2) if x["wall"] else "",
+                }
+            )
+    md += _md_table(header, body) + [""]
+    md += ["### Cost of a run (seconds: the worker's CPU, and wall)", ""]
+    body = []
+    for m in methods:
+        for e in experiments:
+            x = t.get((m, e))
+            if x and x["cpu"]:
+                body.append(
+                    [
+                        m,
+                        e,
+                        f"{np.mean(x['cpu']):.0f}",
+                        f"{np.mean(x['wall']):.0f}",
+                        f"{np.sum(x['cpu']) / max(1, x['attempts']):.2f}",
+                        len(x["cpu"]),
+                    ]
+                )
+    md += _md_table(
+        ["Method", "Experiment", "CPU a run", "wall a run", "CPU an attempt", "runs"], body
+    ) + [""]
+    errors = [r for r in g_rows if r["outcome"] == "error"]
+    if errors:
+        md += [f"{len(errors)} run(s) ended in `error`; first ones:", ""]
+        md += [f"- `{r['method']}/{r['cell']}/{r['idx']}`: {r['reason']}" for r in errors[:5]]
+        md += [""]
+    for r in g_rows:
+        for a in json.loads(r["result_json"] or "{}").get("attempts", ()):
+            attempt_rows.append(
+                {
+                    "grid": g,
+                    "method": r["method"],
+                    "experiment": r["object"],
+                    "run": r["idx"],
+                    "number": a["number"],
+                    "target": a["target"],
+                    "model": a["model"],
+                    "attempt": a["attempt"],
+                    "outcome": a["outcome"],
+                    "failure_stage": a["failure_stage"],
+                    "distance_m": round(a["distance"], 3),
+                    "lifted_m": round(a["lifted_height"], 3),
+                    "displaced": " ".join(a["displaced"]),
+                    "fell_off": " ".join(a["fell_off"]),
+                    "cpu_s": round(a["t_cpu"], 2),
+                    "reason": a["reason"],
+                }
+            )
+    return md
 
 
 def _write_csv(path, rows, fields):

@@ -80,6 +80,7 @@ class TrialSettings:
     free_space: str = (
         "simulated"  # run_pick's free_space (rows stored before this field: "simulated")
     )
+    clearing: dict | None = None  # a clearing grid's (grid.ClearingSettings as a dict)
 
     @classmethod
     def from_grid(cls, grid: Grid, version: str | None = None) -> TrialSettings:
@@ -93,6 +94,7 @@ class TrialSettings:
             version or code_version(),
             grid.observe,
             grid.free_space,
+            None if grid.clearing is None else dataclasses.asdict(grid.clearing),
         )
 
 
@@ -118,7 +120,8 @@ _DIAGRAMS = _BoundedCache()
 
 def trial_scenario(settings: TrialSettings, trial: Trial):
     """The scenario of a trial: the grid's, with the target model replaced by
-    the trial's object and its random placement restricted to the distance bin
+    the trial's object (not in a clearing grid, whose trial's object is its
+    experiment) and its random placement restricted to the distance bin
     (and the other randomly placed objects' too, with ``distractors_follow_bin``)."""
     from egrasp_drake.apps.pick import scenario_with_object
     from egrasp_drake.systems.scenario import load_scenario
@@ -126,7 +129,7 @@ def trial_scenario(settings: TrialSettings, trial: Trial):
     base = _SCENARIOS.get(settings.scenario)
     if base is None:
         base = _SCENARIOS[settings.scenario] = load_scenario(settings.scenario)
-    sc = scenario_with_object(base, trial.object)
+    sc = scenario_with_object(base, None if settings.clearing else trial.object)
     objs = []
     for i, o in enumerate(sc.objects):
         if o.placement is not None and (i == 0 or settings.distractors_follow_bin):
@@ -174,6 +177,62 @@ def trial_pick(trial: Trial, settings: TrialSettings):
     )
 
 
+def clearing_scenario(settings: TrialSettings, trial: Trial, placed):
+    """A clearing trial's scenario: ``placed`` (:func:`trial_scenario`'s, where the
+    objects are placed) with the arm base of the trial's experiment."""
+    import math
+
+    from pydrake.common.schema import Transform
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    (e,) = [x for x in settings.clearing["experiments"] if x["name"] == trial.object]
+    X_WB = RigidTransform(RollPitchYaw(0.0, 0.0, math.radians(e["base_yaw_deg"])), e["base_xyz"])
+    arm = dataclasses.replace(placed.arm, base_pose=Transform(X_WB))
+    return dataclasses.replace(placed, arm=arm)
+
+
+def run_clearing_trial(trial: Trial, settings: TrialSettings, reuse: bool = True, on_attempt=None):
+    """A clearing grid's trial: one :func:`~egrasp_drake.apps.clearing.run_clearing`
+    run, from the trial's experiment, of the arrangement of its placement seed
+    (``on_attempt``: run_clearing's, for pictures)."""
+    from egrasp_drake.apps.clearing import run_clearing
+
+    placed = trial_scenario(settings, trial)
+    setup, options = trial_pick(trial, settings)
+    c = settings.clearing
+    return run_clearing(
+        clearing_scenario(settings, trial, placed),
+        setup,
+        options,
+        attempts=c["attempts"],
+        targets=c["targets"] or None,
+        placement_scenario=placed,
+        cache=_DIAGRAMS if reuse else None,
+        on_attempt=on_attempt,
+    )
+
+
+def _clearing_row(r) -> dict:
+    """A clearing run's columns of its row: every target cleared is the trial's success."""
+    sums = collections.Counter()
+    for a in r.attempts:
+        for k, v in a.timings.items():
+            sums[k] += v
+    return dict(
+        outcome="success" if r.success else "incomplete",
+        success=int(r.success),
+        failure_stage="" if r.success else "incomplete",
+        reason=f"cleared {r.successes} of {len(r.targets)} targets in {len(r.attempts)} attempts",
+        t_perception=sums.get("perception"),
+        t_estimation=sums.get("estimation"),
+        t_validation=sums.get("validation"),
+        t_simulation=sums.get("simulation"),
+        t_build=sums.get("build"),
+        t_total=r.t_wall,
+        result_json=json.dumps(r.to_dict()),
+    )
+
+
 def trial_json(trial: Trial, settings: TrialSettings) -> str:
     """Everything needed to re-run the trial (``egrasp demo --replay``)."""
     return json.dumps(
@@ -194,9 +253,12 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
         "trial_json": trial_json(trial, settings),
     }
     try:
-        scenario = trial_scenario(settings, trial)
-        setup, options = trial_pick(trial, settings)
-        r = run_pick(scenario, None, setup, options, cache=_DIAGRAMS if reuse else None)
+        if settings.clearing:
+            r = run_clearing_trial(trial, settings, reuse)
+        else:
+            scenario = trial_scenario(settings, trial)
+            setup, options = trial_pick(trial, settings)
+            r = run_pick(scenario, None, setup, options, cache=_DIAGRAMS if reuse else None)
     except (
         Exception
     ) as exc:  # a bug or a broken scene: stored, counted as a failure, shown in the report
@@ -211,6 +273,9 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
             finished_at=time.time(),
             result_json=json.dumps({"traceback": tb}),
         )
+        return row
+    if settings.clearing:
+        row.update(**_clearing_row(r), t_cpu=time.process_time() - c0, finished_at=time.time())
         return row
     t = r.timings
     row.update(
