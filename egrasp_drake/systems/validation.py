@@ -17,8 +17,10 @@ cloud given here: no point in the finger or housing boxes, the hand above the
 support plane, never from the support's far side.  The fingers are then
 excluded from the Drake environment collisions (voxel boxes, half a voxel
 fatter than the surface they stand for, would reject every grasp whose
-fingertips stop a few millimetres above a table); the housing, the camera and
-the arm links are checked by Drake along the whole path.
+fingertips stop a few millimetres above a table), and so is the arm's base,
+welded to the world on the support it stands on (a target near the base gets
+the table under the base into the observed environment); the housing, the
+camera and the moving arm links are checked by Drake along the whole path.
 
 A parallel gripper is symmetric about its approach axis, so each candidate is
 also tried turned by 180 degrees about z_G; the one closer to the seed wins.
@@ -189,6 +191,14 @@ class GraspValidator:
             for body in ("left_finger", "right_finger")
             for g in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(body, self.hand))
         ]
+        # the arm's bodies welded to the world (its base) never move and stand on the support:
+        # their contact with the observed table is no collision of any path
+        self.fixed_geometries = [
+            g
+            for b in plant.GetBodiesWeldedTo(plant.world_body())
+            if b.model_instance() == self.arm
+            for g in plant.GetCollisionGeometriesForBody(b)
+        ]
         self._robot_geometries = {
             g
             for i in [self.arm, self.hand] + ([self.camera] if self.camera else [])
@@ -288,7 +298,7 @@ class GraspValidator:
             cfm = self.scene_graph.collision_filter_manager(sg_context)
             cfm.Apply(
                 CollisionFilterDeclaration().ExcludeBetween(
-                    GeometrySet(self.finger_geometries), GeometrySet(ids)
+                    GeometrySet(self.finger_geometries + self.fixed_geometries), GeometrySet(ids)
                 )
             )
         return context, set(ids)

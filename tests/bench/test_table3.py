@@ -149,3 +149,39 @@ def test_the_paper_table3_grid_loads_with_its_cells():
         "antipodal/front/table/5mm/0",
     ]
     assert len({t.placement_seed for t in trials}) == 1
+
+
+def test_a_clearing_run_is_not_replayed_by_the_demo_but_says_how(short_db):
+    _, db = short_db
+    r = egrasp("demo", "--replay", db, "adaptive/front/table/5mm/0")
+    assert r.returncode != 0
+    assert "clearing run" in r.stderr and "benchmarks/clearing_pictures.py" in r.stderr
+
+
+@pytest.mark.slow
+def test_the_pictures_script_re_runs_a_stored_clearing_run_as_it_ran(short_db, tmp_path):
+    import subprocess
+    import sys
+
+    _, db = short_db
+    key = "adaptive/back/table/5mm/0"
+    r = subprocess.run(
+        [sys.executable, "benchmarks/clearing_pictures.py", db, key, "--out", tmp_path],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    stored = json.loads(
+        next(x for x in db_rows(db) if x["cell"].startswith("back/"))["result_json"]
+    )["attempts"]
+    again = json.loads((tmp_path / "attempts.json").read_text())
+    assert [(a["target"], a["outcome"]) for a in again] == [
+        (a["target"], a["outcome"]) for a in stored
+    ]
+    for a in again:
+        assert a["lifted_height"] == pytest.approx(
+            stored[a["number"] - 1]["lifted_height"], abs=1e-6
+        )
+        assert (tmp_path / f"{a['number']:02d}_{a['target']}_{a['outcome']}" / "grasp.png").exists()

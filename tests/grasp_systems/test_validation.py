@@ -128,3 +128,18 @@ def test_validator_system_matches_the_validator(validator):
         np.testing.assert_allclose(a, b, atol=1e-6)
     system.GetInputPort("grasp").FixValue(ctx, GraspOutcome(None, "nothing"))
     assert system.GetOutputPort("validation").Eval(ctx) is None
+
+
+def test_a_target_near_the_base_is_not_refused_for_the_table_under_the_base(validator):
+    """The observed table reaches under the arm's base (a target 0.5 m away, the
+    camera looking down near the base): the base, welded to the world on that
+    table, touches it at 0 mm, which is no collision (the moving links still are:
+    the other tests)."""
+    scene = tabletop("apple", seed=2, xy=(0.5, 0.05))
+    rng = np.random.default_rng(0)
+    under_base = plane_patch((0.15, 0.0, 0.0), (0, 0, 1), 0.5, 8000, rng)  # x -0.1 .. 0.4
+    env = np.concatenate([scene.environment, under_base])
+    assert np.any(np.linalg.norm(env[:, :2], axis=1) < 0.05)  # table points at the base's foot
+    result = validator.validate(estimate(scene), env)
+    assert result.ok, result.summary()
+    assert all("base" not in r.reason for r in result.reports)
