@@ -350,6 +350,9 @@ def clearing_table(g_rows: list[dict]) -> dict:
                     cleared=0,
                     attempts=0,
                     stages=collections.Counter(),
+                    models=collections.defaultdict(lambda: [0, 0]),
+                    fell_off=0,
+                    displaced=0,
                     cpu=[],
                     wall=[],
                     errors=0,
@@ -363,6 +366,13 @@ def clearing_table(g_rows: list[dict]) -> dict:
             c["cleared"] += res["n_cleared"]
             c["attempts"] += res["n_attempts"]
             c["stages"].update(a["outcome"] for a in res["attempts"])
+            c["fell_off"] += len(res["fell_off"])
+            c["displaced"] += sum(len(a["displaced"]) for a in res["attempts"])
+            models = {a["target"]: a["model"] for a in res["attempts"]}
+            for n in res["targets"]:
+                m = models.get(n, n.rsplit("_", 1)[0])
+                c["models"][m][0] += int(n in res["cleared"])
+                c["models"][m][1] += 1
             c["cpu"].append(r["t_cpu"])
             c["wall"].append(r["t_total"])
     return t
@@ -430,7 +440,7 @@ def _clearing_section(g, g_rows, experiments, methods, spec, clearing_rows, atte
         "",
     ]
     stages = list(OUTCOMES[:-1])
-    header = ["Method", "Experiment"] + stages + ["attempts", "runs"]
+    header = ["Method", "Experiment"] + stages + ["attempts", "runs", "displaced", "fell off"]
     body = []
     for m in methods:
         for e in experiments + [None]:
@@ -438,7 +448,9 @@ def _clearing_section(g, g_rows, experiments, methods, spec, clearing_rows, atte
             if not x:
                 continue
             body.append(
-                [m, e or "all"] + [x["stages"][s] for s in stages] + [x["attempts"], x["runs"]]
+                [m, e or "all"]
+                + [x["stages"][s] for s in stages]
+                + [x["attempts"], x["runs"], x["displaced"], x["fell_off"]]
             )
             lo, hi = wilson(x["cleared"], x["targets"]) if x["targets"] else (0.0, 0.0)
             clearing_rows.append(
@@ -462,6 +474,20 @@ def _clearing_section(g, g_rows, experiments, methods, spec, clearing_rows, atte
                 }
             )
     md += _md_table(header, body) + [""]
+    md += [
+        "(`displaced`: other objects moved more than 1 cm by an attempt, summed; `fell off`: "
+        "objects that left the table.)",
+        "",
+        "### Targets cleared per object model (both experiments)",
+        "",
+    ]
+    shown = sorted({k for m in methods for k in t.get((m, None), {}).get("models", {})})
+    body = [
+        [m] + [f"{t[(m, None)]['models'][k][0]}/{t[(m, None)]['models'][k][1]}" for k in shown]
+        for m in methods
+        if (m, None) in t
+    ]
+    md += _md_table(["Method"] + shown, body) + [""]
     md += ["### Cost of a run (seconds: the worker's CPU, and wall)", ""]
     body = []
     for m in methods:
