@@ -80,8 +80,24 @@ SHORTENED = {
         "default tests run seed 102 in full: tests/grasp_systems/test_truth_suite.py)",
     ),
 }
+SHORTENED[
+    "egrasp bench --grid paper_table3 --methods adaptive,paper,antipodal,pointnet --workers 1 "
+    "--db table3.sqlite"
+] = (
+    ["--max-new", "1"],
+    "one clearing run (adaptive, front: 3-4 CPU minutes) shows that the command runs, and "
+    "writes the database the next two lines read",
+)
 #: README lines run only by `make test-slow`, and why
 SLOW = {
+    "egrasp bench --grid paper_table3 --methods adaptive,paper,antipodal,pointnet --workers 1 "
+    "--db table3.sqlite": "even one clearing run of 20 targets takes minutes "
+    "(tests/bench/test_table3.py runs a 3-target clearing grid through the same command)",
+    "egrasp report table3.sqlite --out report/table3/": "it reports the database of the line "
+    "above (tests/bench/test_table3.py checks the Table 3 report)",
+    "python benchmarks/clearing_pictures.py table3.sqlite adaptive/front/table/5mm/0 --out "
+    "out/t3pics --failures": "it re-runs a clearing run of the database above "
+    "(tests/bench/test_table3.py runs the script on the 3-target grid)",
     "egrasp bench --grid paper_table1 --methods adaptive,paper,antipodal,pointnet --ray auto --db "
     "table1.sqlite": "it starts a local Ray (tens of seconds)",
 }
