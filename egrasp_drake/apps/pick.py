@@ -44,10 +44,13 @@ __all__ = [
     "TrialDetails",
     "TrialResult",
     "TrialSetup",
+    "cached_pick",
     "default_pick_params",
     "drop_renderers",
     "make_simulated_pick",
+    "object_pose",
     "run_pick",
+    "simulate_pick",
     "scenario_with_object",
     "skip_free_space",
 ]
@@ -194,6 +197,17 @@ class SimulatedPick:
     def camera(self) -> str:
         return self.pick.camera
 
+    def body(self, name: str):
+        """The body of the free object ``name`` (a model instance of one body)."""
+        (b,) = self.plant.GetBodyIndices(self.plant.GetModelInstanceByName(name))
+        return self.plant.get_body(b)
+
+    def set_target(self, context, name: str) -> None:
+        """Make the object ``name`` the target in the root ``context`` (its label prompted)."""
+        self.prompt.set_target(
+            self.prompt.GetMyMutableContextFromRoot(context), int(self.body(name).index())
+        )
+
 
 def make_simulated_pick(
     scenario: Scenario, options: PickOptions | None = None, meshcat=None
@@ -312,12 +326,14 @@ def scenario_with_object(scenario: Scenario | str, obj: str | None) -> Scenario:
     return dataclasses.replace(scenario, objects=[first] + list(scenario.objects[1:]))
 
 
-def _observation_positions(pick: SimulatedPick, s: Scenario):
+def _observation_positions(pick: SimulatedPick, s: Scenario, aim=None):
     """Joints that aim the wrist camera at the middle of the target's placement
     region in ``s``, the trial's scenario (a reused diagram's ``pick.scenario``
-    may hold another distance bin)."""
+    may hold another distance bin), or at the point ``aim`` (in W)."""
     from egrasp_drake.systems.scenario import support_surface_pose
 
+    if aim is not None:
+        return pick.validator.validator.look_at(np.asarray(aim, float), q_seed=s.arm.q0())
     target = next(o for o in s.objects if o.name == pick.target)
     if target.placement is None:
         return None
@@ -332,18 +348,18 @@ def _observation_positions(pick: SimulatedPick, s: Scenario):
     return pick.validator.validator.look_at(p, q_seed=s.arm.q0())
 
 
-def _object_pose(pick: SimulatedPick, context) -> RigidTransform:
-    plant = pick.plant
-    pc = plant.GetMyContextFromRoot(context)
-    (b,) = plant.GetBodyIndices(plant.GetModelInstanceByName(pick.target))
-    return plant.get_body(b).EvalPoseInWorld(pc)
+def object_pose(pick: SimulatedPick, context, name: str | None = None) -> RigidTransform:
+    """X_WO of the free object ``name`` (default the pick's target) in the root ``context``:
+    the simulated truth."""
+    return pick.body(name or pick.target).EvalPoseInWorld(pick.plant.GetMyContextFromRoot(context))
 
 
 def _between_fingers(
-    pick: SimulatedPick, context, X_WO: RigidTransform, margin: float = 0.0
+    pick: SimulatedPick, context, X_WO: RigidTransform, model: str, margin: float = 0.0
 ) -> bool:
-    """Whether the object (its bounding sphere about its origin) still reaches between the
-    pads: its origin lies within its own half size of the closing region (grown by ``margin``,
+    """Whether the object (of ``model``; its bounding sphere about its origin) still reaches
+    between the pads: its origin lies within its own half size of the closing region (grown by
+    ``margin``,
     m; negative shrinks it).  A part held (a tape's wall, a mug's handle) has the origin beside
     the pads, not between them."""
     plant = pick.plant
@@ -351,7 +367,7 @@ def _between_fingers(
     g = pick.scenario.gripper
     G = plant.GetFrameByName(g.spec.grasp_frame, plant.GetModelInstanceByName(g.name))
     p_GO = G.CalcPoseInWorld(pc).inverse() @ X_WO.translation()
-    size = np.array(models.OBJECTS[pick.scenario.objects[0].model].size)
+    size = np.array(models.OBJECTS[model].size)
     half = 0.5 * size.max() + margin
     spec = g.gripper_spec
     return bool(
@@ -446,12 +462,13 @@ def drop_renderers(pick: SimulatedPick, context) -> None:
             scene_graph.RemoveRenderer(sg_context, name)
 
 
-def _object_speed(pick: SimulatedPick, context, index: int = 0) -> float:
-    """The fastest speed of a point of the scenario's object ``index`` (0: the target) within
-    its bounding sphere (m/s)."""
+def _object_speed(pick: SimulatedPick, context, name: str | None = None) -> float:
+    """The fastest speed of a point of the scenario's object ``name`` (default the pick's
+    target) within its bounding sphere (m/s)."""
     plant = pick.plant
     pc = plant.GetMyContextFromRoot(context)
-    o = pick.scenario.objects[index]
+    name = name or pick.target
+    o = next(x for x in pick.scenario.objects if x.name == name)
     (b,) = plant.GetBodyIndices(plant.GetModelInstanceByName(o.name))
     V = plant.get_body(b).EvalSpatialVelocityInWorld(pc)
     r = 0.5 * float(np.linalg.norm(models.OBJECTS[o.model].size))
@@ -460,13 +477,16 @@ def _object_speed(pick: SimulatedPick, context, index: int = 0) -> float:
 
 def _objects_speed(pick: SimulatedPick, context) -> float:
     """The fastest of :func:`_object_speed` over the scenario's objects (m/s)."""
-    return max(_object_speed(pick, context, i) for i in range(len(pick.scenario.objects)))
+    return max(_object_speed(pick, context, x.name) for x in pick.scenario.objects)
 
 
-def _hand_above(pick: SimulatedPick, context, X_WO: RigidTransform, margin: float) -> bool:
+def _hand_above(
+    pick: SimulatedPick, context, X_WO: RigidTransform, model: str, margin: float
+) -> bool:
     """Whether the whole hand (a box about the grasp frame G holding the fingers at full
-    opening, the housing and the wrist camera, generously) is above the object's bounding
-    sphere by ``margin`` (m): lifting or holding, it can no longer touch the object."""
+    opening, the housing and the wrist camera, generously) is above the bounding sphere of the
+    object (of ``model``, at ``X_WO``) by ``margin`` (m): lifting or holding, it can no longer
+    touch the object."""
     plant = pick.plant
     pc = plant.GetMyContextFromRoot(context)
     g = pick.scenario.gripper
@@ -479,34 +499,43 @@ def _hand_above(pick: SimulatedPick, context, X_WO: RigidTransform, margin: floa
     z_tip, z_back = spec.tip_offset, spec.tip_offset - spec.length - 0.05
     corners = np.array([[x, y, z] for x in (-hx, hx) for y in (-hy, hy) for z in (z_tip, z_back)])
     lowest = float(np.min((X_WG.rotation().matrix() @ corners.T)[2]) + X_WG.translation()[2])
-    r = 0.5 * float(np.linalg.norm(models.OBJECTS[pick.scenario.objects[0].model].size))
+    r = 0.5 * float(np.linalg.norm(models.OBJECTS[model].size))
     return lowest > X_WO.translation()[2] + r + margin
 
 
 def _settled_outcome(
-    pick: SimulatedPick, context, z0: float, t_end: float, o: PickOptions, holding: bool
+    pick: SimulatedPick,
+    context,
+    z0: float,
+    t_end: float,
+    o: PickOptions,
+    holding: bool,
+    target: str,
+    model: str,
 ):
     """With the object at rest now: whether the pick's outcome is settled as it would be
     judged at ``t_end`` (True: a success, False: not; None: not settled), with the margin the
     object could move by at :data:`SETTLED_SPEED` until then.  A miss (the object below the
     success height) is settled once the hand is above it (:func:`_hand_above`), in the lift
     or the hold; a success only in the hold (``holding``: the arm at the top, still)."""
-    X_WO = _object_pose(pick, context)
+    X_WO = object_pose(pick, context, target)
     margin = _SETTLED_MARGIN + SETTLED_SPEED * max(0.0, t_end - context.get_time())
     lifted = X_WO.translation()[2] - z0
     if lifted < o.success_height - margin:
-        return False if _hand_above(pick, context, X_WO, margin) else None
+        return False if _hand_above(pick, context, X_WO, model, margin) else None
     if not holding:
         return None
-    inside = _between_fingers(pick, context, X_WO, -margin)
-    if inside != _between_fingers(pick, context, X_WO, margin):
+    inside = _between_fingers(pick, context, X_WO, model, -margin)
+    if inside != _between_fingers(pick, context, X_WO, model, margin):
         return None  # (on the edge)
     if lifted >= o.success_height + margin:
         return inside
     return None
 
 
-def _lift_until_settled(pick: SimulatedPick, simulator: Simulator, z0: float, o: PickOptions):
+def _lift_until_settled(
+    pick: SimulatedPick, simulator: Simulator, z0: float, o: PickOptions, target: str, model: str
+):
     """From the end of the closing, steps the lift and the hold a controller period at a time
     until the outcome is settled (:func:`_settled_outcome`, the object slower than
     :data:`SETTLED_SPEED` for ``_SETTLED_SAMPLES`` periods in a row), the controller stops, or
@@ -523,33 +552,47 @@ def _lift_until_settled(pick: SimulatedPick, simulator: Simulator, z0: float, o:
         t = context.get_time()
         simulator.AdvanceTo(t_top if t < t_top < t + period else t + period)
         if lifted_at_top is None and context.get_time() >= t_top:
-            lifted_at_top = _object_pose(pick, context).translation()[2] - z0
+            lifted_at_top = object_pose(pick, context, target).translation()[2] - z0
         if status_port.Eval(context).finished:  # (the controller failed: the outcome is its)
             return None, lifted_at_top
-        quiet = quiet + 1 if _object_speed(pick, context) < SETTLED_SPEED else 0
+        quiet = quiet + 1 if _object_speed(pick, context, target) < SETTLED_SPEED else 0
         holding = context.get_time() >= t_top
         if (
             quiet >= _SETTLED_SAMPLES
-            and _settled_outcome(pick, context, z0, t_end, o, holding) is not None
+            and _settled_outcome(pick, context, z0, t_end, o, holding, target, model) is not None
         ):
             return context.get_time(), lifted_at_top
     return None, lifted_at_top
 
 
-def set_trial(pick: SimulatedPick, context, scenario: Scenario, setup: TrialSetup, look_at: bool):
+def set_trial(
+    pick: SimulatedPick,
+    context,
+    scenario: Scenario,
+    setup: TrialSetup,
+    look_at: bool,
+    poses: dict | None = None,
+    target: str | None = None,
+    aim=None,
+):
     """Sets a trial's values on a root ``context`` of ``pick``: the noise draw
     (the extraction's parameter), the objects' seeded placement in
     ``scenario`` (the trial's: a reused diagram's ``pick.scenario`` may hold
-    another distance bin) and, with ``look_at``, the arm's starting joints.
-    Returns the placement (name -> RigidTransform)."""
+    another distance bin), or the given ``poses`` (name -> RigidTransform,
+    every object), the ``target`` (default the scenario's first object) and,
+    with ``look_at``, the arm's starting joints: the wrist camera aimed at the
+    placement region's middle, or at the point ``aim`` (W).  Returns the
+    placement."""
     pick.extraction.set_noise(
         pick.extraction.GetMyMutableContextFromRoot(context),
         PointNoise(float(setup.noise), int(setup.seed)),
     )
-    poses = sample_placements(scenario, setup.placement)
+    pick.set_target(context, target or pick.target)
+    if poses is None:
+        poses = sample_placements(scenario, setup.placement)
     set_object_poses(pick.station, context, poses)  # (any root context holding the station)
     if look_at:
-        q_obs = _observation_positions(pick, scenario)
+        q_obs = _observation_positions(pick, scenario, aim)
         if q_obs is not None:
             plant = pick.plant
             plant.SetPositions(
@@ -558,6 +601,32 @@ def set_trial(pick: SimulatedPick, context, scenario: Scenario, setup: TrialSetu
                 q_obs,
             )
     return poses
+
+
+def cached_pick(
+    scenario: Scenario, options: PickOptions, cache: dict | None = None, meshcat=None
+) -> SimulatedPick:
+    """The pick of ``scenario`` with ``options``: from ``cache`` (a dict the
+    caller keeps across trials) when one was built for the same scenario
+    source, objects, arm base and options, else built (and kept there)."""
+    o = options.resolved()
+    key = None
+    if cache is not None:
+        key = (
+            scenario.source,
+            tuple((x.name, x.model) for x in scenario.objects),
+            tuple(scenario.arm.base_pose.GetDeterministicValue().GetAsMatrix34().ravel()),
+            o.method,
+            o.camera,
+            repr(o.pick_params),
+            repr(o.validator_params),
+        )
+    pick = cache.get(key) if key is not None else None
+    if pick is None:
+        pick = make_simulated_pick(scenario, o, meshcat=meshcat)
+        if key is not None:
+            cache[key] = pick
+    return pick
 
 
 def run_pick(
@@ -591,25 +660,50 @@ def run_pick(
     """
     setup = trial or TrialSetup()
     o = (options or PickOptions()).resolved()
-    fast = o.physics == "fast"
-    kinematic = fast or o.free_space == "kinematic"
     t0 = time.perf_counter()
     scenario = scenario_with_object(scenario, obj)
-    key = None
-    if cache is not None and meshcat is None:
-        key = (
-            scenario.source,
-            tuple((x.name, x.model) for x in scenario.objects),
-            o.method,
-            o.camera,
-            repr(o.pick_params),
-            repr(o.validator_params),
-        )
-    pick = cache.get(key) if key is not None else None
-    if pick is None:
-        pick = make_simulated_pick(scenario, o, meshcat=meshcat)
-        if key is not None:
-            cache[key] = pick
+    pick = cached_pick(scenario, o, cache if meshcat is None else None, meshcat)
+    return simulate_pick(
+        pick,
+        scenario,
+        setup,
+        o,
+        t0=t0,
+        meshcat=meshcat,
+        record=record,
+        monitor=monitor,
+        details=details,
+    )
+
+
+def simulate_pick(
+    pick: SimulatedPick,
+    scenario: Scenario,
+    setup: TrialSetup,
+    options: PickOptions,
+    *,
+    poses: dict | None = None,
+    target: str | None = None,
+    aim=None,
+    t0: float | None = None,
+    meshcat=None,
+    record: bool = False,
+    monitor=None,
+    details: bool = False,
+    observe: bool | None = None,
+) -> TrialResult:
+    """Run one pick on a built ``pick`` (of ``scenario``, the trial's) from a
+    fresh context and judge it on the simulated object (see :func:`run_pick`):
+    the objects placed by ``setup``'s seed, or at ``poses`` (every object), the
+    target the scenario's first object or ``target``, the camera aimed (with
+    ``look_at``) at the placement region or at ``aim``.  ``observe`` (default
+    ``details``): the details hold the :class:`Observation` (a second render)."""
+    o = options.resolved()
+    fast = o.physics == "fast"
+    kinematic = fast or o.free_space == "kinematic"
+    t0 = time.perf_counter() if t0 is None else t0
+    target = target or pick.target
+    model = next(x.model for x in scenario.objects if x.name == target)
     simulator = Simulator(pick.diagram)
     if monitor is not None:
 
@@ -619,8 +713,8 @@ def run_pick(
 
         simulator.set_monitor(_watch)
     context = simulator.get_mutable_context()
-    poses = set_trial(pick, context, scenario, setup, o.look_at)
-    X_WO0 = _object_pose(pick, context)
+    poses = set_trial(pick, context, scenario, setup, o.look_at, poses, target, aim)
+    X_WO0 = object_pose(pick, context, target)
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()
     simulator.Initialize()
@@ -641,7 +735,7 @@ def run_pick(
     if kinematic and status.stage == "approach":
         skip_free_space(pick, simulator, status.times["descend"], settle=fast)
     observation = None
-    if details or (meshcat is not None and record):
+    if (details if observe is None else observe) or (meshcat is not None and record):
         observation = _observed(pick, context, status, meshcat)
     if fast and status.stage not in ("wait", "observe", "look"):  # (the last observation made)
         drop_renderers(pick, context)
@@ -653,10 +747,12 @@ def run_pick(
         if fast and np.isfinite(t_top):  # (the controller's timings are planned)
             simulator.AdvanceTo(status.times["lift"])
             if not status_port.Eval(context).finished:
-                settled_at, lifted_at_top = _lift_until_settled(pick, simulator, z0, o)
+                settled_at, lifted_at_top = _lift_until_settled(
+                    pick, simulator, z0, o, target, model
+                )
         elif np.isfinite(t_top):
             simulator.AdvanceTo(t_top)
-            lifted_at_top = _object_pose(pick, context).translation()[2] - z0
+            lifted_at_top = object_pose(pick, context, target).translation()[2] - z0
         status = status_port.Eval(context)
         if settled_at is None and not status.finished:
             simulator.AdvanceTo(status.end_time() + 2 * p.period)
@@ -665,13 +761,13 @@ def run_pick(
     if meshcat is not None and record:
         meshcat.StopRecording()
         meshcat.PublishRecording()
-    X_WO = _object_pose(pick, context)
+    X_WO = object_pose(pick, context, target)
     lifted = float(X_WO.translation()[2] - X_WO0.translation()[2])
     base = scenario.arm.base_pose.GetDeterministicValue().translation()
     distance = float(np.hypot(*(X_WO0.translation()[:2] - base[:2])))
     if status.stage == "failed":
         outcome, reason = status.failed_stage, status.reason
-    elif lifted >= o.success_height and _between_fingers(pick, context, X_WO):
+    elif lifted >= o.success_height and _between_fingers(pick, context, X_WO, model):
         outcome, reason = "success", ""
     elif lifted_at_top is not None and lifted_at_top >= o.success_height:
         outcome, reason = (
@@ -696,7 +792,7 @@ def run_pick(
     return TrialResult(
         outcome,
         reason,
-        scenario.objects[0].model,
+        model,
         o.method,
         float(setup.noise),
         int(setup.seed),
