@@ -116,7 +116,8 @@ class AdaptivePlanner:
             widths,
             np.minimum(
                 g.max_opening,
-                pregrasp_opening(g, widths, extents) + (0.0 if part else self.params.extra_opening),
+                pregrasp_opening(g, widths, extents)
+                + (0.0 if part else np.minimum(self.params.extra_opening, 0.3 * widths)),
             ),
             nearest,
             u @ ell.R.T,

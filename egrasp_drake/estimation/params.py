@@ -72,7 +72,7 @@ class GraspEstimatorParams:
     # adaptive: an object standing lower than this many pad lengths above its support is held
     # with a level closing direction (and an approach within part_max_tilt of the support's
     # normal): a closing tilted across a low object puts one pad above it
-    low_object_pads: float = 1.5
+    low_object_pads: float = 1.25
     # adaptive, the whole object: its points scatter about its surface by the sensor's noise
     # (Surroundings.height_noise), so the outermost lie beyond it; the fingers' sweep may take
     # in this many noise widths of them (at least the points' spread about the ellipsoid)
@@ -81,8 +81,9 @@ class GraspEstimatorParams:
     # for it (in the sweep above, the low-object test and how deep a low object is held);
     # False: take the points as they are
     noise_aware: bool = True
-    # adaptive, the whole object: open the pre-grasp this much wider than the width and margin
-    # ask (within the stroke), for a centre a single view puts off the object's axis
+    # adaptive, the whole object: open the pre-grasp this much (at most 0.3 times the object's
+    # width) wider than the width and margin ask, within the stroke, for a centre a single view
+    # puts off the object's axis
     extra_opening: float = 0.02
     # adaptive, parts of the footprint (no grasp of the whole): the cost of a part lower than
     # 1 cm grows by this times the fraction of the centimetre it lacks
