@@ -114,10 +114,11 @@ class AdaptivePlanner:
         return (
             dl @ ell.R.T,
             widths,
-            np.minimum(
-                g.max_opening,
-                pregrasp_opening(g, widths, extents)
-                + (0.0 if part else np.minimum(self.params.extra_opening, 0.3 * widths)),
+            pregrasp_opening(
+                g,
+                widths,
+                extents,
+                extra=0.0 if part else np.minimum(self.params.extra_opening, 0.3 * widths),
             ),
             nearest,
             u @ ell.R.T,
@@ -389,9 +390,10 @@ class AdaptivePlanner:
             else 0.0
         )
         if closings.shape[0]:
-            # a low object (lower than a pad is long: a pen, a phone, scissors) is held with the
-            # pads across its height, closing parallel to its support: a tilted hand would pinch
-            # it above its middle, where the fingertips cannot reach lower than the clearance
+            # a low object (lower than low_object_pads pad lengths: a pen, a phone, scissors, a
+            # gamepad) is held with the pads across its height, closing parallel to its support:
+            # a tilted hand would pinch it above its middle, where the fingertips cannot reach
+            # lower than the clearance
             # (both fingertips as low: the closing direction parallel to the support, within 3 deg)
             # (the top of the points lies about two noise widths above the object's)
             low = False

@@ -194,8 +194,9 @@ class Surroundings:
         the support within a ``cell``-wide column vary by little more than the noise where
         the surface faces up (a lid, a cap, a box's face: a sphere's of 37 mm radius varies
         by 1.4 mm over 2 cm).  Side walls spread their columns' heights widely, so the noise
-        is the lower quartile of the columns' robust (MAD) spreads, over the columns holding
-        at least ``min_points`` points."""
+        is the lower decile of the columns' robust (MAD) spreads, over the columns holding
+        at least ``min_points`` points (a standing can's lid is a few columns among its
+        wall's)."""
         if not self.has_plane or points.shape[0] < 4 * min_points:
             return 0.0
         h = self.height(points)

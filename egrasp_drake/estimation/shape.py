@@ -89,7 +89,7 @@ def widths_along(tgt: np.ndarray, ell: Ellipsoid, dirs: np.ndarray):
     return width, np.maximum(clear, width), sigma
 
 
-def pregrasp_opening(g: GripperSpec, width, extent):
+def pregrasp_opening(g: GripperSpec, width, extent, extra=0.0):
     """The pre-grasp opening: the larger of the width and the extent, with the gripper's
-    margin, within its stroke."""
-    return np.minimum(g.max_opening, np.maximum(width, extent) + g.width_margin)
+    margin and ``extra``, within its stroke."""
+    return np.minimum(g.max_opening, np.maximum(width, extent) + g.width_margin + extra)
