@@ -13,7 +13,14 @@ from egrasp_drake.estimation.grasp import GraspEstimator
 from egrasp_drake.estimation.grasp_types import Grasp
 from egrasp_drake.estimation.params import GraspEstimatorParams
 from egrasp_drake.systems.drake_values import from_point_cloud, to_matrix
+from egrasp_drake.systems.perception import NearOcclusion
 from egrasp_drake.systems.validation import LOOK_DISTANCE
+
+#: A target with this share of its outline on too-near pixels is looked at again
+#: (:class:`LookAtPlanner`).
+CUT_SHARE = 0.1
+#: How far off the image centre (rad) the second look places a target the fingers cut.
+CUT_OFFSET = float(np.radians(12.0))
 
 
 class GraspOutcome:
@@ -151,25 +158,50 @@ class LookAtPlanner(LeafSystem):
     Only when it is closer: a camera already within ``distance[1]`` of the
     centroid gets None (measured on the paper's grid: a second look from
     0.45-0.6 m helped first views from 0.55 m and beyond, and lost grasps
-    seen first from 0.33-0.44 m).
+    seen first from 0.33-0.44 m) -- unless the gripper's own fingers hide
+    part of the target (``target_occlusion``: at least ``cut_share`` of its
+    outline on pixels too near for depth, the single view's centre then off
+    by as much as the hidden part).  Such a target is looked at again from
+    ``distance``, placed ``cut_offset`` (rad) off the image centre away from
+    the too-near pixels.
 
     Input ports:
-        target_cloud (PointCloud, W), arm.position_measured (n: the IK seed).
+        target_cloud (PointCloud, W), arm.position_measured (n: the IK seed),
+        target_occlusion (:class:`~egrasp_drake.systems.perception.NearOcclusion`,
+        optional).
     Output ports:
         look_positions (n-vector as an ndarray, or None: no cloud, close
         enough already, or no such pose is reachable), computed once per
         input change.
     """
 
-    def __init__(self, validator, distance: tuple[float, float] = LOOK_DISTANCE):
+    def __init__(
+        self,
+        validator,
+        distance: tuple[float, float] = LOOK_DISTANCE,
+        cut_share: float = CUT_SHARE,
+        cut_offset: float = CUT_OFFSET,
+    ):
         super().__init__()
+        if not 0.0 < cut_share <= 1.0:
+            raise ValueError(f"LookAtPlanner: cut_share {cut_share!r} is not in (0, 1]")
+        if not 0.0 <= cut_offset < np.radians(25.0):
+            raise ValueError(
+                f"LookAtPlanner: cut_offset {cut_offset!r} rad is not in [0, 25 deg) "
+                "(the target would leave the D455's view)"
+            )
         self.validator = validator
         self.distance = (float(distance[0]), float(distance[1]))
+        self.cut_share = float(cut_share)
+        self.cut_offset = float(cut_offset)
         n = len(validator.arm_q_index)
         self._target = self.DeclareAbstractInputPort(
             "target_cloud", AbstractValue.Make(PointCloud(0))
         )
         self._q = self.DeclareVectorInputPort("arm.position_measured", n)
+        self._occlusion = self.DeclareAbstractInputPort(
+            "target_occlusion", AbstractValue.Make(NearOcclusion())
+        )
         self._cache = self.DeclareCacheEntry(
             "look_positions",
             ValueProducer(allocate=AbstractValue.Make(object()).Clone, calc=self._plan),
@@ -190,6 +222,15 @@ class LookAtPlanner(LeafSystem):
         q = np.array(self._q.Eval(context))
         centroid = target.mean(axis=0)
         X_WC = self.validator.camera_pose(q)
+        occlusion = (
+            self._occlusion.Eval(context) if self._occlusion.HasValue(context) else NearOcclusion()
+        )
+        if X_WC is not None and occlusion.share >= self.cut_share:
+            offset = (self.cut_offset * occlusion.away[0], self.cut_offset * occlusion.away[1])
+            value.set_value(
+                self.validator.look_at(centroid, self.distance, q_seed=q, offset=offset)
+            )
+            return
         if X_WC is None or np.linalg.norm(centroid - X_WC.translation()) <= self.distance[1]:
             value.set_value(None)
             return

@@ -99,13 +99,72 @@ class TargetExtractionParams:
         return RegionGrowingSegmenter.from_params(self.extraction_params(), seed=self.seed)
 
 
+@dataclass(frozen=True)
+class NearOcclusion:
+    """How far the target is hidden by something too near the camera for depth
+    (in a wrist camera's view: the gripper's own fingers).
+
+    ``share``: of the target mask's outline pixels, the share within
+    ``NEAR_RING`` pixels of the robot's own pixels (too near for depth, or
+    labelled as the robot); a target cut by a finger has a long edge along
+    them.  ``away``: the unit image direction (u right, v down) from those
+    pixels' centroid to the target's (zeros when there are none)."""
+
+    share: float = 0.0
+    away: tuple[float, float] = (0.0, 0.0)
+
+
+#: Pixels between a target outline pixel and a too-near pixel for the outline to count as cut.
+NEAR_RING = 3
+
+
+def _shifted_any(mask: np.ndarray, r: int) -> np.ndarray:
+    """``mask`` dilated by a (2r+1)-pixel square (separable: rows, then columns)."""
+    out = mask.copy()
+    for k in range(1, r + 1):
+        out[k:] |= mask[:-k]
+        out[:-k] |= mask[k:]
+    rows = out.copy()
+    for k in range(1, r + 1):
+        out[:, k:] |= rows[:, :-k]
+        out[:, :-k] |= rows[:, k:]
+    return out
+
+
+def near_occlusion(own: np.ndarray, target: np.ndarray) -> NearOcclusion:
+    """:class:`NearOcclusion` of the ``target`` mask (H x W bool) by the
+    ``own`` mask (H x W bool: the robot's own body in the view, e.g. the
+    pixels too near for depth, which Drake and RealSense report as 0)."""
+    near = np.asarray(own, dtype=bool)
+    target = np.asarray(target, dtype=bool)
+    if near.shape != target.shape:
+        raise ValueError(f"occluder mask {near.shape} and target mask {target.shape} differ")
+    if not target.any() or not near.any():
+        return NearOcclusion()
+    inner = target.copy()  # pixels whose 4 neighbours are all target
+    inner[1:] &= target[:-1]
+    inner[:-1] &= target[1:]
+    inner[:, 1:] &= target[:, :-1]
+    inner[:, :-1] &= target[:, 1:]
+    outline = target & ~inner
+    cut = outline & _shifted_any(near, NEAR_RING)
+    vs, us = np.nonzero(target)
+    vn, un = np.nonzero(near)
+    d = np.array([us.mean() - un.mean(), vs.mean() - vn.mean()])
+    n = float(np.linalg.norm(d))
+    away = (float(d[0] / n), float(d[1] / n)) if n > 0 else (0.0, 0.0)
+    return NearOcclusion(float(cut.sum()) / max(1, int(outline.sum())), away)
+
+
 @dataclass
 class ExtractedClouds:
-    """What one extraction produced (numpy, W); ``error`` is "" on success."""
+    """What one extraction produced (numpy, W); ``error`` is "" on success;
+    ``occlusion`` how far the target is hidden by things too near the camera."""
 
     target: np.ndarray
     environment: np.ndarray
     error: str = ""
+    occlusion: NearOcclusion = NearOcclusion()
 
 
 @dataclass(frozen=True)
@@ -161,7 +220,9 @@ class TargetExtractionSystem(LeafSystem):
         a trial's noise, set on its context (a built diagram is reused unchanged).
     Output ports:
         target_cloud (PointCloud), environment_cloud (PointCloud), status (str:
-        "" or why the target could not be extracted; the clouds are then empty).
+        "" or why the target could not be extracted; the clouds are then empty),
+        target_occlusion (:class:`NearOcclusion`: the target's outline on
+        pixels too near for depth, e.g. behind the gripper's fingers).
     """
 
     def __init__(self, params: TargetExtractionParams):
@@ -220,6 +281,12 @@ class TargetExtractionSystem(LeafSystem):
         self.DeclareAbstractOutputPort(
             "status", lambda: AbstractValue.Make(""), self._calc_status, {self._cache.ticket()}
         )
+        self.DeclareAbstractOutputPort(
+            "target_occlusion",
+            lambda: AbstractValue.Make(NearOcclusion()),
+            self._calc_occlusion,
+            {self._cache.ticket()},
+        )
 
     # -- computation --------------------------------------------------------------
     def params_prompt(self, labels: np.ndarray | None) -> TargetPrompt:
@@ -265,6 +332,7 @@ class TargetExtractionSystem(LeafSystem):
                 f"depth image is {depth.shape[1]}x{depth.shape[0]}; the camera is "
                 f"{p.intrinsics.width}x{p.intrinsics.height}"
             )
+        rendered = depth  # before the stereo noise: its zeros are the too-near pixels
         if p.stereo_noise is not None:
             depth = p.stereo_noise.apply(depth, p.intrinsics.fx, seed=rng)
         valid = np.isfinite(depth) & (depth > 0)
@@ -293,6 +361,7 @@ class TargetExtractionSystem(LeafSystem):
             )
             target_W = transform_points(T_WC, target_C)
             env_W = transform_points(T_WC, env_C)
+            occlusion = near_occlusion(self._own_view(rendered, prompt), in_mask)
             if target_W.shape[0] < p.min_cluster_points:
                 return ExtractedClouds(
                     np.zeros((0, 3)),
@@ -328,11 +397,19 @@ class TargetExtractionSystem(LeafSystem):
                 claimed=seg.claimed,
             )
             target_W, env_W = clouds.target, clouds.environment
+            occlusion = near_occlusion(self._own_view(rendered, prompt), seg.mask)
         if noise.sigma > 0 and target_W.shape[0]:
             target_W = add_gaussian_noise(target_W, noise.sigma, seed=rng)
         if p.environment_voxel > 0 and env_W.shape[0]:
             env_W = voxel_downsample(env_W, p.environment_voxel)
-        return ExtractedClouds(target_W, env_W)
+        return ExtractedClouds(target_W, env_W, occlusion=occlusion)
+
+    @staticmethod
+    def _own_view(depth: np.ndarray, prompt: TargetPrompt) -> np.ndarray:
+        """The pixels of the robot's own body: too near for depth (0), or the
+        prompt's ignored pixels (the robot's labels in simulation)."""
+        own = depth == 0
+        return own | prompt.ignore if prompt.ignore is not None else own
 
     def set_noise(self, context, noise: PointNoise) -> None:
         """Sets a trial's noise draw in this system's ``context`` (its own, or
@@ -374,6 +451,9 @@ class TargetExtractionSystem(LeafSystem):
 
     def _calc_status(self, context, output):
         output.set_value(self._extracted(context).error)
+
+    def _calc_occlusion(self, context, output):
+        output.set_value(self._extracted(context).occlusion)
 
 
 class LabelPrompt(LeafSystem):

@@ -477,6 +477,9 @@ def make_pick_diagram(
             looker.GetInputPort("arm.position_measured"),
         )
         builder.Connect(
+            extraction.GetOutputPort("target_occlusion"), looker.GetInputPort("target_occlusion")
+        )
+        builder.Connect(
             looker.GetOutputPort("look_positions"), controller.GetInputPort("look_positions")
         )
     builder.Connect(

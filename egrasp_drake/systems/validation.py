@@ -397,11 +397,15 @@ class GraspValidator:
         distance: tuple[float, float] = LOOK_DISTANCE,
         q_seed: np.ndarray | None = None,
         clearance: float = 0.15,
+        offset: tuple[float, float] = (0.0, 0.0),
     ) -> np.ndarray | None:
         """Arm joint positions that point the wrist camera's optical axis at the
         point ``p_WT`` from ``distance`` (m) away, with the camera and the
         fingertips at least ``clearance`` above it, close to ``q_seed``; None
-        when there is none (or no wrist camera).  Used to observe a region."""
+        when there is none (or no wrist camera).  Used to observe a region.
+
+        ``offset`` (rad, image right and down): where ``p_WT`` is to appear
+        off the image centre, e.g. clear of the fingers' part of the view."""
         if self.camera is None:
             return None
         plant = self.plant
@@ -410,8 +414,9 @@ class GraspValidator:
         q = ik.q()
         C = plant.GetFrameByName(models.D455.depth_frame, self.camera)
         p = np.asarray(p_WT, dtype=float)
+        gaze_C = np.array([np.tan(offset[0]), np.tan(offset[1]), 1.0])
         ik.AddGazeTargetConstraint(
-            C, np.zeros(3), np.array([0.0, 0.0, 1.0]), plant.world_frame(), p, np.radians(3.0)
+            C, np.zeros(3), gaze_C / np.linalg.norm(gaze_C), plant.world_frame(), p, np.radians(3.0)
         )
         ik.AddPointToPointDistanceConstraint(
             C, np.zeros(3), plant.world_frame(), p, distance[0], distance[1]

@@ -21,6 +21,7 @@ from egrasp_drake.systems.drake_values import (
 )
 from egrasp_drake.systems.grasp_systems import EllipsoidGraspSystem, GraspOutcome
 from egrasp_drake.systems.perception import (
+    NEAR_RING,
     LabelPrompt,
     PointNoise,
     TargetExtractionParams,
@@ -231,3 +232,26 @@ def test_diagram_from_images_to_grasp():
     assert np.degrees(np.arccos(-g.approach[2])) < 25
     assert abs(g.closing[2]) < 0.4
     assert np.linalg.norm(g.position[:2] - [0.8, 0.0]) < 0.02
+
+
+def test_target_occlusion_reports_a_target_cut_by_a_finger_too_near_for_depth():
+    depth, labels, top = box_on_table_images()
+    system = TargetExtractionSystem(TargetExtractionParams(K, target_label=BOX_LABEL))
+    clear = system.GetOutputPort("target_occlusion").Eval(extraction_context(system, depth, labels))
+    assert clear.share == 0.0
+    rows = np.nonzero(top.any(axis=1))[0]
+    cut = depth.copy()
+    cut[rows[len(rows) // 2] :, :] = 0.0  # a finger over the lower half of the view
+    occ = system.GetOutputPort("target_occlusion").Eval(extraction_context(system, cut, labels))
+    # the outline of the visible half: its bottom row (next to the finger) and the sides up to
+    # NEAR_RING pixels from the finger, i.e. NEAR_RING - 1 rows above the bottom one
+    half = top.copy()
+    half[rows[len(rows) // 2] :, :] = False
+    h, w = np.ptp(np.nonzero(half)[0]) + 1, np.ptp(np.nonzero(half)[1]) + 1
+    outline = 2 * w + 2 * (h - 2)
+    assert occ.share == pytest.approx((w + 2 * (NEAR_RING - 1)) / outline)
+    assert occ.away[1] < -0.9  # the target lies above the finger in the image
+    target = from_point_cloud(
+        system.GetOutputPort("target_cloud").Eval(extraction_context(system, cut, labels))
+    )
+    assert 0 < target.shape[0] < top.sum()  # the hidden half is missing from the cloud

@@ -7,7 +7,8 @@ import pytest
 from pydrake.perception import PointCloud
 
 from egrasp_drake.systems.drake_values import to_point_cloud
-from egrasp_drake.systems.grasp_systems import GraspOutcome, LookAtPlanner
+from egrasp_drake.systems.grasp_systems import CUT_OFFSET, GraspOutcome, LookAtPlanner
+from egrasp_drake.systems.perception import NearOcclusion, near_occlusion
 from egrasp_drake.systems.pick import PickController, PickParams
 from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.validation import LOOK_DISTANCE, GraspValidator
@@ -21,12 +22,14 @@ def planner():
     return LookAtPlanner(GraspValidator("ur10_class", "robotiq_2f85", wrist_camera=wrist))
 
 
-def look(planner, points, q=HOME):
+def look(planner, points, q=HOME, occlusion=None):
     ctx = planner.CreateDefaultContext()
     planner.GetInputPort("target_cloud").FixValue(
         ctx, to_point_cloud(points) if len(points) else PointCloud(0)
     )
     planner.GetInputPort("arm.position_measured").FixValue(ctx, q)
+    if occlusion is not None:
+        planner.GetInputPort("target_occlusion").FixValue(ctx, occlusion)
     return planner.GetOutputPort("look_positions").Eval(ctx)
 
 
@@ -85,3 +88,43 @@ def test_controller_looks_again_then_plans_from_the_second_view(scene_and_grasp)
     assert s2.stage == "approach" and s2.looks == 1
     s3 = Runner(c, make(c, GraspOutcome(grasp), validation)).to(p.settle_time + p.period)
     assert s3.stage == "approach" and s3.looks == 1
+
+
+def test_near_occlusion_measures_the_outline_along_the_robots_pixels():
+    h, w = 120, 160
+    own = np.zeros((h, w), bool)
+    own[80:, 80:] = True  # a finger in the lower right quarter
+    target = np.zeros((h, w), bool)
+    target[40:80, 60:100] = True  # a square sitting on the finger's top edge: 1 side of 4 cut
+    occ = near_occlusion(own, target)
+    # outline: 4 x 40 - 4 corners = 156 pixels; within 3 px of the finger: the bottom row and
+    # the last 3 rows of the two sides where they overlap the finger's columns
+    assert 0.1 < occ.share < 0.3
+    u, v = occ.away
+    assert u < 0 and v < 0 and abs(np.hypot(u, v) - 1) < 1e-9  # up and left of the finger
+    apart = np.zeros((h, w), bool)
+    apart[5:30, 5:30] = True
+    assert near_occlusion(own, apart).share == 0.0
+    assert near_occlusion(np.zeros((h, w), bool), target) == NearOcclusion()
+    with pytest.raises(ValueError, match=r"\(120, 160\).*\(10, 10\)"):
+        near_occlusion(own, np.zeros((10, 10), bool))
+
+
+def test_a_close_target_cut_by_the_fingers_is_looked_at_again_away_from_them(planner):
+    v = planner.validator
+    X_WC = v.camera_pose(HOME)
+    in_view = X_WC.translation() + 0.9 * LOOK_DISTANCE[1] * X_WC.rotation().matrix()[:, 2]
+    pts = blob(in_view, seed=1)
+    assert look(planner, pts, occlusion=NearOcclusion(0.05, (0.0, -1.0))) is None  # a little
+    q = look(planner, pts, occlusion=NearOcclusion(0.4, (0.0, -1.0)))  # fingers below it
+    assert q is not None
+    X = v.camera_pose(q)
+    d_C = X.rotation().inverse().multiply(pts.mean(axis=0) - X.translation())
+    up = np.degrees(np.arctan2(d_C[1], d_C[2]))  # image down is +y
+    assert abs(up - np.degrees(-CUT_OFFSET)) < 3.5  # above the image centre, by the offset
+    assert abs(np.degrees(np.arctan2(d_C[0], d_C[2]))) < 3.5
+    assert LOOK_DISTANCE[0] - 1e-3 <= np.linalg.norm(d_C) <= LOOK_DISTANCE[1] + 1e-3
+    with pytest.raises(ValueError, match="cut_share 0"):
+        LookAtPlanner(v, cut_share=0)
+    with pytest.raises(ValueError, match="cut_offset 1.0"):
+        LookAtPlanner(v, cut_offset=1.0)
