@@ -11,7 +11,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from egrasp_drake import GraspEstimationError  # noqa: E402
-from egrasp_drake.estimation.gripper import AG95, ROBOTIQ_2F85  # noqa: E402
+from egrasp_drake.estimation.gripper import AG95, ROBOTIQ_2F85, ROBOTIQ_2F140  # noqa: E402
 from egrasp_drake.methods.pointnet import (  # noqa: E402
     CheckpointError,
     GraspDataset,
@@ -89,9 +89,10 @@ def test_missing_corrupt_and_foreign_checkpoints_are_clear_errors(tmp_path):
 
 def test_a_gripper_without_shipped_weights_is_told_what_exists():
     with pytest.raises(
-        CheckpointError, match="no shipped PointNet weights for gripper 'ag95'.*robotiq_2f85"
+        CheckpointError,
+        match="no shipped PointNet weights for gripper 'robotiq_2f140'.*ag95, robotiq_2f85",
     ):
-        make_method("pointnet", AG95)
+        make_method("pointnet", ROBOTIQ_2F140)
 
 
 def test_checkpoint_for_another_gripper_is_refused(tmp_path, tiny_model):
@@ -203,15 +204,23 @@ def test_shipped_weights_rank_held_out_simulated_picks_better_than_chance():
     assert abs(prov["metrics"]["held_out"]["auc"] - m["auc"]) < 1e-6
 
 
-@shipped
-def test_shipped_weights_are_small_and_described():
-    path = default_checkpoint("robotiq_2f85")
+@pytest.mark.parametrize("gripper", [ROBOTIQ_2F85, AG95], ids=lambda g: g.name)
+def test_shipped_weights_are_small_and_described(gripper):
+    path = default_checkpoint(gripper.name)
+    if not path.exists():
+        pytest.skip(f"no shipped weights for {gripper.name}")
     assert path.stat().st_size < 5e6
     prov = json.loads(path.with_suffix(".json").read_text())
+    assert prov["gripper"] == gripper.name
     assert prov["dataset"]["labels"].startswith("one full simulated pick")
     assert prov["dataset"]["successes"] > 0 and prov["dataset"]["failures"] > 0
-    g = make_method("pointnet", ROBOTIQ_2F85).estimate(*_can())
+    # at training, its held-out rows were ranked well above chance
+    held = prov["metrics"]["held_out"]
+    assert held["n"] >= 50 and held["auc"] > 0.6, held
+    g = make_method("pointnet", gripper).estimate(*_can())
     assert g.mode == "pointnet"
+    # the grasp fits the gripper it was trained for
+    assert 0 < g.width <= gripper.max_opening + 1e-9
 
 
 def _can():
