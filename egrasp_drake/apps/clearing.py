@@ -56,7 +56,17 @@ from egrasp_drake.apps.pick import (
 )
 from egrasp_drake.systems.scenario import Scenario, sample_placements, support_surface_pose
 
-__all__ = ["Attempt", "ClearingResult", "run_clearing", "PARK_DEPTH", "OFF_TABLE_DROP"]
+__all__ = [
+    "Attempt",
+    "ClearingResult",
+    "run_clearing",
+    "park_pose",
+    "pick_on_table",
+    "make_attempt",
+    "moved_objects",
+    "PARK_DEPTH",
+    "OFF_TABLE_DROP",
+]
 
 #: Removed objects are parked this far below the table top (m), 0.5 m apart.
 PARK_DEPTH = 5.0
@@ -129,9 +139,64 @@ class ClearingResult:
         }
 
 
-def _park_pose(scenario: Scenario, i: int) -> RigidTransform:
+def park_pose(scenario: Scenario, i: int) -> RigidTransform:
+    """Where the ``i``-th object of ``scenario`` is parked once removed: ``PARK_DEPTH`` below
+    the table top, 0.5 m from the others, out of every view."""
     top = support_surface_pose(scenario).translation()[2]
     return RigidTransform([-2.0 - 0.5 * i, 0.0, top - PARK_DEPTH])
+
+
+def pick_on_table(
+    pick, scenario, noise, seed, options, poses, target, parked, *, aim=None, observe=False
+):
+    """One attempt on the table as ``poses`` (name -> pose, every object) leave it: the pick
+    of ``target`` with noise ``noise`` and ``seed``; returns (its result, with details, and
+    the poses after it, the ``parked`` objects kept where they were)."""
+    r = simulate_pick(
+        pick,
+        scenario,
+        TrialSetup(noise, seed),
+        options,
+        poses=poses,
+        target=target,
+        aim=aim,
+        details=True,
+        observe=observe,
+    )
+    after = {n: object_pose(pick, r.details.context, n) for n in poses}
+    for n in parked:  # (they fell on through the attempt: back to rest)
+        after[n] = poses[n]
+    return r, after
+
+
+def moved_objects(names, before: dict, after: dict, skip=()) -> list[str]:
+    """The objects of ``names`` (not in ``skip``) that moved more than 1 cm."""
+    return [
+        n
+        for n in names
+        if n not in skip and np.linalg.norm(after[n].translation() - before[n].translation()) > 0.01
+    ]
+
+
+def make_attempt(number, target, model, attempt, r, seed, c1, w1, displaced, fell_off) -> Attempt:
+    """The :class:`Attempt` of the pick result ``r`` started at CPU time ``c1``, wall ``w1``."""
+    return Attempt(
+        number=number,
+        target=target,
+        model=model,
+        attempt=attempt,
+        outcome=r.outcome,
+        failure_stage="" if r.success else r.outcome,
+        reason=r.reason,
+        lifted_height=r.lifted_height,
+        distance=r.distance,
+        noise_seed=seed,
+        t_cpu=time.process_time() - c1,
+        t_wall=time.perf_counter() - w1,
+        timings={k: float(v) for k, v in r.timings.items()},
+        displaced=displaced,
+        fell_off=fell_off,
+    )
 
 
 def run_clearing(
@@ -195,7 +260,7 @@ def run_clearing(
 
     def park(name):
         parked.add(name)
-        poses[name] = _park_pose(scenario, names.index(name))
+        poses[name] = park_pose(scenario, names.index(name))
 
     while True:
         left = [n for n in names if n not in parked and tries[n] < attempts]
@@ -213,54 +278,31 @@ def run_clearing(
         number = len(done) + 1
         seed = derive_seed(setup.seed, "attempt", number)
         w1, c1 = time.perf_counter(), time.process_time()
-        r = simulate_pick(
+        before = poses
+        r, poses = pick_on_table(
             pick,
             scenario,
-            TrialSetup(setup.noise, seed),
+            setup.noise,
+            seed,
             o,
-            poses=poses,
-            target=target,
+            poses,
+            target,
+            parked,
             aim=[*poses[target].translation()[:2], top],
-            details=True,
             observe=on_attempt is not None,
         )
-        d = r.details
-        before = poses
-        poses = {n: object_pose(pick, d.context, n) for n in names}
-        for n in parked:  # (they fell on through the attempt: back to rest)
-            poses[n] = before[n]
         if r.success:
             cleared.append(target)
             park(target)
-        displaced = [
-            n
-            for n in names
-            if n != target
-            and n not in parked
-            and np.linalg.norm(poses[n].translation() - before[n].translation()) > 0.01
-        ]
+        displaced = moved_objects(names, before, poses, skip={target, *parked})
         fell_now = [
             n for n in names if n not in parked and poses[n].translation()[2] < top - OFF_TABLE_DROP
         ]
         for n in fell_now:
             fell.append(n)
             park(n)
-        a = Attempt(
-            number=number,
-            target=target,
-            model=models[target],
-            attempt=tries[target],
-            outcome=r.outcome,
-            failure_stage="" if r.success else r.outcome,
-            reason=r.reason,
-            lifted_height=r.lifted_height,
-            distance=r.distance,
-            noise_seed=seed,
-            t_cpu=time.process_time() - c1,
-            t_wall=time.perf_counter() - w1,
-            timings={k: float(v) for k, v in r.timings.items()},
-            displaced=displaced,
-            fell_off=fell_now,
+        a = make_attempt(
+            number, target, models[target], tries[target], r, seed, c1, w1, displaced, fell_now
         )
         done.append(a)
         if on_attempt is not None:

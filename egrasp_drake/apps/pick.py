@@ -26,6 +26,7 @@ from egrasp_drake.apps.success import HOLD_TIME, LIFT_HEIGHT, LIFT_PEAK_ACCELERA
 from egrasp_drake.estimation.camera import CameraIntrinsics
 from egrasp_drake.methods.registry import make_method
 from egrasp_drake.systems import models
+from egrasp_drake.systems.depth_noise import DEPTH_NOISE_MODELS, make_depth_noise
 from egrasp_drake.systems.perception import LabelPrompt, PointNoise
 from egrasp_drake.systems.pick import PickDiagram, PickParams, PickStatus, make_pick_diagram
 from egrasp_drake.systems.scenario import Scenario, load_scenario, sample_placements
@@ -47,6 +48,7 @@ __all__ = [
     "cached_pick",
     "default_pick_params",
     "drop_renderers",
+    "robot_contacts",
     "make_simulated_pick",
     "object_pose",
     "run_pick",
@@ -116,6 +118,13 @@ class PickOptions:
             move it at that speed.  The contact phases (descent, closing, lift,
             hold until settled) are simulated at the scenario's step as in the
             reference.
+        depth_noise: a depth-image noise model applied by the target extraction
+            before anything else (``systems.depth_noise.DEPTH_NOISE_MODELS``:
+            ``""`` none, ``"dexnet"`` the VGN / GIGA protocol's), seeded by the
+            trial's ``TrialSetup.seed``.
+        pregrasp_check: with the hand at the pregrasp (at the end of the approach),
+            a contact of the robot with anything else fails the trial at stage
+            ``pregrasp_contact`` (the VGN protocol's rule) and the rest is not run.
     """
 
     method: str = "adaptive"
@@ -126,6 +135,8 @@ class PickOptions:
     look_at: bool = False
     free_space: str = "simulated"
     physics: str = "reference"
+    depth_noise: str = ""
+    pregrasp_check: bool = False
 
     def __post_init__(self):
         if self.free_space not in FREE_SPACE:
@@ -134,6 +145,10 @@ class PickOptions:
             )
         if self.physics not in PHYSICS:
             raise ValueError(f"physics must be one of {', '.join(PHYSICS)}, got {self.physics!r}")
+        if self.depth_noise not in DEPTH_NOISE_MODELS:
+            raise ValueError(
+                f"depth_noise must be one of {DEPTH_NOISE_MODELS}, got {self.depth_noise!r}"
+            )
 
     def resolved(self) -> PickOptions:
         """These options with the defaults of ``pick_params`` and ``validator_params`` filled in."""
@@ -225,6 +240,7 @@ def make_simulated_pick(
         camera=o.camera,
         pick_params=o.pick_params,
         validator_params=o.validator_params,
+        depth_noise=make_depth_noise(o.depth_noise),
     )
     if not scenario.objects:
         raise ValueError(f"{scenario.source}: no objects to pick")
@@ -450,6 +466,30 @@ def skip_free_space(
     simulator.Initialize(InitializeParams(suppress_initialization_events=True))
 
 
+def robot_contacts(pick: SimulatedPick, context) -> list[str]:
+    """The bodies not of the arm or the gripper that the robot touches now in the root
+    ``context`` (point or hydroelastic contact, from the plant's contact results)."""
+    plant = pick.plant
+    pc = plant.GetMyContextFromRoot(context)
+    s = pick.scenario
+    robot = {plant.GetModelInstanceByName(n) for n in (s.arm.name, s.gripper.name)}
+    results = plant.get_contact_results_output_port().Eval(pc)
+    points = (results.point_pair_contact_info(k) for k in range(results.num_point_pair_contacts()))
+    pairs = [(i.bodyA_index(), i.bodyB_index()) for i in points]
+    inspector = pick.station.GetSubsystemByName("scene_graph").model_inspector()
+    for k in range(results.num_hydroelastic_contacts()):
+        info = results.hydroelastic_contact_info(k)
+        ids = (info.contact_surface().id_M(), info.contact_surface().id_N())
+        pairs.append(tuple(plant.GetBodyFromFrameId(inspector.GetFrameId(g)).index() for g in ids))
+    out = set()
+    for a, b in pairs:
+        ia, ib = plant.get_body(a).model_instance(), plant.get_body(b).model_instance()
+        if (ia in robot) != (ib in robot):
+            mine, other = (plant.get_body(a), plant.get_body(b))[:: 1 if ia in robot else -1]
+            out.add(f"{plant.GetModelInstanceName(other.model_instance())} ({mine.name()})")
+    return sorted(out)
+
+
 def drop_renderers(pick: SimulatedPick, context) -> None:
     """Removes the cameras' render engines from a trial's root ``context`` (not from the
     diagram: the next trial's context has them): nothing can render in it afterwards, and the
@@ -620,6 +660,7 @@ def cached_pick(
             o.camera,
             repr(o.pick_params),
             repr(o.validator_params),
+            o.depth_noise,
         )
     pick = cache.get(key) if key is not None else None
     if pick is None:
@@ -734,6 +775,12 @@ def simulate_pick(
         status = status_port.Eval(context)
     if kinematic and status.stage == "approach":
         skip_free_space(pick, simulator, status.times["descend"], settle=fast)
+    touching = []
+    if o.pregrasp_check and not status.finished and "descend" in status.times:
+        if context.get_time() < status.times["descend"]:
+            simulator.AdvanceTo(status.times["descend"])
+        status = status_port.Eval(context)
+        touching = robot_contacts(pick, context)
     observation = None
     if (details if observe is None else observe) or (meshcat is not None and record):
         observation = _observed(pick, context, status, meshcat)
@@ -742,7 +789,7 @@ def simulate_pick(
     lifted_at_top = None
     settled_at = None
     z0 = X_WO0.translation()[2]
-    if not status.finished:
+    if not status.finished and not touching:
         t_top = status.times.get("hold", np.inf)
         if fast and np.isfinite(t_top):  # (the controller's timings are planned)
             simulator.AdvanceTo(status.times["lift"])
@@ -765,7 +812,12 @@ def simulate_pick(
     lifted = float(X_WO.translation()[2] - X_WO0.translation()[2])
     base = scenario.arm.base_pose.GetDeterministicValue().translation()
     distance = float(np.hypot(*(X_WO0.translation()[:2] - base[:2])))
-    if status.stage == "failed":
+    if touching:
+        outcome, reason = (
+            "pregrasp_contact",
+            "at the pregrasp the robot touches " + ", ".join(touching),
+        )
+    elif status.stage == "failed":
         outcome, reason = status.failed_stage, status.reason
     elif lifted >= o.success_height and _between_fingers(pick, context, X_WO, model):
         outcome, reason = "success", ""

@@ -378,6 +378,7 @@ def make_pick_diagram(
     intrinsics: CameraIntrinsics | None = None,
     validator_params: GraspValidatorParams | None = None,
     pick_params: PickParams | None = None,
+    depth_noise=None,
 ) -> PickDiagram:
     """A built ``station`` (simulated, :func:`~egrasp_drake.systems.station.make_sim_station`,
     or hardware, :func:`~egrasp_drake.systems.hardware.make_hardware_station`, of
@@ -399,6 +400,8 @@ def make_pick_diagram(
 
     ``camera`` (default the scenario's first) is the one perceived with;
     ``intrinsics`` (default :func:`station_camera_intrinsics`) its pinhole model.
+    ``depth_noise``: a depth-image noise model the extraction applies first
+    (``TargetExtractionParams.stereo_noise``; seeded by each trial's noise draw).
     """
     if not scenario.cameras:
         raise ValueError(f"{scenario.source}: a pick needs a camera")
@@ -408,7 +411,10 @@ def make_pick_diagram(
     K = intrinsics or station_camera_intrinsics(station, scenario, cam.name)
     # the target and the noise are per trial: the target_prompt input, the noise parameter
     extraction = builder.AddNamedSystem(
-        "target_extraction", TargetExtractionSystem(TargetExtractionParams(K, prompt_input=True))
+        "target_extraction",
+        TargetExtractionSystem(
+            TargetExtractionParams(K, prompt_input=True, stereo_noise=depth_noise)
+        ),
     )
     gripper_spec = scenario.gripper.gripper_spec
     estimator = builder.AddNamedSystem("grasp_estimator", GraspEstimationSystem(method))

@@ -62,6 +62,8 @@ __all__ = [
     "ObjectConfig",
     "RandomPlacement",
     "Scenario",
+    "footprint",
+    "footprints_overlap",
     "ScenarioError",
     "SupportConfig",
     "default_camera_config",
@@ -612,7 +614,7 @@ def support_surface_pose(scenario: Scenario, name: str = "") -> RigidTransform:
     return _X(s.pose) @ _surface_in_model(s.model)
 
 
-def _footprint(obj: models.ObjectModel, xy, yaw: float) -> np.ndarray:
+def footprint(obj: models.ObjectModel, xy, yaw: float) -> np.ndarray:
     """Corners (4, 2) of the object's bounding-box footprint at ``xy``, ``yaw``."""
     c, s_ = math.cos(yaw), math.sin(yaw)
     hx, hy = 0.5 * obj.size[0], 0.5 * obj.size[1]
@@ -620,7 +622,7 @@ def _footprint(obj: models.ObjectModel, xy, yaw: float) -> np.ndarray:
     return np.asarray(xy) + local @ np.array([[c, s_], [-s_, c]])
 
 
-def _overlap(a: np.ndarray, b: np.ndarray, gap: float) -> bool:
+def footprints_overlap(a: np.ndarray, b: np.ndarray, gap: float) -> bool:
     """Whether two convex footprints come within ``gap`` (separating axes)."""
     for poly in (a, b):
         for i in range(len(poly)):
@@ -662,7 +664,7 @@ def _place_random(scenario, rng, p_WB, base_yaw, poses, placed, max_tries):
                 RotationMatrix.MakeZRotation(yaw), [p_S[0], p_S[1], o.spec.rest_height]
             )
             R_WO = X_WO.rotation().matrix()
-            foot = _footprint(o.spec, xy, math.atan2(R_WO[1, 0], R_WO[0, 0]))
+            foot = footprint(o.spec, xy, math.atan2(R_WO[1, 0], R_WO[0, 0]))
             # corners in the support's model frame (horizontal projection) inside its area
             corners_M = (
                 X_WM.inverse().rotation().matrix()[:2, :2] @ (foot - X_WM.translation()[:2]).T
@@ -671,7 +673,7 @@ def _place_random(scenario, rng, p_WB, base_yaw, poses, placed, max_tries):
                 np.abs(corners_M[:, 1]) > hy - p.clearance
             ):
                 continue
-            if any(_overlap(foot, q, p.clearance) for q in placed):
+            if any(footprints_overlap(foot, q, p.clearance) for q in placed):
                 continue
             poses[o.name] = X_WO
             placed.append(foot)
@@ -707,7 +709,7 @@ def sample_placements(
                 X = support_surface_pose(scenario, o.pose.base_frame) @ X
             poses[o.name] = X
             R = X.rotation().matrix()
-            placed.append(_footprint(o.spec, X.translation()[:2], math.atan2(R[1, 0], R[0, 0])))
+            placed.append(footprint(o.spec, X.translation()[:2], math.atan2(R[1, 0], R[0, 0])))
     fixed_poses, fixed_feet = dict(poses), list(placed)
     failure = None
     for _ in range(rounds):  # a crowded scene may need a fresh start

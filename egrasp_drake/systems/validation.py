@@ -62,7 +62,10 @@ class GraspValidatorParams:
 
     Attributes:
         pregrasp_distance: pregrasp pose, this far back along -z_G.
-        lift_height: lift pose, this far up along +z_W from the grasp.
+        lift_height: lift pose, this far up along +z_W from the grasp (``retreat``
+            ``"vertical"``), or this far from it by the VGN rule (``"vgn"``: up along
+            +z_W when the approach z_G is more than 60 degrees from straight down,
+            else back along -z_G).
         position_tolerance: |p_WG - p_WG*| bound at the grasp (m).
         orientation_tolerance: angle bound between R_WG and R_WG* (rad).
         min_distance: robot-environment clearance required in IK and along the path.
@@ -82,6 +85,7 @@ class GraspValidatorParams:
 
     pregrasp_distance: float = 0.10
     lift_height: float = 0.20
+    retreat: str = "vertical"
     position_tolerance: float = 0.002
     orientation_tolerance: float = np.radians(2.0)
     min_distance: float = 0.005
@@ -93,6 +97,23 @@ class GraspValidatorParams:
     max_candidates: int = 10
     snopt_major_iterations: int = 150
     hand_clearance: float = 0.0
+
+
+#: ``GraspValidatorParams.retreat`` values.
+RETREATS = ("vertical", "vgn")
+
+
+def retreat_pose(X_WG: RigidTransform, distance: float, rule: str = "vertical") -> RigidTransform:
+    """Where the grasp frame ends after the lift/retreat of ``distance`` (m): up along +z_W
+    (``"vertical"``), or by the VGN rule (``"vgn"``, ethz-asl/vgn ``clutter_removal``'s
+    ``execute_grasp``): vertically when the approach direction z_G is more than 60 degrees
+    from straight down (-z_W), else back along the approach (-z_G)."""
+    if rule not in RETREATS:
+        raise ValueError(f"retreat must be one of {', '.join(RETREATS)}, got {rule!r}")
+    z_G = X_WG.rotation().col(2)
+    if rule == "vertical" or float(np.dot(z_G, [0.0, 0.0, -1.0])) < np.cos(np.radians(60.0)):
+        return RigidTransform([0.0, 0.0, distance]) @ X_WG
+    return X_WG @ RigidTransform([0.0, 0.0, -distance])
 
 
 @dataclass
@@ -472,7 +493,7 @@ class GraspValidator:
             why = "no IK solution for the grasp pose (unreachable or joint limits)"
             for X_WG in (cand.X_WG, cand.X_WG @ flip):
                 X_pre = X_WG @ RigidTransform([0.0, 0.0, -p.pregrasp_distance])
-                X_lift = RigidTransform([0.0, 0.0, p.lift_height]) @ X_WG
+                X_lift = retreat_pose(X_WG, p.lift_height, p.retreat)
                 q = {}
                 for name, X, seed, tol in (
                     ("grasp", X_WG, q_seed, p.position_tolerance),

@@ -217,7 +217,7 @@ def test_incline_placement_rests_on_the_inclined_surface():
 
 
 def test_clutter_objects_do_not_overlap_and_stay_inside_the_bin():
-    from egrasp_drake.systems.scenario import _footprint, _overlap
+    from egrasp_drake.systems.scenario import footprint, footprints_overlap
 
     s = load_scenario(SIM / "clutter.yaml")
     assert len(s.objects) >= 4
@@ -227,7 +227,7 @@ def test_clutter_objects_do_not_overlap_and_stay_inside_the_bin():
         for o in s.objects:
             X = poses[o.name]
             R = X.rotation().matrix()
-            foot = _footprint(o.spec, X.translation()[:2], math.atan2(R[1, 0], R[0, 0]))
+            foot = footprint(o.spec, X.translation()[:2], math.atan2(R[1, 0], R[0, 0]))
             assert np.all(np.abs(foot - [0.9, 0.0]) <= [0.19, 0.14])
             assert X.translation()[2] == pytest.approx(
                 0.01 + o.spec.rest_height
@@ -235,7 +235,7 @@ def test_clutter_objects_do_not_overlap_and_stay_inside_the_bin():
             feet.append(foot)
         for i in range(len(feet)):
             for j in range(i):
-                assert not _overlap(feet[i], feet[j], 0.0)
+                assert not footprints_overlap(feet[i], feet[j], 0.0)
 
 
 def test_impossible_placement_is_a_clear_error():

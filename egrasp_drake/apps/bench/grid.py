@@ -43,6 +43,15 @@ cells are the experiments (the arm base's side of the table) x distance bin
 Every experiment of one index clears the same arrangement (its placement
 seed leaves the experiment out).
 
+A *clutter-removal* grid (the VGN / GIGA protocol, ``vgn_packed.yaml``,
+``vgn_pile.yaml``) has a ``vgn`` section instead of ``objects``: one trial is a
+round (:mod:`egrasp_drake.apps.vgn_clutter`, :class:`VgnSettings`), and its
+one cell is the hand (``arm``: the gripper on the arm)::
+
+    vgn:
+      mode: packed                    # or pile
+      objects_per_round: 5
+
 A *cell* is one (object, distance bin, noise level), named
 ``"<object>/<bin>/<noise mm>mm"`` (``can/d2/10mm``).  Trial ``index`` of a cell
 has seeds derived from the grid seed, the cell and the index only -- never
@@ -81,6 +90,7 @@ from egrasp_drake.yaml_io import (
 __all__ = [
     "ClearingExperiment",
     "ClearingSettings",
+    "VgnSettings",
     "DistanceBin",
     "Grid",
     "GridError",
@@ -127,6 +137,37 @@ class ClearingSettings:
     experiments: list[ClearingExperiment]
     targets: int = 0  # the scenario's first ``targets`` objects; 0: all
     attempts: int = 3  # per target
+
+
+#: ``VgnSettings.mode`` values and ``VgnSettings.hand`` values.
+VGN_MODES = ("packed", "pile")
+VGN_HANDS = ("arm",)
+
+
+@dataclass
+class VgnSettings:
+    """A clutter-removal grid's ``vgn`` section (:mod:`egrasp_drake.apps.vgn_clutter`):
+    the scene's generation (``mode``; lengths in m, in the workspace cube whose corner is
+    ``workspace_origin`` in W), the round's end after ``max_failures`` consecutive failed
+    attempts, the planner's visibility threshold, the execution's pregrasp distance (the
+    retreat is the grid's ``lift_height``) and the depth noise model."""
+
+    mode: str
+    hand: str = "arm"
+    objects_per_round: int = 5
+    workspace_origin: list[float] = field(default_factory=lambda: [0.45, -0.15, 0.0])
+    workspace_size: float = 0.30
+    packed_xy: list[float] = field(default_factory=lambda: [0.08, 0.22])
+    packed_tries: int = 12
+    pile_xy: list[float] = field(default_factory=lambda: [0.10, 0.20])
+    drop_height: float = 0.20
+    drop_time: float = 1.0
+    settle_time: float = 1.0
+    box_height: float = 0.15
+    max_failures: int = 2
+    min_visible_pixels: int = 20
+    pregrasp_distance: float = 0.05
+    depth_noise: str = "dexnet"
 
 
 @dataclass(frozen=True)
@@ -192,6 +233,7 @@ class GridSettings:
     free_space: str = "simulated"
     physics: str = "reference"
     clearing: ClearingSettings | None = None
+    vgn: VgnSettings | None = None
 
 
 @dataclass(kw_only=True)
@@ -225,7 +267,11 @@ class Grid(GridSettings):
             index,
             # (a clearing grid's experiments share their arrangements)
             placement_seed=derive_seed(
-                self.seed, "placement", "clearing" if self.clearing else obj, bin.name, index
+                self.seed,
+                "placement",
+                "clearing" if self.clearing else "vgn" if self.vgn else obj,
+                bin.name,
+                index,
             ),
             noise_seed=derive_seed(self.seed, "noise", cell_name(obj, bin.name, noise), index),
         )
@@ -281,6 +327,8 @@ class Grid(GridSettings):
             d.pop("physics")
         if d["clearing"] is None:  # (nor does a grid that clears no table)
             d.pop("clearing")
+        if d["vgn"] is None:  # (likewise)
+            d.pop("vgn")
         d["scenario_text"] = _scenario_text(self.scenario)
         return d
 
@@ -382,6 +430,10 @@ def grid_from_text(
             fail("clearing.attempts", f"must be >= 1, got {c.attempts}")
         if c.targets < 0:
             fail("clearing.targets", f"must be >= 0 (0: every object), got {c.targets}")
+    if f.vgn is not None:
+        if f.objects or f.clearing is not None:
+            fail("objects", "a clutter-removal grid's cell is its vgn.hand: leave objects out")
+        objects = [_check_vgn(f.vgn, fail)]
     for key, items in (("objects", objects), ("methods", f.methods)):
         if not items:
             fail(key, "must not be empty")
@@ -393,7 +445,7 @@ def grid_from_text(
     if check_names:
         from egrasp_drake.systems import models
 
-        for i, o in enumerate(f.objects if f.clearing is None else ()):
+        for i, o in enumerate(f.objects if f.clearing is None and f.vgn is None else ()):
             if o not in models.OBJECTS:
                 fail(
                     f"objects[{i}]",
@@ -444,6 +496,39 @@ def grid_from_text(
         name=name, scenario=_resolve_scenario(f.scenario, base_dir, src), objects=objects
     )
     return Grid(**settings, noise=noise, source=src)
+
+
+def _check_vgn(v: VgnSettings, fail) -> str:
+    """Checks a ``vgn`` section's values (``fail(key, message)`` raises); returns its cell."""
+    from egrasp_drake.systems.depth_noise import DEPTH_NOISE_MODELS
+
+    if v.mode not in VGN_MODES:
+        fail("vgn.mode", f"must be one of {', '.join(VGN_MODES)}, got {brief(v.mode)}")
+    if v.hand not in VGN_HANDS:
+        fail("vgn.hand", f"must be one of {', '.join(VGN_HANDS)}, got {brief(v.hand)}")
+    for k in ("objects_per_round", "packed_tries", "max_failures", "min_visible_pixels"):
+        if getattr(v, k) < 1:
+            fail(f"vgn.{k}", f"must be >= 1, got {getattr(v, k)}")
+    if len(v.workspace_origin) != 3 or not all(abs(x) < 100 for x in v.workspace_origin):
+        fail(
+            "vgn.workspace_origin", f"must be 3 coordinates within 100 m, got {v.workspace_origin}"
+        )
+    if not 0.05 <= v.workspace_size <= 2.0:
+        fail("vgn.workspace_size", f"must be in [0.05, 2] m, got {v.workspace_size}")
+    for k in ("packed_xy", "pile_xy"):
+        r = getattr(v, k)
+        if len(r) != 2 or not 0 <= r[0] < r[1] <= v.workspace_size:
+            fail(
+                f"vgn.{k}",
+                f"must be [lo, hi] with 0 <= lo < hi <= workspace_size {v.workspace_size} m, "
+                f"got {r}",
+            )
+    for k in ("drop_height", "drop_time", "settle_time", "box_height", "pregrasp_distance"):
+        if not getattr(v, k) > 0:
+            fail(f"vgn.{k}", f"must be > 0, got {getattr(v, k)}")
+    if v.depth_noise not in DEPTH_NOISE_MODELS:
+        fail("vgn.depth_noise", f"must be one of {DEPTH_NOISE_MODELS}, got {brief(v.depth_noise)}")
+    return v.hand
 
 
 def _resolve_scenario(text: str, base_dir: Path | None, src: str) -> str:

@@ -34,7 +34,7 @@ def replay_arguments(db, trial_id: str) -> tuple[dict, dict]:
     """(keyword arguments of :func:`~egrasp_drake.apps.demo.run_demo` that re-run the
     trial exactly, its stored row)."""
     trial, settings, row = stored_trial(db, trial_id)
-    if settings.clearing:
+    if settings.clearing or settings.vgn:
         raise DatabaseError(
             f"trial {trial_id!r} in {db} is a whole clearing run (grid {row['grid']!r}), which "
             "egrasp demo does not replay; re-run it with pictures of every attempt: "

@@ -82,6 +82,7 @@ class TrialSettings:
     )
     physics: str = "reference"  # run_pick's physics (rows stored before this field: "reference")
     clearing: dict | None = None  # a clearing grid's (grid.ClearingSettings as a dict)
+    vgn: dict | None = None  # a clutter-removal grid's (grid.VgnSettings as a dict)
 
     @classmethod
     def from_grid(cls, grid: Grid, version: str | None = None) -> TrialSettings:
@@ -97,6 +98,7 @@ class TrialSettings:
             grid.free_space,
             grid.physics,
             None if grid.clearing is None else dataclasses.asdict(grid.clearing),
+            None if grid.vgn is None else dataclasses.asdict(grid.vgn),
         )
 
 
@@ -131,6 +133,8 @@ def trial_scenario(settings: TrialSettings, trial: Trial):
     base = _SCENARIOS.get(settings.scenario)
     if base is None:
         base = _SCENARIOS[settings.scenario] = load_scenario(settings.scenario)
+    if settings.vgn:  # (the objects are the round's pool, placed by apps.vgn_clutter)
+        return base
     sc = scenario_with_object(base, None if settings.clearing else trial.object)
     objs = []
     for i, o in enumerate(sc.objects):
@@ -169,6 +173,13 @@ def trial_pick(trial: Trial, settings: TrialSettings):
     from egrasp_drake.apps.pick import PickOptions, TrialSetup
 
     pp, vp = pick_params(settings)
+    vgn = {}
+    if settings.vgn:  # (one observation, the protocol's pregrasp, retreat and depth noise)
+        pp = dataclasses.replace(pp, second_look=False)
+        vp = dataclasses.replace(
+            vp, pregrasp_distance=settings.vgn["pregrasp_distance"], retreat="vgn"
+        )
+        vgn = dict(depth_noise=settings.vgn["depth_noise"], pregrasp_check=True)
     return TrialSetup(trial.noise, trial.noise_seed, trial.placement_seed), PickOptions(
         method=trial.method,
         pick_params=pp,
@@ -177,6 +188,7 @@ def trial_pick(trial: Trial, settings: TrialSettings):
         look_at=settings.observe == "look_at",
         free_space=settings.free_space,
         physics=settings.physics,
+        **vgn,
     )
 
 
@@ -215,22 +227,62 @@ def run_clearing_trial(trial: Trial, settings: TrialSettings, reuse: bool = True
     )
 
 
-def _clearing_row(r) -> dict:
-    """A clearing run's columns of its row: every target cleared is the trial's success."""
+def run_vgn_trial(trial: Trial, settings: TrialSettings, reuse: bool = True, on_attempt=None):
+    """A clutter-removal grid's trial: one round of
+    :func:`~egrasp_drake.apps.vgn_clutter.run_round` placed by the trial's placement seed
+    (``on_attempt``: run_round's, for pictures)."""
+    from egrasp_drake.apps.bench.grid import VgnSettings
+    from egrasp_drake.apps.vgn_clutter import run_round
+
+    setup, options = trial_pick(trial, settings)
+    return run_round(
+        trial_scenario(settings, trial),
+        VgnSettings(**settings.vgn),
+        setup,
+        options,
+        cache=_DIAGRAMS if reuse else None,
+        on_attempt=on_attempt,
+    )
+
+
+def _attempt_times(attempts) -> dict:
+    """The attempts' summed timings as a row's time columns (``t_total`` not included)."""
     sums = collections.Counter()
-    for a in r.attempts:
+    for a in attempts:
         for k, v in a.timings.items():
             sums[k] += v
     return dict(
-        outcome="success" if r.success else "incomplete",
-        success=int(r.success),
-        failure_stage="" if r.success else "incomplete",
-        reason=f"cleared {r.successes} of {len(r.targets)} targets in {len(r.attempts)} attempts",
         t_perception=sums.get("perception"),
         t_estimation=sums.get("estimation"),
         t_validation=sums.get("validation"),
         t_simulation=sums.get("simulation"),
         t_build=sums.get("build"),
+    )
+
+
+def _vgn_row(r) -> dict:
+    """A round's columns of its row: every placed object cleared is the trial's success."""
+    ok = r.successes == len(r.placed)
+    return dict(
+        outcome="success" if ok else "incomplete",
+        success=int(ok),
+        failure_stage="" if ok else "incomplete",
+        reason=f"cleared {r.successes} of {len(r.placed)} objects in {len(r.attempts)} attempts; "
+        f"ended: {r.end}",
+        **_attempt_times(r.attempts),
+        t_total=r.t_wall,
+        result_json=json.dumps(r.to_dict()),
+    )
+
+
+def _clearing_row(r) -> dict:
+    """A clearing run's columns of its row: every target cleared is the trial's success."""
+    return dict(
+        outcome="success" if r.success else "incomplete",
+        success=int(r.success),
+        failure_stage="" if r.success else "incomplete",
+        reason=f"cleared {r.successes} of {len(r.targets)} targets in {len(r.attempts)} attempts",
+        **_attempt_times(r.attempts),
         t_total=r.t_wall,
         result_json=json.dumps(r.to_dict()),
     )
@@ -258,6 +310,8 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
     try:
         if settings.clearing:
             r = run_clearing_trial(trial, settings, reuse)
+        elif settings.vgn:
+            r = run_vgn_trial(trial, settings, reuse)
         else:
             scenario = trial_scenario(settings, trial)
             setup, options = trial_pick(trial, settings)
@@ -277,8 +331,9 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
             result_json=json.dumps({"traceback": tb}),
         )
         return row
-    if settings.clearing:
-        row.update(**_clearing_row(r), t_cpu=time.process_time() - c0, finished_at=time.time())
+    if settings.clearing or settings.vgn:
+        part = _clearing_row(r) if settings.clearing else _vgn_row(r)
+        row.update(**part, t_cpu=time.process_time() - c0, finished_at=time.time())
         return row
     t = r.timings
     row.update(
@@ -394,7 +449,15 @@ def preflight(grid: Grid, methods: list[str]) -> None:
     gripper = sc.gripper.gripper_spec
     for m in methods:
         make_method(m, gripper)
-    if not sc.objects or sc.objects[0].placement is None:
+    if grid.vgn is not None:  # (the pool's poses are placed by apps.vgn_clutter)
+        if not sc.objects:
+            raise GridError(f"{grid.source}: key 'scenario': {sc.source}: no objects to place")
+        if not sc.cameras or sc.cameras[0].mode != "fixed":
+            raise GridError(
+                f"{grid.source}: key 'scenario': {sc.source}: the protocol observes with a "
+                "fixed camera, listed first"
+            )
+    elif not sc.objects or sc.objects[0].placement is None:
         raise GridError(
             f"{grid.source}: key 'scenario': {sc.source}: the first object (the target) needs a "
             "random 'placement'"
