@@ -25,6 +25,18 @@ def egrasp(*args, timeout=300, **kw) -> subprocess.CompletedProcess:
     )
 
 
+def bench_short_grid(tmp_path_factory, name: str, text: str):
+    """Writes the grid ``text`` as ``name``.yaml in a fresh folder and runs it through
+    ``egrasp bench`` with one worker; returns (the grid file, the database)."""
+    d = tmp_path_factory.mktemp(name)
+    grid = d / f"{name}.yaml"
+    grid.write_text(text)
+    db = d / f"{name}.sqlite"
+    r = egrasp("bench", "--grid", grid, "--workers", 1, "--db", db, "--quiet")
+    assert r.returncode == 0, r.stderr + r.stdout
+    return grid, db
+
+
 def db_rows(path) -> list[dict]:
     import sqlite3
 

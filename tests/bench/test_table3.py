@@ -12,7 +12,7 @@ import json
 import numpy as np
 import pytest
 
-from tests.bench.conftest import ROOT, db_rows, egrasp
+from tests.bench.conftest import ROOT, bench_short_grid, db_rows, egrasp
 
 SHORT = f"""
 name: table3_short
@@ -34,13 +34,7 @@ clearing:
 
 @pytest.fixture(scope="module")
 def short_db(tmp_path_factory):
-    d = tmp_path_factory.mktemp("table3")
-    grid = d / "table3_short.yaml"
-    grid.write_text(SHORT)
-    db = d / "t3.sqlite"
-    r = egrasp("bench", "--grid", grid, "--workers", 1, "--db", db, "--quiet")
-    assert r.returncode == 0, r.stderr + r.stdout
-    return grid, db
+    return bench_short_grid(tmp_path_factory, "table3_short", SHORT)
 
 
 def test_a_clearing_run_is_one_trial_whose_attempts_are_judged_on_the_plant(short_db):

@@ -29,6 +29,8 @@ __all__ = [
     "PAPER_TABLE2",
     "PAPER_TABLE3",
     "clearing_table",
+    "PAPER_VGN",
+    "vgn_table",
 ]
 
 OUTCOMES = (
@@ -75,6 +77,19 @@ PAPER_TABLE3 = {
     "GPD": ((51, 50.0), (47, 60.0)),
     "PointNetGPD": ((45, 80.0), (41, 75.0)),
 }
+#: The published clutter-removal numbers (the VGN / GIGA protocol; their own object sets and a
+#: free-floating hand): mode -> {method: (GSR %, DR % or None)}.  VGN (Breyer et al. 2020) and
+#: GIGA (Jiang et al. 2021) from GIGA's Table 1; EdgeGraspNet (Huang et al. 2023) about 92 % GSR
+#: on both; GPD as reported beside VGN.
+PAPER_VGN = {
+    "packed": {"VGN": (74.5, 79.2), "GIGA": (87.9, 86.0), "EdgeGraspNet": (92.0, None)}
+    | {"GPD": (35.4, None)},
+    "pile": {"VGN": (60.7, 44.0), "GIGA": (69.8, 51.1), "EdgeGraspNet": (92.0, None)}
+    | {"GPD": (17.7, None)},
+}
+#: How a clutter-removal round can end (apps.vgn_clutter).
+VGN_ENDS = ("cleared", "failures", "no_grasp", "empty_cloud")
+
 #: Our methods beside the paper's rows they stand for.
 PAPER_COUNTERPART = {"adaptive": "paper's method", "paper": "paper's method"}
 PAPER_COUNTERPART.update(antipodal="GPD", pointnet="PointNetGPD")
@@ -226,13 +241,16 @@ def write_report(db, out, grid: str | None = None) -> list[Path]:
         "Trials with outcome `error` count as failures.",
         "",
     ]
-    csv_rows, fail_rows, clearing_rows, attempt_rows = [], [], [], []
+    csv_rows, fail_rows, clearing_rows, attempt_rows, vgn_rows = [], [], [], [], []
     for g in grids:
         g_rows, objects, bins, noises, methods = orders[g]
         spec = specs[g]
         md += [f"## Grid `{g}`", ""]
         if spec.get("clearing"):
             md += _clearing_section(g, g_rows, objects, methods, spec, clearing_rows, attempt_rows)
+            continue
+        if spec.get("vgn"):
+            md += _vgn_section(g, g_rows, methods, spec, vgn_rows)
             continue
         if spec:
             md += [
@@ -324,7 +342,11 @@ def write_report(db, out, grid: str | None = None) -> list[Path]:
         p = out / "attempts.csv"
         _write_csv(p, attempt_rows, list(attempt_rows[0]))
         files.append(p)
-    picked = [g for g in grids if not specs[g].get("clearing")]
+    if vgn_rows:
+        p = out / "vgn.csv"
+        _write_csv(p, vgn_rows, list(vgn_rows[0]))
+        files.append(p)
+    picked = [g for g in grids if not specs[g].get("clearing") and not specs[g].get("vgn")]
     if picked:
         g_rows = [r for r in rows if r["grid"] in picked]
         files += plot_tgsr(out / "tgsr_by_object.png", picked, orders, table)
@@ -376,6 +398,164 @@ def clearing_table(g_rows: list[dict]) -> dict:
             c["cpu"].append(r["t_cpu"])
             c["wall"].append(r["t_total"])
     return t
+
+
+def vgn_table(g_rows: list[dict]) -> dict:
+    """A clutter-removal grid's counts per method: {method: {rounds, errors, placed, attempts,
+    successes, stages (Counter of the attempts' outcomes), ends (Counter), left (objects that
+    left the workspace), skips (the planner's no-grasp targets), tries (placement), cpu (s a
+    round)}} from the rounds' stored ``result_json``."""
+    import json
+
+    t: dict = {}
+    for r in g_rows:
+        c = t.setdefault(
+            r["method"],
+            dict(
+                rounds=0,
+                errors=0,
+                placed=0,
+                attempts=0,
+                successes=0,
+                stages=collections.Counter(),
+                ends=collections.Counter(),
+                left=0,
+                skips=0,
+                tries=0,
+                cpu=[],
+            ),
+        )
+        c["rounds"] += 1
+        if r["outcome"] == "error":
+            c["errors"] += 1
+            continue
+        res = json.loads(r["result_json"] or "{}")
+        c["placed"] += res["n_placed"]
+        c["attempts"] += res["n_attempts"]
+        c["successes"] += res["n_cleared"]
+        c["stages"].update(a["outcome"] for a in res["attempts"])
+        c["ends"][res["end"]] += 1
+        c["left"] += len(res["left_workspace"])
+        c["skips"] += res["planner_skips"]
+        c["tries"] += res["tries"]
+        c["cpu"].append(r["t_cpu"])
+    return t
+
+
+def _rate(k: int, n: int) -> str:
+    """``k/n = p % [lo-hi]`` (Wilson 95 %), or ``-`` for n = 0."""
+    if not n:
+        return "-"
+    lo, hi = wilson(k, n)
+    return f"{k}/{n} = {100 * k / n:.1f} % [{100 * lo:.1f}-{100 * hi:.1f}]"
+
+
+def _vgn_section(g, g_rows, methods, spec, vgn_rows):
+    """The VGN / GIGA clutter-removal layout (GSR and DR per method, beside the published
+    numbers), the attempts' stages, how the rounds ended, the cost of a round."""
+    import numpy as np
+
+    t = vgn_table(g_rows)
+    v = spec["vgn"]
+    mode = v["mode"]
+    md = [
+        f"Scenario `{Path(spec.get('scenario', '?')).name}`: clutter removal by the VGN / GIGA "
+        f"protocol, **{mode}** scenes of up to {v['objects_per_round']} objects in a "
+        f"{100 * v['workspace_size']:.0f} cm workspace, the hand: `{v['hand']}` "
+        + (
+            "(the gripper on the arm, not the papers' free-floating hand)"
+            if v["hand"] == "arm"
+            else ""
+        )
+        + f"; a round ends after {v['max_failures']} consecutive failures, when the planner "
+        "returns no grasp or the view is empty.  GSR = successes / attempts, DR = successes / "
+        "objects placed, pooled over the rounds (Wilson 95 % intervals); one seed, so no "
+        "spread over seeds (the papers: 5 seeds of 100 rounds, the mean).",
+        "",
+        "| Method | rounds | objects placed | attempts | GSR | DR |",
+        "|---|---|---|---|---|---|",
+    ]
+    for m in methods:
+        x = t.get(m)
+        if not x:
+            continue
+        n_ok = max(1, x["rounds"] - x["errors"])
+        md.append(
+            f"| ours: `{m}` | {x['rounds']} | {x['placed']} ({x['placed'] / n_ok:.1f} a round) "
+            f"| {x['attempts']} | {_rate(x['successes'], x['attempts'])} "
+            f"| {_rate(x['successes'], x['placed'])} |"
+        )
+        lo, hi = wilson(x["successes"], x["attempts"]) if x["attempts"] else (0.0, 0.0)
+        dlo, dhi = wilson(x["successes"], x["placed"]) if x["placed"] else (0.0, 0.0)
+        vgn_rows.append(
+            {
+                "grid": g,
+                "mode": mode,
+                "hand": v["hand"],
+                "method": m,
+                "rounds": x["rounds"],
+                "errors": x["errors"],
+                "placed": x["placed"],
+                "attempts": x["attempts"],
+                "successes": x["successes"],
+                "gsr_pct": round(100 * x["successes"] / x["attempts"], 2) if x["attempts"] else "",
+                "gsr_lo_pct": round(100 * lo, 2),
+                "gsr_hi_pct": round(100 * hi, 2),
+                "dr_pct": round(100 * x["successes"] / x["placed"], 2) if x["placed"] else "",
+                "dr_lo_pct": round(100 * dlo, 2),
+                "dr_hi_pct": round(100 * dhi, 2),
+                **{f"attempts_{k}": n for k, n in sorted(x["stages"].items())},
+                **{f"end_{k}": x["ends"][k] for k in VGN_ENDS},
+                "cpu_s_per_round": round(float(np.mean(x["cpu"])), 1) if x["cpu"] else "",
+            }
+        )
+    for k, (gsr, dr) in PAPER_VGN[mode].items():
+        md.append(
+            f"| published: {k} | 100 x 5 seeds | (5 a round) | - | {gsr:.1f} % | "
+            + (f"{dr:.1f} % |" if dr is not None else "- |")
+        )
+    md += [
+        "",
+        "The published rows are the papers' own simulations (PyBullet, their object sets, a "
+        "free-floating hand): not strictly comparable with ours (our objects, our arm and "
+        "gripper, Drake).",
+        "",
+        "### Attempts per stage and how the rounds ended",
+        "",
+    ]
+    stages = sorted({s for x in t.values() for s in x["stages"]})
+    header = ["Method"] + stages + ["attempts"] + [f"end: {e}" for e in VGN_ENDS]
+    header += ["left workspace", "planner skips", "placement tries"]
+    body = [
+        [m]
+        + [t[m]["stages"][s] for s in stages]
+        + [t[m]["attempts"]]
+        + [t[m]["ends"][e] for e in VGN_ENDS]
+        + [t[m]["left"], t[m]["skips"], t[m]["tries"]]
+        for m in methods
+        if m in t
+    ]
+    md += _md_table(header, body) + [""]
+    md += [
+        "(`pregrasp_contact`: the robot touched something at the pregrasp; `execution`: the "
+        "fingers closed on nothing or the object did not come up; `slip`: lost after the "
+        "retreat.  `planner skips`: targets the method or the validator found no grasp for, "
+        "before the one executed; `left workspace`: objects pushed out, not cleared.)",
+        "",
+        "CPU a round (s, the worker's): "
+        + ", ".join(
+            f"`{m}` {np.mean(t[m]['cpu']):.0f} over {len(t[m]['cpu'])} rounds"
+            for m in methods
+            if m in t and t[m]["cpu"]
+        ),
+        "",
+    ]
+    errors = [r for r in g_rows if r["outcome"] == "error"]
+    if errors:
+        md += [f"{len(errors)} round(s) ended in `error`; first ones:", ""]
+        md += [f"- `{r['method']}/{r['cell']}/{r['idx']}`: {r['reason']}" for r in errors[:5]]
+        md += [""]
+    return md
 
 
 def _clearing_section(g, g_rows, experiments, methods, spec, clearing_rows, attempt_rows):
