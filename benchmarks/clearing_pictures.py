@@ -1,7 +1,8 @@
 """Re-run one stored clearing run (a trial of a clearing grid such as
-``paper_table3``) with pictures of its attempts: for each attempt (or with
-``--failures`` each failed one), ``NN_TARGET_OUTCOME/camera.png`` (the wrist
-camera's view at the observation) and ``grasp.png`` (that view with the
+``paper_table3``, or a round of a clutter-removal grid such as ``vgn_pile``)
+with pictures of its attempts: for each attempt (or with ``--failures`` each
+failed one), ``NN_TARGET_OUTCOME/camera.png`` (the camera's view at the
+observation) and ``grasp.png`` (that view with the
 target points, the grasp's fingertips, closing line and approach drawn:
 ``egrasp demo``'s pictures), and ``attempts.json``; it says whether each
 attempt ended as stored (the run is deterministic: same seeds, same code).
@@ -27,12 +28,12 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
 
     from egrasp_drake.apps.bench.replay import stored_trial
-    from egrasp_drake.apps.bench.runner import limit_threads, run_clearing_trial
+    from egrasp_drake.apps.bench.runner import limit_threads, run_clearing_trial, run_vgn_trial
     from egrasp_drake.apps.demo import write_images
 
     limit_threads()
     trial, settings, row = stored_trial(a.db, a.trial)
-    if not settings.clearing:
+    if not settings.clearing and not settings.vgn:
         print(f"{a.trial} is not a clearing run; use egrasp demo --replay", file=sys.stderr)
         return 2
     stored = json.loads(row["result_json"] or "{}").get("attempts", [])
@@ -53,12 +54,14 @@ def main(argv=None) -> int:
         d.mkdir(exist_ok=True)
         write_images(d, result)
 
-    r = run_clearing_trial(trial, settings, reuse=False, on_attempt=on_attempt)
+    run = run_vgn_trial if settings.vgn else run_clearing_trial
+    r = run(trial, settings, reuse=False, on_attempt=on_attempt)
     (out / "attempts.json").write_text(
         json.dumps([dataclasses.asdict(x) for x in r.attempts], indent=1)
     )
     print(
-        f"cleared {r.successes}/{len(r.targets)} in {len(r.attempts)} attempts "
+        f"cleared {r.successes}/{len(getattr(r, 'targets', None) or r.placed)} in "
+        f"{len(r.attempts)} attempts "
         f"(stored: {row['reason']}); {r.t_cpu:.0f} s CPU; pictures in {out}"
     )
     return 0
