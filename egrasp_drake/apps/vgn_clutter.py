@@ -269,7 +269,6 @@ class _DropScene:
         from pydrake.geometry import AddContactMaterial, Box, GeometrySet, ProximityProperties
         from pydrake.multibody.parsing import Parser
         from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction
-        from pydrake.systems.analysis import Simulator
         from pydrake.systems.framework import DiagramBuilder
 
         builder = DiagramBuilder()
@@ -318,7 +317,6 @@ class _DropScene:
         self.wall_ids = walls
         self.walls = GeometrySet(walls)
         self.top = top
-        self.Simulator = Simulator
 
     def remove_box(self, context) -> None:
         from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
@@ -371,9 +369,11 @@ def drop_pile(scenario: Scenario, ws: VgnSettings, drops: dict) -> dict:
     """Simulates the pile (module docstring): the objects of ``drops`` (name -> drop pose,
     in order) dropped one by one into the box, the box removed, the pile settled; returns
     their poses at the end (name -> RigidTransform)."""
+    from pydrake.systems.analysis import Simulator
+
     scene = drop_scene(scenario, ws)
     plant = scene.plant
-    sim = scene.Simulator(scene.diagram)
+    sim = Simulator(scene.diagram)
     context = sim.get_mutable_context()
     pc = plant.GetMyMutableContextFromRoot(context)
     for i, n in enumerate(scene.names):
