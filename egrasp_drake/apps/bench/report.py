@@ -87,6 +87,8 @@ PAPER_VGN = {
     "pile": {"VGN": (60.7, 44.0), "GIGA": (69.8, 51.1), "EdgeGraspNet": (92.0, None)}
     | {"GPD": (17.7, None)},
 }
+#: Where a clutter-removal attempt can end (the columns of vgn.csv).
+VGN_STAGES = ("success", "pregrasp_contact", "execution", "slip") + OUTCOMES[1:4] + ("error",)
 #: How a clutter-removal round can end (apps.vgn_clutter).
 VGN_ENDS = ("cleared", "failures", "no_grasp", "empty_cloud")
 
@@ -251,6 +253,7 @@ def write_report(db, out, grid: str | None = None) -> list[Path]:
             continue
         if spec.get("vgn"):
             md += _vgn_section(g, g_rows, methods, spec, vgn_rows)
+            _attempt_rows(g, g_rows, attempt_rows)
             continue
         if spec:
             md += [
@@ -339,6 +342,7 @@ def write_report(db, out, grid: str | None = None) -> list[Path]:
         p = out / "clearing.csv"
         _write_csv(p, clearing_rows, list(clearing_rows[0]))
         files.append(p)
+    if attempt_rows:
         p = out / "attempts.csv"
         _write_csv(p, attempt_rows, list(attempt_rows[0]))
         files.append(p)
@@ -504,7 +508,7 @@ def _vgn_section(g, g_rows, methods, spec, vgn_rows):
                 "dr_pct": round(100 * x["successes"] / x["placed"], 2) if x["placed"] else "",
                 "dr_lo_pct": round(100 * dlo, 2),
                 "dr_hi_pct": round(100 * dhi, 2),
-                **{f"attempts_{k}": n for k, n in sorted(x["stages"].items())},
+                **{f"attempts_{k}": x["stages"][k] for k in VGN_STAGES},
                 **{f"end_{k}": x["ends"][k] for k in VGN_ENDS},
                 "cpu_s_per_round": round(float(np.mean(x["cpu"])), 1) if x["cpu"] else "",
             }
@@ -523,7 +527,7 @@ def _vgn_section(g, g_rows, methods, spec, vgn_rows):
         "### Attempts per stage and how the rounds ended",
         "",
     ]
-    stages = sorted({s for x in t.values() for s in x["stages"]})
+    stages = [s for s in VGN_STAGES if any(x["stages"][s] for x in t.values())]
     header = ["Method"] + stages + ["attempts"] + [f"end: {e}" for e in VGN_ENDS]
     header += ["left workspace", "planner skips", "placement tries"]
     body = [
@@ -558,10 +562,38 @@ def _vgn_section(g, g_rows, methods, spec, vgn_rows):
     return md
 
 
+def _attempt_rows(g, g_rows, attempt_rows) -> None:
+    """Every stored attempt of a clearing or clutter-removal grid's runs, as rows of
+    ``attempts.csv`` (appended to ``attempt_rows``)."""
+    import json
+
+    for r in g_rows:
+        for a in json.loads(r["result_json"] or "{}").get("attempts", ()):
+            attempt_rows.append(
+                {
+                    "grid": g,
+                    "method": r["method"],
+                    "experiment": r["object"],
+                    "run": r["idx"],
+                    "number": a["number"],
+                    "target": a["target"],
+                    "model": a["model"],
+                    "attempt": a["attempt"],
+                    "outcome": a["outcome"],
+                    "failure_stage": a["failure_stage"],
+                    "distance_m": round(a["distance"], 3),
+                    "lifted_m": round(a["lifted_height"], 3),
+                    "displaced": " ".join(a["displaced"]),
+                    "fell_off": " ".join(a["fell_off"]),
+                    "cpu_s": round(a["t_cpu"], 2),
+                    "reason": a["reason"],
+                }
+            )
+
+
 def _clearing_section(g, g_rows, experiments, methods, spec, clearing_rows, attempt_rows):
     """The paper's Table 3 layout for a clearing grid, beside the paper's numbers; the attempts'
     stages and the cost of a run."""
-    import json
 
     import numpy as np
 
@@ -692,28 +724,7 @@ def _clearing_section(g, g_rows, experiments, methods, spec, clearing_rows, atte
         md += [f"{len(errors)} run(s) ended in `error`; first ones:", ""]
         md += [f"- `{r['method']}/{r['cell']}/{r['idx']}`: {r['reason']}" for r in errors[:5]]
         md += [""]
-    for r in g_rows:
-        for a in json.loads(r["result_json"] or "{}").get("attempts", ()):
-            attempt_rows.append(
-                {
-                    "grid": g,
-                    "method": r["method"],
-                    "experiment": r["object"],
-                    "run": r["idx"],
-                    "number": a["number"],
-                    "target": a["target"],
-                    "model": a["model"],
-                    "attempt": a["attempt"],
-                    "outcome": a["outcome"],
-                    "failure_stage": a["failure_stage"],
-                    "distance_m": round(a["distance"], 3),
-                    "lifted_m": round(a["lifted_height"], 3),
-                    "displaced": " ".join(a["displaced"]),
-                    "fell_off": " ".join(a["fell_off"]),
-                    "cpu_s": round(a["t_cpu"], 2),
-                    "reason": a["reason"],
-                }
-            )
+    _attempt_rows(g, g_rows, attempt_rows)
     return md
 
 
