@@ -90,6 +90,15 @@ SHORTENED[
 )
 #: README lines run only by `make test-slow`, and why
 SLOW = {
+    "egrasp bench --grid vgn_packed --methods adaptive --trials 50 --workers 1 --db vgn.sqlite": (
+        "50 rounds take minutes (tests/bench/test_vgn_clutter.py runs a short round through the "
+        "same command)"
+    ),
+    "egrasp bench --grid vgn_pile --methods adaptive --trials 50 --workers 1 --db vgn.sqlite": (
+        "likewise, and a pile round costs about 20 CPU s"
+    ),
+    "egrasp report vgn.sqlite --out report/vgn/": "it reports the database of the lines above "
+    "(tests/bench/test_vgn_clutter.py checks the report of a short round)",
     "egrasp bench --grid paper_table3 --methods adaptive,paper,antipodal,pointnet --workers 1 "
     "--db table3.sqlite": "even one clearing run of 20 targets takes minutes "
     "(tests/bench/test_table3.py runs a 3-target clearing grid through the same command)",
