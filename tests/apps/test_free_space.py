@@ -48,7 +48,10 @@ class _Steps:
 
 
 def test_a_kinematic_approach_skips_the_free_space_and_picks_alike():
-    _, kw = _trial("paper_table1", cell=9 * 4)  # can, 0.6-0.8 m, 5 mm
+    # can, 0.6-0.8 m, 5 mm; index 1: one view.  (Index 0's can is cut by the fingers in the
+    # first view and looked at again; the simulated move's tracking error changes that view a
+    # little, and with it the standing can's grasp, whose yaw no variance decides.)
+    _, kw = _trial("paper_table1", cell=9 * 4, index=1)
     cache: dict = {}
     ref_steps, kin_steps = _Steps(), _Steps()
     ref = run_pick(**kw, cache=cache, monitor=ref_steps)
