@@ -29,8 +29,9 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "egrasp_drake"
 
 #: third-party packages layer 1 may import (docs/design.md: numpy, scipy and open3d;
-#: PIL reads mask images, yaml the gripper-spec files)
-LAYER1_THIRD_PARTY = {"numpy", "scipy", "open3d", "PIL", "yaml"}
+#: PIL reads mask images, yaml the gripper-spec files; numba, optional, compiles the
+#: estimator's inner loops: estimation/kernels_numba.py)
+LAYER1_THIRD_PARTY = {"numpy", "scipy", "open3d", "PIL", "yaml", "numba"}
 #: (module, function) pairs of layer 1 allowed a lazy pydrake import: the conversion of
 #: a 4x4 array to a RigidTransform, which loads pydrake only when a caller asks for one
 LAYER1_PYDRAKE = {("egrasp_drake.estimation.frames", "to_rigid_transform")}

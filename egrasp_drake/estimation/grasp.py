@@ -26,6 +26,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from egrasp_drake.estimation import kernels
 from egrasp_drake.estimation.adaptive import AdaptivePlanner
 from egrasp_drake.estimation.ellipsoid import Ellipsoid, fit_ellipsoid
 from egrasp_drake.estimation.errors import GraspEstimationError
@@ -87,6 +88,9 @@ class GraspEstimator:
         if env.shape[0] == 0:
             return env
         c = centre
+        kern = kernels.compiled()
+        if kern is not None:
+            return kern.within_ball(env, c, reach * reach)
 
         def within(block):
             # |p - c|^2 = |p|^2 - 2 p.c + |c|^2 through BLAS
@@ -100,6 +104,11 @@ class GraspEstimator:
         r = self.params.neighbourhood_radius
         if near_W.shape[0] == 0 or r == 0:
             return near_W[:0]
+        kern = kernels.compiled()
+        if kern is not None:
+            return kern.within_ellipsoid(
+                near_W, ell.center, (ell.radii[0] + r) ** 2, ell.R / (ell.radii + r)
+            )
 
         def inside(block):
             rel = block - ell.center

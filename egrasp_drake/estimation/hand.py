@@ -38,7 +38,7 @@ as obstacles.  A thing lower than the clearance cannot touch a hand that stays
 the clearance above the plane.  The plane's own error (``uncertainty``, three
 standard errors of its fit) is added to the clearance above it.
 
-Layer 1: numpy only.
+Layer 1: numpy (its hot loops compiled by numba where installed: :mod:`.kernels`).
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from egrasp_drake.estimation import kernels
 from egrasp_drake.estimation.cloud import ransac_plane, refine_plane, support_noise, upper_median
 from egrasp_drake.estimation.errors import PointCloudError
 from egrasp_drake.estimation.gripper import GripperSpec
@@ -55,6 +56,8 @@ __all__ = ["HandModel", "Surroundings", "SupportFit", "fit_support", "segment_bo
 
 #: Without a support plane, more obstacle points than this are reduced to occupied voxels.
 MAX_EXACT_POINTS = 12000
+#: :meth:`HandModel.highest_free` steps down at most this many intervals (then no depth is free)
+_MAX_STEPS = 48
 
 
 def _plane_frame(n: np.ndarray) -> np.ndarray:
@@ -203,16 +206,21 @@ class Surroundings:
         ij = np.floor(points @ _plane_frame(self.normal) / cell).astype(np.int64)
         ij -= ij.min(axis=0)
         key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]
-        # each column's median and MAD from two sorts by (column, value), no loop over columns
-        order = np.lexsort((h, key))
-        key, h = key[order], h[order]
-        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-        counts = np.diff(np.r_[starts, key.size])
-        group = np.repeat(np.arange(starts.size), counts)
-        dev = np.abs(h - h[starts + counts // 2][group])
-        dev = dev[np.lexsort((dev, group))]
-        mad = 1.4826 * dev[starts + counts // 2]
-        spreads = mad[counts >= min_points]
+        kern = kernels.compiled()
+        if kern is not None:
+            spreads = kern.column_mads(key, h, min_points)
+        else:
+            # each column's median and MAD from two sorts by (column, value), no loop over
+            # columns
+            order = np.lexsort((h, key))
+            key, h = key[order], h[order]
+            starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+            counts = np.diff(np.r_[starts, key.size])
+            group = np.repeat(np.arange(starts.size), counts)
+            dev = np.abs(h - h[starts + counts // 2][group])
+            dev = dev[np.lexsort((dev, group))]
+            mad = 1.4826 * dev[starts + counts // 2]
+            spreads = mad[counts >= min_points]
         if spreads.size < 3:
             return 0.0
         return float(np.quantile(spreads, 0.1))
@@ -301,11 +309,15 @@ class Surroundings:
         j -= lo[1]
         width = int(j.max()) + 1
         key = i * width + j
-        order = np.argsort(key)
-        ks = key[order]
-        start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
-        top_h = np.maximum(np.maximum.reduceat(h[order], start), 0.0)
-        cells = ks[start]
+        kern = kernels.compiled()
+        if kern is not None:
+            cells, top_h = kern.cell_maxima(key, h)
+        else:
+            order = np.argsort(key)
+            ks = key[order]
+            start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+            cells, top_h = ks[start], np.maximum.reduceat(h[order], start)
+        top_h = np.maximum(top_h, 0.0)
         centres = (np.column_stack((cells // width, cells % width)) + lo + 0.5) * cell
         return centres @ uv_frame.T + np.outer(top_h - d, n), top_h
 
@@ -389,18 +401,21 @@ class HandModel:
             return -(surroundings.normal @ R)
         return np.tile([0.0, 0.0, 1.0], (R.shape[0], 1))
 
+    def _obstacles_local(self, R, origins, surroundings: Surroundings):
+        """(loc (n, 3, m), o_local (n, 3), D (n, 3)): every obstacle in every hand's frame (one
+        GEMM), the hands' origins in their frames (to subtract) and the columns' direction."""
+        P, n = surroundings.points, R.shape[0]
+        loc = (R.transpose(0, 2, 1).reshape(3 * n, 3) @ P.T).reshape(n, 3, P.shape[0])
+        return loc, (origins[:, None, :] @ R)[:, 0], self._down(R, surroundings)
+
     def _pairs(self, R, origins, openings, surroundings: Surroundings):
         """The (hand, obstacle) pairs whose segment can meet the hand: hand indices k (sorted),
         and each pair's local segment start q, direction d and length L."""
         g = self.gripper
-        P, L = surroundings.points, surroundings.columns
-        n = R.shape[0]
+        L = surroundings.columns
         c = self.clearance + surroundings.inflation
-        # every obstacle in every hand's frame (one GEMM), less the hands' origins
-        loc = (R.transpose(0, 2, 1).reshape(3 * n, 3) @ P.T).reshape(n, 3, P.shape[0])
+        loc, o_local, D = self._obstacles_local(R, origins, surroundings)
         xy = loc[:, :2]
-        o_local = (origins[:, None, :] @ R)[:, 0]
-        D = self._down(R, surroundings)
         half_x = np.maximum(0.5 * openings + g.finger_thickness, 0.5 * g.housing[0]) + c
         half_y = max(0.5 * g.pad_width, 0.5 * g.housing[1]) + c
         # how far a column moves across x_G, y_G along its length
@@ -440,7 +455,7 @@ class HandModel:
         hi: np.ndarray,
         s_hi: np.ndarray,
         s_lo: np.ndarray,
-        max_steps: int = 48,
+        max_steps: int = _MAX_STEPS,
     ) -> np.ndarray:
         """(n,): for each hand, the largest s in [s_lo, s_hi] inside none of its intervals
         [lo, hi] (those with index k); NaN where there is none.  Steps below each interval that
@@ -487,8 +502,28 @@ class HandModel:
         )
         if surroundings.points.shape[0] == 0:
             return np.where(s_top >= s_lo, s_top, np.nan)
+        kern = kernels.compiled()
+        if kern is not None:
+            g = self.gripper
+            loc, o_local, D = self._obstacles_local(R, origins, surroundings)
+            return kern.free_shift(
+                loc,
+                o_local,
+                D,
+                np.asarray(surroundings.columns, dtype=float),
+                np.asarray(openings, dtype=float),
+                np.asarray(s_top, dtype=float),
+                np.asarray(s_lo, dtype=float),
+                g.finger_thickness,
+                g.pad_width,
+                np.asarray(g.housing, dtype=float),
+                g.tip_offset,
+                g.finger_length,
+                self.clearance + surroundings.inflation,
+                _MAX_STEPS,
+            )
         k, lo, hi = self.forbidden_shifts(R, origins, openings, surroundings)
-        return self.highest_free(k, lo, hi, s_top, s_lo)
+        return self.highest_free(k, lo, hi, s_top, s_lo, _MAX_STEPS)
 
     def free_run(
         self,
@@ -598,6 +633,21 @@ class HandModel:
         (x_lo, x_hi), the ``quantile`` and 1 - ``quantile`` of the x_G they span (robust to a
         few noisy points), NaN where none enters it.  Pads centred at (x_lo + x_hi) / 2 clear
         all of it when opened to x_hi - x_lo."""
+        kern = kernels.compiled()
+        if kern is not None:
+            g, c = self.gripper, self.clearance + grow
+            return kern.sweep_extent(
+                Q,
+                D,
+                np.asarray(columns, dtype=float),
+                np.asarray(shifts, dtype=float),
+                -0.5 * g.pad_width - c,
+                0.5 * g.pad_width + c,
+                g.tip_offset,
+                g.finger_length,
+                c,
+                quantile,
+            )
         n, m = Q.shape[0], Q.shape[2]
         xa, xb, meets = self.sweep_segments(Q, D, columns, shifts, grow)
         lo = np.sort(np.where(meets, np.minimum(xa, xb), np.inf), axis=1)

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from egrasp_drake.estimation import kernels
 from egrasp_drake.estimation.hand import HandModel, Surroundings, segment_box_shifts
+from egrasp_drake.estimation.kernels import masked_kth
 from egrasp_drake.estimation.params import GraspEstimatorParams
 
 
@@ -88,6 +90,22 @@ class HandPlacer:
         g = self.g
         hx, hy = 0.5 * g.housing[0], 0.5 * g.housing[1] + widen
         top = g.tip_offset - g.finger_length
+        c = self.p.collision_clearance
+        kern = kernels.compiled()
+        if kern is not None:
+            lo_min = kern.housing_lo(
+                T,
+                D,
+                self.target_columns,
+                -hx - c,
+                hx + c,
+                -hy - c,
+                hy + c,
+                top - g.housing[2],
+                top,
+                c,
+            )
+            return np.minimum(self.beyond_centre, lo_min - 1e-7)
         lo, _ = segment_box_shifts(
             T.transpose(1, 0, 2),
             D.T[:, :, None],
@@ -105,8 +123,6 @@ class HandPlacer:
         in the pads' depth band, within two pad widths either side; limited to a
         pad width, and 0 for moves under a tenth of it."""
         g = self.g
-        n = T.shape[0]
-        rows = np.arange(n)
         tz, ty = T[:, 2], T[:, 1]
         band = (
             (tz >= (shifts - g.tip_offset)[:, None])
@@ -115,10 +131,10 @@ class HandPlacer:
             & (np.abs(ty) <= 2.5 * g.pad_width)
         )
         nb = band.sum(axis=1)
-        yb = np.sort(np.where(band, ty, np.inf), axis=1)
         j_lo = (0.02 * np.maximum(nb - 1, 0)).astype(int)
-        j_hi = np.minimum(np.maximum(nb - 1 - j_lo, 0), yb.shape[1] - 1)
-        across = np.where(nb >= 5, 0.5 * (yb[rows, j_lo] + yb[rows, j_hi]), 0.0)
+        j_hi = np.minimum(np.maximum(nb - 1 - j_lo, 0), ty.shape[1] - 1)
+        y_lo, y_hi = masked_kth(band, ty, j_lo, j_hi)
+        across = np.where(nb >= 5, 0.5 * (y_lo + y_hi), 0.0)
         across = np.clip(across, -g.pad_width, g.pad_width)
         return np.where(np.abs(across) > 0.1 * g.pad_width, across, 0.0)
 
@@ -163,13 +179,12 @@ class HandPlacer:
         # the target's robust (2nd-98th percentile) depth range in the closing column
         tz = T[:, 2]
         column_t = (np.abs(T[:, 1]) <= half_y) & (np.abs(T[:, 0]) < 0.5 * openings[:, None])
-        zc = np.sort(np.where(column_t, tz, np.inf), axis=1)
         cnt = column_t.sum(axis=1)
         i_lo = (0.02 * np.maximum(cnt - 1, 0)).astype(int)
         i_hi = np.maximum(cnt - 1 - i_lo, 0)
         seen = cnt >= 5
-        z_min = np.where(seen, zc[rows, i_lo], 0.0)
-        z_max = np.where(seen, zc[rows, np.minimum(i_hi, zc.shape[1] - 1)], 0.0)
+        z_lo, z_hi = masked_kth(column_t, tz, i_lo, np.minimum(i_hi, tz.shape[1] - 1))
+        z_min, z_max = np.where(seen, z_lo, 0.0), np.where(seen, z_hi, 0.0)
         bite = p.min_pad_overlap * np.minimum(g.pad_length, z_max - z_min)
         # deep enough that the pads reach ``bite`` into the target's depth range
         s_lo = np.where(seen, z_min + bite - tip, np.inf)
@@ -237,8 +252,7 @@ class HandPlacer:
                 cnt_o = col.sum(axis=1)
                 # the median height of what is seen between the pads: its top, as noise is symmetric
                 # (side walls seen pull it down: a low object is then judged thinner, not thicker)
-                hs = np.sort(np.where(col, self.observed_height[None, :], np.inf), axis=1)
-                med = hs[np.arange(hs.shape[0]), np.maximum(cnt_o - 1, 0) // 2]
+                med = masked_kth(col, self.observed_height, np.maximum(cnt_o - 1, 0) // 2)
                 # (and too little seen between the pads to tell is too thin too)
                 thin[near] = (cnt_o < 5) | (med - tip_h[near] < p.min_contact_height)
         ok = placed & reach_ok & ~too_narrow & ~thin

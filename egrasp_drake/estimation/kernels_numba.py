@@ -1,0 +1,283 @@
+"""The estimator's compiled inner loops (numba, ``cache=True``): one loop over the points
+where the numpy path makes a dozen passes and temporaries.
+
+Each kernel names the numpy code it replaces, which stays the reference
+(:mod:`egrasp_drake.estimation.kernels` selects the path).  The arithmetic is the reference's,
+operation by operation (numba does not contract or reorder floating-point operations without
+``fastmath``); the exceptions are dot products numpy hands to BLAS, noted where they occur.
+Imported only when the compiled path is first used: importing numba takes about 0.6 s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+_INF = np.inf
+
+
+@njit(cache=True)
+def within_ball(points, c, reach2):
+    """The rows of ``points`` (N, 3) with |p - c|^2 <= ``reach2``, in order: ``GraspEstimator
+    ._near`` (|p|^2 - 2 p.c + |c|^2 there too; numpy's p.c is a BLAS product)."""
+    n = points.shape[0]
+    cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+    keep = np.empty(n, dtype=np.bool_)
+    count = 0
+    for i in range(n):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        d2 = (x * x + y * y + z * z) - 2.0 * (x * c[0] + y * c[1] + z * c[2]) + cc
+        keep[i] = d2 <= reach2
+        count += keep[i]
+    out = np.empty((count, 3))
+    j = 0
+    for i in range(n):
+        if keep[i]:
+            out[j, 0], out[j, 1], out[j, 2] = points[i, 0], points[i, 1], points[i, 2]
+            j += 1
+    return out
+
+
+@njit(cache=True)
+def within_ellipsoid(points, centre, ball2, M):
+    """P_r: the rows p of ``points`` (N, 3) with |p - centre|^2 <= ``ball2`` and
+    |(p - centre) M|^2 <= 1, returned as (p - centre) + centre: ``GraspEstimator
+    ._neighbourhood`` (M = R / (radii + r); numpy's products are BLAS ones)."""
+    n = points.shape[0]
+    rel = np.empty((n, 3))
+    count = 0
+    for i in range(n):
+        x = points[i, 0] - centre[0]
+        y = points[i, 1] - centre[1]
+        z = points[i, 2] - centre[2]
+        if x * x + y * y + z * z > ball2:
+            continue
+        q0 = x * M[0, 0] + y * M[1, 0] + z * M[2, 0]
+        q1 = x * M[0, 1] + y * M[1, 1] + z * M[2, 1]
+        q2 = x * M[0, 2] + y * M[1, 2] + z * M[2, 2]
+        if q0 * q0 + q1 * q1 + q2 * q2 <= 1.0:
+            rel[count, 0], rel[count, 1], rel[count, 2] = x, y, z
+            count += 1
+    out = np.empty((count, 3))
+    for j in range(count):
+        for a in range(3):
+            out[j, a] = rel[j, a] + centre[a]
+    return out
+
+
+@njit(cache=True)
+def column_mads(key, h, min_points):
+    """The MAD (times 1.4826) of ``h`` about its (upper) median in each group of equal ``key``
+    holding at least ``min_points`` entries, in key order: ``Surroundings.height_noise``'s two
+    sorts by (column, value)."""
+    order = np.argsort(key, kind="mergesort")
+    n = key.size
+    out = np.empty(n)
+    n_out = 0
+    start = 0
+    while start < n:
+        stop = start + 1
+        while stop < n and key[order[stop]] == key[order[start]]:
+            stop += 1
+        count = stop - start
+        if count >= min_points:
+            vals = np.empty(count)
+            for i in range(count):
+                vals[i] = h[order[start + i]]
+            vals.sort()
+            med = vals[count // 2]
+            for i in range(count):
+                vals[i] = abs(vals[i] - med)
+            vals.sort()
+            out[n_out] = 1.4826 * vals[count // 2]
+            n_out += 1
+        start = stop
+    return out[:n_out]
+
+
+@njit(cache=True)
+def cell_maxima(key, h):
+    """(cells, top): the distinct ``key`` values, ascending, and the largest ``h`` of each:
+    ``Surroundings._height_map``'s argsort and ``maximum.reduceat``."""
+    order = np.argsort(key)
+    n = key.size
+    cells = np.empty(n, dtype=np.int64)
+    top = np.empty(n)
+    m = -1
+    for i in range(n):
+        k = key[order[i]]
+        v = h[order[i]]
+        if m < 0 or k != cells[m]:
+            m += 1
+            cells[m] = k
+            top[m] = v
+        elif v > top[m]:
+            top[m] = v
+    return cells[: m + 1], top[: m + 1]
+
+
+@njit(cache=True)
+def masked_kth(mask, values, k):
+    """:func:`egrasp_drake.estimation.kernels.masked_kth` (``k`` (n, p)); its numpy path sorts
+    every row."""
+    n, m = mask.shape
+    out = np.empty(k.shape)
+    buf = np.empty(m)
+    for r in range(n):
+        count = 0
+        for j in range(m):
+            if mask[r, j]:
+                buf[count] = values[r, j]
+                count += 1
+        part = buf[:count]
+        for i in range(k.shape[1]):
+            if k[r, i] < count:
+                part = np.partition(part, k[r, i])
+                out[r, i] = part[k[r, i]]
+            else:
+                out[r, i] = _INF
+    return out
+
+
+@njit(cache=True, inline="always")
+def _clip(t0, t1, q, d, lo, hi):
+    """``hand._clip_to_slab`` for one segment."""
+    d_safe = 1e-200 if abs(d) < 1e-12 else d
+    ta = (lo - q) / d_safe
+    tb = (hi - q) / d_safe
+    return max(t0, min(ta, tb)), min(t1, max(ta, tb))
+
+
+@njit(cache=True, inline="always")
+def _segment_box(q0, q1, q2, d0, d1, d2, L, x_lo, x_hi, y_lo, y_hi, z_lo, z_hi, c):
+    """``hand.segment_box_shifts`` for one segment: the slab bounds already inflated by ``c``
+    (x_lo = x_range[0] - c, ...), the z range not."""
+    t0, t1 = _clip(0.0, L, q0, d0, x_lo, x_hi)
+    t0, t1 = _clip(t0, t1, q1, d1, y_lo, y_hi)
+    if not t0 <= t1:
+        return _INF, -_INF
+    za = q2 + t0 * d2
+    zb = q2 + t1 * d2
+    return min(za, zb) - z_hi - c, max(za, zb) - z_lo + c
+
+
+@njit(cache=True)
+def housing_lo(T, D, L, x_lo, x_hi, y_lo, y_hi, z_lo, z_hi, c):
+    """(n,): the smallest shift at which any of the target's columns (points T (n, 3, m) in the
+    hands' frames, down D (n, 3) by L (m,)) meets the housing: ``HandPlacer._housing_shift``'s
+    ``segment_box_shifts(...)[0].min(axis=1)``."""
+    n, m = T.shape[0], T.shape[2]
+    out = np.empty(n)
+    for k in range(n):
+        best = _INF
+        d0, d1, d2 = D[k, 0], D[k, 1], D[k, 2]
+        for j in range(m):
+            lo, _ = _segment_box(
+                T[k, 0, j], T[k, 1, j], T[k, 2, j], d0, d1, d2, L[j],
+                x_lo, x_hi, y_lo, y_hi, z_lo, z_hi, c,
+            )  # fmt: skip
+            best = min(best, lo)
+        out[k] = best
+    return out
+
+
+@njit(cache=True)
+def sweep_extent(Q, D, L, shifts, y_lo, y_hi, tip_offset, finger_length, c, quantile):
+    """(x_lo, x_hi), each (n,): ``HandModel.sweep_extent`` (with ``sweep_segments``): the
+    ``quantile`` and 1 - ``quantile`` of the x_G the segments span within the fingers' sweep,
+    NaN where none enters it."""
+    n, m = Q.shape[0], Q.shape[2]
+    x_lo = np.empty(n)
+    x_hi = np.empty(n)
+    lows = np.empty(m)
+    highs = np.empty(m)
+    for k in range(n):
+        tip = shifts[k] + tip_offset
+        z_lo, z_hi = tip - finger_length - c, tip + c
+        d0, d1, d2 = D[k, 0], D[k, 1], D[k, 2]
+        count = 0
+        for j in range(m):
+            t0, t1 = _clip(0.0, L[j], Q[k, 1, j], d1, y_lo, y_hi)
+            t0, t1 = _clip(t0, t1, Q[k, 2, j], d2, z_lo, z_hi)
+            if t0 <= t1:
+                xa = Q[k, 0, j] + t0 * d0
+                xb = Q[k, 0, j] + t1 * d0
+                lows[count] = min(xa, xb)
+                # (negated: the quantile's largest is the smallest of the negatives)
+                highs[count] = -max(xa, xb)
+                count += 1
+        if count == 0:
+            x_lo[k] = np.nan
+            x_hi[k] = np.nan
+            continue
+        i = int(np.floor(quantile * max(count - 1, 0)))
+        x_lo[k] = np.partition(lows[:count], i)[i]
+        x_hi[k] = -np.partition(highs[:count], i)[i]
+    return x_lo, x_hi
+
+
+@njit(cache=True)
+def free_shift(
+    loc, o_local, D, L, openings, s_top, s_lo,
+    finger_thickness, pad_width, housing, tip, finger_length, c, max_steps,
+):  # fmt: skip
+    """(n,): ``HandModel.free_shift`` after the plane limit: the pairs of ``_pairs`` (obstacles
+    ``loc`` (n, 3, M) in the hands' frames, less their origins ``o_local``), their intervals
+    of ``forbidden_shifts`` and the step-down search of ``highest_free``, one hand at a time."""
+    n, M = loc.shape[0], loc.shape[2]
+    hx, hy, hz = 0.5 * housing[0], 0.5 * housing[1], housing[2]
+    half_y = max(0.5 * pad_width, 0.5 * housing[1]) + c
+    col_z_lo, col_z_hi = tip - finger_length, tip
+    hou_z_lo, hou_z_hi = tip - finger_length - hz, tip - finger_length
+    py = 0.5 * pad_width
+    out = np.empty(n)
+    lo_buf = np.empty(2 * M)
+    hi_buf = np.empty(2 * M)
+    for k in range(n):
+        d0, d1, d2 = D[k, 0], D[k, 1], D[k, 2]
+        spread = np.hypot(d0, d1)
+        half_x = max(0.5 * openings[k] + finger_thickness, 0.5 * housing[0]) + c
+        col_x = 0.5 * openings[k] + finger_thickness
+        s, lo_k = s_top[k], s_lo[k]
+        count = 0
+        for j in range(M):
+            reach = spread * L[j]
+            q0 = loc[k, 0, j] - o_local[k, 0]
+            q1 = loc[k, 1, j] - o_local[k, 1]
+            if not (abs(q0) <= half_x + reach and abs(q1) <= half_y + reach):
+                continue
+            q2 = loc[k, 2, j] - o_local[k, 2]
+            for box in range(2):
+                if box == 0:
+                    lo, hi = _segment_box(
+                        q0, q1, q2, d0, d1, d2, L[j], -col_x - c, col_x + c, -py - c, py + c,
+                        col_z_lo, col_z_hi, c,
+                    )  # fmt: skip
+                else:
+                    lo, hi = _segment_box(
+                        q0, q1, q2, d0, d1, d2, L[j], -hx - c, hx + c, -hy - c, hy + c,
+                        hou_z_lo, hou_z_hi, c,
+                    )  # fmt: skip
+                # (highest_free's active intervals: those that can hold an s in [s_lo, s_top])
+                if hi >= lo_k and lo <= s:
+                    lo_buf[count] = lo
+                    hi_buf[count] = hi
+                    count += 1
+        stuck = True
+        for _ in range(max_steps + 1):
+            step = _INF
+            for i in range(count):
+                if lo_buf[i] <= s and hi_buf[i] >= s:
+                    step = min(step, lo_buf[i])
+            if step == _INF:
+                stuck = False
+                break
+            if _ == max_steps:
+                break
+            s = step - 1e-7
+            if s < lo_k:
+                s = -_INF
+        if stuck:
+            s = -_INF
+        out[k] = s if (np.isfinite(s) and s >= lo_k) else np.nan
+    return out
