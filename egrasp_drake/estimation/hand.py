@@ -202,25 +202,25 @@ class Surroundings:
         wall's)."""
         if not self.has_plane or points.shape[0] < 4 * min_points:
             return 0.0
+        kern = kernels.compiled()
+        if kern is not None:
+            return kern.height_noise(
+                points, self.normal, self.offset, _plane_frame(self.normal), cell, min_points
+            )
         h = self.height(points)
         ij = np.floor(points @ _plane_frame(self.normal) / cell).astype(np.int64)
         ij -= ij.min(axis=0)
         key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]
-        kern = kernels.compiled()
-        if kern is not None:
-            spreads = kern.column_mads(key, h, min_points)
-        else:
-            # each column's median and MAD from two sorts by (column, value), no loop over
-            # columns
-            order = np.lexsort((h, key))
-            key, h = key[order], h[order]
-            starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-            counts = np.diff(np.r_[starts, key.size])
-            group = np.repeat(np.arange(starts.size), counts)
-            dev = np.abs(h - h[starts + counts // 2][group])
-            dev = dev[np.lexsort((dev, group))]
-            mad = 1.4826 * dev[starts + counts // 2]
-            spreads = mad[counts >= min_points]
+        # each column's median and MAD from two sorts by (column, value), no loop over columns
+        order = np.lexsort((h, key))
+        key, h = key[order], h[order]
+        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        counts = np.diff(np.r_[starts, key.size])
+        group = np.repeat(np.arange(starts.size), counts)
+        dev = np.abs(h - h[starts + counts // 2][group])
+        dev = dev[np.lexsort((dev, group))]
+        mad = 1.4826 * dev[starts + counts // 2]
+        spreads = mad[counts >= min_points]
         if spreads.size < 3:
             return 0.0
         return float(np.quantile(spreads, 0.1))
@@ -253,11 +253,34 @@ class Surroundings:
         if support is None:
             return cls._points(pts)
         n, d, sigma = support.normal, support.offset, support.noise
-        h = pts @ n + d
         band = max(4.0 * sigma, clearance)
+        kern = kernels.compiled()
+        obstacles = kern.support_obstacles if kern is not None else cls._support_obstacles
+        tops, heights, n_support, n_cells = obstacles(
+            pts, n, d, sigma, band, clearance, _plane_frame(n), cell, map_cell, max_column
+        )
+        return cls(
+            tops,
+            heights,
+            n,
+            d,
+            sigma,
+            band,
+            0.5 * np.sqrt(2.0) * map_cell,
+            support.uncertainty,
+            int(n_support),
+            int(n_cells),
+        )
+
+    @classmethod
+    def _support_obstacles(
+        cls, pts, n, d, sigma, band, clearance, uv_frame, cell, map_cell, max_column
+    ):
+        """:meth:`from_cloud`'s obstacles on a support (the numpy path): (points, columns,
+        the number of the support's own points, the number of raised cells in its band)."""
+        h = pts @ n + d
         in_band = h <= band
         keep = ~in_band
-        uv_frame = _plane_frame(n)
         n_cells = 0
         if 4.0 * sigma > clearance and in_band.any():
             # an obstacle lower than the band: a cell whose mean height noise cannot explain
@@ -278,18 +301,7 @@ class Surroundings:
                 np.concatenate((tops, high)),
                 np.concatenate((heights, np.zeros(high.shape[0]))),
             )
-        return cls(
-            tops,
-            heights,
-            n,
-            d,
-            sigma,
-            band,
-            0.5 * np.sqrt(2.0) * map_cell,
-            support.uncertainty,
-            int((~keep).sum()),
-            n_cells,
-        )
+        return tops, heights, int((~keep).sum()), n_cells
 
     @staticmethod
     def _height_map(
@@ -309,15 +321,11 @@ class Surroundings:
         j -= lo[1]
         width = int(j.max()) + 1
         key = i * width + j
-        kern = kernels.compiled()
-        if kern is not None:
-            cells, top_h = kern.cell_maxima(key, h)
-        else:
-            order = np.argsort(key)
-            ks = key[order]
-            start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
-            cells, top_h = ks[start], np.maximum.reduceat(h[order], start)
-        top_h = np.maximum(top_h, 0.0)
+        order = np.argsort(key)
+        ks = key[order]
+        start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+        top_h = np.maximum(np.maximum.reduceat(h[order], start), 0.0)
+        cells = ks[start]
         centres = (np.column_stack((cells // width, cells % width)) + lo + 0.5) * cell
         return centres @ uv_frame.T + np.outer(top_h - d, n), top_h
 

@@ -66,13 +66,40 @@ def within_ellipsoid(points, centre, ball2, M):
 
 
 @njit(cache=True)
+def _dense(key):
+    """Whether the non-negative ints ``key`` span few enough values for a counting pass (a
+    table of ``key.max() + 1`` entries, at most about 4 per key)."""
+    return key.size > 0 and key.max() < 4 * key.size + 4096
+
+
+@njit(cache=True)
+def _stable_order(key):
+    """``np.argsort(key, kind="stable")`` of non-negative ints: a counting sort where they
+    span few values, else numba's merge sort."""
+    n = key.size
+    if not _dense(key):
+        return np.argsort(key, kind="mergesort")
+    pos = np.zeros(key.max() + 2, dtype=np.int64)
+    for i in range(n):
+        pos[key[i] + 1] += 1
+    for c in range(1, pos.size):
+        pos[c] += pos[c - 1]
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        order[pos[key[i]]] = i
+        pos[key[i]] += 1
+    return order
+
+
+@njit(cache=True)
 def column_mads(key, h, min_points):
     """The MAD (times 1.4826) of ``h`` about its (upper) median in each group of equal ``key``
-    holding at least ``min_points`` entries, in key order: ``Surroundings.height_noise``'s two
-    sorts by (column, value)."""
-    order = np.argsort(key, kind="mergesort")
+    (ints >= 0) holding at least ``min_points`` entries, in key order: ``Surroundings
+    .height_noise``'s two sorts by (column, value)."""
+    order = _stable_order(key)
     n = key.size
     out = np.empty(n)
+    vals = np.empty(n)
     n_out = 0
     start = 0
     while start < n:
@@ -81,15 +108,14 @@ def column_mads(key, h, min_points):
             stop += 1
         count = stop - start
         if count >= min_points:
-            vals = np.empty(count)
+            v = vals[:count]
             for i in range(count):
-                vals[i] = h[order[start + i]]
-            vals.sort()
-            med = vals[count // 2]
+                v[i] = h[order[start + i]]
+            # (order statistics by selection: the same values the sorts give)
+            med = np.partition(v, count // 2)[count // 2]
             for i in range(count):
-                vals[i] = abs(vals[i] - med)
-            vals.sort()
-            out[n_out] = 1.4826 * vals[count // 2]
+                v[i] = abs(v[i] - med)
+            out[n_out] = 1.4826 * np.partition(v, count // 2)[count // 2]
             n_out += 1
         start = stop
     return out[:n_out]
@@ -97,10 +123,22 @@ def column_mads(key, h, min_points):
 
 @njit(cache=True)
 def cell_maxima(key, h):
-    """(cells, top): the distinct ``key`` values, ascending, and the largest ``h`` of each:
-    ``Surroundings._height_map``'s argsort and ``maximum.reduceat``."""
-    order = np.argsort(key)
+    """(cells, top): the distinct ``key`` values (ints >= 0), ascending, and the largest ``h``
+    of each: ``Surroundings._height_map``'s argsort and ``maximum.reduceat``."""
     n = key.size
+    if _dense(key):
+        seen = np.zeros(key.max() + 1, dtype=np.bool_)
+        best = np.empty(key.max() + 1)
+        for i in range(n):
+            k = key[i]
+            if not seen[k]:
+                seen[k] = True
+                best[k] = h[i]
+            elif h[i] > best[k]:
+                best[k] = h[i]
+        cells = np.flatnonzero(seen)
+        return cells.astype(np.int64), best[cells]
+    order = np.argsort(key)
     cells = np.empty(n, dtype=np.int64)
     top = np.empty(n)
     m = -1
@@ -281,3 +319,112 @@ def free_shift(
             s = -_INF
         out[k] = s if (np.isfinite(s) and s >= lo_k) else np.nan
     return out
+
+
+@njit(cache=True)
+def _cells(points, frame, cell):
+    """(i, j): the ``cell``-wide cells of the plane (columns ``frame`` (3, 2)) holding each
+    point, counted from the lowest, as numpy's ``floor(points @ frame / cell)`` less its
+    minimum (that product is a BLAS one), and the width of the j axis."""
+    n = points.shape[0]
+    i = np.empty(n, dtype=np.int64)
+    j = np.empty(n, dtype=np.int64)
+    for r in range(n):
+        x, y, z = points[r, 0], points[r, 1], points[r, 2]
+        i[r] = np.int64(np.floor((x * frame[0, 0] + y * frame[1, 0] + z * frame[2, 0]) / cell))
+        j[r] = np.int64(np.floor((x * frame[0, 1] + y * frame[1, 1] + z * frame[2, 1]) / cell))
+    i_lo, j_lo = i.min(), j.min()
+    i -= i_lo
+    j -= j_lo
+    return i, j, j.max() + 1, i_lo, j_lo
+
+
+@njit(cache=True)
+def _heights(points, normal, offset):
+    """``points @ normal + offset`` (numpy's product is a BLAS one)."""
+    n = points.shape[0]
+    h = np.empty(n)
+    for r in range(n):
+        h[r] = (
+            points[r, 0] * normal[0] + points[r, 1] * normal[1] + points[r, 2] * normal[2]
+        ) + offset
+    return h
+
+
+@njit(cache=True)
+def height_noise(points, normal, offset, frame, cell, min_points):
+    """``Surroundings.height_noise`` after its checks: the lower decile (numpy's linear
+    quantile) of the per-column MADs of the heights, 0 with fewer than 3 columns."""
+    h = _heights(points, normal, offset)
+    i, j, width, _, _ = _cells(points, frame, cell)
+    spreads = column_mads(i * width + j, h, min_points)
+    m = spreads.size
+    if m < 3:
+        return 0.0
+    spreads.sort()
+    # numpy's "linear" quantile: index (m - 1) q, interpolated as its _lerp does
+    v = (m - 1) * 0.1
+    lo = int(np.floor(v))
+    g = v - lo
+    a, b = spreads[lo], spreads[min(lo + 1, m - 1)]
+    diff = b - a
+    return b - diff * (1.0 - g) if g >= 0.5 else a + diff * g
+
+
+@njit(cache=True)
+def support_obstacles(pts, normal, offset, sigma, band, clearance, frame, cell, map_cell, top):
+    """``Surroundings.from_cloud`` with a support, after it: (points, columns, n_support,
+    n_raised_cells) -- the band's raised cells kept, the height map of what rests on the
+    support (``_height_map``) and, after it, the points higher than ``top`` as they are."""
+    n = pts.shape[0]
+    h = _heights(pts, normal, offset)
+    keep = np.empty(n, dtype=np.bool_)
+    for r in range(n):
+        keep[r] = not h[r] <= band
+    n_cells = 0
+    if 4.0 * sigma > clearance and not keep.all():
+        # an obstacle lower than the band: a cell whose mean height noise cannot explain
+        sel = np.flatnonzero(~keep & (h >= -band))
+        if sel.size:
+            i, j, width, _, _ = _cells(pts[sel], frame, cell)
+            key = i * width + j
+            size = key.max() + 1
+            count = np.zeros(size, dtype=np.int64)
+            total = np.zeros(size)
+            for r in range(sel.size):
+                count[key[r]] += 1
+                total[key[r]] += h[sel[r]]
+            raised = np.empty(size, dtype=np.bool_)
+            for c in range(size):
+                cnt = max(count[c], 1)
+                raised[c] = total[c] / cnt > 4.0 * sigma / np.sqrt(cnt)
+                n_cells += raised[c] and count[c] > 0
+            for r in range(sel.size):
+                if raised[key[r]] and h[sel[r]] >= 0.0:
+                    keep[sel[r]] = True
+    resting = keep & (h <= top)
+    n_high = 0
+    for r in range(n):
+        n_high += keep[r] and not resting[r]
+    rest = np.flatnonzero(resting)
+    m = 0
+    if rest.size:
+        i, j, width, i_lo, j_lo = _cells(pts[rest], frame / map_cell, 1.0)
+        cells, top_h = cell_maxima(i * width + j, h[rest])
+        m = cells.size
+    out = np.empty((m + n_high, 3))
+    cols = np.empty(m + n_high)
+    for c in range(m):
+        th = max(top_h[c], 0.0)
+        u = ((cells[c] // width) + i_lo + 0.5) * map_cell
+        v = ((cells[c] % width) + j_lo + 0.5) * map_cell
+        for a in range(3):
+            out[c, a] = (u * frame[a, 0] + v * frame[a, 1]) + (th - offset) * normal[a]
+        cols[c] = th
+    c = m
+    for r in range(n):
+        if keep[r] and not resting[r]:
+            out[c, 0], out[c, 1], out[c, 2] = pts[r, 0], pts[r, 1], pts[r, 2]
+            cols[c] = 0.0
+            c += 1
+    return out, cols, n - keep.sum(), n_cells
