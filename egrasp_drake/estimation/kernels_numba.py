@@ -177,6 +177,22 @@ def masked_kth(mask, values, k):
     return out
 
 
+@njit(cache=True)
+def row_kth(values, k):
+    """:func:`egrasp_drake.estimation.kernels.masked_kth` without a mask."""
+    n, m = values.shape
+    out = np.empty(k.shape)
+    for r in range(n):
+        part = values[r].copy()
+        for i in range(k.shape[1]):
+            if k[r, i] < m:
+                part = np.partition(part, k[r, i])
+                out[r, i] = part[k[r, i]]
+            else:
+                out[r, i] = _INF
+    return out
+
+
 @njit(cache=True, inline="always")
 def _clip(t0, t1, q, d, lo, hi):
     """``hand._clip_to_slab`` for one segment."""
@@ -428,3 +444,36 @@ def support_obstacles(pts, normal, offset, sigma, band, clearance, frame, cell, 
             cols[c] = 0.0
             c += 1
     return out, cols, n - keep.sum(), n_cells
+
+
+@njit(cache=True)
+def robust_range(T, axis, half_open, y_half, z_lo, z_hi, no_band):
+    """``placement._robust_range``: (lo, hi, count) of coordinate ``axis`` of the points T
+    (n, 3, m) with |x| < half_open, |y| <= y_half and (unless ``no_band``) z in [z_lo, z_hi]."""
+    n, m = T.shape[0], T.shape[2]
+    lo = np.empty(n)
+    hi = np.empty(n)
+    count = np.empty(n, dtype=np.int64)
+    buf = np.empty(m)
+    for k in range(n):
+        c = 0
+        for j in range(m):
+            z = T[k, 2, j]
+            if (
+                abs(T[k, 1, j]) <= y_half
+                and abs(T[k, 0, j]) < half_open[k]
+                and (no_band or (z >= z_lo[k] and z <= z_hi[k]))
+            ):
+                buf[c] = T[k, axis, j]
+                c += 1
+        count[k] = c
+        if c == 0:
+            lo[k] = _INF
+            hi[k] = _INF
+            continue
+        i_lo = int(0.02 * max(c - 1, 0))
+        i_hi = max(c - 1 - i_lo, 0)
+        part = np.partition(buf[:c], i_lo)
+        lo[k] = part[i_lo]
+        hi[k] = np.partition(part, i_hi)[i_hi]
+    return lo, hi, count

@@ -123,17 +123,9 @@ class HandPlacer:
         in the pads' depth band, within two pad widths either side; limited to a
         pad width, and 0 for moves under a tenth of it."""
         g = self.g
-        tz, ty = T[:, 2], T[:, 1]
-        band = (
-            (tz >= (shifts - g.tip_offset)[:, None])
-            & (tz <= (shifts + g.tip_offset)[:, None])
-            & (np.abs(T[:, 0]) < 0.5 * openings[:, None])
-            & (np.abs(ty) <= 2.5 * g.pad_width)
+        y_lo, y_hi, nb = _robust_range(
+            T, 1, openings, 2.5 * g.pad_width, shifts - g.tip_offset, shifts + g.tip_offset
         )
-        nb = band.sum(axis=1)
-        j_lo = (0.02 * np.maximum(nb - 1, 0)).astype(int)
-        j_hi = np.minimum(np.maximum(nb - 1 - j_lo, 0), ty.shape[1] - 1)
-        y_lo, y_hi = masked_kth(band, ty, j_lo, j_hi)
         across = np.where(nb >= 5, 0.5 * (y_lo + y_hi), 0.0)
         across = np.clip(across, -g.pad_width, g.pad_width)
         return np.where(np.abs(across) > 0.1 * g.pad_width, across, 0.0)
@@ -177,13 +169,8 @@ class HandPlacer:
         origins = centres + (R @ offset[:, :, None])[:, :, 0]
 
         # the target's robust (2nd-98th percentile) depth range in the closing column
-        tz = T[:, 2]
-        column_t = (np.abs(T[:, 1]) <= half_y) & (np.abs(T[:, 0]) < 0.5 * openings[:, None])
-        cnt = column_t.sum(axis=1)
-        i_lo = (0.02 * np.maximum(cnt - 1, 0)).astype(int)
-        i_hi = np.maximum(cnt - 1 - i_lo, 0)
+        z_lo, z_hi, cnt = _robust_range(T, 2, openings, half_y)
         seen = cnt >= 5
-        z_lo, z_hi = masked_kth(column_t, tz, i_lo, np.minimum(i_hi, tz.shape[1] - 1))
         z_min, z_max = np.where(seen, z_lo, 0.0), np.where(seen, z_hi, 0.0)
         bite = p.min_pad_overlap * np.minimum(g.pad_length, z_max - z_min)
         # deep enough that the pads reach ``bite`` into the target's depth range
@@ -270,3 +257,31 @@ class HandPlacer:
         )
         reasons[cnt < 5] = "nothing between the pads"
         return ok, origins + shifts[:, None] * R[:, :, 2], reasons, openings
+
+
+def _robust_range(T, axis, openings, y_half, z_lo=None, z_hi=None):
+    """The target's robust (2nd-98th percentile) range of coordinate ``axis`` in each hand's
+    frame between its fingers: its points T (n, 3, m) with |x| < openings / 2, |y| <=
+    ``y_half`` and, when given, z in [z_lo, z_hi] (each (n,)).  Returns (lo, hi, count), lo
+    and hi +inf where no point is there."""
+    kern = kernels.compiled()
+    if kern is not None:
+        n = T.shape[0]
+        no_band = z_lo is None
+        return kern.robust_range(
+            T,
+            axis,
+            0.5 * openings,
+            y_half,
+            np.full(n, -np.inf) if no_band else np.asarray(z_lo, dtype=float),
+            np.full(n, np.inf) if no_band else np.asarray(z_hi, dtype=float),
+            no_band,
+        )
+    sel = (np.abs(T[:, 1]) <= y_half) & (np.abs(T[:, 0]) < 0.5 * openings[:, None])
+    if z_lo is not None:
+        sel &= (T[:, 2] >= z_lo[:, None]) & (T[:, 2] <= z_hi[:, None])
+    count = sel.sum(axis=1)
+    k_lo = (0.02 * np.maximum(count - 1, 0)).astype(int)
+    k_hi = np.minimum(np.maximum(count - 1 - k_lo, 0), T.shape[2] - 1)
+    lo, hi = masked_kth(sel, T[:, axis], k_lo, k_hi)
+    return lo, hi, count

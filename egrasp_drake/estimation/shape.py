@@ -8,6 +8,7 @@ import numpy as np
 from egrasp_drake.estimation.cloud import upper_median
 from egrasp_drake.estimation.ellipsoid import Ellipsoid
 from egrasp_drake.estimation.gripper import GripperSpec
+from egrasp_drake.estimation.kernels import masked_kth
 
 #: order statistics are taken on an even sample of about this many points
 _ROBUST_SAMPLE = 2048
@@ -76,10 +77,13 @@ def widths_along(tgt: np.ndarray, ell: Ellipsoid, dirs: np.ndarray):
     proj = (dirs @ ell.R) @ local[:, :: max(1, local.shape[1] // 512)]  # (K, m)
     m = proj.shape[1]
     k = max(int(0.01 * (m - 1)), 0)
-    part = np.sort(proj, axis=1)  # a two-kth np.partition is several times slower here
-    extent = part[:, m - 1 - k] - part[:, k]
+    # (sorted rows: a two-kth np.partition is several times slower here)
+    p_lo, p_hi = masked_kth(
+        None, proj, np.full(proj.shape[0], k), np.full(proj.shape[0], m - 1 - k)
+    )
+    extent = p_hi - p_lo
     # the pads open symmetrically about the centre: they must clear the farther side
-    about_centre = 2.0 * np.maximum(np.abs(part[:, k]), np.abs(part[:, m - 1 - k]))
+    about_centre = 2.0 * np.maximum(np.abs(p_lo), np.abs(p_hi))
     half = ell.half_extent_along(dirs)
     w_ell = 2.0 * np.sqrt(np.maximum(half**2 - sigma**2, (0.5 * half) ** 2))
     width = np.minimum(w_ell, np.maximum(extent - 2.0 * sigma, 0.5 * w_ell))
