@@ -155,6 +155,18 @@ def cell_maxima(key, h):
 
 
 @njit(cache=True)
+def _kth_of(part, k, out):
+    """``out[i]``: the ``k[i]``-th smallest of ``part`` (+inf beyond its size), selecting in
+    turn (each selection leaves ``part`` partitioned about the last)."""
+    for i in range(k.size):
+        if k[i] < part.size:
+            part = np.partition(part, k[i])
+            out[i] = part[k[i]]
+        else:
+            out[i] = _INF
+
+
+@njit(cache=True)
 def masked_kth(mask, values, k):
     """:func:`egrasp_drake.estimation.kernels.masked_kth` (``k`` (n, p)); its numpy path sorts
     every row."""
@@ -167,29 +179,16 @@ def masked_kth(mask, values, k):
             if mask[r, j]:
                 buf[count] = values[r, j]
                 count += 1
-        part = buf[:count]
-        for i in range(k.shape[1]):
-            if k[r, i] < count:
-                part = np.partition(part, k[r, i])
-                out[r, i] = part[k[r, i]]
-            else:
-                out[r, i] = _INF
+        _kth_of(buf[:count], k[r], out[r])
     return out
 
 
 @njit(cache=True)
 def row_kth(values, k):
     """:func:`egrasp_drake.estimation.kernels.masked_kth` without a mask."""
-    n, m = values.shape
     out = np.empty(k.shape)
-    for r in range(n):
-        part = values[r].copy()
-        for i in range(k.shape[1]):
-            if k[r, i] < m:
-                part = np.partition(part, k[r, i])
-                out[r, i] = part[k[r, i]]
-            else:
-                out[r, i] = _INF
+    for r in range(values.shape[0]):
+        _kth_of(values[r].copy(), k[r], out[r])
     return out
 
 
