@@ -111,11 +111,10 @@ def column_mads(key, h, min_points):
             v = vals[:count]
             for i in range(count):
                 v[i] = h[order[start + i]]
-            # (order statistics by selection: the same values the sorts give)
-            med = np.partition(v, count // 2)[count // 2]
+            med = _kth(v, count // 2)
             for i in range(count):
                 v[i] = abs(v[i] - med)
-            out[n_out] = 1.4826 * np.partition(v, count // 2)[count // 2]
+            out[n_out] = 1.4826 * _kth(v, count // 2)
             n_out += 1
         start = stop
     return out[:n_out]
@@ -155,15 +154,42 @@ def cell_maxima(key, h):
 
 
 @njit(cache=True)
-def _kth_of(part, k, out):
-    """``out[i]``: the ``k[i]``-th smallest of ``part`` (+inf beyond its size), selecting in
-    turn (each selection leaves ``part`` partitioned about the last)."""
-    for i in range(k.size):
-        if k[i] < part.size:
-            part = np.partition(part, k[i])
-            out[i] = part[k[i]]
+def _kth(values, k):
+    """The ``k``-th smallest (0-based, ``k`` < ``values.size``) of ``values``, which it leaves
+    as they are: near either end (the robust ranges' 1st-2nd percentiles), by keeping the
+    ``k + 1`` smallest (or largest) in a sorted buffer as the values pass, else by a sort of a
+    copy (numba's ``np.partition`` is slower than either)."""
+    n = values.size
+    if n - 1 - k < k:
+        return -_kth_small(-values, n - 1 - k) if n - 1 - k < 32 else np.sort(values)[k]
+    return _kth_small(values, k) if k < 32 else np.sort(values)[k]
+
+
+@njit(cache=True)
+def _kth_small(values, k):
+    """``_kth`` by a sorted buffer of the ``k + 1`` smallest values seen."""
+    buf = np.empty(k + 1)
+    filled = 0
+    for x in values:
+        if filled <= k:
+            i = filled
+            filled += 1
+        elif x < buf[k]:
+            i = k
         else:
-            out[i] = _INF
+            continue
+        while i > 0 and buf[i - 1] > x:
+            buf[i] = buf[i - 1]
+            i -= 1
+        buf[i] = x
+    return buf[k]
+
+
+@njit(cache=True)
+def _kth_of(part, k, out):
+    """``out[i]``: the ``k[i]``-th smallest of ``part`` (+inf beyond its size)."""
+    for i in range(k.size):
+        out[i] = _kth(part, k[i]) if k[i] < part.size else _INF
 
 
 @njit(cache=True)
@@ -188,7 +214,7 @@ def row_kth(values, k):
     """:func:`egrasp_drake.estimation.kernels.masked_kth` without a mask."""
     out = np.empty(k.shape)
     for r in range(values.shape[0]):
-        _kth_of(values[r].copy(), k[r], out[r])
+        _kth_of(values[r], k[r], out[r])
     return out
 
 
@@ -264,8 +290,8 @@ def sweep_extent(Q, D, L, shifts, y_lo, y_hi, tip_offset, finger_length, c, quan
             x_hi[k] = np.nan
             continue
         i = int(np.floor(quantile * max(count - 1, 0)))
-        x_lo[k] = np.partition(lows[:count], i)[i]
-        x_hi[k] = -np.partition(highs[:count], i)[i]
+        x_lo[k] = _kth(lows[:count], i)
+        x_hi[k] = -_kth(highs[:count], i)
     return x_lo, x_hi
 
 
@@ -471,8 +497,6 @@ def robust_range(T, axis, half_open, y_half, z_lo, z_hi, no_band):
             hi[k] = _INF
             continue
         i_lo = int(0.02 * max(c - 1, 0))
-        i_hi = max(c - 1 - i_lo, 0)
-        part = np.partition(buf[:c], i_lo)
-        lo[k] = part[i_lo]
-        hi[k] = np.partition(part, i_hi)[i_hi]
+        lo[k] = _kth(buf[:c], i_lo)
+        hi[k] = _kth(buf[:c], max(c - 1 - i_lo, 0))
     return lo, hi, count
