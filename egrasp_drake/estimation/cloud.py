@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from egrasp_drake.estimation import kernels
 from egrasp_drake.estimation.errors import EgraspError, PointCloudError
 from egrasp_drake.estimation.validation import as_points
 
@@ -456,6 +457,19 @@ def refine_plane(
     return PlaneRefit(n, d, h, n_fit, w, inliers)
 
 
+def _no_plane(tilted: bool, iterations: int, n_pts: int, up: np.ndarray, max_tilt) -> None:
+    """Raise :func:`ransac_plane`'s error: every sample degenerate, or (``tilted``) none
+    within ``max_tilt`` of ``up``."""
+    if tilted:
+        raise PointCloudError(
+            f"no plane within {np.degrees(float(max_tilt)):.0f} deg of up = {up.tolist()} "
+            f"among {iterations} samples"
+        )
+    raise PointCloudError(
+        f"no plane: all {iterations} samples of {n_pts} points are degenerate (collinear?)"
+    )
+
+
 def ransac_plane(
     scored: np.ndarray,
     thr: float,
@@ -471,6 +485,15 @@ def ransac_plane(
     # Sampling with replacement is vectorised; a sample with a repeated index
     # is degenerate (rank < 2) and discarded below like a collinear one.
     idx = rng.integers(0, n_pts, size=(iterations, ransac_n))
+    kern = kernels.compiled() if ransac_n == 3 else None
+    if kern is not None:
+        status, n, d, count = kern.ransac_plane3(
+            scored, idx, thr, up, -1.0 if max_tilt is None else np.cos(float(max_tilt)),
+            max_tilt is not None,
+        )  # fmt: skip
+        if status == 0:
+            return n, float(d), int(count)
+        _no_plane(status == 2, iterations, n_pts, up, max_tilt)
     samples = scored[idx]
     centroids = samples.mean(axis=1)
     scale = max(float((scored.max(axis=0) - scored.min(axis=0)).max()), thr)
@@ -494,16 +517,11 @@ def ransac_plane(
         ok = sv[:, 1] > 1e-9 * scale  # two independent directions span a plane
     offsets = -np.einsum("ij,ij->i", normals, centroids)
     if not ok.any():
-        raise PointCloudError(
-            f"no plane: all {iterations} samples of {n_pts} points are degenerate (collinear?)"
-        )
+        _no_plane(False, iterations, n_pts, up, max_tilt)
     if max_tilt is not None:
         ok &= np.abs(normals @ up) >= np.cos(float(max_tilt))
         if not ok.any():
-            raise PointCloudError(
-                f"no plane within {np.degrees(float(max_tilt)):.0f} deg of up = {up.tolist()} "
-                f"among {iterations} samples"
-            )
+            _no_plane(True, iterations, n_pts, up, max_tilt)
     normals, offsets = normals[ok], offsets[ok]
 
     # Score hypotheses in blocks so the (hypotheses x points) residual matrix

@@ -500,3 +500,63 @@ def robust_range(T, axis, half_open, y_half, z_lo, z_hi, no_band):
         lo[k] = _kth(buf[:c], i_lo)
         hi[k] = _kth(buf[:c], max(c - 1 - i_lo, 0))
     return lo, hi, count
+
+
+@njit(cache=True)
+def ransac_plane3(scored, idx, thr, up, cos_tilt, use_tilt):
+    """``cloud.ransac_plane`` for three-point samples, after its draw ``idx`` (k, 3): (status,
+    normal, offset, count) of the best hypothesis, the first of the most inliers; status 1
+    when every sample is degenerate, 2 when none is within the tilt (numpy's sums of three
+    are einsum's and BLAS's)."""
+    n_pts, k = scored.shape[0], idx.shape[0]
+    span = 0.0
+    for a in range(3):
+        lo, hi = _INF, -_INF
+        for i in range(n_pts):
+            lo = min(lo, scored[i, a])
+            hi = max(hi, scored[i, a])
+        span = max(span, hi - lo)
+    scale = max(span, thr)
+    normals = np.empty((k, 3))
+    offsets = np.empty(k)
+    ok = np.empty(k, dtype=np.bool_)
+    any_ok = False
+    for h in range(k):
+        p0, p1, p2 = scored[idx[h, 0]], scored[idx[h, 1]], scored[idx[h, 2]]
+        a0, a1, a2 = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
+        b0, b1, b2 = p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]
+        c0 = a1 * b2 - a2 * b1
+        c1 = a2 * b0 - a0 * b2
+        c2 = a0 * b1 - a1 * b0
+        norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        inv = max(norm, 1e-300)
+        n0, n1, n2 = c0 / inv, c1 / inv, c2 / inv
+        m0 = (p0[0] + p1[0] + p2[0]) / 3.0
+        m1 = (p0[1] + p1[1] + p2[1]) / 3.0
+        m2 = (p0[2] + p1[2] + p2[2]) / 3.0
+        normals[h, 0], normals[h, 1], normals[h, 2] = n0, n1, n2
+        offsets[h] = -(n0 * m0 + n1 * m1 + n2 * m2)
+        ok[h] = norm > 1e-9 * scale * scale
+        any_ok |= ok[h]
+    if not any_ok:
+        return 1, normals[0], 0.0, 0
+    if use_tilt:
+        any_ok = False
+        for h in range(k):
+            ok[h] &= abs(normals[h, 0] * up[0] + normals[h, 1] * up[1] + normals[h, 2] * up[2]) >= (
+                cos_tilt
+            )
+            any_ok |= ok[h]
+        if not any_ok:
+            return 2, normals[0], 0.0, 0
+    best, best_count = -1, -1
+    for h in range(k):
+        if not ok[h]:
+            continue
+        n0, n1, n2, d = normals[h, 0], normals[h, 1], normals[h, 2], offsets[h]
+        count = 0
+        for i in range(n_pts):
+            count += abs(scored[i, 0] * n0 + scored[i, 1] * n1 + scored[i, 2] * n2 + d) <= thr
+        if count > best_count:
+            best, best_count = h, count
+    return 0, normals[best].copy(), offsets[best], best_count

@@ -16,7 +16,8 @@ import pytest
 
 from egrasp_drake.data import example_names, frame_path, load_environment, load_example
 from egrasp_drake.estimation import kernels
-from egrasp_drake.estimation.errors import GraspEstimationError
+from egrasp_drake.estimation.cloud import ransac_plane
+from egrasp_drake.estimation.errors import GraspEstimationError, PointCloudError
 from egrasp_drake.estimation.grasp import GraspEstimator
 from egrasp_drake.estimation.gripper import ROBOTIQ_2F85
 from egrasp_drake.estimation.hand import HandModel, Surroundings, fit_support
@@ -152,6 +153,33 @@ def test_hand_kernels_match_on_random_hands():
     assert ref[2] > 0
     for a, b in zip(ref, fast, strict=True):
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-12, equal_nan=True)
+
+
+def test_ransac_matches_and_fails_alike():
+    """The support's RANSAC core: the same plane on a noisy table with clutter, the same
+    error for collinear points and for planes all beyond the tilt."""
+    rng = np.random.default_rng(2)
+    up = np.array([0.0, 0.0, 1.0])
+    table = plane_patch((0, 0, 0), (0, 0.2, 1), 0.5, 400, rng) + rng.normal(0, 0.003, (400, 3))
+    pts = np.concatenate((table, rng.uniform(-0.2, 0.2, (200, 3))))
+
+    def run(points, max_tilt):
+        try:
+            return ransac_plane(points, 0.006, 48, np.random.default_rng(0), up, 3, max_tilt)
+        except PointCloudError as e:
+            return str(e)
+
+    line = np.outer(np.linspace(0, 1, 50), [1.0, 2.0, 3.0])
+    wall = plane_patch((0, 0, 0), (1, 0, 0), 0.5, 300, rng)
+    for points, tilt in ((pts, None), (pts, 0.5), (line, None), (wall, 0.3)):
+        ref, fast = both(lambda p=points, t=tilt: run(p, t))
+        if isinstance(ref, str):
+            assert ref == fast
+        else:
+            np.testing.assert_allclose(fast[0], ref[0], rtol=0, atol=1e-12)
+            assert abs(fast[1] - ref[1]) < 1e-12 and fast[2] == ref[2] > 300
+    assert "degenerate" in both(lambda: run(line, None))[1]
+    assert "deg of up" in both(lambda: run(wall, 0.3))[1]
 
 
 def test_the_benchmark_scenes():
