@@ -111,10 +111,21 @@ def column_mads(key, h, min_points):
             v = vals[:count]
             for i in range(count):
                 v[i] = h[order[start + i]]
-            med = _kth(v, count // 2)
-            for i in range(count):
-                v[i] = abs(v[i] - med)
-            out[n_out] = 1.4826 * _kth(v, count // 2)
+            v.sort()
+            half = count // 2
+            med = v[half]
+            # the deviations |v - med| rise both ways from the median: the half-th smallest
+            # is the half-th taken by merging the two runs
+            left, right = half - 1, half
+            dev = 0.0
+            for _ in range(half + 1):
+                if right < count and (left < 0 or v[right] - med <= med - v[left]):
+                    dev = abs(v[right] - med)
+                    right += 1
+                else:
+                    dev = abs(v[left] - med)
+                    left -= 1
+            out[n_out] = 1.4826 * dev
             n_out += 1
         start = stop
     return out[:n_out]
