@@ -7,7 +7,9 @@ latency, peak traced memory, and the ratio of the median to a bare
 ``numpy.linalg.lstsq`` of the paper's 9-column design matrix on the same
 target (the floor no ellipsoid method can beat).
 
-Run it alone on a quiet machine; it pins BLAS/OpenMP to one thread.
+Run it alone on a quiet machine; it pins BLAS/OpenMP to one thread.  The estimator takes its
+compiled path where numba is installed (``egrasp_drake.estimation.kernels``); set
+``EGRASP_NO_NUMBA=1`` to time the numpy path.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import tracemalloc
 
 import numpy as np
 
+from egrasp_drake.estimation import kernels
 from egrasp_drake.estimation.ellipsoid import design_matrix
 from egrasp_drake.estimation.grasp import GraspEstimator
 from egrasp_drake.estimation.gripper import ROBOTIQ_2F85
@@ -73,7 +76,8 @@ def main(argv=None) -> int:
 
     est = GraspEstimator(GraspEstimatorParams(gripper=ROBOTIQ_2F85, mode=args.mode))
     rows = []
-    print(f"mode={args.mode}, {args.repeats} repeats per cell, 1 thread")
+    path = "numba" if kernels.enabled() else "numpy"
+    print(f"mode={args.mode}, {args.repeats} repeats per cell, 1 thread, {path} path")
     print(
         f"{'target':>7} {'env':>7} {'median ms':>10} {'p95 ms':>8} {'lstsq ms':>9} {'ratio':>6} "
         f"{'peak MiB':>9}"
@@ -92,6 +96,7 @@ def main(argv=None) -> int:
             peak = tracemalloc.get_traced_memory()[1] / 2**20
             tracemalloc.stop()
             row = dict(
+                path=path,
                 target=n_t,
                 env=n_e,
                 median_ms=1e3 * np.median(lat),

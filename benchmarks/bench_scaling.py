@@ -33,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_estimate import make_scene  # noqa: E402
 
+from egrasp_drake.estimation import kernels  # noqa: E402
 from egrasp_drake.estimation.grasp import GraspEstimator  # noqa: E402
 from egrasp_drake.estimation.gripper import ROBOTIQ_2F85  # noqa: E402
 
@@ -83,6 +84,9 @@ def main(argv=None) -> int:
     )
     args = ap.parse_args(argv)
     est = GraspEstimator(ROBOTIQ_2F85)
+    # (tracemalloc sees numpy's buffers, not the numba kernels' own: EGRASP_NO_NUMBA=1 for the
+    # numpy path's full peak)
+    print(f"{'numba' if kernels.enabled() else 'numpy'} path")
     rows = []
     for label, sizes, grow in (
         ("target", TARGETS, "target"),
@@ -101,6 +105,7 @@ def main(argv=None) -> int:
                 else measure(est, 5_000, n, args.repeats)
             )
             row["grow"] = grow
+            row["path"] = "numba" if kernels.enabled() else "numpy"
             # the marginal cost of the added points (flat when the growth is linear)
             if prev is not None:
                 added = (n - prev[grow]) / 1e6
