@@ -229,3 +229,9 @@ def test_the_truth_suite_scenes():
         for s in truth_suite(seeds=(0,), views=("single",), sigmas=(0.010,))
     )
     assert check_scenes(scenes, ("adaptive",)) >= 12
+
+
+def test_warm_up_runs_the_compiled_path_and_restores_the_switch():
+    with kernels.use("numpy"):
+        assert kernels.warm_up() > 0
+        assert not kernels.enabled()
