@@ -81,29 +81,25 @@ def compiled():
     return _module
 
 
-def masked_kth(mask: np.ndarray | None, values: np.ndarray, *ks: np.ndarray) -> np.ndarray:
+def masked_kth(mask: np.ndarray | None, values: np.ndarray, *ks: np.ndarray):
     """In each row of ``values`` (n, m) (or (m,), shared by the rows), the ``k``-th smallest
     (0-based) of the entries where ``mask`` (n, m) is True (None: all of them), for each
-    ``k`` of ``ks`` ((n,) ints >= 0): +inf where the row has no more than ``k`` of them.
-    Returns (n,) for one ``k``, a tuple of them for several (one sort of the rows on the numpy
-    path).  The k-th largest is ``-masked_kth(mask, -values, k)``."""
-    k = np.stack([np.asarray(kk, dtype=np.int64) for kk in ks], axis=1)
+    ``k`` of ``ks`` ((n,) ints, 0 <= k < m): +inf where the row has no more than ``k`` of
+    them.  Returns (n,) for one ``k``, a tuple of them for several (one sort of the rows on
+    the numpy path).  The k-th largest is ``-masked_kth(mask, -values, k)``."""
     if mask is not None:
         values = np.broadcast_to(values, mask.shape)
     kern = compiled()
     if kern is not None:
+        k = np.stack([np.asarray(kk, dtype=np.int64) for kk in ks], axis=1)
         out = kern.row_kth(values, k) if mask is None else kern.masked_kth(mask, values, k)
-    elif values.shape[1] == 0:
-        out = np.full(k.shape, np.inf)
-    elif mask is None:
-        ranked = np.sort(values, axis=1)
-        kth = np.take_along_axis(ranked, np.minimum(k, values.shape[1] - 1), axis=1)
-        out = np.where(k < values.shape[1], kth, np.inf)
-    else:
-        ranked = np.sort(np.where(mask, values, np.inf), axis=1)
-        kth = np.take_along_axis(ranked, np.minimum(k, mask.shape[1] - 1), axis=1)
-        out = np.where(k < mask.sum(axis=1)[:, None], kth, np.inf)
-    return out[:, 0] if len(ks) == 1 else tuple(out.T)
+        return out[:, 0] if len(ks) == 1 else tuple(out.T)
+    # (the rows sorted with +inf for the entries left out: the k-th of a row with no more
+    # than k entries is one of those)
+    ranked = np.sort(values if mask is None else np.where(mask, values, np.inf), axis=1)
+    rows = np.arange(ranked.shape[0])
+    out = tuple(ranked[rows, kk] for kk in ks)
+    return out[0] if len(ks) == 1 else out
 
 
 def warm_up() -> float:
