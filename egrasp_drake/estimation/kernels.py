@@ -15,8 +15,8 @@ manager) or :func:`set_enabled` override it, e.g. for tests that run both paths.
 imported, and its cached machine code loaded, on the first estimate that uses it (under a
 second): importing the estimator does not pay it.  The first estimate after installing (or
 after a change to ``kernels_numba.py``) compiles the kernels and caches them next to it (or in
-``NUMBA_CACHE_DIR``): tens of seconds, once.  ``python -m egrasp_drake.estimation.kernels_numba``
-(:func:`warm_up`) does that ahead of time.
+``NUMBA_CACHE_DIR``): tens of seconds, once.  ``python -m egrasp_drake.estimation.warm_up``
+does that ahead of time.
 
 Layer 1: numpy, with numba optional.
 """
@@ -100,37 +100,3 @@ def masked_kth(mask: np.ndarray | None, values: np.ndarray, *ks: np.ndarray):
     rows = np.arange(ranked.shape[0])
     out = tuple(ranked[rows, kk] for kk in ks)
     return out[0] if len(ks) == 1 else out
-
-
-def warm_up() -> float:
-    """Compile (or load from numba's cache) every kernel by estimating grasps on a small
-    synthetic scene in both modes (a noisy can on a table beside a wall); returns the seconds
-    it took.  Raises ``RuntimeError`` without numba."""
-    import time
-
-    from egrasp_drake.estimation.errors import GraspEstimationError
-    from egrasp_drake.estimation.grasp import GraspEstimator
-    from egrasp_drake.estimation.gripper import ROBOTIQ_2F85
-    from egrasp_drake.estimation.synthetic import (
-        cylinder_surface,
-        plane_patch,
-        resting_on_table,
-    )
-
-    rng = np.random.default_rng(0)
-    can, _ = resting_on_table(cylinder_surface(0.0335, 0.101, 1500, rng), np.eye(3), (0.8, 0.0))
-    target = can.points + rng.normal(scale=0.003, size=can.points.shape)
-    env = np.concatenate(
-        (
-            plane_patch((0.8, 0.0, 0.0), (0, 0, 1), 0.5, 6000, rng),
-            plane_patch((0.8, 0.1, 0.08), (0, 1, 0), 0.16, 1500, rng),
-        )
-    )
-    start = time.perf_counter()
-    with use("numba"):
-        for mode in ("adaptive", "paper"):
-            try:
-                GraspEstimator(ROBOTIQ_2F85, mode=mode).estimate(target, env)
-            except GraspEstimationError:
-                pass  # (the kernels ran all the same)
-    return time.perf_counter() - start

@@ -6,8 +6,8 @@ Each kernel names the numpy code it replaces, which stays the reference
 operation by operation (numba does not contract or reorder floating-point operations without
 ``fastmath``); the exceptions are dot products numpy hands to BLAS, noted where they occur.
 Imported only when the compiled path is first used: importing numba takes about 0.6 s.
-``python -m egrasp_drake.estimation.kernels_numba`` compiles and caches them ahead of the first
-estimate (:func:`egrasp_drake.estimation.kernels.warm_up`).
+``python -m egrasp_drake.estimation.warm_up`` compiles and caches them ahead of the first
+estimate.
 """
 
 from __future__ import annotations
@@ -573,9 +573,3 @@ def ransac_plane3(scored, idx, thr, up, cos_tilt, use_tilt):
         if count > best_count:
             best, best_count = h, count
     return 0, normals[best].copy(), offsets[best], best_count
-
-
-if __name__ == "__main__":
-    from egrasp_drake.estimation.kernels import warm_up
-
-    print(f"the estimator's numba kernels compiled or loaded from the cache in {warm_up():.1f} s")

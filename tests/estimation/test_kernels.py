@@ -24,6 +24,7 @@ from egrasp_drake.estimation.hand import HandModel, Surroundings, fit_support
 from egrasp_drake.estimation.params import GraspEstimatorParams
 from egrasp_drake.estimation.synthetic import plane_patch, random_rotation
 from egrasp_drake.estimation.truth import truth_suite
+from egrasp_drake.estimation.warm_up import warm_up
 from tests.estimation.scenes import OBJECTS, tabletop, upright_bottle
 
 pytest.importorskip("numba")
@@ -233,5 +234,5 @@ def test_the_truth_suite_scenes():
 
 def test_warm_up_runs_the_compiled_path_and_restores_the_switch():
     with kernels.use("numpy"):
-        assert kernels.warm_up() > 0
+        assert warm_up() > 0
         assert not kernels.enabled()
