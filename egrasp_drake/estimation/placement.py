@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from egrasp_drake.estimation import kernels
 from egrasp_drake.estimation.hand import HandModel, Surroundings, segment_box_shifts
+from egrasp_drake.estimation.kernels import masked_kth
 from egrasp_drake.estimation.params import GraspEstimatorParams
 
 
@@ -88,6 +90,22 @@ class HandPlacer:
         g = self.g
         hx, hy = 0.5 * g.housing[0], 0.5 * g.housing[1] + widen
         top = g.tip_offset - g.finger_length
+        c = self.p.collision_clearance
+        kern = kernels.compiled()
+        if kern is not None:
+            lo_min = kern.housing_lo(
+                T,
+                D,
+                self.target_columns,
+                -hx - c,
+                hx + c,
+                -hy - c,
+                hy + c,
+                top - g.housing[2],
+                top,
+                c,
+            )
+            return np.minimum(self.beyond_centre, lo_min - 1e-7)
         lo, _ = segment_box_shifts(
             T.transpose(1, 0, 2),
             D.T[:, :, None],
@@ -105,20 +123,10 @@ class HandPlacer:
         in the pads' depth band, within two pad widths either side; limited to a
         pad width, and 0 for moves under a tenth of it."""
         g = self.g
-        n = T.shape[0]
-        rows = np.arange(n)
-        tz, ty = T[:, 2], T[:, 1]
-        band = (
-            (tz >= (shifts - g.tip_offset)[:, None])
-            & (tz <= (shifts + g.tip_offset)[:, None])
-            & (np.abs(T[:, 0]) < 0.5 * openings[:, None])
-            & (np.abs(ty) <= 2.5 * g.pad_width)
+        y_lo, y_hi, nb = _robust_range(
+            T, 1, openings, 2.5 * g.pad_width, shifts - g.tip_offset, shifts + g.tip_offset
         )
-        nb = band.sum(axis=1)
-        yb = np.sort(np.where(band, ty, np.inf), axis=1)
-        j_lo = (0.02 * np.maximum(nb - 1, 0)).astype(int)
-        j_hi = np.minimum(np.maximum(nb - 1 - j_lo, 0), yb.shape[1] - 1)
-        across = np.where(nb >= 5, 0.5 * (yb[rows, j_lo] + yb[rows, j_hi]), 0.0)
+        across = np.where(nb >= 5, 0.5 * (y_lo + y_hi), 0.0)
         across = np.clip(across, -g.pad_width, g.pad_width)
         return np.where(np.abs(across) > 0.1 * g.pad_width, across, 0.0)
 
@@ -161,15 +169,9 @@ class HandPlacer:
         origins = centres + (R @ offset[:, :, None])[:, :, 0]
 
         # the target's robust (2nd-98th percentile) depth range in the closing column
-        tz = T[:, 2]
-        column_t = (np.abs(T[:, 1]) <= half_y) & (np.abs(T[:, 0]) < 0.5 * openings[:, None])
-        zc = np.sort(np.where(column_t, tz, np.inf), axis=1)
-        cnt = column_t.sum(axis=1)
-        i_lo = (0.02 * np.maximum(cnt - 1, 0)).astype(int)
-        i_hi = np.maximum(cnt - 1 - i_lo, 0)
+        z_lo, z_hi, cnt = _robust_range(T, 2, openings, half_y)
         seen = cnt >= 5
-        z_min = np.where(seen, zc[rows, i_lo], 0.0)
-        z_max = np.where(seen, zc[rows, np.minimum(i_hi, zc.shape[1] - 1)], 0.0)
+        z_min, z_max = np.where(seen, z_lo, 0.0), np.where(seen, z_hi, 0.0)
         bite = p.min_pad_overlap * np.minimum(g.pad_length, z_max - z_min)
         # deep enough that the pads reach ``bite`` into the target's depth range
         s_lo = np.where(seen, z_min + bite - tip, np.inf)
@@ -237,8 +239,7 @@ class HandPlacer:
                 cnt_o = col.sum(axis=1)
                 # the median height of what is seen between the pads: its top, as noise is symmetric
                 # (side walls seen pull it down: a low object is then judged thinner, not thicker)
-                hs = np.sort(np.where(col, self.observed_height[None, :], np.inf), axis=1)
-                med = hs[np.arange(hs.shape[0]), np.maximum(cnt_o - 1, 0) // 2]
+                med = masked_kth(col, self.observed_height, np.maximum(cnt_o - 1, 0) // 2)
                 # (and too little seen between the pads to tell is too thin too)
                 thin[near] = (cnt_o < 5) | (med - tip_h[near] < p.min_contact_height)
         ok = placed & reach_ok & ~too_narrow & ~thin
@@ -256,3 +257,31 @@ class HandPlacer:
         )
         reasons[cnt < 5] = "nothing between the pads"
         return ok, origins + shifts[:, None] * R[:, :, 2], reasons, openings
+
+
+def _robust_range(T, axis, openings, y_half, z_lo=None, z_hi=None):
+    """The target's robust (2nd-98th percentile) range of coordinate ``axis`` in each hand's
+    frame between its fingers: its points T (n, 3, m) with |x| < openings / 2, |y| <=
+    ``y_half`` and, when given, z in [z_lo, z_hi] (each (n,)).  Returns (lo, hi, count), lo
+    and hi +inf where no point is there."""
+    kern = kernels.compiled()
+    if kern is not None:
+        n = T.shape[0]
+        no_band = z_lo is None
+        return kern.robust_range(
+            T,
+            axis,
+            0.5 * openings,
+            y_half,
+            np.full(n, -np.inf) if no_band else np.asarray(z_lo, dtype=float),
+            np.full(n, np.inf) if no_band else np.asarray(z_hi, dtype=float),
+            no_band,
+        )
+    sel = (np.abs(T[:, 1]) <= y_half) & (np.abs(T[:, 0]) < 0.5 * openings[:, None])
+    if z_lo is not None:
+        sel &= (T[:, 2] >= z_lo[:, None]) & (T[:, 2] <= z_hi[:, None])
+    count = sel.sum(axis=1)
+    k_lo = (0.02 * np.maximum(count - 1, 0)).astype(int)
+    k_hi = np.minimum(np.maximum(count - 1 - k_lo, 0), T.shape[2] - 1)
+    lo, hi = masked_kth(sel, T[:, axis], k_lo, k_hi)
+    return lo, hi, count
