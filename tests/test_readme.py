@@ -62,9 +62,9 @@ SHORTENED = {
         ["--max-new", "1", "--workers", "1"],
         "as above, on one Ray worker",
     ),
-    "egrasp bench --grid paper_table2 --methods adaptive,paper,antipodal --db table2.sqlite": (
+    "egrasp bench --grid paper_table2 --db table2.sqlite": (
         ["--max-new", "1"],
-        "the grid is 360 trials (minutes); one trial shows that the command runs, and writes "
+        "the grid is 480 trials (an hour); one trial shows that the command runs, and writes "
         "the database the report line reads (tests/bench/test_store_report.py checks the "
         "Table 2 layout)",
     ),
