@@ -65,7 +65,9 @@ class Ellipsoid:
             (det R = +1).
         method: the fit actually used: "algebraic", "constrained" or "pca".
         rms_residual: RMS of the normalised algebraic distance
-            ``|q^T diag(1/r^2) q - 1|`` of the fitted points (0 on a perfect fit).
+            ``|q^T diag(1/r^2) q - 1|`` of the fitted points (0 on a perfect fit; the
+            algebraic fits take it from the normal equations, which resolve it down to
+            about 1e-8, not to 0).
         regularization: weight of the pull towards the PCA prior (0 when none).
     """
 

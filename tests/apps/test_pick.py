@@ -18,6 +18,7 @@ import pytest
 
 from egrasp_drake.apps.cli import main
 from egrasp_drake.apps.pick import SUCCESS_HEIGHT, PickOptions, TrialSetup, run_pick
+from egrasp_drake.systems.grasp_systems import CUT_OFFSET, CUT_SHARE
 from egrasp_drake.systems.pick import PickParams
 from egrasp_drake.systems.scenario import load_scenario
 from egrasp_drake.systems.validation import LOOK_DISTANCE
@@ -157,13 +158,26 @@ def test_look_at_observes_a_farther_bin_then_looks_again_at_the_target():
     # the first look: the optical axis passes near the middle of the bin (1.1 m, bearing 0, table
     # top)
     assert _axis_miss(first.X_WC, [1.1, 0.0, 0.0]) < 0.06
-    r = run_pick(far, "can", TrialSetup(seed=1), PickOptions(look_at=True), details=True)
+    seen = {}
+
+    def first_view(pick, root):  # the target's occlusion by the fingers in the first view
+        if "cut" not in seen and pick.diagram.GetOutputPort("status").Eval(root).looks >= 1:
+            ext = pick.extraction
+            seen["cut"] = ext.GetOutputPort("target_occlusion").Eval(ext.GetMyContextFromRoot(root))
+
+    r = run_pick(
+        far, "can", TrialSetup(seed=1), PickOptions(look_at=True), details=True, monitor=first_view
+    )
     assert r.outcome == "success", (r.outcome, r.reason)
     keep = r.details.observation
     assert r.details.status.looks == 2
-    # the second look: the can's centre within a few cm of the axis, and closer than the first
+    # the second look: the can's centre on the axis (within a few degrees), or CUT_OFFSET off it
+    # when the fingers cut the can in the first view; and closer than the first
     p_WO = r.X_WO_start[:3, 3]
-    assert _axis_miss(keep.X_WC, p_WO) < 0.04
+    d_C = keep.X_WC.rotation().inverse().multiply(p_WO - keep.X_WC.translation())
+    off_axis = np.arctan2(np.hypot(d_C[0], d_C[1]), d_C[2])
+    expect = CUT_OFFSET if seen["cut"].share >= CUT_SHARE else 0.0
+    assert abs(np.degrees(off_axis - expect)) < 5.0, (np.degrees(off_axis), seen["cut"])
     d1 = np.linalg.norm(p_WO - first.X_WC.translation())
     d2 = np.linalg.norm(p_WO - keep.X_WC.translation())
     assert d1 > LOOK_DISTANCE[1]  # why it looked again: the first view was too far

@@ -71,7 +71,13 @@ def test_exact_ellipsoid_recovers_centre_axes_and_radii():
         np.testing.assert_allclose(ell.center, [0.4, -0.2, 0.9], atol=1e-9)
         np.testing.assert_allclose(ell.radii, [0.09, 0.05, 0.02], atol=1e-9)
         np.testing.assert_allclose(np.abs(ell.R.T @ R), np.eye(3), atol=1e-7)
-        assert ell.rms_residual < 1e-9
+        # the fit is exact: its algebraic residual on the points themselves
+        local = (pts - ell.center) @ ell.R / ell.radii
+        f = np.einsum("ij,ij->i", local, local) - 1.0
+        assert np.sqrt(np.mean(f * f)) < 1e-12
+        # rms_residual comes from the normal equations' moments (no pass over the points),
+        # whose cancellation resolves it only down to about 1e-8 (2.4e-8 here with numpy 2.4)
+        assert ell.rms_residual < 1e-7
     assert fit_ellipsoid(pts, "auto").method == "algebraic"
 
 
