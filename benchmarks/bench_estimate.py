@@ -9,7 +9,7 @@ target (the floor no ellipsoid method can beat).
 
 Run it alone on a quiet machine; it pins BLAS/OpenMP to one thread.  The estimator takes its
 compiled path where numba is installed (``egrasp_drake.estimation.kernels``); set
-``EGRASP_NUMBA=1`` to time the numba path (the numpy path is the default).
+``EGRASP_NO_NUMBA=1`` to time the numpy path.
 """
 
 from __future__ import annotations

@@ -84,8 +84,8 @@ def main(argv=None) -> int:
     )
     args = ap.parse_args(argv)
     est = GraspEstimator(ROBOTIQ_2F85)
-    # (tracemalloc sees numpy's buffers, not the numba kernels' own: leave EGRASP_NUMBA unset,
-    # the default, for the numpy path's full peak)
+    # (tracemalloc sees numpy's buffers, not the numba kernels' own: EGRASP_NO_NUMBA=1 for the
+    # numpy path's full peak)
     print(f"{'numba' if kernels.enabled() else 'numpy'} path")
     rows = []
     for label, sizes, grow in (

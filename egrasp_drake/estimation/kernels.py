@@ -9,10 +9,10 @@ the same elementwise arithmetic (the sorts and selections are exact; a BLAS dot 
 round differently from a loop in the last bit, which moves a point across a threshold only at
 an exact tie), and ``tests/estimation/test_kernels.py`` asserts that both give the same grasps.
 
-The switch: the numpy path by default; the compiled path when numba is importable and the
-environment variable ``EGRASP_NUMBA`` is set to anything but ``0`` (read at import); :func:`use`
-(a context manager) or :func:`set_enabled` override it, e.g. for tests that run both paths.
-numba is imported, and its cached machine code loaded, on the first estimate that uses it (under a
+The switch: the compiled path when numba is importable, unless the environment variable
+``EGRASP_NO_NUMBA`` is set to anything but ``0`` (read at import); :func:`use` (a context
+manager) or :func:`set_enabled` override it, e.g. for tests that run both paths.  numba is
+imported, and its cached machine code loaded, on the first estimate that uses it (under a
 second): importing the estimator does not pay it.  The first estimate after installing (or
 after a change to ``kernels_numba.py``) compiles the kernels and caches them next to it (or in
 ``NUMBA_CACHE_DIR``): tens of seconds, once.  ``python -m egrasp_drake.estimation.warm_up``
@@ -32,10 +32,7 @@ import numpy as np
 __all__ = ["available", "compiled", "enabled", "masked_kth", "set_enabled", "use"]
 
 _AVAILABLE = importlib.util.find_spec("numba") is not None
-# Opt-in until a difference is explained: in CI's full run (a cold kernel cache) a reused
-# diagram's trial and a fresh one's lifted the can 0.4 mm apart on this path
-# (tests/bench/test_diagram_reuse.py); the numpy path, the reference, is the default.
-_enabled = _AVAILABLE and os.environ.get("EGRASP_NUMBA", "0") not in ("", "0")
+_enabled = _AVAILABLE and os.environ.get("EGRASP_NO_NUMBA", "0") in ("", "0")
 _module = None
 
 

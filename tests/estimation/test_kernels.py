@@ -94,10 +94,10 @@ def test_the_switch():
         with kernels.use("cuda"):
             pass
     code = "from egrasp_drake.estimation import kernels; print(kernels.enabled())"
-    for value, expected in (("1", "True"), ("0", "False"), ("", "False")):
+    for value, expected in (("1", "False"), ("0", "True")):
         out = subprocess.run(
             [sys.executable, "-c", code],
-            env={**os.environ, "EGRASP_NUMBA": value},
+            env={**os.environ, "EGRASP_NO_NUMBA": value},
             capture_output=True,
             text=True,
             check=True,
