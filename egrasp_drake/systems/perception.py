@@ -11,6 +11,7 @@ from pydrake.math import RigidTransform
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
+from scipy import ndimage
 
 from egrasp_drake.estimation.camera import CameraIntrinsics, backproject_depth
 from egrasp_drake.estimation.cloud import (
@@ -118,19 +119,6 @@ class NearOcclusion:
 NEAR_RING = 3
 
 
-def _shifted_any(mask: np.ndarray, r: int) -> np.ndarray:
-    """``mask`` dilated by a (2r+1)-pixel square (separable: rows, then columns)."""
-    out = mask.copy()
-    for k in range(1, r + 1):
-        out[k:] |= mask[:-k]
-        out[:-k] |= mask[k:]
-    rows = out.copy()
-    for k in range(1, r + 1):
-        out[:, k:] |= rows[:, :-k]
-        out[:, :-k] |= rows[:, k:]
-    return out
-
-
 def near_occlusion(own: np.ndarray, target: np.ndarray) -> NearOcclusion:
     """:class:`NearOcclusion` of the ``target`` mask (H x W bool) by the
     ``own`` mask (H x W bool: the robot's own body in the view, e.g. the
@@ -141,14 +129,19 @@ def near_occlusion(own: np.ndarray, target: np.ndarray) -> NearOcclusion:
         raise ValueError(f"occluder mask {near.shape} and target mask {target.shape} differ")
     if not target.any() or not near.any():
         return NearOcclusion()
-    inner = target.copy()  # pixels whose 4 neighbours are all target
-    inner[1:] &= target[:-1]
-    inner[:-1] &= target[1:]
-    inner[:, 1:] &= target[:, :-1]
-    inner[:, :-1] &= target[:, 1:]
-    outline = target & ~inner
-    cut = outline & _shifted_any(near, NEAR_RING)
     vs, us = np.nonzero(target)
+    # the outline and the pixels near the robot, in the target's box (with room for the ring)
+    pad = NEAR_RING + 1
+    v0, v1 = max(0, vs.min() - pad), vs.max() + pad + 1
+    u0, u1 = max(0, us.min() - pad), us.max() + pad + 1
+    box = target[v0:v1, u0:u1]
+    cross = ndimage.generate_binary_structure(2, 1)  # the 4 neighbours
+    # (border_value=1: the image's edge does not make an outline)
+    outline = box & ~ndimage.binary_erosion(box, structure=cross, border_value=1)
+    ring = ndimage.binary_dilation(
+        near[v0:v1, u0:u1], structure=np.ones((3, 3), bool), iterations=NEAR_RING
+    )
+    cut = outline & ring
     vn, un = np.nonzero(near)
     d = np.array([us.mean() - un.mean(), vs.mean() - vn.mean()])
     n = float(np.linalg.norm(d))
