@@ -32,6 +32,7 @@ os.environ.update(
 import argparse
 import collections
 import json
+import re
 import sys
 
 import numpy as np
@@ -111,10 +112,12 @@ def main(argv=None) -> int:
             values = values or sorted({getattr(r, field) for r in feas})
             cells = [f"{v}: {_rate([r for r in feas if getattr(r, field) == v])}" for v in values]
             print(f"- by {field}: " + "; ".join(cells))
+        # (a reason without its millimetres: "finger_left 1.2 mm inside the target" counts with
+        # the other fingers inside the target)
         reasons = collections.Counter(
             r.reason.split(":")[0]
             if r.reason.startswith("no grasp")
-            else " ".join(r.reason.split()[:1] + r.reason.split()[3:])
+            else re.sub(r" -?\d+(\.\d+)? mm", "", r.reason)
             for r in feas
             if not r.ok
         )

@@ -389,37 +389,37 @@ class AdaptivePlanner:
             if observed is not None and p.noise_aware
             else 0.0
         )
-        if closings.shape[0]:
+        # the top of the object above its support (the top of the points lies about two noise
+        # widths above the object's)
+        top = np.inf
+        if surroundings.has_plane:
+            h = surroundings.height(tgt[:: max(1, tgt.shape[0] // 512)])
+            top = (
+                float(np.partition(h, int(0.98 * (h.size - 1)))[int(0.98 * (h.size - 1))])
+                - 2.0 * sensor_noise
+            )
+        # a flat object is held by a part first (see flat_object_height), the whole after
+        flat = top < p.flat_object_height
+
+        def grasp_whole():
+            nonlocal n_tried, closest
             # a low object (lower than low_object_pads pad lengths: a pen, a phone, scissors, a
             # gamepad) is held with the pads across its height, closing parallel to its support:
             # a tilted hand would pinch it above its middle, where the fingertips cannot reach
             # lower than the clearance
             # (both fingertips as low: the closing direction parallel to the support, within 3 deg)
-            # (the top of the points lies about two noise widths above the object's)
-            low = False
-            if surroundings.has_plane:
-                h = surroundings.height(tgt[:: max(1, tgt.shape[0] // 512)])
-                low = (
-                    float(np.partition(h, int(0.98 * (h.size - 1)))[int(0.98 * (h.size - 1))])
-                    - 2.0 * sensor_noise
-                    < p.low_object_pads * g.pad_length
-                )
+            low = top < p.low_object_pads * g.pad_length
+            c, w, o, a, uu = closings, widths, openings_c, nearest_axis, u
             if low:
-                level = np.abs(closings @ surroundings.normal) <= np.sin(np.radians(3.0))
+                level = np.abs(c @ surroundings.normal) <= np.sin(np.radians(3.0))
                 if level.any():
-                    closings, widths, openings_c, nearest_axis, u = (
-                        closings[level],
-                        widths[level],
-                        openings_c[level],
-                        nearest_axis[level],
-                        u[level],
-                    )
+                    c, w, o, a, uu = c[level], w[level], o[level], a[level], uu[level]
             cand = self.candidates(
-                closings,
-                widths,
-                openings_c,
-                nearest_axis,
-                u,
+                c,
+                w,
+                o,
+                a,
+                uu,
                 ell,
                 ell.center,
                 nbr,
@@ -428,7 +428,7 @@ class AdaptivePlanner:
                 preferred,
                 max_tilt=p.part_max_tilt if low else None,
             )
-            n_tried, closest = len(cand["A"]), cand["closest"]
+            n_tried, closest = n_tried + len(cand["A"]), min(closest, cand["closest"])
             # the noise on the target: the larger of the support's sigma and the points' spread
             # about the ellipsoid (which also holds the ellipsoid's misfit: the whole-object check
             # in the placement is a veto of gross errors, not a fine one)
@@ -445,7 +445,10 @@ class AdaptivePlanner:
                 sensor_noise=sensor_noise,
                 beyond_centre=g.pad_length if low and p.noise_aware else 0.0,
             )
-        else:
+
+        if closings.shape[0] and not flat:
+            grasp_whole()
+        elif not closings.shape[0]:
             whole = (
                 f"object too wide for the gripper: smallest width {smallest:.3g} m + margin "
                 f"{g.width_margin:.3g} m > opening {g.max_opening:.3g} m of {g.name}"
@@ -500,10 +503,11 @@ class AdaptivePlanner:
                             max_tilt=p.part_max_tilt,
                         )
                         if closing is not None and p.weight_low_part > 0:
-                            # a footprint part's centre is at half its height: a low part (a
-                            # blade's tip) leaves the pads little to squeeze above the
-                            # fingertips' clearance, a taller one (a ring, the pivot) more
-                            part_h = 2.0 * float(surroundings.height(part_centre[None])[0])
+                            # a low part (a blade's tip) leaves the pads little to squeeze
+                            # above the fingertips' clearance, a taller one (a ring, the pivot)
+                            # more; its height where the pads close (see _part_height; the
+                            # footprint's cell maxima are the noise's)
+                            part_h = _part_height(part_pts, part_centre, surroundings, g)
                             part_cand["cost"] = part_cand["cost"] + p.weight_low_part * max(
                                 0.0, 1.0 - part_h / _LOW_PART_HEIGHT
                             )
@@ -528,6 +532,8 @@ class AdaptivePlanner:
                 if found:
                     break
             found.sort(key=lambda gr: gr.cost)
+        if not found and flat and closings.shape[0]:
+            grasp_whole()
         if not found:
             if p.approach_cone is not None and n_tried == 0 and np.isfinite(closest):
                 raise GraspEstimationError(
@@ -574,6 +580,21 @@ def _spacing(points: np.ndarray, sample: int = 600) -> float:
 
 #: footprint parts lower than this are ranked down by ``weight_low_part`` (m)
 _LOW_PART_HEIGHT = 0.010
+
+
+def _part_height(points: np.ndarray, centre: np.ndarray, surroundings, g: GripperSpec) -> float:
+    """How high a footprint part about ``centre`` stands: the median height above the support
+    of the ``points`` within half a pad width of it along the support (the object's top there,
+    the sensor's noise about it averaged out); twice the centre's height with fewer than 5.
+    (Measured at the pads' two ends of the closing line instead, on the tuning seed, it chose
+    more blades: an outline's points are the sparsest and noisiest.)"""
+    h = surroundings.height(points)
+    d = points - centre
+    lateral = d - np.outer(d @ surroundings.normal, surroundings.normal)
+    near = np.einsum("ij,ij->i", lateral, lateral) <= (0.5 * g.pad_width) ** 2
+    if near.sum() < 5:
+        return 2.0 * float(surroundings.height(centre[None])[0])
+    return float(np.median(h[near]))
 
 
 def _merge_candidates(cands: list[dict]) -> dict:

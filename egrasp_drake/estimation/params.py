@@ -88,6 +88,11 @@ class GraspEstimatorParams:
     # adaptive, parts of the footprint (no grasp of the whole): the cost of a part lower than
     # 1 cm grows by this times the fraction of the centimetre it lacks
     weight_low_part: float = 1.0
+    # adaptive: an object lower than this above its support (a flat one: scissors, a phone) is
+    # held by a part first (the footprint's parts, the tallest ranked first by weight_low_part:
+    # a ring, the pivot), the whole only when no part has a grasp: across its middle the pads,
+    # which stop a few mm above the support, touch a mm or two of it; 0: the whole first
+    flat_object_height: float = 0.010
     # paper mode: where the paper's steps end with the fingers closing steeper than 45 deg on
     # the support, take them from the frame closing across the middle axis (paper.paper_grasp);
     # False: the paper's frame always
@@ -131,6 +136,7 @@ class GraspEstimatorParams:
             "target_noise_sweep": (0.0, 5.0, True),
             "extra_opening": (0.0, 0.2, True),
             "weight_low_part": (0.0, 1e3, True),
+            "flat_object_height": (0.0, 0.05, True),
         }
         for key, (lo, hi, closed) in ranges.items():
             v = getattr(self, key)

@@ -372,14 +372,37 @@ class GraspValidator:
         if q_free is None:
             return f"no IK solution for the {name} pose (out of reach or joint limits)"
         d, body = self._clearance(context, q_free, finger_q, env_ids)
+        if np.isfinite(d):
+            return (
+                f"the {name} pose is reachable only in collision: {body} "
+                f"{1e3 * d:.1f} mm from the environment"
+            )
+        d, pair = self._clearance(context, q_free, finger_q, env_ids, robot_pairs=True)
+        if d < self.params.min_distance:
+            return (
+                f"the {name} pose is reachable only in collision within the model: "
+                f"{pair} {1e3 * d:.1f} mm apart"
+            )
+        # (the minimum-distance constraint also makes the problem harder for SNOPT's local
+        # search, from the same seed)
         return (
-            f"the {name} pose is reachable only in collision: {body} "
-            f"{1e3 * d:.1f} mm from the environment"
+            f"the {name} pose is reachable, but the IK with the collision constraint found no "
+            "solution from its seed (no environment within 5 cm of the robot, nor its own "
+            "links, at the collision-free solution)"
         )
 
-    def _clearance(self, context, q_arm: np.ndarray, finger_q: np.ndarray, env_ids: set):
+    def _clearance(
+        self,
+        context,
+        q_arm: np.ndarray,
+        finger_q: np.ndarray,
+        env_ids: set,
+        robot_pairs: bool = False,
+    ):
         """(smallest robot-environment signed distance, the robot body) at q (inf when none within 5
-        cm)."""
+        cm); with ``robot_pairs``, of the unfiltered pairs without an environment box instead (the
+        robot's own, and the robot against the model's fixed geometry), and the two bodies
+        ("A and B")."""
         plant = self.plant
         plant_context = plant.GetMyMutableContextFromRoot(context)
         qf = plant.GetPositions(plant_context)
@@ -391,6 +414,17 @@ class GraspValidator:
         best, who = np.inf, ""
         for pair in query.ComputeSignedDistancePairwiseClosestPoints(0.05):
             a, b = pair.id_A, pair.id_B
+            if robot_pairs:
+                if a in env_ids or b in env_ids:
+                    continue
+                if pair.distance < best:
+                    best, who = (
+                        pair.distance,
+                        " and ".join(
+                            plant.GetBodyFromFrameId(inspector.GetFrameId(i)).name() for i in (a, b)
+                        ),
+                    )
+                continue
             if (a in env_ids) == (b in env_ids):
                 continue  # robot-robot pairs are the model's own business
             if pair.distance < best:

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from egrasp_drake import ROBOTIQ_2F85, GraspEstimator, GraspEstimatorParams
+from egrasp_drake import (
+    AG95,
+    ROBOTIQ_2F85,
+    Ellipsoid,
+    Grasp,
+    GraspEstimator,
+    GraspEstimatorParams,
+)
 from egrasp_drake.estimation.synthetic import plane_patch
 from egrasp_drake.systems.validation import GraspValidator
 from tests.estimation.scenes import tabletop
@@ -143,3 +150,31 @@ def test_a_target_near_the_base_is_not_refused_for_the_table_under_the_base(vali
     result = validator.validate(estimate(scene), env)
     assert result.ok, result.summary()
     assert all("base" not in r.reason for r in result.reports)
+
+
+def test_a_pose_the_arm_reaches_only_folded_into_itself_says_which_links():
+    # Table 2, seed 5, the scissors' 17th placement (0.40 m from the Elfin5's base, at its
+    # reach's near edge): a grasp from above 2 cm over the table; the arm reaches it only with
+    # its upper arm (link2) through its forearm (link4).  Nothing of the environment is near,
+    # so "reachable only in collision ... inf mm from the environment" said nothing.
+    v = GraspValidator("elfin5", "ag95")
+    T = np.array(
+        [
+            [-0.07125, 0.99746, -0.0003, 0.35184],
+            [0.99746, 0.07125, -2e-05, 0.11444],
+            [0.0, -0.0003, -1.0, 0.02121],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+    T[:3, :3] = np.linalg.svd(T[:3, :3])[0] @ np.linalg.svd(T[:3, :3])[2]  # (re-orthonormalised)
+    # (the scissors' ellipsoid, roughly: the validator does not read it)
+    ell = Ellipsoid(T[:3, 3] - [0, 0, 0.017], np.array([0.1, 0.04, 0.004]), np.eye(3), "pca")
+    grasp = Grasp(T, 0.095, ell, 0.0, 0.0, 0.0, gripper=AG95)
+    table = plane_patch((0.7, 0.0, 0.0), (0, 0, 1), 0.5, 3000, np.random.default_rng(0))
+    result = v.validate(grasp, table)
+    assert not result.ok
+    (report,) = result.reports
+    assert "reachable only in collision within the model: link2 and link4" in report.reason, (
+        report.reason
+    )
+    assert "inf mm" not in report.reason

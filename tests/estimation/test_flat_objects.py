@@ -1,0 +1,81 @@
+"""A flat object (lower than ``flat_object_height`` above its support) is held by its tallest
+part: the pads, which stop a few mm above the support, touch a mm or two of a scissors' blades
+and most of its 8 mm rings (Table 2's scissors: 1 of 20 lifted by its middle)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from egrasp_drake import AG95, GraspEstimationError, GraspEstimator, GraspEstimatorParams
+from egrasp_drake.estimation.frames import make_transform, transform_points
+from egrasp_drake.estimation.synthetic import plane_patch
+from tests.estimation.scenes import hand_clearance_above, hand_hits
+
+#: the rings' centres in the scissors' frame (m; the pivot near x = -0.02, the blades to +x)
+RINGS = ((-0.0785, 0.021), (-0.0785, -0.021))
+
+
+def scissors_top(rng, density: float = 0.6e6) -> np.ndarray:
+    """The top faces of a flat pair of scissors as a camera above sees them (its frame, the
+    table at z = 0; ``density`` points per m^2): two rings 8 mm high (outer radius 19 mm,
+    inner 11 mm), the arms and the blades about the pivot 5 mm (two layers), the blades
+    beyond 2.5 mm (one)."""
+
+    def rect(x0, x1, y0, y1, z):
+        n = int(density * (x1 - x0) * (y1 - y0))
+        return np.c_[rng.uniform(x0, x1, n), rng.uniform(y0, y1, n), np.full(n, z)]
+
+    parts = []
+    for cx, cy in RINGS:
+        p = rect(cx - 0.019, cx + 0.019, cy - 0.019, cy + 0.019, 0.008)
+        r = np.hypot(p[:, 0] - cx, p[:, 1] - cy)
+        parts.append(p[(r <= 0.019) & (r >= 0.011)])
+    parts.append(rect(-0.060, -0.033, -0.007, 0.007, 0.005))
+    parts.append(rect(-0.033, 0.020, -0.008, 0.008, 0.005))
+    parts.append(rect(0.020, 0.097, -0.008, 0.008, 0.0025))
+    return np.concatenate(parts)
+
+
+def scissors_scene(seed: int, sigma: float = 0.005):
+    """The scissors at a random yaw 0.5 m in front of the base with ``sigma`` of Gaussian noise
+    on its points, and the table around it (not under it): (target, environment, X_WO)."""
+    rng = np.random.default_rng(seed)
+    yaw = rng.uniform(0.0, 2.0 * np.pi)
+    c, s = np.cos(yaw), np.sin(yaw)
+    X_WO = make_transform(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), [0.5, 0.0, 0.0])
+    obj = scissors_top(rng)
+    target = transform_points(X_WO, obj) + rng.normal(0.0, sigma, obj.shape)
+    table = plane_patch((0.5, 0.0, 0.0), (0, 0, 1), 0.6, 15000, rng)
+    local = transform_points(np.linalg.inv(X_WO), table)
+    under = (local[:, 0] > -0.1) & (local[:, 0] < 0.1) & (np.abs(local[:, 1]) < 0.042)
+    return target, table[~under], X_WO
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_flat_scissors_are_held_by_their_rings(seed):
+    target, env, X_WO = scissors_scene(seed)
+    g = GraspEstimator(GraspEstimatorParams(gripper=AG95)).estimate(target, env, X_WB=np.eye(4))
+    centre_O = transform_points(np.linalg.inv(X_WO), g.position[None])[0]
+    # the closing line's middle over the rings (x from -97.5 to -59.5 mm), not the pivot or
+    # the blades (x > -33 mm), and level: the pads across the rings' 8 mm
+    assert -0.0975 <= centre_O[0] <= -0.055, centre_O
+    assert abs(g.closing[2]) < np.sin(np.radians(3.0)), g.closing
+    # wide enough for a ring across (38 mm), within the stroke
+    assert 0.038 <= g.width <= AG95.max_opening + 1e-12
+    # and the hand clear of the table and of every table point
+    assert hand_clearance_above(g, [0.0, 0.0, 1.0]) > 0.0
+    assert sum(hand_hits(g, env).values()) == 0
+
+
+def test_flat_object_height_zero_takes_the_whole_first_and_is_checked():
+    # the whole object first: the middle of the scissors, about the pivot, on most seeds
+    centres = []
+    for seed in range(4):
+        target, env, X_WO = scissors_scene(seed)
+        params = GraspEstimatorParams(gripper=AG95, flat_object_height=0.0)
+        g = GraspEstimator(params).estimate(target, env, X_WB=np.eye(4))
+        centres.append(transform_points(np.linalg.inv(X_WO), g.position[None])[0][0])
+    assert sum(c > -0.04 for c in centres) >= 3, centres
+    with pytest.raises(GraspEstimationError, match="flat_object_height"):
+        GraspEstimatorParams(gripper=AG95, flat_object_height=-0.01).validate()
