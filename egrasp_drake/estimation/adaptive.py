@@ -44,6 +44,10 @@ class AdaptivePlanner:
     def __init__(self, params: GraspEstimatorParams, hand: HandModel):
         self.params = params
         self.hand = hand
+        # constants of the parameters alone, made on first use (see _sweeps, _yaw_basis):
+        # (the parameter they were made for, the arrays)
+        self._sweep_cache = None
+        self._yaw_cache = None
 
     def preferred_directions(self, T_WB, surroundings: Surroundings) -> list[np.ndarray]:
         """Approach directions (W) the candidates always include where a closing allows:
@@ -53,6 +57,35 @@ class AdaptivePlanner:
         if self.params.approach_cone is not None:
             dirs.append(self.params.approach_cone.direction)
         return dirs
+
+    def _sweeps(self):
+        """What :meth:`closing_directions` sweeps that depends on ``closing_step`` alone: the
+        three axes and the sweeps in the planes of two of them (local, one array), and the
+        cosines and sines of a sweep from 0 (for the planes normal to the preferred approaches).
+        Kept for the ``closing_step`` they were made for (remade if it changes): the same
+        arrays, bit for bit, without a dozen small numpy calls an estimate."""
+        key = self.params.closing_step
+        if self._sweep_cache is None or self._sweep_cache[0] != key:
+            steps = max(int(round(np.pi / self.params.closing_step)), 1)
+            phi = np.arange(1, steps) * (np.pi / steps)
+            dirs_local = [np.eye(3)]
+            for i, j in ((0, 1), (0, 2), (1, 2)):
+                d = np.zeros((phi.size, 3))
+                d[:, i], d[:, j] = np.cos(phi), np.sin(phi)
+                dirs_local.append(d)
+            full = np.concatenate(([0.0], phi))
+            arrays = _frozen(np.concatenate(dirs_local), np.cos(full), np.sin(full))
+            self._sweep_cache = (key, arrays)
+        return self._sweep_cache[1]
+
+    def _yaw_basis(self):
+        """(cos, sin) of the ``yaw_samples`` approach angles over 360 degrees, kept after the
+        first call for that number (see :meth:`_sweeps`)."""
+        K = int(self.params.yaw_samples)
+        if self._yaw_cache is None or self._yaw_cache[0] != K:
+            alpha = np.arange(K) * (2 * np.pi / K)
+            self._yaw_cache = (K, _frozen(np.cos(alpha), np.sin(alpha)))
+        return self._yaw_cache[1]
 
     def closing_directions(
         self, tgt, ell: Ellipsoid, preferred: list[np.ndarray], part: bool = False
@@ -72,21 +105,15 @@ class AdaptivePlanner:
         smallest width seen (all arrays empty when nothing fits).
         """
         g = self.params.gripper
-        steps = max(int(round(np.pi / self.params.closing_step)), 1)
-        phi = np.arange(1, steps) * (np.pi / steps)
-        dirs_local = [np.eye(3)]
-        for i, j in ((0, 1), (0, 2), (1, 2)):
-            d = np.zeros((phi.size, 3))
-            d[:, i], d[:, j] = np.cos(phi), np.sin(phi)
-            dirs_local.append(d)
-        full = np.concatenate(([0.0], phi))
+        axes_sweeps, cos_full, sin_full = self._sweeps()
+        dirs_local = [axes_sweeps]
         for a_W in preferred:
             a = ell.R.T @ a_W
             # start the sweep from the ellipsoid axis most normal to the approach
-            e = np.eye(3)[int(np.argmin(np.abs(a)))]
+            e = _EYE3[int(np.argmin(np.abs(a)))]
             e1 = unit(e - (e @ a) * a)
             e2 = cross_rows(a, e1)
-            dirs_local.append(np.outer(np.cos(full), e1) + np.outer(np.sin(full), e2))
+            dirs_local.append(np.outer(cos_full, e1) + np.outer(sin_full, e2))
         dl = np.concatenate(dirs_local)
         # the sweeps share directions (an axis, a preferred plane's start): keep one of each
         # (a direction and its opposite are the same closing)
@@ -108,8 +135,8 @@ class AdaptivePlanner:
         # the approach basis u starts from the ellipsoid axis most nearly normal
         # to the closing direction, so that the sampled approaches turn with the
         # cloud (a world-fixed helper axis would break rotation equivariance)
-        k = np.argmin(np.abs(dl) + 1e-9 * np.arange(3), axis=1)
-        u = np.eye(3)[k]
+        k = np.argmin(np.abs(dl) + _AXIS_TIE_BREAK, axis=1)
+        u = _EYE3[k]
         u = unit(u - np.sum(u * dl, axis=1, keepdims=True) * dl)
         return (
             dl @ ell.R.T,
@@ -205,9 +232,7 @@ class AdaptivePlanner:
         p, g = self.params, self.params.gripper
         d, h, up_W, out_W = base_geometry(centre, T_WB)
         theta = p.pitch_angle(d, h)
-        K = int(p.yaw_samples)
-        alpha = np.arange(K) * (2 * np.pi / K)
-        ca, sa = np.cos(alpha), np.sin(alpha)
+        ca, sa = self._yaw_basis()
         # an orthonormal (u, v) about each closing direction; approach(alpha) = cos u + sin v
         v = cross_rows(closings, u)
         C = closings.shape[0]
@@ -558,6 +583,21 @@ class AdaptivePlanner:
 
 
 _FIRST_CHUNK_EXTRA = 3
+#: the unit axes as rows (read-only: shared by every call)
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
+#: added to |direction| so that of equal components the first axis is taken
+_AXIS_TIE_BREAK = 1e-9 * np.arange(3)
+_AXIS_TIE_BREAK.flags.writeable = False
+
+
+def _frozen(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The arrays made read-only (cached constants handed out to every call)."""
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays
+
+
 _CHUNK = 32
 
 

@@ -290,9 +290,13 @@ def _make(nm: _Normalised, centre, radii, vecs, method, regularization, theta=No
 def _plausible(centre, radii, prior_centre, prior_radii, max_radius_ratio: float) -> bool:
     # Bounds in normalised units: the fitted ellipsoid may complete a
     # half-visible surface (hence a generous ratio), but not balloon.
-    if np.max(radii) > max_radius_ratio * np.max(prior_radii) + 0.05:
+    # (the array methods and sqrt(d . d), what np.max and np.linalg.norm compute, without their
+    # dispatch)
+    largest_prior = prior_radii.max()
+    if radii.max() > max_radius_ratio * largest_prior + 0.05:
         return False
-    return bool(np.linalg.norm(centre - prior_centre) <= 2.0 * np.max(prior_radii) + 0.05)
+    d = centre - prior_centre
+    return bool(np.sqrt(d.dot(d)) <= 2.0 * largest_prior + 0.05)
 
 
 def fit_ellipsoid(

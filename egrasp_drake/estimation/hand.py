@@ -61,13 +61,29 @@ _MAX_STEPS = 48
 
 
 def _plane_frame(n: np.ndarray) -> np.ndarray:
-    """(3, 2): two unit vectors spanning the plane normal to the unit vector ``n``."""
+    """(3, 2): two unit vectors spanning the plane normal to the unit vector ``n``.
+
+    The last normal's frame is kept and handed out again (callers must not write to it; it
+    stays writeable because a read-only array is another type to the compiled kernels): an
+    estimate asks for its support's several times (the height map, the sensor noise), and a
+    dozen small numpy calls each time add up."""
+    global _last_plane_frame
+    key = np.asarray(n, dtype=float).tobytes()
+    last = _last_plane_frame  # (one tuple: another thread's update replaces it whole)
+    if last[0] == key:
+        return last[1]
     x, y, z = (float(v) for v in n)
     # n x e_x or n x e_y, whichever is better conditioned (np.cross costs more at this size)
     u = np.array([0.0, z, -y]) if abs(x) < 0.9 else np.array([-z, 0.0, x])
     u /= np.sqrt(u @ u)
     v = np.array([y * u[2] - z * u[1], z * u[0] - x * u[2], x * u[1] - y * u[0]])
-    return np.column_stack((u, v))
+    frame = np.column_stack((u, v))
+    _last_plane_frame = (key, frame)
+    return frame
+
+
+#: (normal's bytes, frame) of the last :func:`_plane_frame`
+_last_plane_frame: tuple = (b"", None)
 
 
 @dataclass(frozen=True)

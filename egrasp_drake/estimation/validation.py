@@ -32,9 +32,9 @@ def as_points(
         arr = np.asarray(points)
     except Exception as exc:  # ragged lists and the like
         raise error(f"{name} cannot be read as an array: {exc}") from None
-    if arr.dtype == object or not (
-        np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)
-    ):
+    # (the dtype's kind: floating, signed or unsigned integer; np.issubdtype says the same at
+    # several times the cost, which every estimate pays three times)
+    if arr.dtype.kind not in "fiu":
         raise error(f"{name} has dtype {arr.dtype}; expected a real (float) dtype")
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise error(f"{name} has shape {arr.shape}; expected (N, 3)")
