@@ -33,6 +33,7 @@ from egrasp_drake.estimation.shape import (
     base_geometry,
     cross_rows,
     pregrasp_opening,
+    row_norms,
     unit,
     widths_along,
 )
@@ -240,7 +241,7 @@ class AdaptivePlanner:
         extra = []
         for a_W in preferred:
             a = a_W[None, :] - (closings @ a_W)[:, None] * closings
-            norm = np.linalg.norm(a, axis=1, keepdims=True)
+            norm = row_norms(a)
             extra.append(np.where(norm > 1e-6, a / np.maximum(norm, 1e-12), u))
         A = np.concatenate([A] + [e[:, None, :] for e in extra], axis=1)
         Kx = A.shape[1]

@@ -39,8 +39,16 @@ def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def row_norms(v: np.ndarray) -> np.ndarray:
+    """The Euclidean norms of float ``v`` along its last axis, kept as an axis of length 1:
+    ``np.linalg.norm(v, axis=-1, keepdims=True)``'s arithmetic (the same bits), without its
+    dispatch, which costs more than the norms of a few hundred rows."""
+    return np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=True))
+
+
 def unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+    """``v`` (float) scaled to unit length along its last axis."""
+    return v / row_norms(v)
 
 
 def base_geometry(centre: np.ndarray, T_WB: np.ndarray):
