@@ -278,9 +278,10 @@ class AdaptivePlanner:
             + p.weight_base * base_cost
             + p.weight_width * W / g.max_opening
         )
-        admissible = np.ones(len(A), dtype=bool)
-        if surroundings.has_plane:
-            admissible &= A @ surroundings.normal <= 1e-9  # never from the support's far side
+        # never from the support's far side
+        admissible = (
+            A @ surroundings.normal <= 1e-9 if surroundings.has_plane else np.ones(len(A), bool)
+        )
         if max_tilt is not None:
             admissible &= A @ preferred[0] >= np.cos(max_tilt) - 1e-12
         closest = np.inf

@@ -244,6 +244,10 @@ class HandPlacer:
                 thin[near] = (cnt_o < 5) | (med - tip_h[near] < p.min_contact_height)
         ok = placed & reach_ok & ~too_narrow & ~thin
         reasons = np.full(n, "", dtype=object)
+        if ok.all():
+            # every mask below marks hands that are not ok: none to name (the common chunk, and
+            # a dozen small numpy calls saved)
+            return ok, origins + shifts[:, None] * R[:, :, 2], reasons, openings
         reasons[thin] = (
             "too thin where the pads close (they would touch less than min_contact_height of it)"
         )
