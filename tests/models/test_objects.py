@@ -66,7 +66,7 @@ def test_size_mass_and_contact_properties(o):
 @pytest.mark.parametrize("time_step", [models.CONTACT["time_step"], 0.01])
 @pytest.mark.parametrize("o", OBJECTS, ids=IDS)
 def test_rests_stably_on_the_table(o, time_step):
-    X_WS, X_W0, X_W1, speed, wall = rest_on_support(o, time_step=time_step)
+    X_WS, X_W0, X_W1, speed, _ = rest_on_support(o, time_step=time_step)
     drift = X_W1.translation() - (X_W0.translation() - [0, 0, 0.001])
     assert np.linalg.norm(drift[:2]) < 2e-3, drift
     # no sinking: the body sits within 1 mm of its resting height
@@ -78,7 +78,9 @@ def test_rests_stably_on_the_table(o, time_step):
         angle = np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
     assert angle < 2.0
     assert speed < 1e-3
-    assert wall < 5.0
+    # (what a step costs with the object on the table is a benchmark's, not this test's: its
+    # wall time on the shared machine ran from 2 to 8 s; `python benchmarks/bench_step.py
+    # --object NAME`)
 
 
 @pytest.mark.parametrize("name", ["box", "mobile_phone", "glasses_case", "tape"])
