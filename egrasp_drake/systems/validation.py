@@ -116,6 +116,12 @@ def retreat_pose(X_WG: RigidTransform, distance: float, rule: str = "vertical") 
     return X_WG @ RigidTransform([0.0, 0.0, -distance])
 
 
+def _nearest(pairs, keep):
+    """The first of the signed-distance ``pairs`` with the smallest distance among those
+    ``keep(pair)`` holds for (None when there is none)."""
+    return min((p for p in pairs if keep(p)), key=lambda p: p.distance, default=None)
+
+
 @dataclass
 class CandidateReport:
     index: int
@@ -371,17 +377,21 @@ class GraspValidator:
         q_free = self._solve_ik(context, X, seed, finger_q, tol, False)
         if q_free is None:
             return f"no IK solution for the {name} pose (out of reach or joint limits)"
-        d, body = self._clearance(context, q_free, finger_q, env_ids)
-        if np.isfinite(d):
+        pairs, body = self._distance_pairs(context, q_free, finger_q)
+        env = _nearest(pairs, lambda p: (p.id_A in env_ids) != (p.id_B in env_ids))
+        if env is not None:
+            robot = env.id_B if env.id_A in env_ids else env.id_A
             return (
-                f"the {name} pose is reachable only in collision: {body} "
-                f"{1e3 * d:.1f} mm from the environment"
+                f"the {name} pose is reachable only in collision: {body(robot)} "
+                f"{1e3 * env.distance:.1f} mm from the environment"
             )
-        d, pair = self._clearance(context, q_free, finger_q, env_ids, robot_pairs=True)
-        if d < self.params.min_distance:
+        # the pairs without an environment box: the robot's own, and the robot against the
+        # model's fixed geometry
+        own = _nearest(pairs, lambda p: p.id_A not in env_ids and p.id_B not in env_ids)
+        if own is not None and own.distance < self.params.min_distance:
             return (
                 f"the {name} pose is reachable only in collision within the model: "
-                f"{pair} {1e3 * d:.1f} mm apart"
+                f"{body(own.id_A)} and {body(own.id_B)} {1e3 * own.distance:.1f} mm apart"
             )
         # (the minimum-distance constraint also makes the problem harder for SNOPT's local
         # search, from the same seed)
@@ -391,18 +401,9 @@ class GraspValidator:
             "links, at the collision-free solution)"
         )
 
-    def _clearance(
-        self,
-        context,
-        q_arm: np.ndarray,
-        finger_q: np.ndarray,
-        env_ids: set,
-        robot_pairs: bool = False,
-    ):
-        """(smallest robot-environment signed distance, the robot body) at q (inf when none within 5
-        cm); with ``robot_pairs``, of the unfiltered pairs without an environment box instead (the
-        robot's own, and the robot against the model's fixed geometry), and the two bodies
-        ("A and B")."""
+    def _distance_pairs(self, context, q_arm: np.ndarray, finger_q: np.ndarray):
+        """The unfiltered signed-distance pairs within 5 cm with the robot at q, and the name of
+        a geometry's body (a function of its id)."""
         plant = self.plant
         plant_context = plant.GetMyMutableContextFromRoot(context)
         qf = plant.GetPositions(plant_context)
@@ -411,29 +412,20 @@ class GraspValidator:
         plant.SetPositions(plant_context, qf)
         query = plant.get_geometry_query_input_port().Eval(plant_context)
         inspector = query.inspector()
-        best, who = np.inf, ""
-        for pair in query.ComputeSignedDistancePairwiseClosestPoints(0.05):
-            a, b = pair.id_A, pair.id_B
-            if robot_pairs:
-                if a in env_ids or b in env_ids:
-                    continue
-                if pair.distance < best:
-                    best, who = (
-                        pair.distance,
-                        " and ".join(
-                            plant.GetBodyFromFrameId(inspector.GetFrameId(i)).name() for i in (a, b)
-                        ),
-                    )
-                continue
-            if (a in env_ids) == (b in env_ids):
-                continue  # robot-robot pairs are the model's own business
-            if pair.distance < best:
-                robot = b if a in env_ids else a
-                best, who = (
-                    pair.distance,
-                    plant.GetBodyFromFrameId(inspector.GetFrameId(robot)).name(),
-                )
-        return best, who
+
+        def body(geometry_id) -> str:
+            return plant.GetBodyFromFrameId(inspector.GetFrameId(geometry_id)).name()
+
+        return query.ComputeSignedDistancePairwiseClosestPoints(0.05), body
+
+    def _clearance(self, context, q_arm: np.ndarray, finger_q: np.ndarray, env_ids: set):
+        """(smallest robot-environment signed distance, the robot body) at q (inf when none within 5
+        cm; robot-robot pairs are the model's own business)."""
+        pairs, body = self._distance_pairs(context, q_arm, finger_q)
+        env = _nearest(pairs, lambda p: (p.id_A in env_ids) != (p.id_B in env_ids))
+        if env is None:
+            return np.inf, ""
+        return env.distance, body(env.id_B if env.id_A in env_ids else env.id_A)
 
     def camera_pose(self, q: np.ndarray) -> RigidTransform | None:
         """X_WC of the wrist camera's depth frame at arm joints ``q`` (None without one)."""
