@@ -122,6 +122,10 @@ class PickOptions:
             before anything else (``systems.depth_noise.DEPTH_NOISE_MODELS``:
             ``""`` none, ``"dexnet"`` the VGN / GIGA protocol's), seeded by the
             trial's ``TrialSetup.seed``.
+        depth_tare: measure the depth image's scale on the scenario's first support (its
+            top, whose pose the robot knows) and divide it out before the clouds are made
+            (:mod:`~egrasp_drake.estimation.depth_tare`; a scale error such as the
+            ``"dexnet"`` noise's Gamma draw).
         pregrasp_check: with the hand at the pregrasp (at the end of the approach),
             a contact of the robot with anything else fails the trial at stage
             ``pregrasp_contact`` (the VGN protocol's rule) and the rest is not run.
@@ -136,6 +140,7 @@ class PickOptions:
     free_space: str = "simulated"
     physics: str = "reference"
     depth_noise: str = ""
+    depth_tare: bool = False
     pregrasp_check: bool = False
 
     def __post_init__(self):
@@ -224,6 +229,22 @@ class SimulatedPick:
         )
 
 
+#: the methods whose hand placement plans for the validator's pregrasp
+#: (``GraspEstimatorParams.pregrasp_distance``): the ellipsoid estimator's adaptive mode (the
+#: paper's, as printed, places no hand)
+PREGRASP_AWARE = ("adaptive",)
+
+
+def method_params(options: PickOptions) -> dict:
+    """The parameters the pick gives its method: the pregrasp the validator checks, to the
+    methods of :data:`PREGRASP_AWARE` (a hand that reaches deep would leave a short pregrasp
+    inside the target); the others take their defaults."""
+    o = options.resolved()
+    if o.method in PREGRASP_AWARE:
+        return {"pregrasp_distance": o.validator_params.pregrasp_distance}
+    return {}
+
+
 def make_simulated_pick(
     scenario: Scenario, options: PickOptions | None = None, meshcat=None
 ) -> SimulatedPick:
@@ -232,7 +253,7 @@ def make_simulated_pick(
     the camera's label image."""
     o = (options or PickOptions()).resolved()
     station = make_sim_station(scenario, meshcat=meshcat)
-    method = make_method(o.method, scenario.gripper.gripper_spec)
+    method = make_method(o.method, scenario.gripper.gripper_spec, **method_params(o))
     pick = make_pick_diagram(
         station,
         scenario,
@@ -241,6 +262,7 @@ def make_simulated_pick(
         pick_params=o.pick_params,
         validator_params=o.validator_params,
         depth_noise=make_depth_noise(o.depth_noise),
+        depth_tare=o.depth_tare,
     )
     if not scenario.objects:
         raise ValueError(f"{scenario.source}: no objects to pick")
@@ -661,6 +683,7 @@ def cached_pick(
             repr(o.pick_params),
             repr(o.validator_params),
             o.depth_noise,
+            o.depth_tare,
         )
     pick = cache.get(key) if key is not None else None
     if pick is None:

@@ -93,6 +93,14 @@ class GraspEstimatorParams:
     # a ring, the pivot), the whole only when no part has a grasp: across its middle the pads,
     # which stop a few mm above the support, touch a mm or two of it; 0: the whole first
     flat_object_height: float = 0.010
+    # adaptive: the execution's pregrasp stands this far back along the approach from the grasp
+    # (GraspValidatorParams.pregrasp_distance; the pick passes its own), and the hand must not
+    # touch the target there: the fingertips go no deeper than this less pregrasp_clearance
+    # beyond the near side of what lies between the pads.  A protocol that fails a contact at
+    # the pregrasp (VGN's 5 cm) needs it; at the pick's 10 cm the fingers' length decides first.
+    # 0: no limit
+    pregrasp_distance: float = 0.10
+    pregrasp_clearance: float = 0.01
     # paper mode: where the paper's steps end with the fingers closing steeper than 45 deg on
     # the support, take them from the frame closing across the middle axis (paper.paper_grasp);
     # False: the paper's frame always
@@ -137,6 +145,8 @@ class GraspEstimatorParams:
             "extra_opening": (0.0, 0.2, True),
             "weight_low_part": (0.0, 1e3, True),
             "flat_object_height": (0.0, 0.05, True),
+            "pregrasp_distance": (0.0, 1.0, True),
+            "pregrasp_clearance": (0.0, 0.05, True),
         }
         for key, (lo, hi, closed) in ranges.items():
             v = getattr(self, key)
@@ -150,6 +160,12 @@ class GraspEstimatorParams:
                     f"{key} = {v!r} is out of range: expected a finite number in "
                     f"{'[' if closed else '('}{lo:.4g}, {hi:.4g}]"
                 )
+        if 0.0 < self.pregrasp_distance <= self.pregrasp_clearance:
+            raise GraspEstimationError(
+                f"pregrasp_distance = {self.pregrasp_distance!r} must exceed pregrasp_clearance "
+                f"= {self.pregrasp_clearance!r} (or be 0: no limit): the fingertips could not "
+                "pass the target's near side"
+            )
         for key in ("complete_to_support", "recentre_pads", "paper_level_closing", "noise_aware"):
             v = getattr(self, key)
             if not isinstance(v, (bool, np.bool_)):

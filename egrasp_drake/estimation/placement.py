@@ -176,8 +176,13 @@ class HandPlacer:
         # deep enough that the pads reach ``bite`` into the target's depth range
         s_lo = np.where(seen, z_min + bite - tip, np.inf)
 
-        # 2. the deepest free depth: the support as a half-space, then every obstacle
+        # 2. the deepest free depth: the support as a half-space, then every obstacle; no
+        # deeper than lets the fingertips stand clear of the target's near side at the pregrasp
         s_top = np.minimum(s_hi, hand.plane_limit(R, origins, openings, surr))
+        s_pre = None
+        if p.pregrasp_distance > 0:
+            s_pre = np.where(seen, z_min + p.pregrasp_distance - p.pregrasp_clearance - tip, np.inf)
+            s_top = np.minimum(s_top, s_pre)
         shifts = hand.free_shift(R, origins, openings, surr, s_top, s_lo, plane=False)
 
         # 3. what of the target lies in the fingers' sweep at that depth.  A part: the fingers
@@ -213,6 +218,8 @@ class HandPlacer:
             s_top[redo] = np.minimum(
                 s_hi[redo], hand.plane_limit(R[redo], origins[redo], openings[redo], surr)
             )
+            if s_pre is not None:
+                s_top[redo] = np.minimum(s_top[redo], s_pre[redo])
             shifts[redo] = hand.free_shift(
                 R[redo], origins[redo], openings[redo], surr, s_top[redo], s_lo[redo], plane=False
             )
@@ -259,6 +266,11 @@ class HandPlacer:
         reasons[~placed & (s_top < s_lo)] = (
             "pads would miss the object (support or housing too close)"
         )
+        if s_pre is not None:
+            reasons[~placed & (s_pre < s_lo)] = (
+                "the pads reach the object only from a pregrasp that touches it "
+                "(pregrasp_distance too short)"
+            )
         reasons[cnt < 5] = "nothing between the pads"
         return ok, origins + shifts[:, None] * R[:, :, 2], reasons, openings
 

@@ -19,6 +19,7 @@ from egrasp_drake.estimation.cloud import (
     select_target_cluster,
     voxel_downsample,
 )
+from egrasp_drake.estimation.depth_tare import DepthTare, measure_depth_scale, tare_depth
 from egrasp_drake.estimation.errors import PointCloudError
 from egrasp_drake.estimation.frames import transform_points
 from egrasp_drake.estimation.noise import StereoDepthNoise, add_gaussian_noise
@@ -59,6 +60,10 @@ class TargetExtractionParams:
         gaussian_sigma: the paper's zero-mean Gaussian on target points (m; 0: off);
             the default of the ``noise`` parameter (:class:`PointNoise`).
         stereo_noise: optional stereo depth model applied to the whole image first.
+        tare_plane: ``(point, normal)`` of a plane the camera sees whose pose in the
+            world is known (the table's top): the depth image's scale is measured on it
+            and divided out (:mod:`~egrasp_drake.estimation.depth_tare`), after the
+            stereo noise, before anything else; None: the depth as it comes.
         environment_stride: keep every n-th pixel, each way, of the environment
             (a 848x480 view is 400k points; every 3rd is 45k, ~4 mm apart at 0.6 m);
             in the prompt modes only beyond the hand's reach of the target, within
@@ -80,6 +85,7 @@ class TargetExtractionParams:
     depth_range: tuple[float, float] = (0.1, 3.0)
     gaussian_sigma: float = 0.0
     stereo_noise: StereoDepthNoise | None = None
+    tare_plane: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     environment_stride: int = 3
     environment_voxel: float = 0.0
     seed: int = 0
@@ -152,12 +158,14 @@ def near_occlusion(own: np.ndarray, target: np.ndarray) -> NearOcclusion:
 @dataclass
 class ExtractedClouds:
     """What one extraction produced (numpy, W); ``error`` is "" on success;
-    ``occlusion`` how far the target is hidden by things too near the camera."""
+    ``occlusion`` how far the target is hidden by things too near the camera; ``tare`` the
+    depth scale measured on the known plane (``TargetExtractionParams.tare_plane``)."""
 
     target: np.ndarray
     environment: np.ndarray
     error: str = ""
     occlusion: NearOcclusion = NearOcclusion()
+    tare: DepthTare | None = None
 
 
 @dataclass(frozen=True)
@@ -328,15 +336,19 @@ class TargetExtractionSystem(LeafSystem):
         rendered = depth  # before the stereo noise: its zeros are the too-near pixels
         if p.stereo_noise is not None:
             depth = p.stereo_noise.apply(depth, p.intrinsics.fx, seed=rng)
+        T_WC = to_matrix(X_WC)
+        tare = None
+        if p.tare_plane is not None:
+            tare = measure_depth_scale(depth, p.intrinsics, T_WC, *p.tare_plane)
+            depth = tare_depth(depth, tare)
         valid = np.isfinite(depth) & (depth > 0)
         if prompt is None and labels is not None and p.ignore_labels:
             valid &= ~np.isin(labels, p.ignore_labels)
         if prompt is not None and prompt.ignore is not None:
             valid &= ~prompt.ignore
-        T_WC = to_matrix(X_WC)
         if not valid.any():
             return ExtractedClouds(
-                np.zeros((0, 3)), np.zeros((0, 3)), "empty view: no valid depth pixels"
+                np.zeros((0, 3)), np.zeros((0, 3)), "empty view: no valid depth pixels", tare=tare
             )
         prompt = prompt or self.params_prompt(labels)
         if prompt.mask is not None:
@@ -361,6 +373,7 @@ class TargetExtractionSystem(LeafSystem):
                     env_W,
                     f"{prompt.what} covers {target_W.shape[0]} valid pixels; "
                     f"at least {p.min_cluster_points} are needed",
+                    tare=tare,
                 )
             # drop mask spill-over onto the background (the paper's reason for clustering)
             labels_c = euclidean_clusters(target_W, p.cluster_eps, min_points=p.min_cluster_points)
@@ -395,7 +408,7 @@ class TargetExtractionSystem(LeafSystem):
             target_W = add_gaussian_noise(target_W, noise.sigma, seed=rng)
         if p.environment_voxel > 0 and env_W.shape[0]:
             env_W = voxel_downsample(env_W, p.environment_voxel)
-        return ExtractedClouds(target_W, env_W, occlusion=occlusion)
+        return ExtractedClouds(target_W, env_W, occlusion=occlusion, tare=tare)
 
     @staticmethod
     def _own_view(depth: np.ndarray, prompt: TargetPrompt) -> np.ndarray:

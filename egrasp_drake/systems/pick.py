@@ -40,7 +40,7 @@ from egrasp_drake.systems.grasp_systems import (
     LookAtPlanner,
 )
 from egrasp_drake.systems.perception import TargetExtractionParams, TargetExtractionSystem
-from egrasp_drake.systems.scenario import Scenario
+from egrasp_drake.systems.scenario import Scenario, support_plane
 from egrasp_drake.systems.station import camera_intrinsics
 from egrasp_drake.systems.validation import GraspValidator, GraspValidatorParams, ValidationResult
 
@@ -379,6 +379,7 @@ def make_pick_diagram(
     validator_params: GraspValidatorParams | None = None,
     pick_params: PickParams | None = None,
     depth_noise=None,
+    depth_tare: bool = False,
 ) -> PickDiagram:
     """A built ``station`` (simulated, :func:`~egrasp_drake.systems.station.make_sim_station`,
     or hardware, :func:`~egrasp_drake.systems.hardware.make_hardware_station`, of
@@ -402,6 +403,8 @@ def make_pick_diagram(
     ``intrinsics`` (default :func:`station_camera_intrinsics`) its pinhole model.
     ``depth_noise``: a depth-image noise model the extraction applies first
     (``TargetExtractionParams.stereo_noise``; seeded by each trial's noise draw).
+    ``depth_tare``: measure the depth's scale on the scenario's first support, whose pose the
+    robot knows (its top surface), and divide it out (``TargetExtractionParams.tare_plane``).
     """
     if not scenario.cameras:
         raise ValueError(f"{scenario.source}: a pick needs a camera")
@@ -413,7 +416,12 @@ def make_pick_diagram(
     extraction = builder.AddNamedSystem(
         "target_extraction",
         TargetExtractionSystem(
-            TargetExtractionParams(K, prompt_input=True, stereo_noise=depth_noise)
+            TargetExtractionParams(
+                K,
+                prompt_input=True,
+                stereo_noise=depth_noise,
+                tare_plane=support_plane(scenario) if depth_tare else None,
+            )
         ),
     )
     gripper_spec = scenario.gripper.gripper_spec

@@ -614,6 +614,14 @@ def support_surface_pose(scenario: Scenario, name: str = "") -> RigidTransform:
     return _X(s.pose) @ _surface_in_model(s.model)
 
 
+def support_plane(scenario: Scenario, name: str = "") -> tuple[tuple, tuple]:
+    """The named support's top as ``(point, normal)`` in the world (the surface frame's origin
+    and z axis): the plane the robot knows, e.g. for
+    ``TargetExtractionParams.tare_plane``."""
+    X = support_surface_pose(scenario, name)
+    return tuple(map(float, X.translation())), tuple(map(float, X.rotation().matrix()[:, 2]))
+
+
 def footprint(obj: models.ObjectModel, xy, yaw: float) -> np.ndarray:
     """Corners (4, 2) of the object's bounding-box footprint at ``xy``, ``yaw``."""
     c, s_ = math.cos(yaw), math.sin(yaw)

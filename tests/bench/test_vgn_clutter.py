@@ -272,6 +272,10 @@ vgn:
         ),
         (("objects_per_round: 2", "objects_per_round: 2\n  hand: floating"), "'vgn.hand'"),
         (("seed: 2", "seed: 2\nobjects: [can]"), "key 'objects': a clutter-removal grid"),
+        (
+            ("objects_per_round: 2", "objects_per_round: 2\n  depth_tare: 1"),
+            "key 'vgn.depth_tare': expected bool (true or false), got '1'",
+        ),
     ],
 )
 def test_a_bad_vgn_section_is_an_error_naming_the_key_and_value(change, message):
@@ -280,6 +284,41 @@ def test_a_bad_vgn_section_is_an_error_naming_the_key_and_value(change, message)
     with pytest.raises(GridError, match=None) as e:
         grid_from_text(GRID.replace(*change), "vgn_short.yaml")
     assert message in str(e.value)
+
+
+@pytest.mark.parametrize("mode", ["packed", "pile"])
+def test_the_tared_grids_are_the_protocols_with_the_tare_and_it_reaches_the_pick(mode):
+    from egrasp_drake.apps.bench.grid import load_grid
+    from egrasp_drake.apps.bench.runner import TrialSettings, trial_pick
+
+    plain = load_grid(ROOT / "sim" / "benchmarks" / f"vgn_{mode}.yaml")
+    tared = load_grid(ROOT / "sim" / "benchmarks" / f"vgn_{mode}_tared.yaml")
+    a, b = plain.spec(), tared.spec()
+    # the same protocol and seed: only the name and the tare differ (the plain grid's
+    # fingerprint is that of the grids stored before the key)
+    assert b["vgn"].pop("depth_tare") is True and "depth_tare" not in a["vgn"]
+    assert {k: v for k, v in a.items() if k != "name"} == {
+        k: v for k, v in b.items() if k != "name"
+    }
+    for grid, tare in ((plain, False), (tared, True)):
+        (o, d, n) = grid.cells()[0]
+        trial = grid.trial("adaptive", o, d, n, 0)
+        _, options = trial_pick(trial, TrialSettings.from_grid(grid))
+        assert options.depth_tare is tare and options.depth_noise == "dexnet"
+        assert options.validator_params.pregrasp_distance == 0.05
+
+
+def test_the_adaptive_method_plans_for_the_validators_pregrasp():
+    from egrasp_drake.apps.pick import PickOptions, method_params
+    from egrasp_drake.systems.validation import GraspValidatorParams
+
+    vp = GraspValidatorParams(pregrasp_distance=0.05)
+    assert method_params(PickOptions(method="adaptive", validator_params=vp)) == {
+        "pregrasp_distance": 0.05
+    }
+    # the default pick's 10 cm; the others take their own defaults
+    assert method_params(PickOptions(method="adaptive"))["pregrasp_distance"] == 0.10
+    assert method_params(PickOptions(method="antipodal", validator_params=vp)) == {}
 
 
 # ---------------------------------------------------------------------------

@@ -117,3 +117,32 @@ def test_depth_noise_is_seeded_and_noise_off_is_exact():
     assert 0.0002 < err.std() < 0.005 and abs(err.mean()) < 0.0005
     again = b.GetOutputPort("top.depth_image").Eval(b.CreateDefaultContext()).data[:, :, 0]
     assert np.array_equal(again, db)
+
+
+def test_the_depth_tare_on_the_table_takes_a_scale_error_out_of_the_clouds(box_scene):
+    # the box's top seen through a 4 % depth scale error (the VGN noise's Gamma draw, pinned),
+    # with and without the tare on the table's known top
+    from egrasp_drake.systems.depth_noise import DexNetDepthNoise
+    from egrasp_drake.systems.perception import TargetExtractionParams, TargetExtractionSystem
+    from egrasp_drake.systems.scenario import support_plane
+
+    s, station, ctx, depth, X_WC = box_scene
+    plant = station.GetSubsystemByName("plant")
+    box = plant.GetBodyByName("box", plant.GetModelInstanceByName("known_box"))
+    labels = station.GetOutputPort("top.label_image").Eval(ctx).data[:, :, 0].copy()
+    scale_04 = DexNetDepthNoise(gamma_shape=1e8, gamma_scale=1.04e-8, gp_probability=0.0)
+    heights = {}
+    for tare in (False, True):
+        params = TargetExtractionParams(
+            camera_intrinsics(s, "top"),
+            target_label=int(box.index()),
+            stereo_noise=scale_04,
+            tare_plane=support_plane(s) if tare else None,
+        )
+        out = TargetExtractionSystem(params).extract(depth, labels, X_WC)
+        assert not out.error
+        heights[tare] = float(np.median(out.target[:, 2]))
+        assert (out.tare is not None) == tare
+    # 4 % of the 0.55 m to the box's top: 2.2 cm too low; tared, within a millimetre
+    assert heights[False] == pytest.approx(BOX.size[2] - 0.04 * 0.55, abs=0.002)
+    assert heights[True] == pytest.approx(BOX.size[2], abs=0.001)

@@ -150,7 +150,8 @@ class VgnSettings:
     the scene's generation (``mode``; lengths in m, in the workspace cube whose corner is
     ``workspace_origin`` in W), the round's end after ``max_failures`` consecutive failed
     attempts, the planner's visibility threshold, the execution's pregrasp distance (the
-    retreat is the grid's ``lift_height``) and the depth noise model."""
+    retreat is the grid's ``lift_height``), the depth noise model and whether the planner
+    tares the depth on the table."""
 
     mode: str
     hand: str = "arm"
@@ -168,6 +169,9 @@ class VgnSettings:
     min_visible_pixels: int = 20
     pregrasp_distance: float = 0.05
     depth_noise: str = "dexnet"
+    # measure the depth's scale on the table (whose pose the robot knows) and divide it out
+    # (PickOptions.depth_tare); not the protocol's: our planner's, said in the report
+    depth_tare: bool = False
 
 
 @dataclass(frozen=True)
@@ -329,6 +333,8 @@ class Grid(GridSettings):
             d.pop("clearing")
         if d["vgn"] is None:  # (likewise)
             d.pop("vgn")
+        elif not d["vgn"]["depth_tare"]:  # (likewise)
+            d["vgn"].pop("depth_tare")
         d["scenario_text"] = _scenario_text(self.scenario)
         return d
 

@@ -179,7 +179,11 @@ def trial_pick(trial: Trial, settings: TrialSettings):
         vp = dataclasses.replace(
             vp, pregrasp_distance=settings.vgn["pregrasp_distance"], retreat="vgn"
         )
-        vgn = dict(depth_noise=settings.vgn["depth_noise"], pregrasp_check=True)
+        vgn = dict(
+            depth_noise=settings.vgn["depth_noise"],
+            depth_tare=settings.vgn.get("depth_tare", False),
+            pregrasp_check=True,
+        )
     return TrialSetup(trial.noise, trial.noise_seed, trial.placement_seed), PickOptions(
         method=trial.method,
         pick_params=pp,
