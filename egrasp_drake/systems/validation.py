@@ -66,7 +66,11 @@ class GraspValidatorParams:
             ``"vertical"``), or this far from it by the VGN rule (``"vgn"``: up along
             +z_W when the approach z_G is more than 60 degrees from straight down,
             else back along -z_G).
-        position_tolerance: |p_WG - p_WG*| bound at the grasp (m).
+        position_tolerance: |p_WG - p_WG*| bound at the grasp (m), each axis.
+        pregrasp_tolerance: the same bound at the pregrasp (m).  Loose by default (the
+            approach path is checked, the pregrasp only has to be near); IK pulled towards
+            the grasp's joints lands it at the bound's corner nearest the grasp, so a
+            protocol that checks the pregrasp for contacts (VGN's) needs it tight.
         orientation_tolerance: angle bound between R_WG and R_WG* (rad).
         min_distance: robot-environment clearance required in IK and along the path.
         voxel_size: environment voxel (box) size.
@@ -87,6 +91,7 @@ class GraspValidatorParams:
     lift_height: float = 0.20
     retreat: str = "vertical"
     position_tolerance: float = 0.002
+    pregrasp_tolerance: float = 0.01
     orientation_tolerance: float = np.radians(2.0)
     min_distance: float = 0.005
     voxel_size: float = 0.015
@@ -528,7 +533,7 @@ class GraspValidator:
                 q = {}
                 for name, X, seed, tol in (
                     ("grasp", X_WG, q_seed, p.position_tolerance),
-                    ("pregrasp", X_pre, None, 5 * p.position_tolerance),
+                    ("pregrasp", X_pre, None, p.pregrasp_tolerance),
                     ("lift", X_lift, None, p.position_tolerance),
                 ):
                     seed = q.get("grasp", q_seed) if seed is None else seed

@@ -306,6 +306,9 @@ def test_the_tared_grids_are_the_protocols_with_the_tare_and_it_reaches_the_pick
         _, options = trial_pick(trial, TrialSettings.from_grid(grid))
         assert options.depth_tare is tare and options.depth_noise == "dexnet"
         assert options.validator_params.pregrasp_distance == 0.05
+        # the pregrasp where planned, as tight as the grasp (not the loose default)
+        vp = options.validator_params
+        assert vp.pregrasp_tolerance == vp.position_tolerance == 0.002
 
 
 def test_the_adaptive_method_plans_for_the_validators_pregrasp():

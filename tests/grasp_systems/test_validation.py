@@ -61,8 +61,8 @@ def test_reachable_grasp_passes_and_the_joint_solutions_realise_it(validator, na
     )
     Xp = grasp_frame_pose(validator, result.q_pregrasp)
     expect_pre = X.translation() - p.pregrasp_distance * X.rotation().matrix()[:, 2]
-    # pregrasp and lift are held to 5x the grasp's position tolerance, per axis
-    assert np.all(np.abs(Xp.translation() - expect_pre) <= 5 * p.position_tolerance + 1e-6)
+    # the pregrasp is held to pregrasp_tolerance and the lift to 5x the grasp's, per axis
+    assert np.all(np.abs(Xp.translation() - expect_pre) <= p.pregrasp_tolerance + 1e-6)
     Xl = grasp_frame_pose(validator, result.q_lift)
     assert np.all(
         np.abs(Xl.translation() - (X.translation() + [0, 0, p.lift_height]))
@@ -77,6 +77,29 @@ def test_reachable_grasp_passes_and_the_joint_solutions_realise_it(validator, na
     hi = validator.plant.GetPositionUpperLimits()[validator.arm_q_index]
     for q in (result.q_pregrasp, result.q_grasp, result.q_lift):
         assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
+
+
+def test_a_tight_pregrasp_tolerance_puts_the_pregrasp_where_planned(validator):
+    # IK pulled towards the grasp's joints lands the pregrasp at its tolerance box's corner: by
+    # default a centimetre nearer the object on each axis; the VGN grids, whose protocol fails
+    # a contact there, hold it to the grasp's 2 mm
+    from egrasp_drake.systems.validation import GraspValidatorParams
+
+    tight = GraspValidator(
+        "ur10_class", "robotiq_2f85", params=GraspValidatorParams(pregrasp_tolerance=0.002)
+    )
+    scene = tabletop("can", seed=1, xy=(0.85, 0.1))
+    off = {}
+    for v in (validator, tight):
+        result = v.validate(estimate(scene), scene.environment)
+        assert result.ok, result.summary()
+        X = result.grasp.X_WG
+        expect = X.translation() - v.params.pregrasp_distance * X.rotation().matrix()[:, 2]
+        off[v.params.pregrasp_tolerance] = np.abs(
+            grasp_frame_pose(v, result.q_pregrasp).translation() - expect
+        )
+    assert np.all(off[0.002] <= 0.002 + 1e-6), off
+    assert off[0.01].max() > 0.005, off
 
 
 def test_unreachable_target_is_rejected_with_a_reason(validator):

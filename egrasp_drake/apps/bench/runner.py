@@ -176,8 +176,12 @@ def trial_pick(trial: Trial, settings: TrialSettings):
     vgn = {}
     if settings.vgn:  # (one observation, the protocol's pregrasp, retreat and depth noise)
         pp = dataclasses.replace(pp, second_look=False)
+        # (the pregrasp where planned: the protocol fails a contact there)
         vp = dataclasses.replace(
-            vp, pregrasp_distance=settings.vgn["pregrasp_distance"], retreat="vgn"
+            vp,
+            pregrasp_distance=settings.vgn["pregrasp_distance"],
+            pregrasp_tolerance=vp.position_tolerance,
+            retreat="vgn",
         )
         vgn = dict(
             depth_noise=settings.vgn["depth_noise"],
