@@ -97,6 +97,13 @@ SLOW = {
     "egrasp bench --grid vgn_pile --methods adaptive --trials 50 --workers 1 --db vgn.sqlite": (
         "likewise, and a pile round costs about 20 CPU s"
     ),
+    "egrasp bench --grid vgn_packed_tared --methods adaptive --trials 50 --workers 1 --db "
+    "vgn.sqlite": (
+        "50 rounds take minutes (tests/bench/test_vgn_clutter.py checks that the tared grids "
+        "are the protocol's with the tare, and runs a short round)"
+    ),
+    "egrasp bench --grid vgn_pile_tared --methods adaptive --trials 50 --workers 1 --db "
+    "vgn.sqlite": "as the line above, piled",
     "egrasp report vgn.sqlite --out report/vgn/": "it reports the database of the lines above "
     "(tests/bench/test_vgn_clutter.py checks the report of a short round)",
     "egrasp bench --grid paper_table3 --methods adaptive,paper,antipodal,pointnet --workers 1 "
