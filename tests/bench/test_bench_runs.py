@@ -135,12 +135,21 @@ def test_resume_after_kill_9_of_the_driver(tmp_path):
     proc.wait()
     n_killed = len(db_rows(db))
     assert 3 <= n_killed < 16
-    time.sleep(1.5)  # orphaned workers notice the driver is gone and exit
-    assert not [
-        w
-        for w in workers
-        if os.path.exists(f"/proc/{w}") and open(f"/proc/{w}/stat").read().split()[2] != "Z"
-    ], "pool workers outlived the driver"
+    # orphaned workers notice the driver is gone and exit: their watch polls every 0.5 s, but a
+    # worker inside a simulation step gets the GIL back only when the step yields it, which
+    # under load takes seconds (a loaded run of 4014261: 1.5 s was not enough); they must not
+    # run on
+    deadline = time.monotonic() + 30.0
+    while True:
+        alive = [
+            w
+            for w in workers
+            if os.path.exists(f"/proc/{w}") and open(f"/proc/{w}/stat").read().split()[2] != "Z"
+        ]
+        if not alive or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
+    assert not alive, "pool workers outlived the driver by 30 s"
     again = egrasp("bench", "--grid", QUICK, "--workers", 2, "--db", db, "--quiet")
     assert again.returncode == 0, again.stderr
     assert f"{16 - n_killed} trials to run ({n_killed} of 16 already stored)" in again.stderr
