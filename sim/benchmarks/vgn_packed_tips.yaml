@@ -1,9 +1,10 @@
 # A diagnostic beside vgn_packed.yaml, NOT the protocol as the issue states it: the same rounds
 # (seed, placements and noise draws), with the pregrasp 5 cm back along the approach from the
 # fingertips instead of from our grasp frame G (the centre of the 2F-85's pads, 1.875 cm short of
-# the tips: models.GRIPPERS["robotiq_2f85"].tip_depth - grasp_depth).  Which point of the hand
-# VGN's 5 cm are measured from depends on its grasp frame's convention; this grid shows how much
-# the pregrasp check's failures (docs/results/vgn_clutter.md) depend on that reading.
+# the tips: models.GRIPPERS["robotiq_2f85"].tip_depth - grasp_depth): a 6.875 cm pregrasp, longer
+# than the protocol's (a translation moves every point of the hand alike; VGN's grasp frame sits at
+# the palm).  It showed how much of the pregrasp check's failures (docs/results/vgn_clutter.md) came
+# from how deep adaptive grasped (since limited: GraspEstimatorParams.pregrasp_distance).
 #   egrasp bench --grid vgn_packed_tips --methods adaptive --trials 30 --workers 1 --db vgn.sqlite
 name: vgn_packed_tips
 scenario: ../vgn_clutter.yaml

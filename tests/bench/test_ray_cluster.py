@@ -149,8 +149,10 @@ def test_a_killed_driver_leaves_no_worker_and_resumes(cluster, quick_pool_db, tm
     db = tmp_path / "killed.sqlite"
     before = _ray_workers(cluster)
     proc = _driver(cluster, db)
+    # (how long the first two trials take is the machine's load: 120 s were not enough in a
+    # pre-CI run at a load of 6; the test is that the run is still going when it is killed)
     t0 = time.time()
-    while _count(db) < 2 and proc.poll() is None and time.time() - t0 < 120:
+    while _count(db) < 2 and proc.poll() is None and time.time() - t0 < 600:
         time.sleep(0.2)
     assert proc.poll() is None and _count(db) >= 2, "the run ended before it could be killed"
     assert not _descendants(proc.pid), (

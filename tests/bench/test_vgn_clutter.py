@@ -364,3 +364,32 @@ def test_a_short_round_runs_and_is_judged_on_the_plant(short_db, tmp_path):
     md = (out / "report.md").read_text()
     assert "clutter removal by the VGN / GIGA protocol" in md and "published: GIGA" in md
     assert (out / "vgn.csv").exists()
+
+
+def test_the_paired_comparison_pools_rounds_and_resamples_them_together(short_db):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "vgn_paired", ROOT / "benchmarks" / "vgn_paired.py"
+    )
+    vgn_paired = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(vgn_paired)
+    # two rounds of 2 attempts and 2 objects each: 1 + 0 successes before, 2 + 2 after
+    r = vgn_paired.compare({0: (1, 2, 2), 1: (0, 2, 2)}, {0: (2, 2, 2), 1: (2, 2, 2)})
+    assert r["rounds"] == 2 and r["gsr"][0] == pytest.approx(75.0)
+    # a resample of the rounds holds round 0 twice (+50), round 1 twice (+100) or both (+75)
+    assert r["gsr"][1] == pytest.approx(50.0) and r["gsr"][2] == pytest.approx(100.0)
+    # the short round against itself: its stored rates and no difference
+    grid, db = short_db
+    (row,) = db_rows(db)
+    res = json.loads(row["result_json"])
+    rounds = vgn_paired.rounds(db, None, "adaptive")
+    assert rounds == {
+        0: (
+            sum(a["outcome"] == "success" for a in res["attempts"]),
+            len(res["attempts"]),
+            res["n_placed"],
+        )
+    }
+    same = vgn_paired.compare(rounds, rounds)
+    assert same["gsr"] == (0.0, 0.0, 0.0) and same["dr"] == (0.0, 0.0, 0.0)
