@@ -630,13 +630,12 @@ def _part_height(points: np.ndarray, centre: np.ndarray, surroundings, g: Grippe
     the sensor's noise about it averaged out); twice the centre's height with fewer than 5.
     (Measured at the pads' two ends of the closing line instead, on the tuning seed, it chose
     more blades: an outline's points are the sparsest and noisiest.)"""
-    h = surroundings.height(points)
     d = points - centre
     lateral = d - np.outer(d @ surroundings.normal, surroundings.normal)
     near = np.einsum("ij,ij->i", lateral, lateral) <= (0.5 * g.pad_width) ** 2
     if near.sum() < 5:
         return 2.0 * float(surroundings.height(centre[None])[0])
-    return float(np.median(h[near]))
+    return float(np.median(surroundings.height(points[near])))
 
 
 def _merge_candidates(cands: list[dict]) -> dict:

@@ -127,10 +127,10 @@ def measure_depth_scale(
         i = int(np.argmax(counts))
         if counts[i] > best_count:
             best, best_count = 0.5 * (edges[i] + edges[i + 1]), int(counts[i])
+    # the window re-centred on the median of the bin's neighbourhood (the plane's own noise is
+    # symmetric about its scale), and the scale the median of that window
     near = ratio[np.abs(ratio - best) <= window]
-    # one refinement about the median: the plane's own noise is symmetric about it
-    scale = float(np.median(near))
-    near = ratio[np.abs(ratio - scale) <= window]
+    near = ratio[np.abs(ratio - float(np.median(near))) <= window]
     share = near.size / v.size
     if near.size < min_pixels or share < min_share:
         return DepthTare(

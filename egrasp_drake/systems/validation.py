@@ -127,6 +127,15 @@ def _nearest(pairs, keep):
     return min((p for p in pairs if keep(p)), key=lambda p: p.distance, default=None)
 
 
+def _nearest_environment(pairs, env_ids: set):
+    """(distance, the robot's geometry id) of the nearest of ``pairs`` between the robot and an
+    environment box (``env_ids``), or None: robot-robot pairs are the model's own business."""
+    env = _nearest(pairs, lambda p: (p.id_A in env_ids) != (p.id_B in env_ids))
+    if env is None:
+        return None
+    return env.distance, env.id_B if env.id_A in env_ids else env.id_A
+
+
 @dataclass
 class CandidateReport:
     index: int
@@ -383,12 +392,11 @@ class GraspValidator:
         if q_free is None:
             return f"no IK solution for the {name} pose (out of reach or joint limits)"
         pairs, body = self._distance_pairs(context, q_free, finger_q)
-        env = _nearest(pairs, lambda p: (p.id_A in env_ids) != (p.id_B in env_ids))
+        env = _nearest_environment(pairs, env_ids)
         if env is not None:
-            robot = env.id_B if env.id_A in env_ids else env.id_A
             return (
-                f"the {name} pose is reachable only in collision: {body(robot)} "
-                f"{1e3 * env.distance:.1f} mm from the environment"
+                f"the {name} pose is reachable only in collision: {body(env[1])} "
+                f"{1e3 * env[0]:.1f} mm from the environment"
             )
         # the pairs without an environment box: the robot's own, and the robot against the
         # model's fixed geometry
@@ -427,10 +435,8 @@ class GraspValidator:
         """(smallest robot-environment signed distance, the robot body) at q (inf when none within 5
         cm; robot-robot pairs are the model's own business)."""
         pairs, body = self._distance_pairs(context, q_arm, finger_q)
-        env = _nearest(pairs, lambda p: (p.id_A in env_ids) != (p.id_B in env_ids))
-        if env is None:
-            return np.inf, ""
-        return env.distance, body(env.id_B if env.id_A in env_ids else env.id_A)
+        env = _nearest_environment(pairs, env_ids)
+        return (np.inf, "") if env is None else (env[0], body(env[1]))
 
     def camera_pose(self, q: np.ndarray) -> RigidTransform | None:
         """X_WC of the wrist camera's depth frame at arm joints ``q`` (None without one)."""

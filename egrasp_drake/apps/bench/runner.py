@@ -185,6 +185,7 @@ def trial_pick(trial: Trial, settings: TrialSettings):
         )
         vgn = dict(
             depth_noise=settings.vgn["depth_noise"],
+            # (a grid stored before the key, replayed, has none: Grid.spec drops it when off)
             depth_tare=settings.vgn.get("depth_tare", False),
             pregrasp_check=True,
         )
