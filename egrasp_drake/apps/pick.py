@@ -234,15 +234,35 @@ class SimulatedPick:
 #: paper's, as printed, places no hand)
 PREGRASP_AWARE = ("adaptive",)
 
+#: the parameter that sets how many ranked candidates a method returns, for the methods that
+#: return several (the paper's mode, as printed, returns one grasp)
+CANDIDATE_COUNT = {
+    "adaptive": "num_candidates",
+    "antipodal": "num_selected",
+    "pointnet": "num_selected",
+}
+
 
 def method_params(options: PickOptions) -> dict:
-    """The parameters the pick gives its method: the pregrasp the validator checks, to the
-    methods of :data:`PREGRASP_AWARE` (a hand that reaches deep would leave a short pregrasp
-    inside the target); the others take their defaults."""
+    """The parameters the pick gives its method:
+
+    - the pregrasp the validator checks, to the methods of :data:`PREGRASP_AWARE` (a hand that
+      reaches deep would leave a short pregrasp inside the target);
+    - as many ranked candidates as the validator tries
+      (``GraspValidatorParams.max_candidates``), to the methods of :data:`CANDIDATE_COUNT`:
+      where the best five are all out of the arm's reach (a flat object near the base, which
+      the Elfin5 reaches straight down only folded into itself) a later one may not be.  The
+      candidates come in the method's own order, so a pick that one of the first five served
+      is the same as with five.
+
+    Other methods take their defaults."""
     o = options.resolved()
+    params = {}
     if o.method in PREGRASP_AWARE:
-        return {"pregrasp_distance": o.validator_params.pregrasp_distance}
-    return {}
+        params["pregrasp_distance"] = o.validator_params.pregrasp_distance
+    if o.method in CANDIDATE_COUNT:
+        params[CANDIDATE_COUNT[o.method]] = o.validator_params.max_candidates
+    return params
 
 
 def make_simulated_pick(

@@ -315,13 +315,22 @@ def test_the_adaptive_method_plans_for_the_validators_pregrasp():
     from egrasp_drake.apps.pick import PickOptions, method_params
     from egrasp_drake.systems.validation import GraspValidatorParams
 
-    vp = GraspValidatorParams(pregrasp_distance=0.05)
+    vp = GraspValidatorParams(pregrasp_distance=0.05, max_candidates=7)
     assert method_params(PickOptions(method="adaptive", validator_params=vp)) == {
-        "pregrasp_distance": 0.05
+        "pregrasp_distance": 0.05,
+        "num_candidates": 7,
     }
-    # the default pick's 10 cm; the others take their own defaults
-    assert method_params(PickOptions(method="adaptive"))["pregrasp_distance"] == 0.10
-    assert method_params(PickOptions(method="antipodal", validator_params=vp)) == {}
+    # the default pick's 10 cm and 10 candidates; the baselines are offered as many candidates
+    # as the validator tries and plan no pregrasp; the paper's mode takes its defaults
+    assert method_params(PickOptions(method="adaptive")) == {
+        "pregrasp_distance": 0.10,
+        "num_candidates": 10,
+    }
+    assert method_params(PickOptions(method="antipodal", validator_params=vp)) == {
+        "num_selected": 7
+    }
+    assert method_params(PickOptions(method="pointnet", validator_params=vp)) == {"num_selected": 7}
+    assert method_params(PickOptions(method="paper", validator_params=vp)) == {}
 
 
 # ---------------------------------------------------------------------------

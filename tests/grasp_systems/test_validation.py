@@ -201,3 +201,38 @@ def test_a_pose_the_arm_reaches_only_folded_into_itself_says_which_links():
         report.reason
     )
     assert "inf mm" not in report.reason
+
+
+def test_a_pen_near_the_elfin5s_base_is_reached_by_a_candidate_after_the_fifth():
+    # 0.40 m from the Elfin5's base (its reach's near edge) every grasp of the pen straight down
+    # folds the upper arm into the forearm, and the estimator's best five are all straight down;
+    # the pick offers the validator as many candidates as it tries, and the seventh is reached
+    from egrasp_drake.apps.pick import PickOptions, method_params
+    from egrasp_drake.systems.validation import GraspValidatorParams
+
+    scene = tabletop("pen", seed=3, xy=(0.40, 0.0))
+    offered = method_params(PickOptions(method="adaptive"))["num_candidates"]
+    assert offered == GraspValidatorParams().max_candidates == 10
+    five, ten = (
+        GraspEstimator(GraspEstimatorParams(gripper=AG95, num_candidates=k)).estimate(
+            scene.target, scene.environment
+        )
+        for k in (5, offered)
+    )
+    assert len(five.candidates) == 5 and len(ten.candidates) > 5
+    # the same first five, bit for bit: a pick one of them served is unchanged
+    for a, b in zip(five.candidates, ten.candidates[:5], strict=True):
+        assert np.array_equal(a.T_WG, b.T_WG) and a.width == b.width
+    v = GraspValidator("elfin5", "ag95")
+    assert not v.validate(five, scene.environment).ok
+    result = v.validate(ten, scene.environment)
+    assert result.ok, result.summary()
+    assert result.index >= 5
+    # the reached grasp holds the pen: seen from above, its centre within 5 mm of the pen's
+    # axis and inside its 14 cm length; closing across it
+    axis_W = scene.X_WO[:3, :3] @ np.array([0.0, 0.0, 1.0])  # (level: the pen lies flat)
+    d = result.grasp.position - scene.X_WO[:3, 3]
+    d[2] = 0.0
+    assert abs(d @ axis_W) < 0.07
+    assert np.linalg.norm(d - (d @ axis_W) * axis_W) < 0.005
+    assert abs(result.grasp.closing @ axis_W) < 0.5
