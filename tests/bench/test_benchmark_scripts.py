@@ -79,3 +79,47 @@ def test_scaling_reports_time_and_memory_per_size(tmp_path):
         # what the estimate allocates stays within a few times its inputs
         assert 0 < r["peak_over_inputs"] < 10
     assert "ms_per_mpts" in rows[-1] and "ms_per_mpts" not in rows[0]
+
+
+def _grasp_in_object_frame():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "grasp_in_object_frame", ROOT / "benchmarks" / "grasp_in_object_frame.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_grasp_in_the_objects_frame_follows_its_pose():
+    import numpy as np
+    import pytest
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    from egrasp_drake.estimation.gripper import AG95
+
+    g = _grasp_in_object_frame()
+    X_WO = RigidTransform(RollPitchYaw(0.0, 0.0, np.radians(30.0)), [0.5, 0.1, 0.004])
+    grasp = g.object_frame_grasp(X_WO, [-0.0785, 0.0, 0.0172], [0.0, 1.0, 0.0], 0.09, AG95)
+    R = grasp.T_WG[:3, :3]
+    np.testing.assert_allclose(grasp.position, X_WO.multiply([-0.0785, 0.0, 0.0172]), atol=1e-12)
+    np.testing.assert_allclose(R[:, 0], [-0.5, np.sqrt(3) / 2, 0.0], atol=1e-12)  # O's y, yawed
+    np.testing.assert_allclose(R[:, 2], [0.0, 0.0, -1.0])  # straight down
+    assert np.linalg.det(R) == pytest.approx(1.0) and grasp.width == 0.09
+    # an object on its side: the closing is made level; one along the vertical is refused
+    tilted = RigidTransform(RollPitchYaw(np.radians(90.0), 0.0, 0.0), [0.5, 0.0, 0.05])
+    level = g.object_frame_grasp(tilted, [0, 0, 0], [0.0, 1.0, 1.0], 0.09, AG95)
+    np.testing.assert_allclose(level.T_WG[:3, 0], [0.0, -1.0, 0.0], atol=1e-12)
+    with pytest.raises(ValueError, match="vertical in W"):
+        g.object_frame_grasp(tilted, [0, 0, 0], [0.0, 1.0, 0.0], 0.09, AG95)
+
+
+def test_a_stored_trial_reruns_with_a_grasp_fixed_to_the_objects_true_pose(quick_pool_db):
+    # the quick grid's apple (adaptive, 0.8-1.0 m, 5 mm): straight down across its middle it
+    # is lifted; 15 cm beside it the fingers close on nothing
+    args = ("--object", "apple", "--cell", "apple/d2/5mm", "--closing", "1,0,0")
+    out = _script("grasp_in_object_frame.py", quick_pool_db, *args, "--at=0,0,0")
+    assert "with the grasp in O success" in out and "1/1 = 100 %" in out, out
+    out = _script("grasp_in_object_frame.py", quick_pool_db, *args, "--at=150,0,0")
+    assert "closed on nothing" in out and "0/1 = 0 %" in out, out
