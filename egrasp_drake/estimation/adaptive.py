@@ -319,9 +319,11 @@ class AdaptivePlanner:
         observed: np.ndarray | None = None,
         sensor_noise: float = 0.0,
         beyond_centre: float = 0.0,
+        recentre: bool | None = None,
     ) -> None:
         """Test ``cand`` in cost order with the hand model; append distinct free grasps to ``found``
-        (up to ``num_candidates``) and count the reasons of the rejected ones."""
+        (up to ``num_candidates``) and count the reasons of the rejected ones.  ``recentre``:
+        move the pads to the middle of what lies between them (default ``recentre_pads``)."""
         p, g = self.params, self.params.gripper
         placer = HandPlacer(
             self.hand,
@@ -351,7 +353,7 @@ class AdaptivePlanner:
             # the approach line through the centre can pass beside the part the pads
             # reach (a tilted hand over a bottle's neck): recentre moves the hand over it
             ok, positions, why, openings = placer.place(
-                R, cand["O"][sl], Ci, recentre=p.recentre_pads
+                R, cand["O"][sl], Ci, recentre=p.recentre_pads if recentre is None else recentre
             )
             for w in why[~ok]:
                 reasons[w] = reasons.get(w, 0) + 1
@@ -428,8 +430,13 @@ class AdaptivePlanner:
         # a flat object is held by a part first (see flat_object_height), the whole after
         flat = top < p.flat_object_height
 
-        def grasp_whole():
+        def try_candidates(cand, **placement):
+            """Count ``cand`` as tried and place its hands into ``found`` (see :meth:`place`)."""
             nonlocal n_tried, closest
+            n_tried, closest = n_tried + len(cand["A"]), min(closest, cand["closest"])
+            self.place(cand, tgt, ell, surroundings, found, reasons, observed=observed, **placement)
+
+        def grasp_whole():
             # a low object (lower than low_object_pads pad lengths: a pen, a phone, scissors, a
             # gamepad) is held with the pads across its height, closing parallel to its support:
             # a tilted hand would pinch it above its middle, where the fingertips cannot reach
@@ -455,20 +462,12 @@ class AdaptivePlanner:
                 preferred,
                 max_tilt=p.part_max_tilt if low else None,
             )
-            n_tried, closest = n_tried + len(cand["A"]), min(closest, cand["closest"])
             # the noise on the target: the larger of the support's sigma and the points' spread
             # about the ellipsoid (which also holds the ellipsoid's misfit: the whole-object check
             # in the placement is a veto of gross errors, not a fine one)
-            noise = max(surroundings.noise, sigma)
-            self.place(
+            try_candidates(
                 cand,
-                tgt,
-                ell,
-                surroundings,
-                found,
-                reasons,
-                noise=noise,
-                observed=observed,
+                noise=max(surroundings.noise, sigma),
                 sensor_noise=sensor_noise,
                 beyond_centre=g.pad_length if low and p.noise_aware else 0.0,
             )
@@ -498,6 +497,46 @@ class AdaptivePlanner:
             # a flat object's edge), approached within part_max_tilt of the support's normal (a
             # tilted hand on a part holds it by an edge); first where the object's footprint on
             # its support is narrow, then on slabs of the cloud
+            wide = (
+                _wide_end(tgt, surroundings, g, p.collision_clearance, sensor_noise)
+                if flat and p.flat_wide_end
+                else None
+            )
+            if wide is not None:
+                # a flat object with a wide end (the scissors' rings) is held across it first,
+                # the pads on its two sides, where it is tallest; at its centre (the pads pulled
+                # to the middle of what lies between them would slide towards the narrow part)
+                w_centre, w_closing, w_width = wide
+                n_parts += 1
+                w = np.array([w_width])
+                cand = self.candidates(
+                    w_closing[None, :],
+                    w,
+                    # (opened wider, as for the whole object: the centre is the noisy points',
+                    # and a pad that lands on a ring's top pushes it down)
+                    pregrasp_opening(g, w, w, p.extra_opening),
+                    np.zeros(1, dtype=int),
+                    -surroundings.normal[None, :],
+                    ell,
+                    w_centre,
+                    nbr,
+                    T_WB,
+                    surroundings,
+                    preferred,
+                    max_tilt=p.part_max_tilt,
+                )
+                # (across the whole cross-section: the fingers clear all of it, less the noise,
+                # as for the whole object)
+                try_candidates(
+                    cand,
+                    max_chunks=8,
+                    noise=max(surroundings.noise, sensor_noise),
+                    sensor_noise=sensor_noise,
+                    recentre=False,
+                )
+            # (the parts after the wide end's grasps, for the validator when the arm reaches
+            # none of those)
+            n_wide = len(found)
             sources = [
                 list(_footprint_parts(tgt, surroundings, g, spacing, p.collision_clearance)),
                 list(_parts(tgt, min_points=max(20, tgt.shape[0] // 40))),
@@ -541,24 +580,10 @@ class AdaptivePlanner:
                         cands.append(part_cand)
                 if not cands:
                     continue
-                cand = _merge_candidates(cands)
-                n_tried += len(cand["A"])
-                closest = min(closest, cand["closest"])
-                self.place(
-                    cand,
-                    tgt,
-                    ell,
-                    surroundings,
-                    found,
-                    reasons,
-                    max_chunks=8,
-                    part=True,
-                    noise=spacing,
-                    observed=observed,
-                )
-                if found:
+                try_candidates(_merge_candidates(cands), max_chunks=8, part=True, noise=spacing)
+                if len(found) > n_wide:
                     break
-            found.sort(key=lambda gr: gr.cost)
+            found[n_wide:] = sorted(found[n_wide:], key=lambda gr: gr.cost)
         if not found and flat and closings.shape[0]:
             grasp_whole()
         if not found:
@@ -636,6 +661,58 @@ def _part_height(points: np.ndarray, centre: np.ndarray, surroundings, g: Grippe
     if near.sum() < 5:
         return 2.0 * float(surroundings.height(centre[None])[0])
     return float(np.median(surroundings.height(points[near])))
+
+
+def _wide_end(
+    points: np.ndarray, support, g: GripperSpec, clearance: float, sensor_noise: float
+) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """A flat object's widest cross-section across its long axis, where it is distinctly wider
+    than along most of its length (the scissors' rings against their blades) and the stroke
+    spans it: (centre, closing direction, width), or None.
+
+    The points above the support are cut in slabs a pad wide across the footprint's long axis
+    (its principal direction on the support), every 2 mm; a slab's width is the 2nd to 98th
+    percentile of its points across the axis less twice the sensor's noise (which widens it
+    by about that much).  The widest slab that fits the stroke with the clearance is taken
+    when it is at least 1.5 times the median slab's width; its centre is the middle of its
+    cross-section, at half the slab's height."""
+    h = support.height(points)
+    pts, h = points[h > -0.005], np.maximum(h[h > -0.005], 0.0)
+    if pts.shape[0] < 50:
+        return None
+    n = support.normal
+    frame = _plane_frame(n)
+    uv = pts @ frame
+    uv_c = uv - uv.mean(axis=0)
+    _, vecs = np.linalg.eigh(uv_c.T @ uv_c)
+    s, t = uv_c @ vecs[:, 1], uv_c @ vecs[:, 0]  # along the long axis, across it
+    half = 0.5 * g.pad_width
+    steps = np.arange(s.min() + half, s.max() - half + 1e-9, 0.002)
+    widths, mids, tops = [], [], []
+    for s_k in steps:
+        m = np.abs(s - s_k) <= half
+        if m.sum() < 20:
+            widths.append(0.0)
+            mids.append(0.0)
+            tops.append(0.0)
+            continue
+        lo, hi = np.percentile(t[m], [2.0, 98.0])
+        widths.append(max(0.0, hi - lo - 2.0 * sensor_noise))
+        mids.append(0.5 * (lo + hi))
+        tops.append(float(np.percentile(h[m], 98.0)))
+    widths = np.asarray(widths)
+    if widths.size == 0 or not (widths > 0).any():
+        return None
+    fits = (widths > 0) & (widths + 2.0 * clearance <= g.max_opening)
+    if not fits.any():
+        return None
+    k = int(np.argmax(np.where(fits, widths, -1.0)))
+    if widths[k] < 1.5 * np.median(widths[widths > 0]):
+        return None
+    centre_uv = uv.mean(axis=0) + steps[k] * vecs[:, 1] + mids[k] * vecs[:, 0]
+    centre = frame @ centre_uv + (0.5 * tops[k] - support.offset) * n
+    closing = frame @ vecs[:, 0]
+    return centre, closing / np.linalg.norm(closing), float(widths[k])
 
 
 def _merge_candidates(cands: list[dict]) -> dict:

@@ -93,6 +93,9 @@ class GraspEstimatorParams:
     # a ring, the pivot), the whole only when no part has a grasp: across its middle the pads,
     # which stop a few mm above the support, touch a mm or two of it; 0: the whole first
     flat_object_height: float = 0.010
+    # adaptive: a flat object with a distinctly wide end (the scissors' rings) is held across
+    # that end first, the pads on its two sides (adaptive._wide_end); False: its parts only
+    flat_wide_end: bool = True
     # adaptive: the execution's pregrasp stands this far back along the approach from the grasp
     # (GraspValidatorParams.pregrasp_distance; the pick passes its own), and the hand must not
     # touch the target there: the fingertips go no deeper than this less pregrasp_clearance

@@ -79,3 +79,48 @@ def test_flat_object_height_zero_takes_the_whole_first_and_is_checked():
     assert sum(c > -0.04 for c in centres) >= 3, centres
     with pytest.raises(GraspEstimationError, match="flat_object_height"):
         GraspEstimatorParams(gripper=AG95, flat_object_height=-0.01).validate()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_flat_scissors_are_held_across_both_rings(seed):
+    # across the wide end, along the line of the rings' centres, the pads meet both rings'
+    # full 8 mm; the diagonal closings of the footprint's parts run from a ring onto the 5 mm
+    # arm beside the other, and did not lift the simulated scissors
+    # (docs/results/table2.md: 36 of 36 reachable placements lifted across the rings; the
+    # line 14.5 mm nearer the pivot than the rings' centres lifted 8 of 20)
+    target, env, X_WO = scissors_scene(seed)
+    g = GraspEstimator(GraspEstimatorParams(gripper=AG95)).estimate(target, env, X_WB=np.eye(4))
+    R_OW = np.linalg.inv(X_WO)[:3, :3]
+    centre_O = transform_points(np.linalg.inv(X_WO), g.position[None])[0]
+    closing_O = R_OW @ g.closing
+    assert abs(closing_O[1]) > np.cos(np.radians(10.0)), closing_O  # across the long axis
+    assert -0.0975 <= centre_O[0] <= -0.068, centre_O  # the rings' centres at -78.5 mm
+    assert abs(centre_O[1]) < 0.008, centre_O  # between the rings, each pad on one
+    # the pads open past both rings (80 mm across), within the stroke
+    assert 0.080 <= g.width <= AG95.max_opening + 1e-12
+    assert hand_clearance_above(g, [0.0, 0.0, 1.0]) > 0.0
+    assert sum(hand_hits(g, env).values()) == 0
+    # the parts' grasps follow, for a validator that reaches none across the rings
+    assert len(g.candidates) == GraspEstimatorParams().num_candidates
+
+
+def test_a_flat_object_of_one_width_has_no_wide_end():
+    from egrasp_drake.estimation.adaptive import _wide_end
+    from egrasp_drake.estimation.hand import Surroundings
+
+    rng = np.random.default_rng(0)
+    # a ruler: 160 x 30 x 4 mm, the same width all along
+    ruler = np.c_[
+        rng.uniform(-0.08, 0.08, 3000), rng.uniform(-0.015, 0.015, 3000), np.full(3000, 0.004)
+    ]
+    table = plane_patch((0.0, 0.0, 0.0), (0, 0, 1), 0.5, 8000, rng)
+    support = Surroundings.from_cloud(table, target=ruler)
+    assert _wide_end(ruler, support, AG95, 0.0015, 0.0) is None
+    # the scissors' rings are its wide end: across them, at their centres
+    target, env, X_WO = scissors_scene(0, sigma=0.0)
+    local = transform_points(np.linalg.inv(X_WO), target)
+    support = Surroundings.from_cloud(transform_points(np.linalg.inv(X_WO), env), target=local)
+    centre, closing, width = _wide_end(local, support, AG95, 0.0015, 0.0)
+    assert abs(closing[1]) > np.cos(np.radians(3.0))
+    assert abs(centre[0] + 0.0785) < 0.012 and abs(centre[1]) < 0.004, centre
+    assert width == pytest.approx(0.080, abs=0.004)
