@@ -169,7 +169,13 @@ class GraspEstimatorParams:
                 f"= {self.pregrasp_clearance!r} (or be 0: no limit): the fingertips could not "
                 "pass the target's near side"
             )
-        for key in ("complete_to_support", "recentre_pads", "paper_level_closing", "noise_aware"):
+        for key in (
+            "complete_to_support",
+            "recentre_pads",
+            "paper_level_closing",
+            "noise_aware",
+            "flat_wide_end",
+        ):
             v = getattr(self, key)
             if not isinstance(v, (bool, np.bool_)):
                 raise GraspEstimationError(f"{key} = {v!r} must be True or False")
