@@ -429,6 +429,18 @@ class AdaptivePlanner:
             )
         # a flat object is held by a part first (see flat_object_height), the whole after
         flat = top < p.flat_object_height
+        # a low object (lower than low_object_pads pad lengths: a pen, a phone, scissors, a
+        # gamepad) is held with the pads across its height, closing parallel to its support
+        # (within 3 deg: both fingertips as low): a tilted hand would pinch it above its middle,
+        # where the fingertips cannot reach lower than the clearance
+        low = top < p.low_object_pads * g.pad_length
+        slope = np.abs(closings @ surroundings.normal) if low and closings.shape[0] else None
+        level = slope <= np.sin(np.radians(3.0)) if slope is not None else None
+        # where no level closing fits, the nearly level ones (within 10 deg: a curved banana's
+        # 3-4) are tried first, then the parts, then the tilted closings (low_tilted_last; the
+        # gamepad's were 18-20 deg, one pad 28 mm above the other: on top of it)
+        tilted_last = level is not None and p.low_tilted_last and not level.any()
+        parts_first = flat or tilted_last
 
         def try_candidates(cand, **placement):
             """Count ``cand`` as tried and place its hands into ``found`` (see :meth:`place`)."""
@@ -436,18 +448,17 @@ class AdaptivePlanner:
             n_tried, closest = n_tried + len(cand["A"]), min(closest, cand["closest"])
             self.place(cand, tgt, ell, surroundings, found, reasons, observed=observed, **placement)
 
-        def grasp_whole():
-            # a low object (lower than low_object_pads pad lengths: a pen, a phone, scissors, a
-            # gamepad) is held with the pads across its height, closing parallel to its support:
-            # a tilted hand would pinch it above its middle, where the fingertips cannot reach
-            # lower than the clearance
-            # (both fingertips as low: the closing direction parallel to the support, within 3 deg)
-            low = top < p.low_object_pads * g.pad_length
+        def grasp_whole(max_slope: float | None = None):
             c, w, o, a, uu = closings, widths, openings_c, nearest_axis, u
-            if low:
-                level = np.abs(c @ surroundings.normal) <= np.sin(np.radians(3.0))
-                if level.any():
-                    c, w, o, a, uu = c[level], w[level], o[level], a[level], uu[level]
+            keep = None
+            if level is not None and level.any():
+                keep = level
+            elif max_slope is not None:
+                keep = slope <= np.sin(max_slope)
+            if keep is not None:
+                c, w, o, a, uu = c[keep], w[keep], o[keep], a[keep], uu[keep]
+            if not c.shape[0]:
+                return
             cand = self.candidates(
                 c,
                 w,
@@ -472,8 +483,10 @@ class AdaptivePlanner:
                 beyond_centre=g.pad_length if low and p.noise_aware else 0.0,
             )
 
-        if closings.shape[0] and not flat:
+        if closings.shape[0] and not parts_first:
             grasp_whole()
+        elif tilted_last and not flat:
+            grasp_whole(max_slope=np.radians(10.0))
         elif not closings.shape[0]:
             whole = (
                 f"object too wide for the gripper: smallest width {smallest:.3g} m + margin "
@@ -584,7 +597,7 @@ class AdaptivePlanner:
                 if len(found) > n_wide:
                     break
             found[n_wide:] = sorted(found[n_wide:], key=lambda gr: gr.cost)
-        if not found and flat and closings.shape[0]:
+        if not found and parts_first and closings.shape[0]:
             grasp_whole()
         if not found:
             if p.approach_cone is not None and n_tried == 0 and np.isfinite(closest):
@@ -733,6 +746,7 @@ def _footprint_parts(
     clearance: float,
     cell: float = 0.002,
     max_parts: int = 32,
+    min_density: float = 0.6,
 ):
     """Narrow places of the target's footprint on its support: where a gripper can close
     across the object from above (a handle, a grip, a rim, the width of a flat object).
@@ -762,8 +776,16 @@ def _footprint_parts(
     shape = tuple(ij.max(axis=0) + border + 1)
     if shape[0] * shape[1] > 250_000:  # > 1 m x 1 m at 2 mm: not an object to hold by a part
         return
-    occ = np.zeros(shape, dtype=bool)
-    occ[ij[:, 0], ij[:, 1]] = True
+    count = np.zeros(shape)
+    np.add.at(count, (ij[:, 0], ij[:, 1]), 1.0)
+    # the footprint is where the points are dense: the sensor's noise scatters some of them
+    # beyond the object (at 15 mm, a halo a few cm wide whose ridges are narrow places of
+    # nothing), far sparser than the object's own: ``min_density`` of the density about the
+    # median point (over 5 x 5 cells; the median point lies on the object, whose faces seen
+    # edge-on pile up denser than its top)
+    density = ndimage.uniform_filter(count, size=5, mode="constant")
+    typical = np.median(density[ij[:, 0], ij[:, 1]])
+    occ = (count > 0) & (density >= min_density * typical)
     top = np.zeros(shape)
     np.maximum.at(top, (ij[:, 0], ij[:, 1]), h)
     # gaps between the points (a random sample leaves holes of a few times its spacing)

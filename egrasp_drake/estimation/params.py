@@ -73,6 +73,12 @@ class GraspEstimatorParams:
     # with a level closing direction (and an approach within part_max_tilt of the support's
     # normal): a closing tilted across a low object puts one pad above it
     low_object_pads: float = 1.25
+    # adaptive: where no level closing of a low object's whole fits (a gamepad's 68 mm body
+    # between its 96 mm of grips, at the 2F-85's 85 mm), its closings within 10 deg of level
+    # are tried, then its parts, and its tilted closings (which put one pad above it) only
+    # where no part has a grasp (a glasses case at high noise).  False: every closing of the
+    # whole first, tilted or not
+    low_tilted_last: bool = True
     # adaptive, the whole object: its points scatter about its surface by the sensor's noise
     # (Surroundings.height_noise), so the outermost lie beyond it; the fingers' sweep may take
     # in this many noise widths of them (at least the points' spread about the ellipsoid)
@@ -175,6 +181,7 @@ class GraspEstimatorParams:
             "paper_level_closing",
             "noise_aware",
             "flat_wide_end",
+            "low_tilted_last",
         ):
             v = getattr(self, key)
             if not isinstance(v, (bool, np.bool_)):

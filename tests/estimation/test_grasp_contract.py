@@ -208,6 +208,7 @@ def test_a_gripper_spec_with_impossible_sizes_is_refused(changes, needle):
         (dict(collision_clearance=np.inf), "collision_clearance"),
         (dict(fit_method="magic"), "fit_method"),
         (dict(flat_wide_end="yes"), "flat_wide_end = 'yes' must be True or False"),
+        (dict(low_tilted_last=1), "low_tilted_last = 1 must be True or False"),
     ],
 )
 def test_estimator_parameters_out_of_range_are_refused(changes, needle):

@@ -325,15 +325,18 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
             scenario = trial_scenario(settings, trial)
             setup, options = trial_pick(trial, settings)
             r = run_pick(scenario, None, setup, options, cache=_DIAGRAMS if reuse else None)
-    except (
-        Exception
-    ) as exc:  # a bug or a broken scene: stored, counted as a failure, shown in the report
+    # a bug or a broken scene: stored, counted as a failure, shown in the report.  A failed
+    # internal check of Drake's (DRAKE_DEMAND) reaches Python as SystemExit: caught too, or one
+    # trial (a simulation that diverged) would end the whole grid, and every resume with it
+    except (Exception, SystemExit) as exc:
         tb = traceback.format_exc(limit=6)
+        if isinstance(exc, SystemExit):
+            _DIAGRAMS.clear()  # (Drake stopped mid-computation: the next trial builds afresh)
         row.update(
             outcome="error",
             success=0,
             failure_stage="error",
-            reason=f"{type(exc).__name__}: {exc}",
+            reason=error_reason(exc),
             t_total=time.perf_counter() - t0,
             t_cpu=time.process_time() - c0,
             finished_at=time.time(),
@@ -364,6 +367,17 @@ def run_trial(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict
         result_json=json.dumps(r.to_dict()),
     )
     return row
+
+
+def error_reason(exc: BaseException) -> str:
+    """A trial's exception as its stored reason; a failed internal check of Drake's names
+    what it most likely means."""
+    text = f"{type(exc).__name__}: {exc}"
+    if isinstance(exc, SystemExit) and str(exc).startswith("Failure at"):
+        text = f"Drake's internal check failed ({exc})"
+        if "AllFinite" in str(exc):
+            text += ": the simulated state became non-finite, the simulation diverged"
+    return text
 
 
 def run_trial_on_ray(trial: Trial, settings: TrialSettings, reuse: bool = True) -> dict:
