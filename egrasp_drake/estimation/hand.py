@@ -49,7 +49,7 @@ import numpy as np
 
 from egrasp_drake.estimation import kernels
 from egrasp_drake.estimation.cloud import ransac_plane, refine_plane, support_noise, upper_median
-from egrasp_drake.estimation.errors import PointCloudError
+from egrasp_drake.estimation.errors import GraspEstimationError, PointCloudError
 from egrasp_drake.estimation.gripper import GripperSpec
 
 __all__ = ["HandModel", "Surroundings", "SupportFit", "fit_support", "segment_box_shifts"]
@@ -124,7 +124,13 @@ def fit_support(
     pts = np.asarray(points, dtype=float)
     if pts.shape[0] < 30:
         return None
-    up = np.asarray(up, dtype=float) / np.linalg.norm(up)
+    up = np.asarray(up, dtype=float)
+    if up.shape != (3,) or not np.all(np.isfinite(up)) or not np.linalg.norm(up) > 0.0:
+        raise GraspEstimationError(
+            f"fit_support: up must be a finite nonzero 3-vector (the base's up axis in W), got "
+            f"an array of shape {up.shape}" + (f": {up.tolist()}" if up.size <= 3 else "")
+        )
+    up = up / np.linalg.norm(up)
     # (RANSAC and the refits use even samples: one of 2 * max_points is where both come from)
     cand = pts[:: max(1, -(-pts.shape[0] // (2 * max_points)))]
     if target is not None and len(target):

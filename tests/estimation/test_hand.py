@@ -177,3 +177,25 @@ def test_support_fit_ignores_a_taller_neighbour_and_refits_to_the_table():
     fit = fit_support(np.concatenate((table, box_top)), (0, 0, 1), target)
     assert fit is not None
     assert abs(fit.offset + 0.7) < 1e-4 and fit.normal[2] > 1 - 1e-8
+
+
+@pytest.mark.parametrize(
+    "up, needle",
+    [
+        (np.zeros((500, 3)), r"shape \(500, 3\)"),  # a cloud passed where the up axis goes
+        ((0.0, 0.0, 0.0), r"nonzero"),
+        ((0.0, np.nan, 1.0), r"\[0.0, nan, 1.0\]"),
+        ((0.0, 1.0), r"shape \(2,\)"),
+    ],
+)
+def test_a_bad_up_axis_is_refused_by_name(up, needle):
+    # (a cloud given as ``up`` once reached the compiled RANSAC as a numba typing error)
+    from egrasp_drake import GraspEstimationError
+
+    rng = np.random.default_rng(0)
+    table = plane_patch((0.5, 0.0, 0.0), (0, 0, 1), 0.6, 2000, rng)
+    with pytest.raises(GraspEstimationError, match="up must be a finite nonzero 3-vector") as e:
+        Surroundings.from_cloud(table, up)
+    assert e.match(needle)
+    with pytest.raises(GraspEstimationError, match=needle):
+        fit_support(table, up)
