@@ -1,7 +1,7 @@
 """A low object none of whose level closings of the whole fits (the gamepad: 68 mm of body
 between grips 96 mm deep, at the 2F-85's 85 mm) is held by a part before any tilted closing of
 the whole (``GraspEstimatorParams.low_tilted_last``): the tilted closing put one pad above the
-gamepad, which then did not come up (Table 1 seed 12, 5 mm: 5 of 12 such trials failed; with
+gamepad, which then did not come up (Table 1 seed 12, 5 mm: 5 of 12 trials failed so; with
 the parts first 12 of 12 were lifted, by a grip, top-down)."""
 
 from __future__ import annotations
