@@ -751,7 +751,9 @@ def _footprint_parts(
     """Narrow places of the target's footprint on its support: where a gripper can close
     across the object from above (a handle, a grip, a rim, the width of a flat object).
 
-    The points above the support are rasterised on the plane (``cell`` m), gaps of the
+    The points above the support are rasterised on the plane (``cell`` m), the cells kept
+    where they are dense (``min_density`` times the density about the median point, over 5 x 5
+    cells: not the halo the sensor's noise scatters beyond the object), gaps of the
     points' ``spacing`` closed, and the distance of each footprint cell to the outside
     computed (a Euclidean distance transform): along the footprint's ridges it is half the
     object's local width, and the nearest outside cell gives the direction across it.
