@@ -441,6 +441,8 @@ class AdaptivePlanner:
         # gamepad's were 18-20 deg, one pad 28 mm above the other: on top of it)
         tilted_last = level is not None and p.low_tilted_last and not level.any()
         parts_first = flat or tilted_last
+        # (a flat object's parts come before any closing of its whole)
+        nearly_level = slope <= np.sin(np.radians(10.0)) if tilted_last and not flat else None
 
         def try_candidates(cand, **placement):
             """Count ``cand`` as tried and place its hands into ``found`` (see :meth:`place`)."""
@@ -448,13 +450,11 @@ class AdaptivePlanner:
             n_tried, closest = n_tried + len(cand["A"]), min(closest, cand["closest"])
             self.place(cand, tgt, ell, surroundings, found, reasons, observed=observed, **placement)
 
-        def grasp_whole(max_slope: float | None = None):
+        def grasp_whole(keep: np.ndarray | None = None):
+            # keep: which closings (default: a low object's level ones where it has any, else all)
             c, w, o, a, uu = closings, widths, openings_c, nearest_axis, u
-            keep = None
-            if level is not None and level.any():
+            if keep is None and level is not None and level.any():
                 keep = level
-            elif max_slope is not None:
-                keep = slope <= np.sin(max_slope)
             if keep is not None:
                 c, w, o, a, uu = c[keep], w[keep], o[keep], a[keep], uu[keep]
             if not c.shape[0]:
@@ -485,8 +485,8 @@ class AdaptivePlanner:
 
         if closings.shape[0] and not parts_first:
             grasp_whole()
-        elif tilted_last and not flat:
-            grasp_whole(max_slope=np.radians(10.0))
+        elif nearly_level is not None:
+            grasp_whole(nearly_level)
         elif not closings.shape[0]:
             whole = (
                 f"object too wide for the gripper: smallest width {smallest:.3g} m + margin "
@@ -598,7 +598,8 @@ class AdaptivePlanner:
                     break
             found[n_wide:] = sorted(found[n_wide:], key=lambda gr: gr.cost)
         if not found and parts_first and closings.shape[0]:
-            grasp_whole()
+            # (the tilted closings: the nearly level ones were tried before the parts)
+            grasp_whole(None if nearly_level is None else ~nearly_level)
         if not found:
             if p.approach_cone is not None and n_tried == 0 and np.isfinite(closest):
                 raise GraspEstimationError(
