@@ -5,10 +5,11 @@ their difference with a 95 % bootstrap interval over the rounds.
 [--after-grid vgn_packed_tared] [--method adaptive] [--resamples 4000]``
 
 The rounds (placements and noise draws) of a VGN grid come from its seed and the round's
-index, not from the code or the grid's name, so two codes, or a grid and its ``_tared``
-twin, play the same rounds; the attempts are not paired (a round goes on while objects are
-cleared), so the interval resamples whole rounds: the pooled rates of a resample of the
-rounds, with replacement, for both runs at once (seeded: the same inputs print the same).
+index, not from the code, the grid's name or its hand, so two codes, or a grid and its
+``_tared`` or ``_floating`` twin, play the same rounds; the attempts are not paired (a round
+goes on while objects are cleared), so the interval resamples whole rounds: the pooled rates
+of a resample of the rounds, with replacement, for both runs at once (seeded: the same inputs
+print the same).
 """
 
 from __future__ import annotations

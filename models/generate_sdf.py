@@ -236,11 +236,15 @@ def shapes_link(name, shapes, mass, color, props, pose_str="", extra=""):
     return link(name, "".join(parts) + extra, pose_str)
 
 
-def revolute(name, parent, child, xyz, rpy, lower, upper, velocity, effort) -> str:
+def revolute(
+    name, parent, child, xyz, rpy, lower, upper, velocity, effort, kind="revolute", axis=(0, 0, 1)
+) -> str:
+    """A joint (``kind`` revolute or prismatic) about / along ``axis`` of its frame."""
+    ax = " ".join(num(v) for v in axis)
     return (
-        f'<joint name="{name}" type="revolute">{pose(xyz, rpy, relative_to=parent)}'
+        f'<joint name="{name}" type="{kind}">{pose(xyz, rpy, relative_to=parent)}'
         f"<parent>{parent}</parent><child>{child}</child>"
-        f"<axis><xyz>0 0 1</xyz><limit><lower>{num(lower)}</lower><upper>{num(upper)}</upper>"
+        f"<axis><xyz>{ax}</xyz><limit><lower>{num(lower)}</lower><upper>{num(upper)}</upper>"
         f"<effort>{num(effort)}</effort><velocity>{num(velocity)}</velocity></limit>"
         "<dynamics><damping>0.1</damping></dynamics></axis></joint>"
     )
@@ -269,6 +273,24 @@ def cyl_axis(centre, axis, r, L, name=None):
     return Shape("cylinder", (r, L), centre, rpy, name)
 
 
+def arm_joint(arm: models.ArmModel, i: int, parent, child, xyz, rpy) -> str:
+    """``joint{i}`` of ``arm`` (1-based): its kind, axis and limits from the model."""
+    k = i - 1
+    return revolute(
+        f"joint{i}",
+        parent,
+        child,
+        xyz,
+        rpy,
+        arm.joint_lower[k],
+        arm.joint_upper[k],
+        arm.velocity_limit[k],
+        arm.effort_limit[k],
+        kind=arm.joint_types[k],
+        axis=arm.joint_axes[k],
+    )
+
+
 def arm_sdf(
     arm: models.ArmModel, joints, links_shapes, base_shapes, base_mass, flange_xyz, filters, comment
 ):
@@ -279,19 +301,7 @@ def arm_sdf(
         zip(joints, links_shapes, arm.link_masses, strict=True), start=1
     ):
         child = f"link{i}"
-        parts.append(
-            revolute(
-                f"joint{i}",
-                parent,
-                child,
-                xyz,
-                rpy,
-                arm.joint_lower[i - 1],
-                arm.joint_upper[i - 1],
-                arm.velocity_limit[i - 1],
-                arm.effort_limit[i - 1],
-            )
-        )
+        parts.append(arm_joint(arm, i, parent, child, xyz, rpy))
         color = ARM_GREY if i % 2 else ARM_DARK
         parts.append(
             shapes_link(
@@ -405,6 +415,34 @@ def ur10_class_sdf():
         "     (d1 0.1273, a2 -0.612, a3 -0.5723, d4 0.163941, d5 0.1157, d6 0.0922) and primitive "
         "links.\n"
         "     Frames: base (z up), flange (z out of the flange).",
+    )
+
+
+def floating_hand_sdf():
+    """The free-floating hand (models.FLOATING_HAND): six actuated joints in a chain, no
+    geometry; their links a token mass with the inertia of a 2 cm sphere."""
+    a = models.FLOATING_HAND
+    r = 0.02
+    parts = [link("base", inertial(0.05, (0, 0, 0), 0.4 * 0.05 * r * r * np.eye(3)))]
+    parent = "base"
+    for i, mass in enumerate(a.link_masses, start=1):
+        child = f"link{i}"
+        parts.append(arm_joint(a, i, parent, child, (0, 0, 0), (0, 0, 0)))
+        parts.append(
+            link(
+                child,
+                inertial(mass, (0, 0, 0), 0.4 * mass * r * r * np.eye(3)),
+                pose(relative_to=f"joint{i}"),
+            )
+        )
+        parent = child
+    parts.append(f'<frame name="flange" attached_to="link6">{pose(rpy=(PI, 0, 0))}</frame>')
+    return sdf_document(
+        a.name,
+        "".join(parts),
+        "A free-floating hand: the gripper's mount on six actuated joints (x, y, z\n"
+        "     prismatic, then yaw, pitch, roll about z, y, x), no geometry, token masses.\n"
+        "     Frames: base (z up), flange (z out of the flange: down at zero).",
     )
 
 
@@ -835,6 +873,7 @@ def all_files() -> dict[str, str]:
     out = {
         "arms/elfin5.sdf": elfin5_sdf(),
         "arms/ur10_class.sdf": ur10_class_sdf(),
+        "arms/floating_hand.sdf": floating_hand_sdf(),
         "grippers/ag95.sdf": gripper_sdf(
             models.GRIPPERS["ag95"],
             "DH-Robotics AG-95-like parallel gripper (primitive shapes).\n"

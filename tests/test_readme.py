@@ -104,6 +104,9 @@ SLOW = {
     ),
     "egrasp bench --grid vgn_pile_tared --methods adaptive --trials 50 --workers 1 --db "
     "vgn.sqlite": "as the line above, piled",
+    "egrasp bench --grid vgn_packed_floating_tared --methods adaptive --trials 50 --workers 1 "
+    "--db vgn.sqlite": "as vgn_packed_tared's, with the free-floating hand "
+    "(tests/bench/test_vgn_clutter.py runs a short round with it through the same command)",
     "egrasp report vgn.sqlite --out report/vgn/": "it reports the database of the lines above "
     "(tests/bench/test_vgn_clutter.py checks the report of a short round)",
     "egrasp bench --grid paper_table3 --methods adaptive,paper,antipodal,pointnet --workers 1 "

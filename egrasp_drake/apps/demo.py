@@ -47,6 +47,8 @@ def write_images(out: Path, result: TrialResult) -> None:
         + (f" -- {result.reason}" if result.reason else "")
     )
     depth = seen.camera_depth
+    pick = result.details.pick
+    mode = pick.scenario.camera(pick.camera).mode
     fig = demo_figure(
         rgb,
         seen.intrinsics,
@@ -55,6 +57,7 @@ def write_images(out: Path, result: TrialResult) -> None:
         seen.target_cloud,
         title=title,
         near_mask=depth == 0.0,
+        view="the wrist camera's view" if mode == "wrist" else f"the {mode} camera's view",
     )
     fig.savefig(out / "grasp.png")
     # Drake's depth: 0 nearer than the camera's range, inf beyond it; a frame has 0 for both

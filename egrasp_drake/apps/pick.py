@@ -690,13 +690,14 @@ def cached_pick(
 ) -> SimulatedPick:
     """The pick of ``scenario`` with ``options``: from ``cache`` (a dict the
     caller keeps across trials) when one was built for the same scenario
-    source, objects, arm base and options, else built (and kept there)."""
+    source, objects, arm model and base and options, else built (and kept there)."""
     o = options.resolved()
     key = None
     if cache is not None:
         key = (
             scenario.source,
             tuple((x.name, x.model) for x in scenario.objects),
+            scenario.arm.model,
             tuple(scenario.arm.base_pose.GetDeterministicValue().GetAsMatrix34().ravel()),
             o.method,
             o.camera,
@@ -816,6 +817,12 @@ def simulate_pick(
             )
         simulator.AdvanceTo(status.times["relook"] + 2 * p.period)
         status = status_port.Eval(context)
+    # what the camera saw, two controller periods after the last observation: the arm has
+    # not moved yet (a picture taken later, at the pregrasp, shows a wrist camera's view cut
+    # by the fingers that the estimator never saw)
+    observation = None
+    if (details if observe is None else observe) or (meshcat is not None and record):
+        observation = _observed(pick, context, status, meshcat)
     if kinematic and status.stage == "approach":
         skip_free_space(pick, simulator, status.times["descend"], settle=fast)
     touching = []
@@ -824,9 +831,6 @@ def simulate_pick(
             simulator.AdvanceTo(status.times["descend"])
         status = status_port.Eval(context)
         touching = robot_contacts(pick, context)
-    observation = None
-    if (details if observe is None else observe) or (meshcat is not None and record):
-        observation = _observed(pick, context, status, meshcat)
     if fast and status.stage not in ("wait", "observe", "look"):  # (the last observation made)
         drop_renderers(pick, context)
     lifted_at_top = None

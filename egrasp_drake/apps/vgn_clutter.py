@@ -54,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
-from egrasp_drake.apps.bench.grid import VgnSettings, derive_seed
+from egrasp_drake.apps.bench.grid import VGN_HANDS, VgnSettings, derive_seed
 from egrasp_drake.apps.clearing import (
     Attempt,
     make_attempt,
@@ -65,6 +65,7 @@ from egrasp_drake.apps.clearing import (
 from egrasp_drake.apps.pick import PickOptions, TrialSetup, cached_pick
 from egrasp_drake.systems import models
 from egrasp_drake.systems.scenario import (
+    ArmConfig,
     Scenario,
     footprint,
     footprints_overlap,
@@ -76,6 +77,7 @@ __all__ = [
     "RoundResult",
     "drop_pile",
     "end_reason",
+    "hand_scenario",
     "in_workspace",
     "place_packed",
     "run_round",
@@ -422,6 +424,28 @@ def _visible_pixels(pick, poses: dict, names: list[str], cache: dict) -> dict:
 _CONTEXTS: dict = {}
 
 
+def hand_scenario(scenario: Scenario, settings: VgnSettings) -> Scenario:
+    """The round's scenario for ``settings.hand``: ``arm``, ``scenario`` as it is (its arm
+    carries the gripper); ``floating``, the papers' free-floating hand: the arm replaced by
+    ``models.FLOATING_HAND`` (the gripper's mount on six PD-controlled joints, no links that
+    touch anything) with its base on the support's top under the workspace's centre, so its
+    start pose holds the hand 0.8 m above the workspace, out of the fixed camera's view."""
+    if settings.hand not in VGN_HANDS:
+        raise ValueError(f"vgn.hand must be one of {VGN_HANDS}, got {settings.hand!r}")
+    if settings.hand == "arm":
+        return scenario
+    from pydrake.common.schema import Transform
+
+    top = support_surface_pose(scenario).translation()[2]
+    x, y = np.asarray(settings.workspace_origin[:2], dtype=float) + 0.5 * settings.workspace_size
+    arm = ArmConfig(
+        name=scenario.arm.name,
+        model=models.FLOATING_HAND.name,
+        base_pose=Transform(RigidTransform([float(x), float(y), float(top)])),
+    )
+    return dataclasses.replace(scenario, arm=arm)
+
+
 def run_round(
     scenario: Scenario,
     settings: VgnSettings,
@@ -440,6 +464,7 @@ def run_round(
     w0, c0 = time.perf_counter(), time.process_time()
     if settings.mode not in ("packed", "pile"):
         raise ValueError(f"mode must be 'packed' or 'pile', got {settings.mode!r}")
+    scenario = hand_scenario(scenario, settings)
     if not scenario.cameras or scenario.cameras[0].mode != "fixed":
         raise ValueError(f"{scenario.source}: the protocol needs a fixed camera first")
     o = options.resolved()

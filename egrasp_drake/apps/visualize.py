@@ -219,8 +219,9 @@ def demo_figure(
     near_mask: np.ndarray | None = None,
     gripper=None,
     dpi: int = 100,
+    view: str = "the wrist camera's view",
 ):
-    """The demo's ``grasp.png``: on the left the whole wrist-camera view (the
+    """The demo's ``grasp.png``: on the left the whole camera view (titled ``view``; the
     drawings, the enlarged window outlined), on the right the target enlarged
     with the drawings and their legend; ``title`` wrapped to the figure's
     width above both.  Returns the matplotlib Figure (no pyplot state)."""
@@ -237,7 +238,7 @@ def demo_figure(
     grasp_overlay(
         whole, rgb, K, T_WC, grasp, target, near_mask=near_mask, gripper=gripper, legend=False
     )
-    whole.set_title("the wrist camera's view", fontsize=9)
+    whole.set_title(view, fontsize=9)
     uv = grasp_overlay(near, rgb, K, T_WC, grasp, target, near_mask=near_mask, gripper=gripper)
     x0, x1, y0, y1 = zoom_window(uv, (h, w))
     near.set_xlim(x0, x1)

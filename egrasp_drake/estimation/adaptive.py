@@ -688,8 +688,12 @@ def _wide_end(
     (its principal direction on the support), every 2 mm; a slab's width is the 2nd to 98th
     percentile of its points across the axis less twice the sensor's noise (which widens it
     by about that much).  The widest slab that fits the stroke with the clearance is taken
-    when it is at least 1.5 times the median slab's width; its centre is the middle of its
-    cross-section, at half the slab's height."""
+    when it is at least 1.5 times the median slab's width.  Slabs a pad wide are as wide as
+    the widest over a stretch (two rings seen side by side: over most of their diameter),
+    and which of them is widest is the noise's choice, up to 10-14 mm towards the rings'
+    outer ends, where the pads slip (Table 2's scissors): so the run of fitting slabs within
+    the sensor's noise (2-5 mm) of the widest is taken, at its middle.  The centre is the
+    middle of the cross-sections there, at half the height of the widest slab."""
     h = support.height(points)
     pts, h = points[h > -0.005], np.maximum(h[h > -0.005], 0.0)
     if pts.shape[0] < 50:
@@ -723,7 +727,15 @@ def _wide_end(
     k = int(np.argmax(np.where(fits, widths, -1.0)))
     if widths[k] < 1.5 * np.median(widths[widths > 0]):
         return None
-    centre_uv = uv.mean(axis=0) + steps[k] * vecs[:, 1] + mids[k] * vecs[:, 0]
+    tie = widths[k] - min(max(sensor_noise, 0.002), 0.005)
+    a = b = k
+    while a > 0 and fits[a - 1] and widths[a - 1] >= tie:
+        a -= 1
+    while b < widths.size - 1 and fits[b + 1] and widths[b + 1] >= tie:
+        b += 1
+    along = 0.5 * (steps[a] + steps[b])
+    across = float(np.mean(mids[a : b + 1]))
+    centre_uv = uv.mean(axis=0) + along * vecs[:, 1] + across * vecs[:, 0]
     centre = frame @ centre_uv + (0.5 * tops[k] - support.offset) * n
     closing = frame @ vecs[:, 0]
     return centre, closing / np.linalg.norm(closing), float(widths[k])

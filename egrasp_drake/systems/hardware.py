@@ -152,6 +152,13 @@ def make_hardware_station(
         scenario = load_scenario(scenario)
     hw = scenario.hardware
     a, g = scenario.arm, scenario.gripper
+    if a.spec.simulated_only:
+        real = sorted(k for k, v in models.ARMS.items() if not v.simulated_only)
+        raise ValueError(
+            f"{scenario.source}: arm.model {a.model!r} is a simulated model with no hardware "
+            f"behind it (the benchmarks' free-floating hand); a hardware station needs one of "
+            f"{real}"
+        )
     n = len(a.spec.joint_names)
     builder = DiagramBuilder()
     lcm = hardware_lcm(scenario, builder, lcm)

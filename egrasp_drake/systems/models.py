@@ -56,7 +56,8 @@ MODELS_DIR: Path = _find_models_dir()
 class ArmModel:
     """A 6-DoF arm.  Frames: ``base`` (the base link's frame, z up, on the
     mounting surface) and ``flange`` (tool flange face, z out of the flange);
-    joints ``joint1`` ... ``joint6``, all revolute about their z axes."""
+    joints ``joint1`` ... ``joint6`` of ``joint_types`` (revolute about their
+    z axes unless ``joint_axes`` says otherwise; limits in rad or m)."""
 
     name: str
     path: str
@@ -69,6 +70,9 @@ class ArmModel:
     home: tuple[float, ...]  # a collision-free, elbow-up home pose (rad)
     base_frame: str = "base"
     flange_frame: str = "flange"
+    joint_types: tuple[str, ...] = ("revolute",) * 6
+    joint_axes: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 1.0),) * 6
+    simulated_only: bool = False  # no hardware behind it (the free-floating hand)
 
     @property
     def url(self) -> str:
@@ -109,7 +113,34 @@ UR10_CLASS = ArmModel(
 
 UR10_DH = dict(d1=0.1273, a2=-0.612, a3=-0.5723, d4=0.163941, d5=0.1157, d6=0.0922)
 
-ARMS: dict[str, ArmModel] = {a.name: a for a in (ELFIN5, UR10_CLASS)}
+#: The free-floating hand of the clutter-removal benchmarks (VGN, GIGA: a gripper
+#: body moved by a pose controller, no arm).  Here it is the gripper's mount carried
+#: by six actuated joints and nothing else: joint1-3 prismatic along the base frame's
+#: x, y, z, joint4-6 revolute about z, y, x (yaw, pitch, roll), each PD-controlled
+#: like an arm's joint, so the station, the validator's IK and collision queries and
+#: the pick's controller drive it as they drive an arm.  The links between the joints
+#: have no geometry and a token mass, so only the gripper meets the scene.  At zero
+#: the flange is at the base origin pointing down (flange z = -z of base); yaw-pitch-
+#: roll is singular only at a pitch of 90 degrees, a horizontal approach.
+FLOATING_HAND = ArmModel(
+    name="floating_hand",
+    path="arms/floating_hand.sdf",
+    joint_lower=(-2.0, -2.0, -1.0, -2 * math.pi, -2 * math.pi, -2 * math.pi),
+    joint_upper=(2.0, 2.0, 2.0, 2 * math.pi, 2 * math.pi, 2 * math.pi),
+    velocity_limit=(1.0, 1.0, 1.0, 3.14, 3.14, 3.14),
+    effort_limit=(400.0, 400.0, 400.0, 50.0, 50.0, 50.0),  # N (prismatic), N m
+    link_masses=(0.05,) * 6,
+    reach=2.0,  # the prismatic joints' half range
+    # the flange 0.8 m above the base origin, pointing down: with the base on a table
+    # top, above the view of a camera looking across the table from 0.5 m high
+    home=(0.0, 0.0, 0.8, 0.0, 0.0, 0.0),
+    joint_types=("prismatic",) * 3 + ("revolute",) * 3,
+    joint_axes=((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    + ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)),
+    simulated_only=True,
+)
+
+ARMS: dict[str, ArmModel] = {a.name: a for a in (ELFIN5, UR10_CLASS, FLOATING_HAND)}
 
 
 # ---------------------------------------------------------------------------

@@ -177,7 +177,7 @@ class GraspValidator:
     """Collision model of one arm + gripper (+ wrist camera) at a base pose.
 
     Args:
-        arm: an arm name from ``models.ARMS`` ("ur10_class", "elfin5").
+        arm: an arm name from ``models.ARMS`` ("ur10_class", "elfin5", "floating_hand").
         gripper: a gripper name from ``models.GRIPPERS``.
         X_WB: the arm base pose in W (RigidTransform or 4x4).
         wrist_camera: also model the D455 on the wrist (pose ``X_FC_mount`` of its

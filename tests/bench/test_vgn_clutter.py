@@ -270,7 +270,10 @@ vgn:
             ("objects_per_round: 2", "objects_per_round: 2\n  pile_xy: [0.2, 0.1]"),
             "'vgn.pile_xy': must be [lo, hi] with 0 <= lo < hi",
         ),
-        (("objects_per_round: 2", "objects_per_round: 2\n  hand: floating"), "'vgn.hand'"),
+        (
+            ("objects_per_round: 2", "objects_per_round: 2\n  hand: gantry"),
+            "key 'vgn.hand': must be one of arm, floating, got 'gantry'",
+        ),
         (("seed: 2", "seed: 2\nobjects: [can]"), "key 'objects': a clutter-removal grid"),
         (
             ("objects_per_round: 2", "objects_per_round: 2\n  depth_tare: 1"),
@@ -342,9 +345,9 @@ def short_db(tmp_path_factory):
     return bench_short_grid(tmp_path_factory, "vgn_short", GRID)
 
 
-def test_a_short_round_runs_and_is_judged_on_the_plant(short_db, tmp_path):
-    grid, db = short_db
-    (row,) = db_rows(db)
+def _check_round(row, hand: str):
+    """A stored round's outcomes add up and agree with the plant's truth they were judged on."""
+    assert row["cell"] == f"{hand}/ws/0mm"
     res = json.loads(row["result_json"])
     assert res["mode"] == "packed" and 1 <= res["n_placed"] <= 2 and res["tries"] <= 12
     assert res["end"] in ("cleared", "failures", "no_grasp", "empty_cloud")
@@ -367,12 +370,49 @@ def test_a_short_round_runs_and_is_judged_on_the_plant(short_db, tmp_path):
             assert a["lifted_height"] < 0.04
         elif a["outcome"] == "pregrasp_contact":
             assert "robot touches" in a["reason"] and "finger" in a["reason"] + "arm"
+    return res
+
+
+def test_a_short_round_runs_and_is_judged_on_the_plant(short_db, tmp_path):
+    grid, db = short_db
+    (row,) = db_rows(db)
+    _check_round(row, "arm")
     out = tmp_path / "report"
     r = egrasp("report", db, "--out", out)
     assert r.returncode == 0, r.stderr
     md = (out / "report.md").read_text()
     assert "clutter removal by the VGN / GIGA protocol" in md and "published: GIGA" in md
+    assert "the gripper on the arm, not the papers' free-floating hand" in md
     assert (out / "vgn.csv").exists()
+
+
+def test_the_same_round_with_the_free_floating_hand(short_db, tmp_path_factory, tmp_path):
+    # the same placements and noise draws (the grid's seed), the hand floating instead of the
+    # arm: the round runs, is judged on the plant, and the report says which hand it was
+    grid, db = bench_short_grid(
+        tmp_path_factory,
+        "vgn_short_floating",
+        GRID.replace("name: vgn_short", "name: vgn_short_floating").replace(
+            "  mode: packed", "  mode: packed\n  hand: floating"
+        ),
+    )
+    (row,) = db_rows(db)
+    res = _check_round(row, "floating")
+    (arm_row,) = db_rows(short_db[1])
+    arm = json.loads(arm_row["result_json"])
+    assert res["placed"] == arm["placed"] and res["tries"] == arm["tries"]
+    # the same seeds: the rounds pair with the arm's (the first attempt sees the same image)
+    assert (row["placement_seed"], row["noise_seed"]) == (
+        arm_row["placement_seed"],
+        arm_row["noise_seed"],
+    )
+    for a in res["attempts"]:  # no arm links ("(link3)"): only the gripper can touch
+        assert a["outcome"] != "pregrasp_contact" or "(link" not in a["reason"]
+    out = tmp_path / "report"
+    r = egrasp("report", db, "--out", out)
+    assert r.returncode == 0, r.stderr
+    md = (out / "report.md").read_text()
+    assert "the hand: `floating` (the papers' free-floating hand" in md
 
 
 def test_the_paired_comparison_pools_rounds_and_resamples_them_together(short_db):

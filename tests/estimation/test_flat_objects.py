@@ -124,3 +124,24 @@ def test_a_flat_object_of_one_width_has_no_wide_end():
     assert abs(closing[1]) > np.cos(np.radians(3.0))
     assert abs(centre[0] + 0.0785) < 0.012 and abs(centre[1]) < 0.004, centre
     assert width == pytest.approx(0.080, abs=0.004)
+
+
+def test_the_wide_end_is_held_at_the_middle_of_its_widest_stretch():
+    # two rings side by side are about as wide over most of their diameter, and slabs a pad
+    # wide blur that further: which slab is widest is the noise's choice.  Table 2's slips
+    # (seeds 2 and 10, replayed) closed 6-14 mm off the rings' centres towards their outer
+    # ends; the lifted ones within 3.4 mm.  The middle of the slabs within the noise of the
+    # widest stays within 5 mm of the centres (40 seeds at 5 mm: -2.7 to +4.3 mm), where the
+    # widest slab alone landed up to 12 mm off.
+    from egrasp_drake.estimation.adaptive import _wide_end
+    from egrasp_drake.estimation.hand import Surroundings
+
+    offsets = []
+    for seed in range(12):
+        target, env, X_WO = scissors_scene(seed, sigma=0.005)
+        local = transform_points(np.linalg.inv(X_WO), target)
+        support = Surroundings.from_cloud(transform_points(np.linalg.inv(X_WO), env), target=local)
+        centre, closing, _ = _wide_end(local, support, AG95, 0.0015, 0.005)
+        assert abs(closing[1]) > np.cos(np.radians(5.0)), closing
+        offsets.append(centre[0] + 0.0785)
+    assert np.abs(offsets).max() < 0.005, np.round(1e3 * np.array(offsets), 1)

@@ -119,6 +119,33 @@ def test_no_self_collision_at_zero_and_home(arm):
             (query.inspector().GetName(h.id_A), query.inspector().GetName(h.id_B)) for h in hits
         ]
         assert not names, f"{arm.name} at {q}: {names}"
-    # home is in front of the base, flange pointing down
+    # home: the flange pointing down, in front of an arm's base (above the floating hand's)
     X = _flange(plant, inst, pc, np.array(arm.home))
-    assert X.translation()[0] > 0.25 and X.rotation().col(2)[2] < -0.99
+    assert X.rotation().col(2)[2] < -0.99
+    if arm is models.FLOATING_HAND:
+        assert np.allclose(X.translation(), [0, 0, 0.8], atol=1e-9)
+    else:
+        assert X.translation()[0] > 0.25
+
+
+def test_the_floating_hand_moves_its_flange_along_then_about_the_base_axes():
+    from pydrake.math import RollPitchYaw
+
+    arm = models.FLOATING_HAND
+    plant, _, inst, _, pc = _arm(arm)
+    # no link of it can touch anything: only the gripper it carries meets the scene
+    for i in range(1, 7):
+        assert not plant.GetCollisionGeometriesForBody(plant.GetBodyByName(f"link{i}", inst))
+    down = np.diag([1.0, -1.0, -1.0])  # the flange at zero: z down, x along the base's x
+    X = _flange(plant, inst, pc, np.zeros(6))
+    assert np.allclose(X.translation(), 0) and np.allclose(X.rotation().matrix(), down)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = np.concatenate([rng.uniform(-1, 1, 3), rng.uniform(-1.2, 1.2, 3)])
+        X = _flange(plant, inst, pc, q)
+        assert np.allclose(X.translation(), q[:3], atol=1e-12)
+        # yaw about z, then pitch about the turned y, then roll about the turned x
+        R = RollPitchYaw(q[5], q[4], q[3]).ToRotationMatrix().matrix()
+        assert np.allclose(X.rotation().matrix(), R @ down, atol=1e-12)
+    kinds = [type(plant.GetJointByName(j, inst)).__name__ for j in arm.joint_names]
+    assert kinds == ["PrismaticJoint"] * 3 + ["RevoluteJoint"] * 3

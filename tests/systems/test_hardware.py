@@ -178,6 +178,14 @@ def test_missing_camera_source_is_a_clear_error(hw_scenario):
         make_station(hw_scenario, hardware=True)
 
 
+def test_the_floating_hand_has_no_hardware_station(hw_scenario):
+    import dataclasses
+
+    arm = dataclasses.replace(hw_scenario.arm, model="floating_hand", initial_positions=None)
+    with pytest.raises(ValueError, match=r"arm\.model 'floating_hand' is a simulated model"):
+        make_station(dataclasses.replace(hw_scenario, arm=arm), hardware=True)
+
+
 def test_the_hardware_station_does_not_import_the_simulated_one():
     # station.py builds the hardware station on request (make_station(hardware=True)); the
     # simulated driver, which needs both, lives in sim_driver.py: no station <-> hardware cycle

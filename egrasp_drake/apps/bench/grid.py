@@ -46,7 +46,8 @@ seed leaves the experiment out).
 A *clutter-removal* grid (the VGN / GIGA protocol, ``vgn_packed.yaml``,
 ``vgn_pile.yaml``) has a ``vgn`` section instead of ``objects``: one trial is a
 round (:mod:`egrasp_drake.apps.vgn_clutter`, :class:`VgnSettings`), and its
-one cell is the hand (``arm``: the gripper on the arm)::
+one cell is the hand (``arm``: the gripper on the arm; ``floating``: the papers'
+free-floating hand)::
 
     vgn:
       mode: packed                    # or pile
@@ -58,7 +59,9 @@ has seeds derived from the grid seed, the cell and the index only -- never
 from the method -- so every method sees the same placements and noise draws:
 the placement seed from (seed, object, bin, index), so the noise levels of
 one object and bin also share placements; the noise seed from (seed, cell,
-index).
+index).  A clutter-removal grid's rounds of one index are the same whatever the
+hand (its placement seed and noise seed leave the hand out: the arm's cell), so
+``vgn_packed`` and ``vgn_packed_floating`` of one seed pair round by round.
 
 The file's keys and types are :class:`GridFile` (checked and built by
 :func:`egrasp_drake.yaml_io.load_typed`, the loader the scenarios' schema
@@ -141,7 +144,9 @@ class ClearingSettings:
 
 #: ``VgnSettings.mode`` values and ``VgnSettings.hand`` values.
 VGN_MODES = ("packed", "pile")
-VGN_HANDS = ("arm",)
+#: ``arm``: the gripper on the scenario's arm; ``floating``: the papers' free-floating hand
+#: (:func:`egrasp_drake.apps.vgn_clutter.hand_scenario`).
+VGN_HANDS = ("arm", "floating")
 
 
 @dataclass
@@ -277,7 +282,13 @@ class Grid(GridSettings):
                 bin.name,
                 index,
             ),
-            noise_seed=derive_seed(self.seed, "noise", cell_name(obj, bin.name, noise), index),
+            # (a clutter-removal grid's hands share their noise draws too: the arm's cell)
+            noise_seed=derive_seed(
+                self.seed,
+                "noise",
+                cell_name(VGN_HANDS[0] if self.vgn else obj, bin.name, noise),
+                index,
+            ),
         )
 
     def iter_trials(self, methods: list[str], trials: int | None = None) -> Iterator[Trial]:

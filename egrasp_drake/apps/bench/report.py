@@ -469,7 +469,7 @@ def _vgn_section(g, g_rows, methods, spec, vgn_rows):
         + (
             "(the gripper on the arm, not the papers' free-floating hand)"
             if v["hand"] == "arm"
-            else ""
+            else "(the papers' free-floating hand: the gripper moved by a pose controller, no arm)"
         )
         + f"; a round ends after {v['max_failures']} consecutive failures, when the planner "
         "returns no grasp or the view is empty.  GSR = successes / attempts, DR = successes / "
@@ -521,8 +521,9 @@ def _vgn_section(g, g_rows, methods, spec, vgn_rows):
     md += [
         "",
         "The published rows are the papers' own simulations (PyBullet, their object sets, a "
-        "free-floating hand): not strictly comparable with ours (our objects, our arm and "
-        "gripper, Drake).",
+        "free-floating hand): not strictly comparable with ours (our objects, "
+        + ("our arm and gripper" if v["hand"] == "arm" else "our gripper")
+        + ", Drake).",
         "",
         "### Attempts per stage and how the rounds ended",
         "",
