@@ -236,7 +236,7 @@ def shapes_link(name, shapes, mass, color, props, pose_str="", extra=""):
     return link(name, "".join(parts) + extra, pose_str)
 
 
-def revolute(
+def sdf_joint(
     name, parent, child, xyz, rpy, lower, upper, velocity, effort, kind="revolute", axis=(0, 0, 1)
 ) -> str:
     """A joint (``kind`` revolute or prismatic) about / along ``axis`` of its frame."""
@@ -276,7 +276,7 @@ def cyl_axis(centre, axis, r, L, name=None):
 def arm_joint(arm: models.ArmModel, i: int, parent, child, xyz, rpy) -> str:
     """``joint{i}`` of ``arm`` (1-based): its kind, axis and limits from the model."""
     k = i - 1
-    return revolute(
+    return sdf_joint(
         f"joint{i}",
         parent,
         child,
@@ -422,19 +422,16 @@ def floating_hand_sdf():
     """The free-floating hand (models.FLOATING_HAND): six actuated joints in a chain, no
     geometry; their links a token mass with the inertia of a 2 cm sphere."""
     a = models.FLOATING_HAND
-    r = 0.02
-    parts = [link("base", inertial(0.05, (0, 0, 0), 0.4 * 0.05 * r * r * np.eye(3)))]
+
+    def token(mass):  # (a solid 2 cm sphere's inertia: 2/5 m r^2)
+        return inertial(mass, (0, 0, 0), 0.4 * mass * 0.02**2 * np.eye(3))
+
+    parts = [link("base", token(0.05))]
     parent = "base"
     for i, mass in enumerate(a.link_masses, start=1):
         child = f"link{i}"
         parts.append(arm_joint(a, i, parent, child, (0, 0, 0), (0, 0, 0)))
-        parts.append(
-            link(
-                child,
-                inertial(mass, (0, 0, 0), 0.4 * mass * r * r * np.eye(3)),
-                pose(relative_to=f"joint{i}"),
-            )
-        )
+        parts.append(link(child, token(mass), pose(relative_to=f"joint{i}")))
         parent = child
     parts.append(f'<frame name="flange" attached_to="link6">{pose(rpy=(PI, 0, 0))}</frame>')
     return sdf_document(

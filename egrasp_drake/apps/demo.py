@@ -57,7 +57,7 @@ def write_images(out: Path, result: TrialResult) -> None:
         seen.target_cloud,
         title=title,
         near_mask=depth == 0.0,
-        view="the wrist camera's view" if mode == "wrist" else f"the {mode} camera's view",
+        view=f"the {mode} camera's view",  # (wrist or fixed)
     )
     fig.savefig(out / "grasp.png")
     # Drake's depth: 0 nearer than the camera's range, inf beyond it; a frame has 0 for both
