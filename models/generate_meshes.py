@@ -158,6 +158,69 @@ def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.array(verts), np.array(faces, dtype=int)
 
 
+def read_gltf(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (in Drake's mesh frame) and triangles of a one-primitive glTF file (the
+    YCB copies in ``meshes/ycb/``).  glTF is +y up and Drake turns it +z up on loading, so
+    (x, y, z) of the file is (x, -z, y) in the frame a ``<mesh>`` of it is posed in."""
+    import json
+
+    g = json.loads(Path(path).read_text())
+    buf = (Path(path).parent / g["buffers"][0]["uri"]).read_bytes()
+    (prim,) = [p for m in g["meshes"] for p in m["primitives"]]
+    if prim.get("mode", 4) != 4:
+        raise ValueError(f"{path}: primitive mode {prim.get('mode')} is not triangles (4)")
+
+    def accessor(index: int, dtype) -> np.ndarray:
+        a = g["accessors"][index]
+        view = g["bufferViews"][a["bufferView"]]
+        width = {"SCALAR": 1, "VEC3": 3}[a["type"]]
+        start = view.get("byteOffset", 0) + a.get("byteOffset", 0)
+        return np.frombuffer(buf, dtype, a["count"] * width, start).reshape(a["count"], width)
+
+    v = accessor(prim["attributes"]["POSITION"], np.float32).astype(float)
+    index_type = {5121: np.uint8, 5123: np.uint16, 5125: np.uint32}
+    idx = accessor(prim["indices"], index_type[g["accessors"][prim["indices"]]["componentType"]])
+    return np.column_stack((v[:, 0], -v[:, 2], v[:, 1])), idx.astype(np.int64).reshape(-1, 3)
+
+
+def level_scan(vertices: np.ndarray, yaw_step_deg: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) that put a scanned object standing on its base into the project's object
+    frame (``p_object = R @ p_mesh + t``): its base levelled (the plane fitted to the
+    vertices within 2 mm of the lowest, turned to face -z; again in a band of 1, then
+    0.5 mm), then turned about z to the
+    smallest-area footprint rectangle (over ``yaw_step_deg`` steps), its longer side along
+    x, and centred on its bounding box."""
+    R_level = np.eye(3)
+    # (three passes, the band 2, then 1, then 0.5 mm thick: a tilted base's lowest 2 mm also
+    # hold points of its sides, which tilt the fitted plane; a levelled base's thin band not)
+    for band in (0.002, 0.001, 0.0005):
+        w = vertices @ R_level.T
+        base = vertices[w[:, 2] < w[:, 2].min() + band]
+        _, _, vt = np.linalg.svd(base - base.mean(axis=0))
+        n = vt[2] if vt[2] @ R_level[2] < 0 else -vt[2]  # the base's outward normal, down
+        down = np.array([0.0, 0.0, -1.0])
+        axis, c = np.cross(n, down), float(n @ down)
+        s = float(np.linalg.norm(axis))
+        K = np.zeros((3, 3))
+        if s > 1e-12:
+            k = axis / s
+            K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        R_level = np.eye(3) + s * K + (1 - c) * (K @ K)
+    xy = vertices @ R_level[:2].T
+    best = None
+    for deg in np.arange(0.0, 90.0, yaw_step_deg):
+        t = math.radians(deg)
+        q = xy @ np.array([[math.cos(t), math.sin(t)], [-math.sin(t), math.cos(t)]]).T
+        ext = q.max(axis=0) - q.min(axis=0)
+        if best is None or ext[0] * ext[1] < best[0] - 1e-12:
+            best = (ext[0] * ext[1], t + (math.pi / 2 if ext[1] > ext[0] else 0.0))
+    t = best[1]
+    Rz = np.array([[math.cos(t), math.sin(t), 0], [-math.sin(t), math.cos(t), 0], [0, 0, 1]])
+    R = Rz @ R_level
+    w = vertices @ R.T
+    return R, -0.5 * (w.min(axis=0) + w.max(axis=0))
+
+
 def mass_properties(vertices: np.ndarray, faces: np.ndarray):
     """Volume, centroid and inertia tensor about the centroid (unit density)
     of a closed, outward-oriented triangle mesh (sum over its shells)."""

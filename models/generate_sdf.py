@@ -49,6 +49,13 @@ def rpy_matrix(r, p, y):
     return Rz @ Ry @ Rx
 
 
+def rpy_of(R: np.ndarray) -> tuple[float, float, float]:
+    """Roll, pitch, yaw of a rotation matrix (the inverse of :func:`rpy_matrix`, pitch within
+    (-pi/2, pi/2))."""
+    pitch = math.asin(max(-1.0, min(1.0, -float(R[2, 0]))))
+    return math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])
+
+
 def num(v: float) -> str:
     """``v`` as SDF text: 9 significant digits, 0 below 1e-12."""
     v = float(v)
@@ -683,6 +690,13 @@ OBJ_COLORS = {
     "glue": (0.9, 0.9, 0.2, 1.0),
     "cup": (0.95, 0.95, 0.95, 1.0),
     "mouse": (0.4, 0.4, 0.45, 1.0),
+    # the YCB scans' (baked into their glTF copies by models/import_ycb.py)
+    "ycb_cracker_box": (0.75, 0.15, 0.1, 1.0),
+    "ycb_sugar_box": (0.95, 0.9, 0.55, 1.0),
+    "ycb_soup_can": (0.8, 0.2, 0.15, 1.0),
+    "ycb_mustard_bottle": (0.95, 0.8, 0.1, 1.0),
+    "ycb_gelatin_box": (0.85, 0.2, 0.3, 1.0),
+    "ycb_potted_meat_can": (0.25, 0.35, 0.7, 1.0),
 }
 
 
@@ -822,7 +836,54 @@ def _box_around_polygon(poly, thickness, off, name):
     )
 
 
+def ycb_sdf(o: models.ObjectModel) -> str:
+    """A YCB scan (``meshes/ycb/<id>.gltf``): the mesh, levelled, turned and centred
+    (:func:`generate_meshes.level_scan`), is the visual; its convex hull, compliant
+    hydroelastic, the collision; the inertia is the closed scan's at uniform density."""
+    v, faces = gm.read_gltf(HERE / "meshes" / "ycb" / f"{o.ycb}.gltf")
+    R, t = gm.level_scan(v)
+    w = v @ R.T + t
+    size = w.max(axis=0) - w.min(axis=0)
+    if np.max(np.abs(size - np.array(o.size))) > 5e-4:
+        raise ValueError(
+            f"{o.name}: the scan {o.ycb} measures {np.round(size, 4).tolist()} m, the registry"
+            f" (egrasp_drake/systems/models.py) says {list(o.size)}: update the registry"
+        )
+    vol, com, I_unit = gm.mass_properties(w, faces)
+    uri = f"{PKG}/meshes/ycb/{o.ycb}.gltf"
+    placed = Shape("box", (1, 1, 1), tuple(t), rpy_of(R), name="scan")
+    props = compliant(o.modulus, o.resolution_hint, o.mu)
+    parts = [
+        inertial(o.mass, com, I_unit * (o.mass / vol)),
+        # (the glTF carries its own flat colour: an SDF diffuse would not apply to it)
+        f'<visual name="visual">{pose(placed.xyz, placed.rpy)}'
+        f"<geometry><mesh><uri>{uri}</uri></mesh></geometry></visual>",
+        collision("hull", placed, props, f"<mesh><uri>{uri}</uri><drake:declare_convex/></mesh>"),
+    ]
+    return object_document(
+        o,
+        parts,
+        "     The YCB Object and Model Set (CC BY 4.0, models/meshes/ycb/README.md).\n",
+        f"Compliant hydroelastic convex hull, E = {num(o.modulus)} Pa, mu = {num(o.mu)}.",
+    )
+
+
+def object_document(o: models.ObjectModel, parts: list[str], source: str, contact: str) -> str:
+    """An object's SDF: its one body of ``parts``, the header saying what it is (``source``:
+    where it comes from, a comment line or empty) and its ``contact`` properties."""
+    return sdf_document(
+        o.name,
+        link(o.name, "".join(parts)),
+        f"{o.name}: {o.shape}; size {' x '.join(num(x) for x in o.size)} m, {num(o.mass)} kg.\n"
+        f"{source}"
+        f"     Body frame at the bounding-box centre; identity = resting pose.\n"
+        f"     {contact}",
+    )
+
+
 def object_sdf(o: models.ObjectModel):
+    if o.ycb:
+        return ycb_sdf(o)
     coll, inertia_shapes, mesh = object_shapes(o)
     props = compliant(o.modulus, o.resolution_hint, o.mu)
     color = OBJ_COLORS[o.name]
@@ -852,14 +913,12 @@ def object_sdf(o: models.ObjectModel):
         if mesh is None:
             parts.append(visual(f"{s.name}_visual", s, color))
         parts.append(collision(s.name, s, props))
-    return sdf_document(
-        o.name,
-        link(o.name, "".join(parts)),
-        f"{o.name}: {o.shape}; size {' x '.join(num(v) for v in o.size)} m, {num(o.mass)} kg.\n"
-        f"     Body frame at the bounding-box centre; identity = resting pose.\n"
-        f"     Compliant hydroelastic, E = {num(o.modulus)} Pa, "
-        f"resolution hint {num(o.resolution_hint)} m,"
-        f" mu = {num(o.mu)}.",
+    return object_document(
+        o,
+        parts,
+        "",
+        f"Compliant hydroelastic, E = {num(o.modulus)} Pa, "
+        f"resolution hint {num(o.resolution_hint)} m, mu = {num(o.mu)}.",
     )
 
 

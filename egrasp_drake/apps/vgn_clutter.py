@@ -66,6 +66,7 @@ from egrasp_drake.apps.pick import PickOptions, TrialSetup, cached_pick
 from egrasp_drake.systems import models
 from egrasp_drake.systems.scenario import (
     ArmConfig,
+    ObjectConfig,
     Scenario,
     footprint,
     footprints_overlap,
@@ -78,6 +79,7 @@ __all__ = [
     "drop_pile",
     "end_reason",
     "hand_scenario",
+    "pool_scenario",
     "in_workspace",
     "place_packed",
     "run_round",
@@ -424,6 +426,24 @@ def _visible_pixels(pick, poses: dict, names: list[str], cache: dict) -> dict:
 _CONTEXTS: dict = {}
 
 
+def pool_scenario(scenario: Scenario, settings: VgnSettings) -> Scenario:
+    """``scenario`` with ``settings.pool`` as its objects (one instance of each model, named
+    as the model, parked out of view until a round places it), or as it is when the pool is
+    empty (the scenario's objects are the pool)."""
+    if not settings.pool:
+        return scenario
+    from pydrake.common.schema import Transform
+
+    unknown = [m for m in settings.pool if m not in models.OBJECTS]
+    if unknown:
+        raise ValueError(f"vgn.pool: unknown models {unknown}; known: {sorted(models.OBJECTS)}")
+    objects = [
+        ObjectConfig(name=m, model=m, pose=Transform(park_pose(scenario, i)))
+        for i, m in enumerate(settings.pool)
+    ]
+    return dataclasses.replace(scenario, objects=objects)
+
+
 def hand_scenario(scenario: Scenario, settings: VgnSettings) -> Scenario:
     """The round's scenario for ``settings.hand``: ``arm``, ``scenario`` as it is (its arm
     carries the gripper); ``floating``, the papers' free-floating hand: the arm replaced by
@@ -464,7 +484,7 @@ def run_round(
     w0, c0 = time.perf_counter(), time.process_time()
     if settings.mode not in ("packed", "pile"):
         raise ValueError(f"mode must be 'packed' or 'pile', got {settings.mode!r}")
-    scenario = hand_scenario(scenario, settings)
+    scenario = hand_scenario(pool_scenario(scenario, settings), settings)
     if not scenario.cameras or scenario.cameras[0].mode != "fixed":
         raise ValueError(f"{scenario.source}: the protocol needs a fixed camera first")
     o = options.resolved()

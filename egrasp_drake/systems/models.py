@@ -396,7 +396,10 @@ class ObjectModel:
     face down), so on a support the body's pose is ``z = size[2] / 2``.
 
     ``size``: bounding-box dimensions (x, y, z) in metres; ``mass`` in kg;
-    ``shape``: how it is modelled."""
+    ``shape``: how it is modelled; ``ycb``: the YCB Object and Model Set's id of a scanned
+    object (its mesh ``models/meshes/ycb/<ycb>.gltf``, CC BY 4.0, levelled and centred by
+    ``models/generate_sdf.py``; its convex hull is the collision geometry), empty for the
+    project's own models."""
 
     name: str
     size: tuple[float, float, float]
@@ -406,6 +409,7 @@ class ObjectModel:
     modulus: float = 1.0e7
     resolution_hint: float = 0.01
     real_test_only: bool = False
+    ycb: str = ""
 
     @property
     def path(self) -> str:
@@ -482,13 +486,34 @@ _OBJECT_LIST = (
     ObjectModel(
         "mouse", (0.115, 0.062, 0.038), 0.090, "ellipsoid 115 x 62 x 38 mm", real_test_only=True
     ),
+    # YCB scans (models/meshes/ycb/README.md), standing as scanned; masses from the YCB set
+    *(
+        ObjectModel(
+            name,
+            size,
+            mass,
+            f"YCB {ycb_id} scan{round_}, standing: mesh visual, its convex hull collision",
+            ycb=ycb_id,
+        )
+        for name, ycb_id, size, mass, round_ in (
+            ("ycb_cracker_box", "003_cracker_box", (0.1638, 0.072, 0.2135), 0.411, ""),
+            ("ycb_sugar_box", "004_sugar_box", (0.0939, 0.0479, 0.1761), 0.514, ""),
+            ("ycb_soup_can", "005_tomato_soup_can", (0.0676, 0.0674, 0.1018), 0.349, " (cylinder)"),
+            ("ycb_mustard_bottle", "006_mustard_bottle", (0.0959, 0.058, 0.1913), 0.603, ""),
+            ("ycb_gelatin_box", "009_gelatin_box", (0.0892, 0.0731, 0.0301), 0.097, ""),
+            ("ycb_potted_meat_can", "010_potted_meat_can", (0.1016, 0.0573, 0.0835), 0.370, ""),
+        )
+    ),
 )
 
 #: name -> ObjectModel (url, size, mass, ...).
 OBJECTS: dict[str, ObjectModel] = {o.name: o for o in _OBJECT_LIST}
 
 #: The objects of the paper's simulation (Table 1 and the text).
-PAPER_SIM_OBJECTS = tuple(o.name for o in _OBJECT_LIST if not o.real_test_only)
+PAPER_SIM_OBJECTS = tuple(o.name for o in _OBJECT_LIST if not (o.real_test_only or o.ycb))
+
+#: The YCB scans (for the clutter grids: Table 3 and the clutter-removal protocol).
+YCB_OBJECTS = tuple(o.name for o in _OBJECT_LIST if o.ycb)
 
 
 # ---------------------------------------------------------------------------

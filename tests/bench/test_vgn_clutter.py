@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from egrasp_drake.systems import models
 from tests.bench.conftest import ROOT, bench_short_grid, db_rows, egrasp
 
 # ---------------------------------------------------------------------------
@@ -276,6 +277,18 @@ vgn:
         ),
         (("seed: 2", "seed: 2\nobjects: [can]"), "key 'objects': a clutter-removal grid"),
         (
+            ("objects_per_round: 2", "objects_per_round: 2\n  pool: [can, ycb_soup_kan]"),
+            "key 'vgn.pool': unknown models ['ycb_soup_kan']; the models are [",
+        ),
+        (
+            ("objects_per_round: 2", "objects_per_round: 2\n  pool: [can, can, apple]"),
+            "key 'vgn.pool': lists ['can'] more than once",
+        ),
+        (
+            ("objects_per_round: 2", "objects_per_round: 3\n  pool: [can, apple]"),
+            "key 'vgn.pool': has 2 models, fewer than objects_per_round 3",
+        ),
+        (
             ("objects_per_round: 2", "objects_per_round: 2\n  depth_tare: 1"),
             "key 'vgn.depth_tare': expected bool (true or false), got '1'",
         ),
@@ -312,6 +325,31 @@ def test_the_tared_grids_are_the_protocols_with_the_tare_and_it_reaches_the_pick
         # the pregrasp where planned, as tight as the grasp (not the loose default)
         vp = options.validator_params
         assert vp.pregrasp_tolerance == vp.position_tolerance == 0.002
+
+
+@pytest.mark.parametrize("mode", ["packed", "pile"])
+def test_the_ycb_grids_are_the_floating_tared_ones_with_the_scans_in_the_pool(mode):
+    from egrasp_drake.apps.bench.grid import load_grid
+    from egrasp_drake.apps.vgn_clutter import pool_scenario
+    from egrasp_drake.systems.scenario import load_scenario
+
+    base = load_grid(ROOT / "sim" / "benchmarks" / f"vgn_{mode}_floating_tared.yaml")
+    ycb = load_grid(ROOT / "sim" / "benchmarks" / f"vgn_{mode}_ycb_floating_tared.yaml")
+    a, b = base.spec(), ycb.spec()
+    pool = b["vgn"].pop("pool")
+    assert {k: v for k, v in a.items() if k != "name"} == {
+        k: v for k, v in b.items() if k != "name"
+    }
+    scenario = load_scenario(ycb.scenario)
+    own = [x.model for x in scenario.objects]
+    # the scenario's ten models and all six scans, once each
+    assert pool == own + list(models.YCB_OBJECTS) and len(models.YCB_OBJECTS) == 6
+    s = pool_scenario(scenario, ycb.vgn)
+    assert [(x.name, x.model) for x in s.objects] == [(m, m) for m in pool]
+    # parked below the table, apart: out of every view until a round places them
+    z = [x.pose.GetDeterministicValue().translation()[2] for x in s.objects]
+    assert max(z) < -0.1
+    assert pool_scenario(scenario, base.vgn) is scenario  # no pool: the scenario's objects
 
 
 def test_the_adaptive_method_plans_for_the_validators_pregrasp():
@@ -413,6 +451,22 @@ def test_the_same_round_with_the_free_floating_hand(short_db, tmp_path_factory, 
     assert r.returncode == 0, r.stderr
     md = (out / "report.md").read_text()
     assert "the hand: `floating` (the papers' free-floating hand" in md
+
+
+def test_a_round_draws_its_objects_from_the_pool_of_ycb_scans(tmp_path_factory):
+    # the free-floating hand on a round of two objects drawn from the six YCB scans only
+    pool = ", ".join(models.YCB_OBJECTS)
+    grid, db = bench_short_grid(
+        tmp_path_factory,
+        "vgn_short_ycb",
+        GRID.replace("name: vgn_short", "name: vgn_short_ycb").replace(
+            "  mode: packed", f"  mode: packed\n  hand: floating\n  pool: [{pool}]"
+        ),
+    )
+    (row,) = db_rows(db)
+    res = _check_round(row, "floating")
+    assert set(res["placed"]) <= set(models.YCB_OBJECTS)
+    assert {a["target"] for a in res["attempts"]} <= set(res["placed"])
 
 
 def test_the_paired_comparison_pools_rounds_and_resamples_them_together(short_db):

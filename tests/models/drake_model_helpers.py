@@ -85,8 +85,9 @@ def shape_points(shape, n=48) -> np.ndarray:
         sys.path.insert(0, str(REPO / "models"))
         import generate_meshes
 
-        path = shape.source().path() if hasattr(shape, "source") else shape.filename()
-        verts, _ = generate_meshes.read_obj(Path(path))
+        path = Path(shape.source().path() if hasattr(shape, "source") else shape.filename())
+        read = generate_meshes.read_gltf if path.suffix == ".gltf" else generate_meshes.read_obj
+        verts, _ = read(path)
         return verts * shape.scale()
     raise TypeError(type(shape))
 

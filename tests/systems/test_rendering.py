@@ -62,8 +62,16 @@ def test_rendered_depth_of_a_known_box_matches_its_geometry_within_1mm(box_scene
     assert np.allclose(0.5 * (hi + lo), [1.0, 0.0], atol=pitch)
 
 
-def test_label_image_separates_every_object():
-    names = ["box", "can", "apple", "glasses_case", "mobile_phone", "bottle"]
+@pytest.mark.parametrize(
+    "names",
+    [
+        ["box", "can", "apple", "glasses_case", "mobile_phone", "bottle"],
+        list(models.YCB_OBJECTS),  # the scans: glTF visuals, posed by models/generate_sdf.py
+    ],
+    ids=["primitives", "ycb"],
+)
+def test_label_image_separates_every_object(names):
+    assert len(names) == 6
     xy = [(0.15, 0.15), (0.15, -0.15), (0.35, 0.0), (0.45, 0.2), (0.45, -0.2), (0.2, 0.0)]
     text = "".join(
         f"  - {{name: obj_{n}, model: {n}, pose: {{base_frame: table, translation: [{x}, {y}, "

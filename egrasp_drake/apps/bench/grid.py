@@ -177,6 +177,9 @@ class VgnSettings:
     # measure the depth's scale on the table (whose pose the robot knows) and divide it out
     # (PickOptions.depth_tare); not the protocol's: our planner's, said in the report
     depth_tare: bool = False
+    # the models a round draws from, one instance each (models.OBJECTS keys, for example the
+    # project's and the YCB scans, models.YCB_OBJECTS); empty: the scenario's objects
+    pool: list[str] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -344,8 +347,11 @@ class Grid(GridSettings):
             d.pop("clearing")
         if d["vgn"] is None:  # (likewise)
             d.pop("vgn")
-        elif not d["vgn"]["depth_tare"]:  # (likewise)
-            d["vgn"].pop("depth_tare")
+        else:
+            if not d["vgn"]["depth_tare"]:  # (likewise)
+                d["vgn"].pop("depth_tare")
+            if not d["vgn"]["pool"]:  # (likewise: the scenario's objects)
+                d["vgn"].pop("pool")
         d["scenario_text"] = _scenario_text(self.scenario)
         return d
 
@@ -545,6 +551,20 @@ def _check_vgn(v: VgnSettings, fail) -> str:
             fail(f"vgn.{k}", f"must be > 0, got {getattr(v, k)}")
     if v.depth_noise not in DEPTH_NOISE_MODELS:
         fail("vgn.depth_noise", f"must be one of {DEPTH_NOISE_MODELS}, got {brief(v.depth_noise)}")
+    if v.pool:
+        from egrasp_drake.systems import models
+
+        unknown = [m for m in v.pool if m not in models.OBJECTS]
+        if unknown:
+            fail("vgn.pool", f"unknown models {unknown}; the models are {sorted(models.OBJECTS)}")
+        twice = sorted({m for m in v.pool if v.pool.count(m) > 1})
+        if twice:
+            fail("vgn.pool", f"lists {twice} more than once (one instance a model)")
+        if len(v.pool) < v.objects_per_round:
+            fail(
+                "vgn.pool",
+                f"has {len(v.pool)} models, fewer than objects_per_round {v.objects_per_round}",
+            )
     return v.hand
 
 
