@@ -352,9 +352,20 @@ class AdaptivePlanner:
             R = np.stack((Xi, cross_rows(Ai, Xi), Ai), axis=2)  # (n, 3, 3), columns x, y, z
             # the approach line through the centre can pass beside the part the pads
             # reach (a tilted hand over a bottle's neck): recentre moves the hand over it
-            ok, positions, why, openings = placer.place(
-                R, cand["O"][sl], Ci, recentre=p.recentre_pads if recentre is None else recentre
-            )
+            rc = p.recentre_pads if recentre is None else recentre
+            ok, positions, why, openings = placer.place(R, cand["O"][sl], Ci, recentre=rc)
+            if p.hold_over_centre and not part and surroundings.has_plane:
+                ok, positions, openings = self._over_centre(
+                    placer,
+                    R,
+                    cand["O"][sl],
+                    Ci,
+                    surroundings.normal,
+                    ok,
+                    positions,
+                    openings,
+                    reach=g.pad_length,
+                )
             for w in why[~ok]:
                 reasons[w] = reasons.get(w, 0) + 1
             free = np.flatnonzero(ok)
@@ -392,6 +403,39 @@ class AdaptivePlanner:
                 )
                 if len(found) >= p.num_candidates:
                     break
+
+    @staticmethod
+    def _over_centre(placer, R, openings_in, centres, up, ok, positions, openings, reach):
+        """The free hands of ``placer.place`` whose G lies more than ``reach`` above (or below)
+        their centre, along ``up``, and more than a millimetre off the vertical through it,
+        placed again on the approach line moved back by that offset, without the move across
+        the approach onto what the pads reach (``hold_over_centre``); where that placement is
+        free too, it replaces the first.
+
+        Such a hand holds the top of a tall object, whose middle there is above its centre: a
+        tilted approach through the centre, or the move onto a single view's seen front of the
+        part between the pads, would put it off that middle (a standing bottle's, 10 cm above
+        its centre: 1 cm off its axis, its pads closing on a chord)."""
+        rel = positions - centres
+        rise = rel @ up
+        off = rel - np.outer(rise, up)
+        moved = np.flatnonzero(
+            ok & (np.abs(rise) > reach) & (np.sqrt(np.einsum("ij,ij->i", off, off)) > 1e-3)
+        )
+        if moved.size == 0:
+            return ok, positions, openings
+        # the line moved back by what its tilt puts G off (the depth along it, level); the
+        # move across the approach is left out of the placement below
+        approach = R[moved, :, 2]
+        tilt = np.einsum("ij,ij->i", rel[moved], approach)[:, None] * approach
+        tilt -= np.outer(tilt @ up, up)
+        ok2, pos2, _, open2 = placer.place(
+            R[moved], openings_in[moved], centres[moved] - tilt, recentre=False
+        )
+        take = moved[ok2]
+        positions, openings = positions.copy(), openings.copy()
+        positions[take], openings[take] = pos2[ok2], open2[ok2]
+        return ok, positions, openings
 
     def plan(
         self,

@@ -21,6 +21,7 @@ hand's boxes, the hand above the support plane, never from its far side.
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import replace
 
@@ -28,6 +29,7 @@ import numpy as np
 
 from egrasp_drake.estimation import kernels
 from egrasp_drake.estimation.adaptive import AdaptivePlanner
+from egrasp_drake.estimation.completion import mirror_hidden_back
 from egrasp_drake.estimation.ellipsoid import Ellipsoid, fit_ellipsoid
 from egrasp_drake.estimation.errors import GraspEstimationError
 from egrasp_drake.estimation.frames import as_rigid_transform
@@ -39,7 +41,14 @@ from egrasp_drake.estimation.params import MODES, GraspEstimatorParams
 from egrasp_drake.estimation.validation import grasp_inputs
 
 # (the public names of the estimator, whose pieces live in the modules above)
-__all__ = ["MODES", "ApproachCone", "Grasp", "GraspEstimator", "GraspEstimatorParams"]
+__all__ = [
+    "MODES",
+    "ApproachCone",
+    "Grasp",
+    "GraspEstimator",
+    "GraspEstimatorParams",
+    "view_argument",
+]
 
 #: the single view's completed cloud is refitted on an even sample of at least this many points
 _REFIT_POINTS = 2048
@@ -119,11 +128,13 @@ class GraspEstimator:
 
         return _blockwise(inside, near_W)
 
-    def estimate(self, target, environment=None, X_WB=None) -> Grasp:
+    def estimate(self, target, environment=None, X_WB=None, X_WC=None) -> Grasp:
         """Grasp for ``target`` ((N, 3) in W) among ``environment`` ((M, 3) in W or None).
 
         ``X_WB`` is the arm base pose (4x4 or RigidTransform; identity if None);
-        a matrix that is not a rigid transform is refused.  Raises
+        ``X_WC`` the pose of the camera that saw both clouds (None: unknown; the adaptive
+        mode then completes the hidden back of round objects, ``complete_hidden_back``).
+        A matrix that is not a rigid transform is refused.  Raises
         :class:`GraspEstimationError` on bad input or when no feasible grasp
         exists (the message says why).
         """
@@ -131,6 +142,11 @@ class GraspEstimator:
         t0 = time.perf_counter()
         tgt, env = grasp_inputs(target, environment)
         T_WB = as_rigid_transform(X_WB, "X_WB (the arm base pose)", error=GraspEstimationError)
+        p_WC = None
+        if X_WC is not None:
+            p_WC = as_rigid_transform(X_WC, "X_WC (the camera's pose)", error=GraspEstimationError)[
+                :3, 3
+            ]
         t1 = time.perf_counter()
         if p.mode == "paper":
             ell = fit_ellipsoid(tgt, "auto")
@@ -155,6 +171,8 @@ class GraspEstimator:
             near = self._near(env, centre, region)
             support = fit_support(near, T_WB[:3, 2], tgt, max_tilt=p.max_support_tilt)
             seen = tgt
+            if p_WC is not None and p.complete_hidden_back:
+                tgt = self._complete_hidden_back(tgt, support, p_WC)
             completed = self._complete_to_support(tgt, support) if p.complete_to_support else None
             if completed is not None:
                 tgt = completed
@@ -181,6 +199,20 @@ class GraspEstimator:
             "total": t4 - t0,
         }
         return grasp
+
+    def _complete_hidden_back(
+        self, tgt: np.ndarray, support: SupportFit | None, p_WC: np.ndarray
+    ) -> np.ndarray:
+        """``tgt`` and the mirror images of its front arcs behind their centres
+        (:func:`~egrasp_drake.estimation.completion.mirror_hidden_back`), when it rests on a
+        support no noisier than ``max_support_noise``; else ``tgt``."""
+        p = self.params
+        if support is None or support.noise > p.max_support_noise:
+            return tgt
+        plane = Surroundings(tgt[:0], np.zeros(0), normal=support.normal, offset=support.offset)
+        noise = plane.height_noise(tgt[:: max(1, tgt.shape[0] // 2048)]) if p.noise_aware else 0.0
+        back = mirror_hidden_back(tgt, p_WC, support.normal, support.height(tgt), noise)
+        return np.concatenate((tgt, back)) if back.shape[0] else tgt
 
     def _complete_to_support(
         self, tgt: np.ndarray, support: SupportFit | None
@@ -210,6 +242,19 @@ class GraspEstimator:
         if not (p.support_gap <= h_low <= p.max_support_gap):
             return None
         return np.concatenate((tgt, sample - np.outer(h, support.normal)))
+
+
+def view_argument(method, X_WC) -> dict:
+    """``{"X_WC": X_WC}`` when ``method.estimate`` takes the camera's pose (the ellipsoid
+    estimator's, for its hidden-back completion) and it is known, else ``{}``: the baselines
+    and plugins written for ``estimate(target, environment, X_WB)`` are not given it."""
+    if X_WC is None:
+        return {}
+    try:
+        takes = "X_WC" in inspect.signature(method.estimate).parameters
+    except (TypeError, ValueError):  # (a builtin or a mock without a signature)
+        takes = False
+    return {"X_WC": X_WC} if takes else {}
 
 
 #: points a pass over a large environment takes at once: its (n, 3) temporaries stay in the

@@ -44,6 +44,9 @@ class GraspEstimatorParams:
     num_candidates: int = 5
     # single views: extrude the target down to a support plane it rests on
     complete_to_support: bool = True
+    # single views seen from a known camera (estimate(..., X_WC=)): mirror a round object's
+    # front arcs behind their centres (estimation.completion.mirror_hidden_back)
+    complete_hidden_back: bool = True
     # the target's lowest visible point may lie this far below the plane (noise)
     support_gap: float = -0.02
     max_support_gap: float = 0.30
@@ -64,6 +67,11 @@ class GraspEstimatorParams:
     # adaptive: move the hand along y_G (up to a pad width) to the middle of the
     # target in the pads' depth band before the collision test
     recentre_pads: bool = True
+    # a whole object's hand more than a pad length above (or below) the object's centre is
+    # placed again over the centre (AdaptivePlanner._over_centre): a standing bottle's hand,
+    # 10 cm above it, tilted 9 deg and moved onto the seen front of its neck, sat 1-2 cm off
+    # its axis
+    hold_over_centre: bool = True
     # adaptive: a grasp of a part, or of an object lower than a pad is long, comes within
     # this of the support's normal
     part_max_tilt: float = np.radians(30.0)
@@ -177,7 +185,9 @@ class GraspEstimatorParams:
             )
         for key in (
             "complete_to_support",
+            "complete_hidden_back",
             "recentre_pads",
+            "hold_over_centre",
             "paper_level_closing",
             "noise_aware",
             "flat_wide_end",

@@ -34,7 +34,7 @@ import numpy as np
 from egrasp_drake.estimation.cloud import SupportPlane, target_cluster_label
 from egrasp_drake.estimation.errors import PointCloudError
 from egrasp_drake.estimation.frames import as_transform, transform_points
-from egrasp_drake.estimation.grasp import GraspEstimator
+from egrasp_drake.estimation.grasp import GraspEstimator, view_argument
 from egrasp_drake.estimation.rgbd import (
     DepthGrid,
     ExtractionParams,
@@ -423,7 +423,9 @@ def estimate_from_frame(
         frame, seg.mask, T, seg.prompt_point, p, plane, support=seg.support, claimed=seg.claimed
     )
     t2 = time.perf_counter()
-    grasp = method.estimate(clouds.target, clouds.environment, X_WB=X_WB)
+    grasp = method.estimate(
+        clouds.target, clouds.environment, X_WB=X_WB, **view_argument(method, T)
+    )
     t3 = time.perf_counter()
     timings = {"segment": t1 - t0, "clouds": t2 - t1, "estimate": t3 - t2, "total": t3 - t0}
     return FrameGrasp(grasp, clouds, seg, T, how, timings)

@@ -9,7 +9,7 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from egrasp_drake.estimation.errors import GraspEstimationError
-from egrasp_drake.estimation.grasp import GraspEstimator
+from egrasp_drake.estimation.grasp import GraspEstimator, view_argument
 from egrasp_drake.estimation.grasp_types import Grasp
 from egrasp_drake.estimation.params import GraspEstimatorParams
 from egrasp_drake.systems.drake_values import from_point_cloud, to_matrix
@@ -46,7 +46,10 @@ class GraspEstimationSystem(LeafSystem):
 
     Input ports:
         target_cloud (PointCloud, W), environment_cloud (PointCloud, W; optional),
-        X_WB (RigidTransform of the arm base; optional, identity when unconnected).
+        X_WB (RigidTransform of the arm base; optional, identity when unconnected),
+        X_WC (RigidTransform of the camera that saw the clouds; optional: given to a method
+        whose ``estimate`` takes ``X_WC``, the ellipsoid estimator's, which completes a round
+        object's hidden back from it).
     Output ports:
         grasp (:class:`GraspOutcome`: the Grasp, or None and why), X_WG
         (RigidTransform; the identity when there is no grasp -- check ``grasp``).
@@ -63,6 +66,7 @@ class GraspEstimationSystem(LeafSystem):
             "environment_cloud", AbstractValue.Make(PointCloud(0))
         )
         self._X_WB = self.DeclareAbstractInputPort("X_WB", AbstractValue.Make(RigidTransform()))
+        self._X_WC = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
         self._cache = self.DeclareCacheEntry(
             "grasp_outcome",
             ValueProducer(allocate=AbstractValue.Make(GraspOutcome()).Clone, calc=self._estimate),
@@ -85,8 +89,10 @@ class GraspEstimationSystem(LeafSystem):
         target = from_point_cloud(self._target.Eval(context))
         env = from_point_cloud(self._env.Eval(context)) if self._env.HasValue(context) else None
         X_WB = to_matrix(self._X_WB.Eval(context)) if self._X_WB.HasValue(context) else np.eye(4)
+        X_WC = to_matrix(self._X_WC.Eval(context)) if self._X_WC.HasValue(context) else None
+        view = view_argument(self.estimator, X_WC)
         try:
-            outcome = GraspOutcome(self.estimator.estimate(target, env, X_WB=X_WB))
+            outcome = GraspOutcome(self.estimator.estimate(target, env, X_WB=X_WB, **view))
         except GraspEstimationError as exc:
             outcome = GraspOutcome(None, str(exc))
         value.set_value(outcome)

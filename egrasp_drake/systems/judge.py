@@ -37,6 +37,7 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RotationMatrix
 
 from egrasp_drake.estimation.frames import make_transform
+from egrasp_drake.estimation.grasp import view_argument
 from egrasp_drake.estimation.gripper import GripperSpec
 from egrasp_drake.estimation.truth import Solid, TruthScene
 
@@ -283,7 +284,11 @@ def evaluate(
         feasible = judge.witness() is not None if feasibility else True
         t0 = time.perf_counter()
         try:
-            grasp = method.estimate(scene.target_cloud, scene.environment, scene.X_WB)
+            # (a single view's camera: the ellipsoid estimator completes what it hides)
+            view = {}
+            if scene.camera is not None:
+                view = view_argument(method, make_transform(np.eye(3), scene.camera))
+            grasp = method.estimate(scene.target_cloud, scene.environment, scene.X_WB, **view)
             error = None
         except EgraspError as exc:
             grasp, error = None, str(exc)

@@ -462,6 +462,7 @@ def make_pick_diagram(
         station.GetOutputPort(f"{c}.depth_image"), extraction.GetInputPort("depth_image")
     )
     builder.Connect(station.GetOutputPort(f"{c}.X_WC"), extraction.GetInputPort("X_WC"))
+    builder.Connect(station.GetOutputPort(f"{c}.X_WC"), estimator.GetInputPort("X_WC"))
     builder.Connect(
         extraction.GetOutputPort("target_cloud"), estimator.GetInputPort("target_cloud")
     )
