@@ -107,11 +107,20 @@ SLOW = {
     "egrasp bench --grid vgn_packed_floating_tared --methods adaptive --trials 50 --workers 1 "
     "--db vgn.sqlite": "as vgn_packed_tared's, with the free-floating hand "
     "(tests/bench/test_vgn_clutter.py runs a short round with it through the same command)",
+    "egrasp bench --grid vgn_packed_ycb_floating_tared --methods adaptive --trials 50 "
+    "--workers 1 --db vgn.sqlite": "as vgn_packed_floating_tared's, the YCB scans in the pool "
+    "(tests/bench/test_vgn_clutter.py runs a short round drawn from the scans)",
+    "egrasp bench --grid vgn_pile_ycb_floating_tared --methods adaptive --trials 50 --workers 1 "
+    "--db vgn.sqlite": "as the line above, piled (a pile round costs about 30 CPU s)",
     "egrasp report vgn.sqlite --out report/vgn/": "it reports the database of the lines above "
     "(tests/bench/test_vgn_clutter.py checks the report of a short round)",
     "egrasp bench --grid paper_table3 --methods adaptive,paper,antipodal,pointnet --workers 1 "
     "--db table3.sqlite": "even one clearing run of 20 targets takes minutes "
     "(tests/bench/test_table3.py runs a 3-target clearing grid through the same command)",
+    "egrasp bench --grid paper_table3_ycb --methods adaptive --workers 1 --db table3.sqlite": (
+        "as paper_table3's, on sim/table3_ycb.yaml (tests/models/test_ycb.py and "
+        "tests/models/test_objects.py check the scans' models)"
+    ),
     "egrasp report table3.sqlite --out report/table3/": "it reports the database of the line "
     "above (tests/bench/test_table3.py checks the Table 3 report)",
     "python benchmarks/clearing_pictures.py table3.sqlite adaptive/front/table/5mm/0 --out "

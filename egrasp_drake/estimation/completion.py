@@ -35,13 +35,14 @@ class HiddenBackParams:
     median absolute deviation; a box's corner does not), their depth spans ``depth_span``
     times its radius (the upper bound widened by twice the noise; an arc from its front to
     its silhouette spans one radius, a top seen whole two), and at most ``max_behind`` of
-    them lie behind its centre.  The object is one standing round body when at least
-    ``min_slabs`` slabs are arcs and their centres lie within ``max_axis_spread`` times the
-    noise (plus 2 mm) of their median: then all of it is mirrored about the vertical plane
-    through that median, square to the view (its neck, shoulder and top too), else none.
-    ``min_view_slope``: the camera must look from the side at least this
-    much (the tangent of its line of sight's angle from the vertical: from straight above
-    it sees tops, not fronts)."""
+    them lie behind its centre (slabs below the support, its noise, are not judged).  The
+    object is one standing round body when at least ``min_slabs`` slabs, holding at least
+    ``min_share`` of the points, are arcs and their centres lie within ``max_axis_spread``
+    times the noise (plus 2 mm) of their median: then all of it is mirrored about the vertical
+    plane through that median, square to the view (its neck, shoulder and top too), else
+    none.  ``min_view_slope``: the camera must look from the side at least this much (the
+    tangent of its line of sight's angle from the vertical: from straight above it sees tops,
+    not fronts)."""
 
     slab: float = 0.02
     min_points: int = 30
@@ -51,6 +52,7 @@ class HiddenBackParams:
     depth_span: tuple[float, float] = (0.75, 1.2)
     max_behind: float = 0.1
     min_slabs: int = 2
+    min_share: float = 0.3
     max_axis_spread: float = 2.0
     min_view_slope: float = 0.2
     #: the noise assumed of a cloud whose noise could not be told (m)
@@ -116,7 +118,8 @@ def mirror_hidden_back(
     starts = np.flatnonzero(np.r_[True, k[order][1:] != k[order][:-1]])
     arcs = []  # (centre across, centre along the view) of the slabs that are front arcs
     for idx in np.split(order, starts[1:]):
-        if idx.size < p.min_points:
+        # (points below the support are its noise, and a slab of too few tells nothing)
+        if idx.size < p.min_points or k[idx[0]] < 0:
             continue
         su, sv = pu[idx], pv[idx]
         lo, hi = np.percentile(su, [2.0, 98.0])
@@ -133,10 +136,10 @@ def mirror_hidden_back(
             and p.depth_span[0] * r <= d_hi - d_lo <= p.depth_span[1] * r + 2.0 * noise
             and np.mean(sv > cv) <= p.max_behind
         ):
-            arcs.append((cu, cv))
-    if len(arcs) < p.min_slabs:
+            arcs.append((cu, cv, idx.size))
+    if len(arcs) < p.min_slabs or sum(a[2] for a in arcs) < p.min_share * points.shape[0]:
         return points[:0]
-    c_k = np.array(arcs)
+    c_k = np.array([a[:2] for a in arcs])
     c_u, c = (float(x) for x in np.median(c_k, axis=0))
     # one round object standing: its arcs share one centre (within the noise)
     if float(np.max(np.hypot(c_k[:, 0] - c_u, c_k[:, 1] - c))) > p.max_axis_spread * noise + 0.002:

@@ -81,8 +81,10 @@ def test_a_round_bodys_back_is_put_behind_its_axis(solid, camera, sigma):
     ],
     ids=["box-face-on", "flat-box-turned", "tall-box-turned"],
 )
-@pytest.mark.parametrize("sigma", [0.0, 0.005])
+@pytest.mark.parametrize("sigma", [0.0, 0.005, 0.015])
 def test_a_box_is_not_mirrored(solid, sigma):
+    # (at 15 mm of noise the points below the table, the noise's, form arc-like slabs: they
+    # are not judged; Table 1 seed 19's glasses case was mirrored by them)
     seen = single_view([solid], CAMERA, sigma)
     assert mirror_hidden_back(seen, CAMERA, UP, seen[:, 2], noise=sigma).shape == (0, 3)
 
@@ -94,6 +96,20 @@ def test_nothing_is_mirrored_seen_from_straight_above_or_without_enough_points()
     assert mirror_hidden_back(seen, above, UP, seen[:, 2], noise=0.003).shape == (0, 3)
     few = single_view([can], CAMERA, 0.003)[:25]
     assert mirror_hidden_back(few, CAMERA, UP, few[:, 2], noise=0.003).shape == (0, 3)
+
+
+def test_slabs_below_the_support_are_not_judged():
+    # the points below the support are its noise (at 15 mm they can look like arcs: Table 1
+    # seed 19's glasses case was mirrored by two such slabs); the same can, its heights taken
+    # from a plane above it, is left alone
+    can = single_view([_cyl(0.033, 0.12, (0.7, 0.0, 0.06))], CAMERA, 0.003)
+    assert mirror_hidden_back(can, CAMERA, UP, can[:, 2], noise=0.003).shape == can.shape
+    below = can[:, 2] - 0.125
+    assert mirror_hidden_back(can, CAMERA, UP, below, noise=0.003).shape == (0, 3)
+    # nor do arcs count that hold too few of the points (a few round slabs under a box)
+    box = single_view([_box((0.08, 0.08, 0.10), (0.7, 0.0, 0.17))], CAMERA, 0.003)
+    both = np.concatenate((can[can[:, 2] < 0.045], box))
+    assert mirror_hidden_back(both, CAMERA, UP, both[:, 2], noise=0.003).shape == (0, 3)
 
 
 def test_two_bodies_side_by_side_are_not_one_round_body():
