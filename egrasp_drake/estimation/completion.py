@@ -4,14 +4,15 @@ One camera sees the front of a round object standing on a support -- a bottle, a
 apple -- and never its back.  The cloud's fitted centre then lies towards the camera (for a
 cylinder's front half by 4 r / (3 pi), 14 mm at r = 32.5 mm), and the hand closes on a chord
 instead of across the middle.  :func:`mirror_hidden_back` puts the back in: the cloud is cut
-into slabs of height above the support; a slab whose seen points are a front arc (none of
-them behind the arc's centre, each on one circle whose diameter is the slab's width across
-the view) is mirrored about the vertical plane through that centre, square to the view.  The
-circle's centre is estimated from every point of the arc (each point, at its offset across
-the view, says where the centre is behind it), which the sensor's noise moves far less than
-the arc's front or its centroid.  Objects that are not one standing round body are left as
-they are: a box (its front is flat, or a corner; its top shows its depth), a top seen whole,
-a body whose radius changes within a slab (a sphere's, an apple's, away from its equator).
+into slabs of height above the support; a slab whose seen points are a front arc (the circle
+fitted to them in the horizontal plane, :func:`fit_circle`, as wide as the slab is across the
+view, the points on it, none of them behind its centre) says where the axis is, and when two
+or more such slabs agree on it the whole cloud is mirrored about the vertical plane through
+it, square to the view.  The fitted circle's centre uses every point of the arc, which the
+sensor's noise moves far less than the arc's front or its centroid.  Objects that are not
+one standing round body are left as they are: a box (its front is flat, or a corner; its top
+shows its depth), a top seen whole, a body whose radius changes within a slab (a sphere's,
+an apple's, away from its equator).
 """
 
 from __future__ import annotations
