@@ -445,7 +445,10 @@ class AdaptivePlanner:
         T_WB,
         surroundings: Surroundings,
         observed: np.ndarray | None = None,
+        sensor_noise: float | None = None,
     ) -> Grasp:
+        """The adaptive grasp (docs/algorithm.md); ``sensor_noise``: the noise of ``observed``
+        when the caller measured it already (None: measured here)."""
         p, g = self.params, self.params.gripper
         preferred = self.preferred_directions(T_WB, surroundings)
         found: list[Grasp] = []
@@ -457,11 +460,12 @@ class AdaptivePlanner:
         whole = ""
         # the sensor's noise on the target, apart from the ellipsoid's misfit (on an even sample:
         # 2k points tell it as well as all)
-        sensor_noise = (
-            surroundings.height_noise(observed[:: max(1, observed.shape[0] // 2048)])
-            if observed is not None and p.noise_aware
-            else 0.0
-        )
+        if sensor_noise is None:
+            sensor_noise = (
+                surroundings.height_noise(observed[:: max(1, observed.shape[0] // 2048)])
+                if observed is not None and p.noise_aware
+                else 0.0
+            )
         # the top of the object above its support (the top of the points lies about two noise
         # widths above the object's)
         top = np.inf

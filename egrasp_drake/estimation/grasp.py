@@ -170,9 +170,9 @@ class GraspEstimator:
             region = self._reach(radius) + _COMPLETION_MARGIN
             near = self._near(env, centre, region)
             support = fit_support(near, T_WB[:3, 2], tgt, max_tilt=p.max_support_tilt)
-            seen = tgt
+            seen, sensor_noise = tgt, None
             if p_WC is not None and p.complete_hidden_back:
-                tgt = self._complete_hidden_back(tgt, support, p_WC)
+                tgt, sensor_noise = self._complete_hidden_back(tgt, support, p_WC)
             completed = self._complete_to_support(tgt, support) if p.complete_to_support else None
             if completed is not None:
                 tgt = completed
@@ -189,7 +189,9 @@ class GraspEstimator:
             )
             nbr = self._neighbourhood(near, ell)
             t3 = time.perf_counter()
-            grasp = self._planner.plan(tgt, ell, nbr, T_WB, surroundings, observed=seen)
+            grasp = self._planner.plan(
+                tgt, ell, nbr, T_WB, surroundings, observed=seen, sensor_noise=sensor_noise
+            )
         t4 = time.perf_counter()
         grasp.timings = {
             "input": t1 - t0,
@@ -202,17 +204,21 @@ class GraspEstimator:
 
     def _complete_hidden_back(
         self, tgt: np.ndarray, support: SupportFit | None, p_WC: np.ndarray
-    ) -> np.ndarray:
-        """``tgt`` and the mirror images of its front arcs behind their centres
+    ) -> tuple[np.ndarray, float | None]:
+        """``tgt`` and its mirror image behind the axis of a standing round body
         (:func:`~egrasp_drake.estimation.completion.mirror_hidden_back`), when it rests on a
-        support no noisier than ``max_support_noise``; else ``tgt``."""
+        support no noisier than ``max_support_noise`` (else ``tgt``); and the sensor's noise
+        measured on the way (None when not measured), which the planner then reuses."""
         p = self.params
         if support is None or support.noise > p.max_support_noise:
-            return tgt
-        plane = Surroundings(tgt[:0], np.zeros(0), normal=support.normal, offset=support.offset)
-        noise = plane.height_noise(tgt[:: max(1, tgt.shape[0] // 2048)]) if p.noise_aware else 0.0
+            return tgt, None
+        noise = 0.0
+        if p.noise_aware:
+            # (the planner's measure: the support plane's, on the same even sample of the view)
+            plane = Surroundings(tgt[:0], np.zeros(0), normal=support.normal, offset=support.offset)
+            noise = plane.height_noise(tgt[:: max(1, tgt.shape[0] // 2048)])
         back = mirror_hidden_back(tgt, p_WC, support.normal, support.height(tgt), noise)
-        return np.concatenate((tgt, back)) if back.shape[0] else tgt
+        return (np.concatenate((tgt, back)) if back.shape[0] else tgt), noise
 
     def _complete_to_support(
         self, tgt: np.ndarray, support: SupportFit | None
